@@ -1,0 +1,141 @@
+//! `kelvin-sculpt bench`: median time of one full pass of each brush over a deterministic point
+//! cloud, against the memory-stream floor `out = rest + constant` over the same arrays.
+
+use super::BadArguments;
+use anyhow::{Context, Result};
+use clap::Args;
+use glam::Vec3;
+use kelvinlets::workload::{ball_indices, point_cloud, standard_brushes};
+use kelvinlets::{GrabBrush, translate_par};
+use serde::Serialize;
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+/// Arguments of `bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Points in the cloud.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub vertices: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// One JSON object per line instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One measured case, as printed with `--json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Measurement {
+    /// `stream`, a kernel name, `blended`, `triscale` or `sparse`.
+    pub name: String,
+    /// Worker threads.
+    pub threads: usize,
+    /// Points the pass evaluates (for `sparse`, the ~10% inside the brush ball).
+    pub vertices: usize,
+    /// Median wall time of one pass, milliseconds.
+    pub ms_median: f64,
+    /// `ms_median` per evaluated point, nanoseconds.
+    pub ns_per_vertex: f64,
+}
+
+/// Median of repeated runs of `pass`: two warm-ups, then at least 7 runs and about 0.5 s.
+fn median_ms(mut pass: impl FnMut()) -> f64 {
+    pass();
+    pass();
+    let mut times = Vec::new();
+    let start = Instant::now();
+    while times.len() < 7 || (start.elapsed() < Duration::from_millis(500) && times.len() < 200) {
+        let t = Instant::now();
+        pass();
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+/// Runs every case on a pool of `threads` workers.
+pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("starting the worker threads")?;
+    let rest = point_cloud(vertices);
+    let mut out = vec![Vec3::ZERO; vertices];
+    let record = |name: &str, n: usize, ms: f64| Measurement {
+        name: name.to_owned(),
+        threads,
+        vertices: n,
+        ms_median: ms,
+        ns_per_vertex: ms * 1e6 / n.max(1) as f64,
+    };
+    pool.install(|| {
+        let mut results = Vec::new();
+        let offset = Vec3::new(0.1, 0.2, 0.05);
+        let ms = median_ms(|| translate_par(&rest, offset, &mut out));
+        results.push(record("stream", vertices, ms));
+        let cases = standard_brushes();
+        let full = |brush: &GrabBrush, out: &mut [Vec3]| {
+            brush
+                .deform_par(&rest, out)
+                .expect("rest and out have one length")
+        };
+        for case in &cases {
+            let ms = median_ms(|| full(&case.brush, &mut out));
+            results.push(record(case.name, vertices, ms));
+        }
+        let blended = &cases
+            .iter()
+            .find(|c| c.name == "blended")
+            .expect("the standard set has a blended brush")
+            .brush;
+        let indices = ball_indices(&rest, blended.center(), 0.1);
+        let ms = median_ms(|| {
+            blended
+                .deform_sparse_par(&rest, &indices, &mut out)
+                .expect("ball indices are sorted and in range")
+        });
+        results.push(record("sparse", indices.len(), ms));
+        Ok(results)
+    })
+}
+
+/// Prints the table (or JSON lines) to `out`.
+pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
+    if args.vertices == 0 {
+        return Err(BadArguments("--vertices must be at least 1".into()).into());
+    }
+    let threads = match args.threads {
+        Some(0) => return Err(BadArguments("--threads must be at least 1".into()).into()),
+        Some(t) => t,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let results = measure(args.vertices, threads)?;
+    if args.json {
+        for m in &results {
+            writeln!(out, "{}", serde_json::to_string(m)?)?;
+        }
+        return Ok(());
+    }
+    let stream = results[0].ms_median;
+    writeln!(
+        out,
+        "{} points, {threads} threads; median of repeated passes",
+        args.vertices
+    )?;
+    writeln!(
+        out,
+        "{:<18} {:>10} {:>10} {:>12} {:>10}",
+        "pass", "points", "ms", "ns/point", "x stream"
+    )?;
+    for m in &results {
+        let ratio = m.ms_median / (stream * m.vertices as f64 / args.vertices as f64);
+        writeln!(
+            out,
+            "{:<18} {:>10} {:>10.3} {:>12.3} {:>10.2}",
+            m.name, m.vertices, m.ms_median, m.ns_per_vertex, ratio
+        )?;
+    }
+    Ok(())
+}

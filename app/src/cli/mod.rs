@@ -1,0 +1,57 @@
+//! The command line: `kelvin-sculpt profile …` and `kelvin-sculpt bench …`.
+//!
+//! Parsing is clap's (bad arguments: a message and exit status 2); each command returns
+//! `anyhow::Result` and `main` prints `error: {err:#}` once.
+
+mod bench;
+mod profile;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Physically based sculpting with Sharp Kelvinlets (de Goes & James 2019).
+#[derive(Debug, Parser)]
+#[command(name = "kelvin-sculpt", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print a kernel's radial coefficients A, B and its profile P = A + B·r² as CSV.
+    Profile(profile::ProfileArgs),
+    /// Time one full brush pass over a point cloud for every kernel (median of many runs).
+    Bench(bench::BenchArgs),
+}
+
+/// Exit status for arguments that parse but make no sense (as clap uses for bad syntax).
+pub const EXIT_BAD_ARGUMENTS: u8 = 2;
+
+/// An error in the user's arguments (reported with exit status 2, not 1).
+#[derive(Debug, thiserror::Error)]
+#[error("invalid arguments: {0}")]
+pub struct BadArguments(pub String);
+
+/// Parses the process arguments and runs the command.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let mut stdout = std::io::stdout().lock();
+    let result = match cli.command {
+        Command::Profile(args) => profile::run(&args, &mut stdout),
+        Command::Bench(args) => bench::run(&args, &mut stdout),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            if err.downcast_ref::<BadArguments>().is_some() {
+                ExitCode::from(EXIT_BAD_ARGUMENTS)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}

@@ -1,0 +1,5 @@
+//! `kelvin-sculpt`: see `kelvin_sculpt::cli` for the commands.
+
+fn main() -> std::process::ExitCode {
+    kelvin_sculpt::cli::main()
+}

@@ -1,0 +1,83 @@
+//! Helpers for the end-to-end tests: run the real `kelvin-sculpt` binary.
+//!
+//! The binary belongs to another workspace member, so Cargo does not build it for this crate's
+//! tests; [`binary`] builds it once (a no-op when it is up to date) in the same target
+//! directory and profile as the running test.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// Path of the `kelvin-sculpt` executable, built on first use.
+pub fn binary() -> &'static PathBuf {
+    static BINARY: OnceLock<PathBuf> = OnceLock::new();
+    BINARY.get_or_init(|| {
+        let exe = std::env::current_exe().expect("the test knows its own path");
+        // target/<profile>/deps/<test> → target/<profile>
+        let profile_dir = exe
+            .parent()
+            .and_then(|deps| deps.parent())
+            .expect("tests run from target/<profile>/deps")
+            .to_path_buf();
+        let release = profile_dir.file_name().is_some_and(|n| n == "release");
+        let target_dir = profile_dir
+            .parent()
+            .expect("target dir above the profile dir");
+        let cargo = option_env!("CARGO").unwrap_or("cargo");
+        let mut build = Command::new(cargo);
+        build
+            .args([
+                "build",
+                "--quiet",
+                "-p",
+                "kelvin-sculpt",
+                "--bin",
+                "kelvin-sculpt",
+            ])
+            .arg("--target-dir")
+            .arg(target_dir)
+            .current_dir(env!("CARGO_MANIFEST_DIR"));
+        if release {
+            build.arg("--release");
+        }
+        let status = build.status().expect("cargo runs");
+        assert!(status.success(), "building kelvin-sculpt failed");
+        profile_dir.join(format!("kelvin-sculpt{}", std::env::consts::EXE_SUFFIX))
+    })
+}
+
+/// Runs the binary with `args` and collects its output.
+pub fn run(args: &[&str]) -> Output {
+    Command::new(binary())
+        .args(args)
+        .output()
+        .expect("kelvin-sculpt starts")
+}
+
+/// stdout as text.
+pub fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// stderr as text.
+pub fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Whether an outside tool the test needs is present. When it is missing the test should
+/// return early after this prints why — unless `KELVIN_REQUIRE_TOOLS=1` (as in CI), where a
+/// missing tool is a failure.
+pub fn tool_available(tool: &str, probe: &[&str]) -> bool {
+    let found = Command::new(tool)
+        .args(probe)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        assert!(
+            std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
+            "{tool} is required (KELVIN_REQUIRE_TOOLS=1) but was not found"
+        );
+        println!("skipped: {tool} not found (install it, or set KELVIN_REQUIRE_TOOLS=1 to fail)");
+    }
+    found
+}

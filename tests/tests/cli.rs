@@ -1,0 +1,214 @@
+//! The `profile` and `bench` subcommands, run as a user runs them.
+
+use kelvin_e2e::{run, stderr, stdout};
+
+fn rows(csv: &str) -> Vec<Vec<f64>> {
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().expect("a number")).collect())
+        .collect()
+}
+
+#[test]
+fn profile_prints_the_default_range_with_the_papers_normalisation() {
+    let out = run(&[
+        "profile",
+        "--kernel",
+        "kelvinlet",
+        "--eps",
+        "2",
+        "--nu",
+        "0.25",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    assert_eq!(text.lines().next(), Some("r,A,B,P"));
+    let rows = rows(&text);
+    assert_eq!(rows.len(), 1001);
+    assert_eq!(rows[0][0], 0.0);
+    assert_eq!(rows[1000][0], 20.0, "r runs to 10ε inclusive");
+    // μ = 1: a = 1/(4π), b = a/(4(1−ν)); P(0) = (3a − 2b)/(2ε), eq. (6)
+    let a = 1.0 / (4.0 * std::f64::consts::PI);
+    let b = a / 3.0;
+    assert!((rows[0][3] - (3.0 * a - 2.0 * b) / 4.0).abs() < 1e-15);
+    // P(x) of eq. (5) at every sample
+    for row in &rows {
+        let (x, p) = (row[0], row[3]);
+        let xe = (x * x + 4.0).sqrt();
+        let expect = a / xe + a * 4.0 / (2.0 * xe.powi(3)) - b * 4.0 / xe.powi(3);
+        assert!(
+            (p - expect).abs() < 1e-15,
+            "P({x}) = {p}, eq. (5) gives {expect}"
+        );
+    }
+}
+
+#[test]
+fn profile_in_f32_agrees_with_f64_and_cusps_report_infinite_b_at_the_origin() {
+    let args = |p: &'static str| {
+        run(&[
+            "profile",
+            "--kernel",
+            "cusp_bilaplacian",
+            "--eps",
+            "1",
+            "--nu",
+            "0.5",
+            "--samples",
+            "101",
+            "--precision",
+            p,
+        ])
+    };
+    let (f64_out, f32_out) = (args("f64"), args("f32"));
+    assert!(f64_out.status.success() && f32_out.status.success());
+    let (a, b) = (rows(&stdout(&f64_out)), rows(&stdout(&f32_out)));
+    assert_eq!(a[0][2], f64::INFINITY);
+    assert_eq!(b[0][2], f64::INFINITY);
+    let p0 = a[0][3];
+    for (x, y) in a.iter().zip(&b) {
+        assert!(
+            (x[3] - y[3]).abs() <= 1e-6 * p0,
+            "r={}: {} vs {}",
+            x[0],
+            x[3],
+            y[3]
+        );
+    }
+}
+
+#[test]
+fn profile_2d_kernels_and_custom_range() {
+    let out = run(&[
+        "profile",
+        "--kernel",
+        "cusp_laplacian",
+        "--dim",
+        "2",
+        "--eps",
+        "0.5",
+        "--nu",
+        "0",
+        "--mu",
+        "3",
+        "--r-max",
+        "4",
+        "--samples",
+        "9",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let rows = rows(&stdout(&out));
+    assert_eq!(rows.len(), 9);
+    assert_eq!(rows[8][0], 4.0);
+    // A(0) = 24(a − b)/ε² for the 2D cusped Laplacian (sign-corrected eq. 25)
+    let a = 1.0 / (12.0 * std::f64::consts::PI);
+    let b = a / 4.0;
+    assert!((rows[0][1] - 24.0 * (a - b) / 0.25).abs() < 1e-13);
+}
+
+#[test]
+fn bad_profile_arguments_exit_with_status_2_and_say_why() {
+    for (args, needle) in [
+        (
+            &["profile", "--kernel", "blob", "--eps", "1", "--nu", "0.3"][..],
+            "unknown kernel 'blob'",
+        ),
+        (
+            &["profile", "--kernel", "cusp", "--eps", "-1", "--nu", "0.3"],
+            "brush scale ε",
+        ),
+        (
+            &["profile", "--kernel", "cusp", "--eps", "1", "--nu", "0.6"],
+            "Poisson ratio",
+        ),
+        (
+            &[
+                "profile", "--kernel", "cusp", "--eps", "1", "--nu", "0.3", "--mu", "0",
+            ],
+            "shear modulus",
+        ),
+        (
+            &[
+                "profile", "--kernel", "cusp", "--eps", "1", "--nu", "0.3", "--dim", "4",
+            ],
+            "--dim",
+        ),
+        (&["profile", "--kernel", "cusp", "--nu", "0.3"], "--eps"),
+        (
+            &[
+                "profile",
+                "--kernel",
+                "cusp",
+                "--eps",
+                "1",
+                "--nu",
+                "0.3",
+                "--precision",
+                "f16",
+            ],
+            "f16",
+        ),
+        (
+            &["profile", "--kernel", "cusp", "--eps", "nan", "--nu", "0.3"],
+            "brush scale ε",
+        ),
+    ] {
+        let out = run(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
+        assert!(stdout(&out).is_empty(), "{args:?} printed data");
+    }
+}
+
+#[test]
+fn bench_json_has_every_case() {
+    let out = run(&["bench", "--vertices", "20000", "--threads", "2", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let lines: Vec<serde_json::Value> = stdout(&out)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    let names: Vec<&str> = lines
+        .iter()
+        .map(|v| v["name"].as_str().expect("a name"))
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "stream",
+            "kelvinlet",
+            "laplacian",
+            "bilaplacian",
+            "cusp",
+            "cusp_laplacian",
+            "cusp_bilaplacian",
+            "blended",
+            "triscale",
+            "sparse"
+        ]
+    );
+    for v in &lines {
+        assert_eq!(v["threads"], 2);
+        let ms = v["ms_median"].as_f64().expect("ms");
+        let ns = v["ns_per_vertex"].as_f64().expect("ns");
+        let n = v["vertices"].as_f64().expect("vertices");
+        assert!(ms > 0.0 && (ns - ms * 1e6 / n).abs() < 1e-6 * ns);
+    }
+    assert_eq!(lines[0]["vertices"], 20000);
+    let sparse = lines[9]["vertices"].as_u64().expect("count");
+    assert!(
+        (1800..2200).contains(&sparse),
+        "about 10% of the points: {sparse}"
+    );
+}
+
+#[test]
+fn bench_table_and_bad_arguments() {
+    let out = run(&["bench", "--vertices", "5000"]);
+    assert!(out.status.success());
+    assert!(stdout(&out).contains("x stream"));
+    let out = run(&["bench", "--vertices", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = run(&["bench", "--threads", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+}
