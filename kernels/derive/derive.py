@@ -119,6 +119,16 @@ PRINTED = {
 }
 
 
+# The corrected forms documented in the crate docs, in the paper's style.
+CORRECTED = {
+    (3, "cusp_laplacian"): (
+        2 / (E**4 * rp**5) * ((15 * a - 10 * b) * E**6 + (90 * a - 46 * b) * E**4 * r**2
+                              + 60 * (2 * a - b) * E**2 * r**4 + 24 * (2 * a - b) * r * (r**5 - rp**5)),
+        -PRINTED[(3, "cusp_laplacian")][1]),
+    (2, "cusp_laplacian"): tuple(-c for c in PRINTED[(2, "cusp_laplacian")]),
+}
+
+
 def dimensionless(expr):
     return sp.simplify(expr.subs(e0, 1).subs(e, 1).subs(r, R))
 
@@ -142,6 +152,14 @@ def compare_printed():
                 else:
                     verdicts.append(f"{part} WRONG: printed - derived = {sp.factor(diff)}")
             print(f"  {d}D {name:17s} " + "; ".join(verdicts))
+            if (d, name) in CORRECTED:
+                for derived, fixed in zip(K, CORRECTED[(d, name)]):
+                    assert sp.simplify(dimensionless(fixed) - dimensionless(derived.subs(e, e0))) == 0
+                print(f"  {d}D {name:17s} the corrected form in the crate docs equals the definition")
+            if (d, name) == (3, "cusp_laplacian"):
+                profile = dimensionless(K[0].subs(e, e0) + K[1].subs(e, e0) * r**2)
+                assert sp.simplify(dimensionless(P[0]) - profile) == 0
+                print(f"  {d}D {name:17s} the printed A is the profile A + B r^2 of the derived kernel")
 
 
 def to_s(expr):

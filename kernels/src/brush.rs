@@ -343,10 +343,18 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             add(smooth[2], bilaplacian(v), &mut beta);
         }
         if CUSP != 0 {
-            // B = β/R for the cusped kernels; a floor on R keeps β/R finite at the centre,
-            // where (r·d)·r = 0 anyway.
-            let r = x.sqrt();
-            let c = CuspVars::new(r, v.r1(x));
+            // B = β/R for the cusped kernels. One division gives both s = 1/(R + R₁) and 1/R:
+            // t = 1/(R(R + R₁)), s = R·t, 1/R = (R + R₁)·t. The floor on R keeps them finite at
+            // the centre, where (r·d)·r = 0 anyway.
+            let r = x.sqrt().max(F::c(1e-18));
+            let s_inv = r + v.r1(x);
+            let t = F::ONE / (r * s_inv);
+            let s = r * t;
+            let c = CuspVars {
+                s,
+                s2: s * s,
+                s_inv,
+            };
             let mut beta_cusp = F::ZERO;
             if CUSP & 1 != 0 {
                 add(cusp_w[0], cusp(v, c), &mut beta_cusp);
@@ -357,16 +365,17 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             if CUSP & 4 != 0 {
                 add(cusp_w[2], cusp_bilaplacian(v, c), &mut beta_cusp);
             }
-            beta = beta + beta_cusp / r.max(F::c(1e-18));
+            beta = beta + beta_cusp * (s_inv * t);
         }
         (alpha, beta * *inv_eps2)
     }
 }
 
-/// The multi-scale presets: a weighted sum of Kelvinlets at two or three scales.
-pub(crate) struct Multi<'a, F>(pub &'a Plan<F>);
+/// The multi-scale presets: a weighted sum of `N` Kelvinlets (N = 2 or 3, fixed at compile time
+/// so the per-point loop has no inner loop of unknown length).
+pub(crate) struct Multi<'a, F, const N: usize>(pub &'a Plan<F>);
 
-impl<F: Real> Factors<F> for Multi<'_, F> {
+impl<F: Real, const N: usize> Factors<F> for Multi<'_, F, N> {
     #[inline(always)]
     fn factors(&self, r2: F) -> (F, F) {
         let Plan::Multi {
@@ -374,14 +383,14 @@ impl<F: Real> Factors<F> for Multi<'_, F> {
             ka,
             kb,
             k_b,
-            count,
+            ..
         } = self.0
         else {
             return (F::ZERO, F::ZERO);
         };
         let mut alpha = F::ZERO;
         let mut beta = F::ZERO;
-        for i in 0..*count {
+        for i in 0..N {
             let x = clamp_x(r2 * inv_eps2[i]);
             let (aa, ab, bb) = kelvinlet(SmoothVars::new(x));
             alpha = alpha + ka[i] * aa + kb[i] * ab;
@@ -467,8 +476,12 @@ macro_rules! with_factors {
                     $body
                 }
             },
+            Plan::Multi { count: 2, .. } => {
+                let $e = Multi::<_, 2>(plan);
+                $body
+            }
             Plan::Multi { .. } => {
-                let $e = Multi(plan);
+                let $e = Multi::<_, 3>(plan);
                 $body
             }
         }

@@ -71,6 +71,60 @@ fn displace_indexed<E: Factors<f32>>(
     }
 }
 
+/// Runs `$f(args…)` compiled for AVX2 where the processor has it, else for the baseline target.
+/// Both builds use the same IEEE operations (no FMA contraction), so their results are
+/// bit-identical; AVX2 only doubles the vector width (and speeds up the stride-3 shuffles).
+macro_rules! simd_dispatch {
+    ($f:ident::<$e:ty>($($arg:expr),* $(,)?)) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                #[target_feature(enable = "avx2")]
+                fn wide<E: Factors<f32>>(
+                    e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>,
+                ) {
+                    match a {
+                        Args::All(out) => displace_all(e, center, d, rest, out),
+                        Args::Indexed(indices, out, offset) => {
+                            displace_indexed(e, center, d, rest, indices, out, offset)
+                        }
+                    }
+                }
+                // SAFETY: the processor supports AVX2 (checked just above), the only
+                // requirement of calling a function compiled for it.
+                #[allow(unsafe_code)]
+                unsafe {
+                    wide::<$e>($($arg),*)
+                };
+            } else {
+                narrow::<$e>($($arg),*)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        narrow::<$e>($($arg),*)
+    }};
+}
+
+/// The output side of one pass: every point, or the listed ones.
+enum Args<'a> {
+    All(&'a mut [Vec3]),
+    Indexed(&'a [u32], &'a mut [Vec3], usize),
+}
+
+fn narrow<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
+    match a {
+        Args::All(out) => displace_all(e, center, d, rest, out),
+        Args::Indexed(indices, out, offset) => {
+            displace_indexed(e, center, d, rest, indices, out, offset)
+        }
+    }
+}
+
+/// One block of work, at the widest vector width the processor has.
+fn run<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
+    simd_dispatch!(wide::<E>(e, center, d, rest, a))
+}
+
 fn split_sparse<E: Factors<f32>>(
     e: &E,
     center: Vec3,
@@ -81,7 +135,7 @@ fn split_sparse<E: Factors<f32>>(
     offset: usize,
 ) {
     if indices.len() <= CHUNK {
-        displace_indexed(e, center, d, rest, indices, out, offset);
+        run(e, center, d, rest, Args::Indexed(indices, out, offset));
         return;
     }
     // Indices are strictly increasing, so the two halves write disjoint ranges of `out`.
@@ -125,7 +179,7 @@ impl GrabBrush {
     pub fn deform(&self, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
         check_lengths(rest, out)?;
         let (c, d) = (self.center(), self.displacement());
-        with_factors!(&self.shape().plan32, e => displace_all(&e, c, d, rest, out));
+        with_factors!(&self.shape().plan32, e => rest.chunks(CHUNK).zip(out.chunks_mut(CHUNK)).for_each(|(rest, out)| run(&e, c, d, rest, Args::All(out))));
         Ok(())
     }
 
@@ -136,7 +190,7 @@ impl GrabBrush {
         with_factors!(&self.shape().plan32, e => {
             rest.par_chunks(CHUNK)
                 .zip(out.par_chunks_mut(CHUNK))
-                .for_each(|(rest, out)| displace_all(&e, c, d, rest, out))
+                .for_each(|(rest, out)| run(&e, c, d, rest, Args::All(out)))
         });
         Ok(())
     }
@@ -152,7 +206,7 @@ impl GrabBrush {
         check_lengths(rest, out)?;
         check_indices(indices, rest.len())?;
         let (c, d) = (self.center(), self.displacement());
-        with_factors!(&self.shape().plan32, e => displace_indexed(&e, c, d, rest, indices, out, 0));
+        with_factors!(&self.shape().plan32, e => indices.chunks(CHUNK).for_each(|block| run(&e, c, d, rest, Args::Indexed(block, out, 0))));
         Ok(())
     }
 
@@ -183,4 +237,33 @@ pub fn translate_par(rest: &[Vec3], offset: Vec3, out: &mut [Vec3]) {
     rest.par_chunks(CHUNK)
         .zip(out.par_chunks_mut(CHUNK))
         .for_each(|(rest, out)| translate(rest, offset, out));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::brush::with_factors;
+    use crate::workload::{point_cloud, standard_brushes};
+
+    /// The AVX2 build and the baseline build of a pass give the same bits.
+    #[test]
+    fn wide_and_narrow_builds_agree_bit_for_bit() {
+        let rest = point_cloud(5_000);
+        for case in standard_brushes() {
+            let brush = &case.brush;
+            let (c, d) = (brush.center(), brush.displacement());
+            let mut wide = vec![Vec3::ZERO; rest.len()];
+            let mut base = vec![Vec3::ONE; rest.len()];
+            with_factors!(&brush.shape().plan32, e => {
+                run(&e, c, d, &rest, Args::All(&mut wide));
+                narrow(&e, c, d, &rest, Args::All(&mut base));
+            });
+            let bits = |v: &[Vec3]| {
+                v.iter()
+                    .flat_map(|p| p.to_array().map(f32::to_bits))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&wide), bits(&base), "{}", case.name);
+        }
+    }
 }

@@ -29,7 +29,10 @@
 //!   and the printed A differs from the convolution by
 //!   −12b·R(4R⁵ − 4R⁴R₁ + 10R³ − 8R²R₁ + 7R − 4R₁)/(ε³R₁⁵) (R = r/ε, R₁ = √(1+R²)): its
 //!   a-terms are right, its b-terms are not. The correct form, in s = 1/(R + R₁) and q = 1/R₁,
-//!   is A = [a·3s²q⁵(5 + 4s² + s⁴) − b·2q³(1 + 6s² + 3s⁴)]/ε³. Evidence: the printed pair fails
+//!   is A = [a·3s²q⁵(5 + 4s² + s⁴) − b·2q³(1 + 6s² + 3s⁴)]/ε³, or in the paper's style
+//!   A = 2/(ε⁴r_ε⁵)·[(15a−10b)ε⁶ + (90a−46b)ε⁴r² + 60(2a−b)ε²r⁴ + 24(2a−b)·r(r⁵ − r_ε⁵)].
+//!   The printed A is exactly the *profile* A + B·r² of the correct kernel, a transcription
+//!   slip (found independently by a second derivation). Evidence: the printed pair fails
 //!   the numerical ε-convolution of eq. (15) with n = 3 by O(1) (e.g. at r = 0.3, ε = 1.3,
 //!   a = 0.7, b = 0.2 it gives A = 3.827, B = −6.921 where the convolution gives 3.204 and
 //!   +6.921), while its value at the origin (30a − 20b)/ε³ happens to be right.
