@@ -4,3 +4,4 @@
 //! line ([`cli`]); the mesh document and the window build on the same library.
 
 pub mod cli;
+pub mod document;

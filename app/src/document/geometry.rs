@@ -1,0 +1,420 @@
+//! The sculptable geometry of a document, in the form the brush, the picker and the renderer use.
+//!
+//! A file's positions live in *vertex sets*, one per distinct position array (an OBJ's `v` lines;
+//! a glTF POSITION accessor, however many meshes or nodes use it). An *instance* places a set's
+//! triangles in the world (a glTF node × primitive). The world mesh concatenates every
+//! instance's vertices, so linked duplicates share their set: editing one instance writes the
+//! set, and the others follow in their own frames.
+
+use glam::{Mat3, Mat4, Vec3};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::ops::Range;
+
+/// Compressed rows: `items[starts[i]..starts[i + 1]]` belong to row i.
+#[derive(Debug, Clone, Default)]
+pub struct Csr {
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Csr {
+    /// Groups `(row, item)` pairs by row (rows 0..num_rows).
+    pub fn from_pairs(num_rows: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> Self {
+        let mut counts = vec![0u32; num_rows + 1];
+        for (row, _) in pairs.clone() {
+            counts[row as usize + 1] += 1;
+        }
+        for i in 0..num_rows {
+            counts[i + 1] += counts[i];
+        }
+        let mut fill = counts.clone();
+        let mut items = vec![0u32; counts[num_rows] as usize];
+        for (row, item) in pairs {
+            let slot = &mut fill[row as usize];
+            items[*slot as usize] = item;
+            *slot += 1;
+        }
+        Self {
+            starts: counts,
+            items,
+        }
+    }
+
+    /// The items of `row`.
+    pub fn row(&self, row: usize) -> &[u32] {
+        &self.items[self.starts[row] as usize..self.starts[row + 1] as usize]
+    }
+
+    /// Number of rows.
+    pub fn num_rows(&self) -> usize {
+        self.starts.len().saturating_sub(1)
+    }
+}
+
+/// One position array of the file and everything derived from it, in the file's local frame.
+#[derive(Debug, Clone)]
+pub struct VertexSet {
+    /// Current positions (local frame).
+    pub positions: Vec<Vec3>,
+    /// Positions as loaded: what "edited" and the displacement heat map compare against.
+    pub original: Vec<Vec3>,
+    /// Current smooth vertex normals (local frame).
+    pub normals: Vec<Vec3>,
+    /// Every triangle list drawn from this set, concatenated (indices into `positions`).
+    pub triangles: Vec<[u32; 3]>,
+    /// Vertices that share a position and a loaded normal share one normal (so UV seams stay
+    /// smooth and hard edges stay hard): vertex → group.
+    group_of: Vec<u32>,
+    group_members: Csr,
+    group_triangles: Csr,
+}
+
+impl VertexSet {
+    /// A set from its positions, its triangles and, if the file had them, its normals.
+    pub fn new(
+        positions: Vec<Vec3>,
+        triangles: Vec<[u32; 3]>,
+        loaded_normals: Option<&[Vec3]>,
+    ) -> Self {
+        let n = positions.len();
+        let mut groups: HashMap<([u32; 3], [u32; 3]), u32> = HashMap::new();
+        let group_of: Vec<u32> = (0..n)
+            .map(|i| {
+                let p = positions[i].to_array().map(f32::to_bits);
+                let nrm = loaded_normals
+                    .and_then(|ns| ns.get(i))
+                    .map_or([0; 3], |v| v.to_array().map(f32::to_bits));
+                let next = groups.len() as u32;
+                *groups.entry((p, nrm)).or_insert(next)
+            })
+            .collect();
+        let num_groups = groups.len();
+        let group_members =
+            Csr::from_pairs(num_groups, (0..n as u32).map(|v| (group_of[v as usize], v)));
+        let group_triangles = Csr::from_pairs(
+            num_groups,
+            triangles.iter().enumerate().flat_map(|(t, tri)| {
+                let mut gs = tri.map(|v| group_of[v as usize]);
+                gs.sort_unstable();
+                // one entry per distinct group of the triangle
+                let [a, b, c] = gs;
+                let t = t as u32;
+                [(a, t), (b, t), (c, t)]
+                    .into_iter()
+                    .enumerate()
+                    .filter(move |&(k, (g, _))| k == 0 || (k == 1 && g != a) || (k == 2 && g != b))
+                    .map(|(_, pair)| pair)
+            }),
+        );
+        let fallback = loaded_normals.map(<[Vec3]>::to_vec);
+        let mut set = Self {
+            original: positions.clone(),
+            normals: fallback.unwrap_or_else(|| vec![Vec3::Z; n]),
+            positions,
+            triangles,
+            group_of,
+            group_members,
+            group_triangles,
+        };
+        set.recompute_all_normals();
+        set
+    }
+
+    /// Whether a vertex differs (bitwise) from its loaded position.
+    pub fn is_edited(&self, vertex: usize) -> bool {
+        self.positions[vertex].to_array().map(f32::to_bits)
+            != self.original[vertex].to_array().map(f32::to_bits)
+    }
+
+    /// Whether any vertex was edited.
+    pub fn any_edited(&self) -> bool {
+        (0..self.positions.len()).any(|v| self.is_edited(v))
+    }
+
+    fn group_normal(&self, group: usize) -> Option<Vec3> {
+        let mut sum = Vec3::ZERO;
+        for &t in self.group_triangles.row(group) {
+            let [a, b, c] = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+            sum += (b - a).cross(c - a);
+        }
+        sum.try_normalize()
+    }
+
+    /// Area-weighted normals of every vertex, in parallel.
+    pub fn recompute_all_normals(&mut self) {
+        let normals: Vec<Option<Vec3>> = (0..self.group_members.num_rows())
+            .into_par_iter()
+            .map(|g| self.group_normal(g))
+            .collect();
+        for (g, n) in normals.into_iter().enumerate() {
+            if let Some(n) = n {
+                for &v in self.group_members.row(g) {
+                    self.normals[v as usize] = n;
+                }
+            }
+        }
+    }
+
+    /// Recomputes the normals that depend on `moved` vertices (the groups of every triangle
+    /// touching them); returns the vertices whose normal was rewritten.
+    pub fn update_normals(&mut self, moved: &[u32]) -> Vec<u32> {
+        let mut seen = vec![false; self.group_members.num_rows()];
+        let mut affected = Vec::new();
+        for &v in moved {
+            let g = self.group_of[v as usize] as usize;
+            for &t in self.group_triangles.row(g) {
+                for w in self.triangles[t as usize] {
+                    let h = self.group_of[w as usize] as usize;
+                    if !std::mem::replace(&mut seen[h], true) {
+                        affected.push(h);
+                    }
+                }
+            }
+        }
+        let normals: Vec<(usize, Option<Vec3>)> = affected
+            .par_iter()
+            .map(|&g| (g, self.group_normal(g)))
+            .collect();
+        let mut rewritten = Vec::new();
+        for (g, n) in normals {
+            if let Some(n) = n {
+                for &v in self.group_members.row(g) {
+                    self.normals[v as usize] = n;
+                    rewritten.push(v);
+                }
+            }
+        }
+        rewritten.sort_unstable();
+        rewritten
+    }
+}
+
+/// A placement of a set's triangles in the world.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    /// Which vertex set.
+    pub set: usize,
+    /// Local → world.
+    pub world_from_local: Mat4,
+    /// World → local (the inverse, kept so strokes can map edits back).
+    pub local_from_world: Mat4,
+    /// The instance's triangles: a range of `sets[set].triangles`.
+    pub triangles: Range<usize>,
+    /// Index of this instance's first vertex in the world arrays (it has all of its set's).
+    pub world_offset: u32,
+    /// A name for messages and `info` (node and primitive).
+    pub label: String,
+}
+
+impl Instance {
+    fn normal_matrix(&self) -> Mat3 {
+        Mat3::from_mat4(self.world_from_local).inverse().transpose()
+    }
+}
+
+/// All sets and instances, and the concatenated world-space mesh.
+#[derive(Debug, Clone, Default)]
+pub struct Geometry {
+    /// The position arrays.
+    pub sets: Vec<VertexSet>,
+    /// Their placements.
+    pub instances: Vec<Instance>,
+    /// World positions of every instance's vertices.
+    pub world_positions: Vec<Vec3>,
+    /// World normals, same indexing.
+    pub world_normals: Vec<Vec3>,
+    /// World triangles (indices into the world arrays).
+    pub world_triangles: Vec<[u32; 3]>,
+    /// Instance of each world triangle.
+    pub triangle_instance: Vec<u32>,
+}
+
+impl Geometry {
+    /// Lays out the world mesh for `sets` placed by `instances` (whose `world_offset` is
+    /// assigned here).
+    pub fn new(sets: Vec<VertexSet>, mut instances: Vec<Instance>) -> Self {
+        let mut offset = 0u32;
+        for inst in &mut instances {
+            inst.world_offset = offset;
+            offset += sets[inst.set].positions.len() as u32;
+        }
+        let mut world_triangles = Vec::new();
+        let mut triangle_instance = Vec::new();
+        for (i, inst) in instances.iter().enumerate() {
+            for tri in &sets[inst.set].triangles[inst.triangles.clone()] {
+                world_triangles.push(tri.map(|v| v + inst.world_offset));
+                triangle_instance.push(i as u32);
+            }
+        }
+        let mut geometry = Self {
+            world_positions: vec![Vec3::ZERO; offset as usize],
+            world_normals: vec![Vec3::Z; offset as usize],
+            sets,
+            instances,
+            world_triangles,
+            triangle_instance,
+        };
+        for i in 0..geometry.instances.len() {
+            geometry.refresh_instance(i, None);
+        }
+        geometry
+    }
+
+    /// Recomputes instance `i`'s world positions and normals from its set (all vertices, or
+    /// only `vertices`).
+    pub fn refresh_instance(&mut self, i: usize, vertices: Option<&[u32]>) {
+        let inst = &self.instances[i];
+        let set = &self.sets[inst.set];
+        let m = inst.world_from_local;
+        let nm = inst.normal_matrix();
+        let identity = m == Mat4::IDENTITY;
+        let off = inst.world_offset as usize;
+        let n = set.positions.len();
+        let world_p = &mut self.world_positions[off..off + n];
+        let world_n = &mut self.world_normals[off..off + n];
+        let map = |v: usize, wp: &mut Vec3, wn: &mut Vec3| {
+            if identity {
+                *wp = set.positions[v];
+                *wn = set.normals[v];
+            } else {
+                *wp = m.transform_point3(set.positions[v]);
+                *wn = (nm * set.normals[v]).normalize_or_zero();
+            }
+        };
+        match vertices {
+            None => world_p
+                .par_iter_mut()
+                .zip(world_n.par_iter_mut())
+                .enumerate()
+                .for_each(|(v, (wp, wn))| map(v, wp, wn)),
+            Some(vs) => {
+                for &v in vs {
+                    let v = v as usize;
+                    map(v, &mut world_p[v], &mut world_n[v]);
+                }
+            }
+        }
+    }
+
+    /// Refreshes every instance of `set` at `vertices`.
+    pub fn refresh_set(&mut self, set: usize, vertices: &[u32]) {
+        for i in 0..self.instances.len() {
+            if self.instances[i].set == set {
+                self.refresh_instance(i, Some(vertices));
+            }
+        }
+    }
+
+    /// Number of world vertices.
+    pub fn num_world_vertices(&self) -> usize {
+        self.world_positions.len()
+    }
+
+    /// World-space bounds (min, max) of all instances.
+    pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
+        let mut it = self
+            .world_triangles
+            .iter()
+            .flatten()
+            .map(|&v| self.world_positions[v as usize]);
+        let first = it.next()?;
+        Some(it.fold((first, first), |(lo, hi), p| (lo.min(p), hi.max(p))))
+    }
+
+    /// Whether any set has edits.
+    pub fn any_edited(&self) -> bool {
+        self.sets.iter().any(VertexSet::any_edited)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quad() -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        (
+            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            vec![[0, 1, 2], [0, 2, 3]],
+        )
+    }
+
+    #[test]
+    fn normals_are_area_weighted_and_unit() {
+        let (p, t) = quad();
+        let set = VertexSet::new(p, t, None);
+        for n in &set.normals {
+            assert!((*n - Vec3::Z).length() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn incremental_normals_match_a_full_recompute() {
+        // a bumpy grid
+        let n = 12;
+        let mut p = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                p.push(Vec3::new(
+                    i as f32,
+                    j as f32,
+                    ((i * 7 + j * 3) % 5) as f32 * 0.1,
+                ));
+            }
+        }
+        let mut t = Vec::new();
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let a = (j * n + i) as u32;
+                t.push([a, a + 1, a + n as u32 + 1]);
+                t.push([a, a + n as u32 + 1, a + n as u32]);
+            }
+        }
+        let mut set = VertexSet::new(p, t, None);
+        let moved = [17u32, 18, 40];
+        for &v in &moved {
+            set.positions[v as usize].z += 0.7;
+        }
+        set.update_normals(&moved);
+        let mut full = set.clone();
+        full.recompute_all_normals();
+        assert_eq!(set.normals, full.normals);
+    }
+
+    #[test]
+    fn seams_stay_smooth_and_hard_edges_stay_hard() {
+        // two vertices at one position with one loaded normal (a UV seam) share a normal;
+        // with different loaded normals (a hard edge) they keep their own faces' normals.
+        let p = vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::ZERO, Vec3::Z];
+        let t = vec![[0, 1, 2], [3, 4, 1]];
+        let seam = VertexSet::new(p.clone(), t.clone(), Some(&[Vec3::Y; 5]));
+        assert_eq!(seam.normals[0], seam.normals[3]);
+        let mut hard_normals = [Vec3::Y; 5];
+        hard_normals[3] = Vec3::X;
+        let hard = VertexSet::new(p, t, Some(&hard_normals));
+        assert!((hard.normals[0] - Vec3::Z).length() < 1e-6);
+        assert!((hard.normals[3].abs() - Vec3::Y).length() < 1e-6);
+    }
+
+    #[test]
+    fn linked_instances_follow_their_set() {
+        let (p, t) = quad();
+        let set = VertexSet::new(p, t, None);
+        let m = Mat4::from_translation(Vec3::new(5.0, 0.0, 0.0));
+        let inst = |world_from_local: Mat4| Instance {
+            set: 0,
+            world_from_local,
+            local_from_world: world_from_local.inverse(),
+            triangles: 0..2,
+            world_offset: 0,
+            label: String::new(),
+        };
+        let mut g = Geometry::new(vec![set], vec![inst(Mat4::IDENTITY), inst(m)]);
+        assert_eq!(g.world_positions.len(), 8);
+        assert_eq!(g.world_triangles.len(), 4);
+        g.sets[0].positions[2].z = 1.0;
+        g.refresh_set(0, &[2]);
+        assert_eq!(g.world_positions[2], Vec3::new(1.0, 1.0, 1.0));
+        assert_eq!(g.world_positions[6], Vec3::new(6.0, 1.0, 1.0));
+    }
+}

@@ -1,0 +1,345 @@
+//! Reading and writing glTF accessors by hand: every component type, normalisation,
+//! interleaving (byteStride), sparse storage and `KHR_mesh_quantization`, with every offset
+//! bounds-checked so a corrupt file is an error, never a panic.
+
+use serde_json::Value;
+
+/// Component type codes of the glTF spec.
+pub const FLOAT: u64 = 5126;
+
+/// A problem with one accessor, phrased for the user.
+pub type AccessorError = String;
+
+fn get_u64(v: &Value, key: &str) -> Option<u64> {
+    v.get(key).and_then(Value::as_u64)
+}
+
+fn component_size(component_type: u64) -> Result<usize, AccessorError> {
+    Ok(match component_type {
+        5120 | 5121 => 1,
+        5122 | 5123 => 2,
+        5125 | 5126 => 4,
+        other => return Err(format!("unknown componentType {other}")),
+    })
+}
+
+fn num_components(kind: &str) -> Result<usize, AccessorError> {
+    Ok(match kind {
+        "SCALAR" => 1,
+        "VEC2" => 2,
+        "VEC3" => 3,
+        "VEC4" => 4,
+        "MAT2" => 4,
+        "MAT3" => 9,
+        "MAT4" => 16,
+        other => return Err(format!("unknown accessor type '{other}'")),
+    })
+}
+
+/// Decodes one component at `bytes[0..size]` to f32, applying glTF normalisation.
+fn decode(bytes: &[u8], component_type: u64, normalized: bool) -> f32 {
+    let b = |n: usize| bytes[n];
+    match component_type {
+        5120 => {
+            let x = b(0) as i8 as f32;
+            if normalized { (x / 127.0).max(-1.0) } else { x }
+        }
+        5121 => {
+            let x = b(0) as f32;
+            if normalized { x / 255.0 } else { x }
+        }
+        5122 => {
+            let x = i16::from_le_bytes([b(0), b(1)]) as f32;
+            if normalized {
+                (x / 32767.0).max(-1.0)
+            } else {
+                x
+            }
+        }
+        5123 => {
+            let x = u16::from_le_bytes([b(0), b(1)]) as f32;
+            if normalized { x / 65535.0 } else { x }
+        }
+        5125 => u32::from_le_bytes([b(0), b(1), b(2), b(3)]) as f32,
+        _ => f32::from_le_bytes([b(0), b(1), b(2), b(3)]),
+    }
+}
+
+fn decode_index(bytes: &[u8], component_type: u64) -> u32 {
+    match component_type {
+        5121 => bytes[0] as u32,
+        5123 => u16::from_le_bytes([bytes[0], bytes[1]]) as u32,
+        _ => u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]),
+    }
+}
+
+/// Where an element array lives: the bytes of its buffer view, its stride and offset.
+struct View<'a> {
+    bytes: &'a [u8],
+    stride: usize,
+}
+
+fn view<'a>(
+    json: &Value,
+    buffers: &'a [Vec<u8>],
+    view_index: u64,
+    offset: usize,
+    element_size: usize,
+    count: usize,
+) -> Result<View<'a>, AccessorError> {
+    let bv = json
+        .get("bufferViews")
+        .and_then(|v| v.get(view_index as usize))
+        .ok_or_else(|| format!("bufferView {view_index} does not exist"))?;
+    let buffer = get_u64(bv, "buffer").ok_or("bufferView without a buffer")?;
+    let data = buffers
+        .get(buffer as usize)
+        .ok_or_else(|| format!("bufferView {view_index} refers to missing buffer {buffer}"))?;
+    let start = get_u64(bv, "byteOffset").unwrap_or(0) as usize;
+    let len = get_u64(bv, "byteLength").ok_or("bufferView without byteLength")? as usize;
+    let stride = get_u64(bv, "byteStride").map_or(element_size, |s| s as usize);
+    if stride < element_size && count > 1 {
+        return Err(format!(
+            "bufferView {view_index} has byteStride {stride} < element size {element_size}"
+        ));
+    }
+    let end = start.checked_add(len).filter(|&e| e <= data.len()).ok_or_else(|| {
+        format!(
+            "bufferView {view_index} (bytes {start}..{}) runs past the end of buffer {buffer} ({} bytes): truncated file?",
+            start.saturating_add(len),
+            data.len()
+        )
+    })?;
+    let bytes = &data[start..end];
+    if count > 0 {
+        let needed = offset
+            .checked_add(
+                (count - 1)
+                    .checked_mul(stride)
+                    .ok_or("accessor too large")?,
+            )
+            .and_then(|n| n.checked_add(element_size))
+            .ok_or("accessor too large")?;
+        if needed > bytes.len() {
+            return Err(format!(
+                "accessor needs {needed} bytes of bufferView {view_index}, which has {}",
+                bytes.len()
+            ));
+        }
+    }
+    Ok(View {
+        bytes: &bytes[offset.min(bytes.len())..],
+        stride,
+    })
+}
+
+/// Index of the accessor `index` in `json`, or an error.
+pub fn accessor(json: &Value, index: usize) -> Result<&Value, AccessorError> {
+    json.get("accessors")
+        .and_then(|a| a.get(index))
+        .ok_or_else(|| format!("accessor {index} does not exist"))
+}
+
+/// Reads accessor `index` as `count × N` floats (dequantised, sparse applied).
+pub fn read_f32<const N: usize>(
+    json: &Value,
+    buffers: &[Vec<u8>],
+    index: usize,
+) -> Result<Vec<[f32; N]>, AccessorError> {
+    let acc = accessor(json, index)?;
+    let ct = get_u64(acc, "componentType").ok_or("accessor without componentType")?;
+    let kind = acc
+        .get("type")
+        .and_then(Value::as_str)
+        .ok_or("accessor without type")?;
+    if num_components(kind)? != N {
+        return Err(format!(
+            "accessor {index} is {kind}, expected {N} components"
+        ));
+    }
+    let count = get_u64(acc, "count").ok_or("accessor without count")? as usize;
+    let normalized = acc
+        .get("normalized")
+        .and_then(Value::as_bool)
+        .unwrap_or(false);
+    let cs = component_size(ct)?;
+    let mut out = vec![[0.0f32; N]; count];
+    if let Some(bv) = get_u64(acc, "bufferView") {
+        let offset = get_u64(acc, "byteOffset").unwrap_or(0) as usize;
+        let v = view(json, buffers, bv, offset, cs * N, count)?;
+        for (i, el) in out.iter_mut().enumerate() {
+            let base = i * v.stride;
+            for (c, x) in el.iter_mut().enumerate() {
+                *x = decode(&v.bytes[base + c * cs..], ct, normalized);
+            }
+        }
+    }
+    if let Some(sparse) = acc.get("sparse") {
+        let n = get_u64(sparse, "count").ok_or("sparse without count")? as usize;
+        let idx = sparse.get("indices").ok_or("sparse without indices")?;
+        let vals = sparse.get("values").ok_or("sparse without values")?;
+        let ict = get_u64(idx, "componentType").ok_or("sparse indices without componentType")?;
+        let ics = component_size(ict)?;
+        let iv = view(
+            json,
+            buffers,
+            get_u64(idx, "bufferView").ok_or("sparse indices without bufferView")?,
+            get_u64(idx, "byteOffset").unwrap_or(0) as usize,
+            ics,
+            n,
+        )?;
+        let vv = view(
+            json,
+            buffers,
+            get_u64(vals, "bufferView").ok_or("sparse values without bufferView")?,
+            get_u64(vals, "byteOffset").unwrap_or(0) as usize,
+            cs * N,
+            n,
+        )?;
+        for k in 0..n {
+            // sparse index and value arrays are tightly packed
+            let target = decode_index(&iv.bytes[k * ics..], ict) as usize;
+            let el = out
+                .get_mut(target)
+                .ok_or_else(|| format!("sparse index {target} out of range (count {count})"))?;
+            for (c, x) in el.iter_mut().enumerate() {
+                *x = decode(&vv.bytes[k * cs * N + c * cs..], ct, normalized);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Reads an index accessor (u8, u16 or u32 scalars).
+pub fn read_indices(
+    json: &Value,
+    buffers: &[Vec<u8>],
+    index: usize,
+) -> Result<Vec<u32>, AccessorError> {
+    let acc = accessor(json, index)?;
+    let ct = get_u64(acc, "componentType").ok_or("accessor without componentType")?;
+    if !matches!(ct, 5121 | 5123 | 5125) {
+        return Err(format!(
+            "index accessor {index} has componentType {ct}, not an unsigned integer"
+        ));
+    }
+    if acc.get("sparse").is_some() {
+        // sparse indices are legal but unusual; decode through the float path is lossy for u32
+        return Err(format!(
+            "index accessor {index} is sparse, which is not supported"
+        ));
+    }
+    let count = get_u64(acc, "count").ok_or("accessor without count")? as usize;
+    let cs = component_size(ct)?;
+    let bv = get_u64(acc, "bufferView").ok_or("index accessor without bufferView")?;
+    let offset = get_u64(acc, "byteOffset").unwrap_or(0) as usize;
+    let v = view(json, buffers, bv, offset, cs, count)?;
+    Ok((0..count)
+        .map(|i| decode_index(&v.bytes[i * v.stride..], ct))
+        .collect())
+}
+
+/// Whether accessor `index` can be overwritten in place with float32 data of N components.
+pub fn writable_in_place<const N: usize>(json: &Value, index: usize) -> bool {
+    accessor(json, index).is_ok_and(|acc| {
+        get_u64(acc, "componentType") == Some(FLOAT)
+            && get_u64(acc, "bufferView").is_some()
+            && acc.get("sparse").is_none()
+            && acc
+                .get("type")
+                .and_then(Value::as_str)
+                .and_then(|k| num_components(k).ok())
+                == Some(N)
+    })
+}
+
+/// Overwrites a plain float32 accessor's elements where they are (keeping the layout).
+pub fn write_in_place<const N: usize>(
+    json: &Value,
+    buffers: &mut [Vec<u8>],
+    index: usize,
+    data: &[[f32; N]],
+) -> Result<usize, AccessorError> {
+    let acc = accessor(json, index)?;
+    let bv_index = get_u64(acc, "bufferView").ok_or("no bufferView")?;
+    let bv = &json["bufferViews"][bv_index as usize];
+    let buffer = get_u64(bv, "buffer").ok_or("bufferView without a buffer")? as usize;
+    let count = data.len();
+    let acc_offset = get_u64(acc, "byteOffset").unwrap_or(0) as usize;
+    // the same bounds checks as reading
+    let stride = view(json, buffers, bv_index, acc_offset, 4 * N, count)?.stride;
+    let start = get_u64(bv, "byteOffset").unwrap_or(0) as usize + acc_offset;
+    let bytes = &mut buffers[buffer];
+    for (i, el) in data.iter().enumerate() {
+        for (c, x) in el.iter().enumerate() {
+            let at = start + i * stride + c * 4;
+            bytes[at..at + 4].copy_from_slice(&x.to_le_bytes());
+        }
+    }
+    Ok(buffer)
+}
+
+/// Writes float32 data to a new tightly packed bufferView at the end of buffer 0 and points
+/// accessor `index` at it (dropping sparse storage and normalisation).
+pub fn write_new_view<const N: usize>(
+    json: &mut Value,
+    buffers: &mut Vec<Vec<u8>>,
+    index: usize,
+    data: &[[f32; N]],
+) {
+    if buffers.is_empty() {
+        buffers.push(Vec::new());
+        json["buffers"] = serde_json::json!([{ "byteLength": 0 }]);
+    }
+    let bin = &mut buffers[0];
+    while !bin.len().is_multiple_of(4) {
+        bin.push(0);
+    }
+    let offset = bin.len();
+    for el in data {
+        for x in el {
+            bin.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    let len = bin.len() - offset;
+    json["buffers"][0]["byteLength"] = bin.len().into();
+    let views = json.as_object_mut().map(|o| {
+        o.entry("bufferViews")
+            .or_insert_with(|| Value::Array(vec![]))
+    });
+    // ARRAY_BUFFER: these views only ever hold vertex attributes
+    let new_view = serde_json::json!({ "buffer": 0, "byteOffset": offset, "byteLength": len, "target": 34962 });
+    let view_index = match views.and_then(Value::as_array_mut) {
+        Some(v) => {
+            v.push(new_view);
+            v.len() - 1
+        }
+        None => return,
+    };
+    let acc = &mut json["accessors"][index];
+    if let Some(obj) = acc.as_object_mut() {
+        obj.remove("sparse");
+        obj.remove("normalized");
+        obj.remove("byteOffset");
+        obj.insert("bufferView".into(), view_index.into());
+        obj.insert("componentType".into(), FLOAT.into());
+    }
+}
+
+/// Sets accessor `index`'s min and max to the bounds of `data`.
+pub fn set_bounds<const N: usize>(json: &mut Value, index: usize, data: &[[f32; N]]) {
+    let mut lo = [f32::INFINITY; N];
+    let mut hi = [f32::NEG_INFINITY; N];
+    for el in data {
+        for c in 0..N {
+            lo[c] = lo[c].min(el[c]);
+            hi[c] = hi[c].max(el[c]);
+        }
+    }
+    if data.is_empty() {
+        return;
+    }
+    let acc = &mut json["accessors"][index];
+    acc["min"] = lo.iter().map(|&x| Value::from(x as f64)).collect();
+    acc["max"] = hi.iter().map(|&x| Value::from(x as f64)).collect();
+}

@@ -1,0 +1,223 @@
+//! The glTF containers: GLB chunks, `data:` URIs, percent-encoded relative URIs, and moving
+//! buffers into a GLB's BIN chunk.
+
+use super::BufferOrigin;
+use base64::Engine;
+use serde_json::Value;
+use std::path::{Component, Path, PathBuf};
+
+/// Which container to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputKind {
+    /// `.glb`: JSON and every buffer in one file.
+    Binary,
+    /// `.gltf`: JSON, with edited or binary buffers written beside it as `.bin` files.
+    Text,
+}
+
+/// Splits a file into its JSON, its BIN chunk if it is a GLB, and whether it was one.
+pub fn parse(bytes: &[u8]) -> Result<(Value, Option<Vec<u8>>, bool), String> {
+    if bytes.starts_with(b"glTF") {
+        let glb =
+            gltf::binary::Glb::from_slice(bytes).map_err(|e| format!("not a valid GLB: {e}"))?;
+        let json = serde_json::from_slice(&glb.json)
+            .map_err(|e| format!("the GLB's JSON chunk is invalid: {e}"))?;
+        Ok((json, glb.bin.map(|b| b.into_owned()), true))
+    } else {
+        let json: Value =
+            serde_json::from_slice(bytes).map_err(|e| format!("not valid glTF JSON: {e}"))?;
+        if !json.is_object() {
+            return Err("not valid glTF JSON: the top level is not an object".into());
+        }
+        Ok((json, None, false))
+    }
+}
+
+/// Bytes of a `data:[mime];base64,…` URI.
+pub fn decode_data_uri(uri: &str) -> Result<Vec<u8>, String> {
+    let (_, payload) = uri
+        .split_once(";base64,")
+        .ok_or("only base64 data: URIs are supported")?;
+    base64::engine::general_purpose::STANDARD
+        .decode(payload)
+        .map_err(|e| format!("bad base64 data: {e}"))
+}
+
+/// A `data:application/octet-stream;base64,…` URI for `bytes`.
+pub fn encode_data_uri(bytes: &[u8]) -> String {
+    format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(bytes)
+    )
+}
+
+/// `%XX` escapes of a URI reference decoded to a path string.
+pub fn percent_decode(uri: &str) -> String {
+    let bytes = uri.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' && i + 2 < bytes.len() {
+            let hex = std::str::from_utf8(&bytes[i + 1..i + 3]).ok();
+            if let Some(b) = hex.and_then(|h| u8::from_str_radix(h, 16).ok()) {
+                out.push(b);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(bytes[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Escapes what a relative URI reference cannot hold literally.
+pub fn percent_encode(path: &str) -> String {
+    let mut out = String::with_capacity(path.len());
+    for b in path.bytes() {
+        if b.is_ascii_alphanumeric() || b"-._~/!$&'()*+,;=:@".contains(&b) {
+            out.push(b as char);
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}
+
+fn absolute(p: &Path) -> PathBuf {
+    std::fs::canonicalize(p)
+        .unwrap_or_else(|_| std::env::current_dir().map_or_else(|_| p.to_path_buf(), |d| d.join(p)))
+}
+
+/// `to` relative to the folder `from` (both made absolute).
+fn relative(from: &Path, to: &Path) -> PathBuf {
+    let (from, to) = (absolute(from), absolute(to));
+    let fc: Vec<Component> = from.components().collect();
+    let tc: Vec<Component> = to.components().collect();
+    let common = fc.iter().zip(&tc).take_while(|(a, b)| a == b).count();
+    if common == 0 {
+        return to;
+    }
+    let mut out = PathBuf::new();
+    for _ in common..fc.len() {
+        out.push("..");
+    }
+    for c in &tc[common..] {
+        out.push(c);
+    }
+    out
+}
+
+/// Rewrites relative buffer and image URIs so they still point at the source's files from the
+/// output's folder (data: URIs and absolute URIs are left alone).
+pub fn relocate_uris(json: &mut Value, source_dir: &Path, out_dir: &Path) {
+    if absolute(source_dir) == absolute(out_dir) {
+        return;
+    }
+    for key in ["buffers", "images"] {
+        let Some(list) = json.get_mut(key).and_then(Value::as_array_mut) else {
+            continue;
+        };
+        for item in list {
+            let Some(uri) = item.get("uri").and_then(Value::as_str) else {
+                continue;
+            };
+            if uri.starts_with("data:") || uri.contains("://") {
+                continue;
+            }
+            let target = source_dir.join(percent_decode(uri));
+            let rel = relative(out_dir, &target);
+            let rel = rel.to_string_lossy().replace('\\', "/");
+            item["uri"] = percent_encode(&rel).into();
+        }
+    }
+}
+
+/// Moves every buffer into buffer 0 (the BIN chunk): buffer views are re-pointed and offset,
+/// the other buffers removed. Returns the JSON and the BIN bytes.
+pub fn merge_buffers(
+    mut json: Value,
+    buffers: Vec<Vec<u8>>,
+    _origins: &[BufferOrigin],
+) -> (Value, Vec<u8>) {
+    let mut bin = Vec::new();
+    let mut bases = Vec::with_capacity(buffers.len());
+    for b in &buffers {
+        while bin.len() % 8 != 0 {
+            bin.push(0);
+        }
+        bases.push(bin.len());
+        bin.extend_from_slice(b);
+    }
+    if let Some(views) = json.get_mut("bufferViews").and_then(Value::as_array_mut) {
+        for v in views {
+            let b = v.get("buffer").and_then(Value::as_u64).unwrap_or(0) as usize;
+            let off = v.get("byteOffset").and_then(Value::as_u64).unwrap_or(0) as usize;
+            let base = bases.get(b).copied().unwrap_or(0);
+            v["buffer"] = 0.into();
+            if base + off != 0 || v.get("byteOffset").is_some() {
+                v["byteOffset"] = (base + off).into();
+            }
+        }
+    }
+    if !buffers.is_empty() {
+        let mut first = json["buffers"][0].clone();
+        if let Some(o) = first.as_object_mut() {
+            o.remove("uri");
+            o.insert("byteLength".into(), bin.len().into());
+        }
+        json["buffers"] = Value::Array(vec![first]);
+    }
+    (json, bin)
+}
+
+/// A GLB file from JSON and BIN bytes (chunks padded as the spec requires).
+pub fn write_glb(json: &Value, bin: &[u8]) -> Result<Vec<u8>, String> {
+    let mut json_bytes = serde_json::to_vec(json).map_err(|e| e.to_string())?;
+    while json_bytes.len() % 4 != 0 {
+        json_bytes.push(b' ');
+    }
+    let mut bin_bytes = bin.to_vec();
+    while !bin_bytes.len().is_multiple_of(4) {
+        bin_bytes.push(0);
+    }
+    let has_bin = !bin.is_empty()
+        || json
+            .get("buffers")
+            .and_then(Value::as_array)
+            .is_some_and(|b| !b.is_empty());
+    let total = 12 + 8 + json_bytes.len() + if has_bin { 8 + bin_bytes.len() } else { 0 };
+    let total = u32::try_from(total)
+        .map_err(|_| "the scene is larger than 4 GiB, which GLB cannot hold".to_string())?;
+    let mut out = Vec::with_capacity(total as usize);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&total.to_le_bytes());
+    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json_bytes);
+    if has_bin {
+        out.extend_from_slice(&(bin_bytes.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&bin_bytes);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percent_coding_round_trips() {
+        let s = "my model/tex ture#1.png";
+        assert_eq!(percent_decode(&percent_encode(s)), s);
+        assert_eq!(percent_encode("a b.bin"), "a%20b.bin");
+    }
+
+    #[test]
+    fn relative_paths_climb_and_descend() {
+        let r = relative(Path::new("/a/b/out"), Path::new("/a/src/tex.png"));
+        assert_eq!(r, Path::new("../../src/tex.png"));
+    }
+}

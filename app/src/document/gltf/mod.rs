@@ -1,0 +1,625 @@
+//! glTF 2.0 (`.gltf` with external or `data:` buffers, and `.glb`), imported for sculpting and
+//! exported losslessly.
+//!
+//! The JSON is kept as a `serde_json::Value`, so every node, material, animation, skin,
+//! extension and unknown field survives untouched; export changes only the POSITION, NORMAL
+//! and TANGENT data of edited vertex sets and those accessors' min/max. Plain float32
+//! attributes are overwritten where they lie (same layout); quantized or sparse ones get a new
+//! float32 buffer view at the end of buffer 0.
+
+mod accessor;
+mod container;
+
+use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
+use super::geometry::{Geometry, Instance, VertexSet};
+use super::save::{check_target, write_atomic};
+use glam::{Mat4, Quat, Vec3, Vec4};
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+pub use container::OutputKind;
+
+/// Extensions that change how geometry is stored, which we cannot decode.
+const COMPRESSION: [(&str, &str); 3] = [
+    ("KHR_draco_mesh_compression", "Draco"),
+    ("EXT_meshopt_compression", "meshopt"),
+    ("KHR_meshopt_compression", "meshopt"),
+];
+
+/// Where a buffer's bytes came from.
+#[derive(Debug, Clone, PartialEq)]
+enum BufferOrigin {
+    /// The GLB BIN chunk.
+    Binary,
+    /// A `data:` URI inside the JSON.
+    DataUri,
+    /// A file, by its URI (relative to the source file's folder).
+    External(String),
+}
+
+/// What export needs: the original JSON and buffers, and how the sets map onto accessors.
+#[derive(Debug, Clone)]
+pub struct GltfSource {
+    json: Value,
+    buffers: Vec<Vec<u8>>,
+    origins: Vec<BufferOrigin>,
+    base_dir: PathBuf,
+    /// The POSITION accessor of each vertex set.
+    set_accessors: Vec<usize>,
+    /// NORMAL accessors to rewrite from a set's normals.
+    normal_links: Vec<(usize, usize)>,
+    /// TANGENT accessors to re-orthogonalise against a set's normals.
+    tangent_links: Vec<(usize, usize)>,
+    /// Whether the file was a GLB.
+    pub was_binary: bool,
+}
+
+fn get_u64(v: &Value, key: &str) -> Option<u64> {
+    v.get(key).and_then(Value::as_u64)
+}
+
+fn array<'a>(json: &'a Value, key: &str) -> &'a [Value] {
+    json.get(key)
+        .and_then(Value::as_array)
+        .map_or(&[], Vec::as_slice)
+}
+
+fn string_list(json: &Value, key: &str) -> Vec<String> {
+    array(json, key)
+        .iter()
+        .filter_map(Value::as_str)
+        .map(str::to_owned)
+        .collect()
+}
+
+/// Local transform of a node: its matrix, or T·R·S.
+fn node_transform(node: &Value) -> Result<Mat4, String> {
+    let floats = |key: &str, n: usize| -> Result<Option<Vec<f32>>, String> {
+        match node.get(key) {
+            None => Ok(None),
+            Some(v) => {
+                let xs: Option<Vec<f32>> = v.as_array().map(|a| {
+                    a.iter()
+                        .filter_map(Value::as_f64)
+                        .map(|x| x as f32)
+                        .collect()
+                });
+                match xs {
+                    Some(xs) if xs.len() == n && xs.iter().all(|x| x.is_finite()) => Ok(Some(xs)),
+                    _ => Err(format!("node {key} must be {n} finite numbers")),
+                }
+            }
+        }
+    };
+    if let Some(m) = floats("matrix", 16)? {
+        return Ok(Mat4::from_cols_slice(&m));
+    }
+    let t = floats("translation", 3)?.map_or(Vec3::ZERO, |v| Vec3::from_slice(&v));
+    let r = floats("rotation", 4)?.map_or(Quat::IDENTITY, |v| Quat::from_slice(&v).normalize());
+    let s = floats("scale", 3)?.map_or(Vec3::ONE, |v| Vec3::from_slice(&v));
+    Ok(Mat4::from_scale_rotation_translation(s, r, t))
+}
+
+/// Triangles of a primitive (strips and fans converted); `None` for points and lines.
+fn primitive_triangles(mode: u64, indices: Vec<u32>) -> Option<Vec<[u32; 3]>> {
+    match mode {
+        4 => Some(
+            indices
+                .chunks_exact(3)
+                .map(|c| [c[0], c[1], c[2]])
+                .collect(),
+        ),
+        5 => Some(
+            (2..indices.len())
+                .map(|i| {
+                    let (a, b, c) = (indices[i - 2], indices[i - 1], indices[i]);
+                    if i % 2 == 0 { [a, b, c] } else { [b, a, c] }
+                })
+                .collect(),
+        ),
+        6 => Some(
+            (2..indices.len())
+                .map(|i| [indices[0], indices[i - 1], indices[i]])
+                .collect(),
+        ),
+        _ => None,
+    }
+}
+
+/// Parses a glTF or GLB file's bytes; `progress` gets fractions in [0, 1].
+pub fn load(
+    path: &Path,
+    bytes: &[u8],
+    progress: &mut dyn FnMut(f32),
+) -> Result<(Geometry, GltfSource), LoadError> {
+    let bad = |why: String| LoadError::malformed(path, why);
+    let (json, bin, was_binary) = container::parse(bytes).map_err(bad)?;
+    progress(0.1);
+    let required = string_list(&json, "extensionsRequired");
+    for (ext, name) in COMPRESSION {
+        if required.iter().any(|r| r == ext) {
+            return Err(LoadError::new(
+                path,
+                LoadErrorKind::Unsupported(format!(
+                    "the file uses {name} compression ({ext}), which Kelvin Sculpt cannot decode; \
+                     decompress it first (for example with gltf-transform, or by exporting again \
+                     without compression)"
+                )),
+            ));
+        }
+    }
+    let base_dir = path
+        .parent()
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let mut buffers = Vec::new();
+    let mut origins = Vec::new();
+    let mut bin = bin;
+    for (i, b) in array(&json, "buffers").iter().enumerate() {
+        let len = get_u64(b, "byteLength")
+            .ok_or_else(|| bad(format!("buffer {i} has no byteLength")))?
+            as usize;
+        let (data, origin) = match b.get("uri").and_then(Value::as_str) {
+            None if i == 0 && was_binary => {
+                let data = bin
+                    .take()
+                    .ok_or_else(|| bad("the GLB has no BIN chunk for buffer 0".into()))?;
+                (data, BufferOrigin::Binary)
+            }
+            None => return Err(bad(format!("buffer {i} has no uri"))),
+            Some(uri) if uri.starts_with("data:") => (
+                container::decode_data_uri(uri).map_err(|e| bad(format!("buffer {i}: {e}")))?,
+                BufferOrigin::DataUri,
+            ),
+            Some(uri) => {
+                let file = base_dir.join(container::percent_decode(uri));
+                let data = std::fs::read(&file).map_err(|source| {
+                    LoadError::new(
+                        path,
+                        LoadErrorKind::Io {
+                            what: format!("buffer {i} ({})", file.display()),
+                            source,
+                        },
+                    )
+                })?;
+                (data, BufferOrigin::External(uri.to_owned()))
+            }
+        };
+        if data.len() < len {
+            return Err(bad(format!(
+                "buffer {i} is truncated: byteLength {len} but only {} bytes",
+                data.len()
+            )));
+        }
+        buffers.push(data);
+        origins.push(origin);
+    }
+    progress(0.4);
+    let (geometry, links) = build_geometry(path, &json, &buffers)?;
+    progress(1.0);
+    Ok((
+        geometry,
+        GltfSource {
+            json,
+            buffers,
+            origins,
+            base_dir,
+            set_accessors: links.0,
+            normal_links: links.1,
+            tangent_links: links.2,
+            was_binary,
+        },
+    ))
+}
+
+type Links = (Vec<usize>, Vec<(usize, usize)>, Vec<(usize, usize)>);
+
+/// A vertex set being gathered: POSITION accessor, positions, triangles, loaded normals.
+type PendingSet = (usize, Vec<[f32; 3]>, Vec<[u32; 3]>, Option<Vec<[f32; 3]>>);
+
+fn build_geometry(
+    path: &Path,
+    json: &Value,
+    buffers: &[Vec<u8>],
+) -> Result<(Geometry, Links), LoadError> {
+    let bad = |why: String| LoadError::malformed(path, why);
+    let nodes = array(json, "nodes");
+    let meshes = array(json, "meshes");
+    // the nodes to place: the default scene's (or every scene's), else every root node
+    let mut roots: Vec<usize> = Vec::new();
+    let scenes = array(json, "scenes");
+    if !scenes.is_empty() {
+        let chosen: Vec<&Value> = match get_u64(json, "scene") {
+            Some(s) => vec![
+                scenes
+                    .get(s as usize)
+                    .ok_or_else(|| bad(format!("scene {s} does not exist")))?,
+            ],
+            None => scenes.iter().collect(),
+        };
+        for scene in chosen {
+            roots.extend(
+                array(scene, "nodes")
+                    .iter()
+                    .filter_map(Value::as_u64)
+                    .map(|n| n as usize),
+            );
+        }
+    } else {
+        let mut is_child = vec![false; nodes.len()];
+        for n in nodes {
+            for c in array(n, "children").iter().filter_map(Value::as_u64) {
+                if let Some(flag) = is_child.get_mut(c as usize) {
+                    *flag = true;
+                }
+            }
+        }
+        roots = (0..nodes.len()).filter(|&i| !is_child[i]).collect();
+    }
+    let mut sets: Vec<PendingSet> = Vec::new();
+    let mut set_of_accessor: HashMap<usize, usize> = HashMap::new();
+    let mut tri_lists: HashMap<(usize, Option<u64>, u64), std::ops::Range<usize>> = HashMap::new();
+    let mut normal_links = Vec::new();
+    let mut tangent_links = Vec::new();
+    let mut instances = Vec::new();
+    let mut stack: Vec<(usize, Mat4, usize)> =
+        roots.into_iter().map(|r| (r, Mat4::IDENTITY, 0)).collect();
+    while let Some((n, parent, depth)) = stack.pop() {
+        if depth > 1000 {
+            return Err(bad("the node hierarchy has a cycle".into()));
+        }
+        let node = nodes
+            .get(n)
+            .ok_or_else(|| bad(format!("node {n} does not exist")))?;
+        let world = parent * node_transform(node).map_err(|e| bad(format!("node {n}: {e}")))?;
+        for c in array(node, "children").iter().filter_map(Value::as_u64) {
+            stack.push((c as usize, world, depth + 1));
+        }
+        let Some(m) = get_u64(node, "mesh") else {
+            continue;
+        };
+        let mesh = meshes
+            .get(m as usize)
+            .ok_or_else(|| bad(format!("node {n} uses missing mesh {m}")))?;
+        for (p, prim) in array(mesh, "primitives").iter().enumerate() {
+            let mode = get_u64(prim, "mode").unwrap_or(4);
+            let attrs = prim.get("attributes");
+            let Some(pos) = attrs
+                .and_then(|a| get_u64(a, "POSITION"))
+                .map(|x| x as usize)
+            else {
+                continue;
+            };
+            if !matches!(mode, 4..=6) {
+                continue; // points and lines are kept in the file but not sculpted
+            }
+            let acc_err = |e: String| bad(format!("mesh {m} primitive {p}: {e}"));
+            let set = match set_of_accessor.get(&pos) {
+                Some(&s) => s,
+                None => {
+                    let positions = accessor::read_f32::<3>(json, buffers, pos).map_err(acc_err)?;
+                    if let Some(i) = positions
+                        .iter()
+                        .position(|p| !p.iter().all(|x| x.is_finite()))
+                    {
+                        return Err(LoadError::new(
+                            path,
+                            LoadErrorKind::NonFinitePosition { index: i },
+                        ));
+                    }
+                    let normals = match attrs.and_then(|a| get_u64(a, "NORMAL")) {
+                        Some(na) => {
+                            let ns = accessor::read_f32::<3>(json, buffers, na as usize)
+                                .map_err(acc_err)?;
+                            (ns.len() == positions.len()).then_some(ns)
+                        }
+                        None => None,
+                    };
+                    sets.push((pos, positions, Vec::new(), normals));
+                    set_of_accessor.insert(pos, sets.len() - 1);
+                    sets.len() - 1
+                }
+            };
+            let count = sets[set].1.len();
+            if let Some(na) = attrs.and_then(|a| get_u64(a, "NORMAL"))
+                && !normal_links.contains(&(set, na as usize))
+            {
+                normal_links.push((set, na as usize));
+            }
+            if let Some(ta) = attrs.and_then(|a| get_u64(a, "TANGENT"))
+                && !tangent_links.contains(&(set, ta as usize))
+            {
+                tangent_links.push((set, ta as usize));
+            }
+            let idx_acc = get_u64(prim, "indices");
+            let key = (set, idx_acc, mode);
+            let range = match tri_lists.get(&key) {
+                Some(r) => r.clone(),
+                None => {
+                    let indices = match idx_acc {
+                        Some(i) => {
+                            accessor::read_indices(json, buffers, i as usize).map_err(acc_err)?
+                        }
+                        None => (0..count as u32).collect(),
+                    };
+                    if let Some(&bad_index) = indices.iter().find(|&&i| i as usize >= count) {
+                        return Err(acc_err(format!(
+                            "index {bad_index} out of range ({count} vertices)"
+                        )));
+                    }
+                    let tris = primitive_triangles(mode, indices).unwrap_or_default();
+                    let list = &mut sets[set].2;
+                    let start = list.len();
+                    list.extend(tris);
+                    let r = start..list.len();
+                    tri_lists.insert(key, r.clone());
+                    r
+                }
+            };
+            if range.is_empty() {
+                continue;
+            }
+            let name = node
+                .get("name")
+                .and_then(Value::as_str)
+                .map_or_else(|| format!("node {n}"), str::to_owned);
+            instances.push(Instance {
+                set,
+                world_from_local: world,
+                local_from_world: world.inverse(),
+                triangles: range,
+                world_offset: 0,
+                label: format!("{name} / mesh {m} primitive {p}"),
+            });
+        }
+    }
+    if instances.is_empty() {
+        return Err(LoadError::new(path, LoadErrorKind::NoTriangles));
+    }
+    let set_accessors = sets.iter().map(|s| s.0).collect();
+    let vertex_sets = sets
+        .into_iter()
+        .map(|(_, p, t, n)| {
+            let normals: Option<Vec<Vec3>> =
+                n.map(|n| n.into_iter().map(Vec3::from_array).collect());
+            VertexSet::new(
+                p.into_iter().map(Vec3::from_array).collect(),
+                t,
+                normals.as_deref(),
+            )
+        })
+        .collect();
+    Ok((
+        Geometry::new(vertex_sets, instances),
+        (set_accessors, normal_links, tangent_links),
+    ))
+}
+
+/// Whether `KHR_mesh_quantization` is still needed: some attribute the core spec requires to be
+/// float (POSITION, NORMAL, TANGENT, in primitives or morph targets) is not.
+fn quantization_still_needed(json: &Value) -> bool {
+    let non_float = |acc: u64| {
+        accessor::accessor(json, acc as usize)
+            .is_ok_and(|a| get_u64(a, "componentType") != Some(accessor::FLOAT))
+    };
+    let check = |attrs: &Value| {
+        ["POSITION", "NORMAL", "TANGENT"]
+            .iter()
+            .any(|k| get_u64(attrs, k).is_some_and(non_float))
+            || attrs.as_object().is_some_and(|o| {
+                o.iter().any(|(k, v)| {
+                    k.starts_with("TEXCOORD_")
+                        && v.as_u64().is_some_and(|a| {
+                            accessor::accessor(json, a as usize).is_ok_and(|acc| {
+                                let ct = get_u64(acc, "componentType");
+                                let norm = acc
+                                    .get("normalized")
+                                    .and_then(Value::as_bool)
+                                    .unwrap_or(false);
+                                !(ct == Some(accessor::FLOAT)
+                                    || (norm && matches!(ct, Some(5121 | 5123))))
+                            })
+                        })
+                })
+            })
+    };
+    array(json, "meshes")
+        .iter()
+        .flat_map(|m| array(m, "primitives"))
+        .any(|p| p.get("attributes").is_some_and(check) || array(p, "targets").iter().any(check))
+}
+
+fn drop_extension(json: &mut Value, name: &str) {
+    for key in ["extensionsUsed", "extensionsRequired"] {
+        if let Some(list) = json.get_mut(key).and_then(Value::as_array_mut) {
+            list.retain(|e| e.as_str() != Some(name));
+            if list.is_empty()
+                && let Some(o) = json.as_object_mut()
+            {
+                o.remove(key);
+            }
+        }
+    }
+}
+
+impl GltfSource {
+    /// Accessor index of each set's POSITION.
+    pub fn position_accessors(&self) -> &[usize] {
+        &self.set_accessors
+    }
+
+    /// The JSON as loaded (for `info`).
+    pub fn json(&self) -> &Value {
+        &self.json
+    }
+
+    /// Writes the document to `out` as `kind`, changing only what the edits changed.
+    pub fn export(
+        &self,
+        geometry: &Geometry,
+        out: &Path,
+        kind: OutputKind,
+        overwrite: bool,
+    ) -> Result<(), SaveError> {
+        let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
+        let mut json = self.json.clone();
+        let mut buffers = self.buffers.clone();
+        let mut changed = vec![false; buffers.len()];
+        let mut rewrote_quantized = false;
+        fn put<const N: usize>(
+            json: &mut Value,
+            buffers: &mut Vec<Vec<u8>>,
+            changed: &mut Vec<bool>,
+            rewrote_quantized: &mut bool,
+            acc: usize,
+            data: &[[f32; N]],
+        ) -> Result<(), String> {
+            if accessor::writable_in_place::<N>(json, acc) {
+                let b = accessor::write_in_place(json, buffers, acc, data)?;
+                changed[b] = true;
+            } else {
+                accessor::write_new_view(json, buffers, acc, data);
+                changed.resize(buffers.len(), false);
+                changed[0] = true;
+                *rewrote_quantized = true;
+            }
+            Ok(())
+        }
+        for (s, set) in geometry.sets.iter().enumerate() {
+            if !set.any_edited() {
+                continue;
+            }
+            let acc = self.set_accessors[s];
+            let data: Vec<[f32; 3]> = set.positions.iter().map(|p| p.to_array()).collect();
+            put(
+                &mut json,
+                &mut buffers,
+                &mut changed,
+                &mut rewrote_quantized,
+                acc,
+                &data,
+            )
+            .map_err(fail)?;
+            accessor::set_bounds(&mut json, acc, &data);
+            for &(ns, na) in self.normal_links.iter().filter(|l| l.0 == s) {
+                let count = accessor::accessor(&json, na)
+                    .ok()
+                    .and_then(|a| get_u64(a, "count"));
+                if count != Some(set.normals.len() as u64) {
+                    continue;
+                }
+                let data: Vec<[f32; 3]> = geometry.sets[ns]
+                    .normals
+                    .iter()
+                    .map(|n| n.to_array())
+                    .collect();
+                let had_bounds = json["accessors"][na].get("min").is_some();
+                put(
+                    &mut json,
+                    &mut buffers,
+                    &mut changed,
+                    &mut rewrote_quantized,
+                    na,
+                    &data,
+                )
+                .map_err(fail)?;
+                if had_bounds {
+                    accessor::set_bounds(&mut json, na, &data);
+                }
+            }
+            for &(_, ta) in self.tangent_links.iter().filter(|l| l.0 == s) {
+                let Ok(tangents) = accessor::read_f32::<4>(&self.json, &self.buffers, ta) else {
+                    continue;
+                };
+                if tangents.len() != set.normals.len() {
+                    continue;
+                }
+                // Gram–Schmidt against the new normal keeps each tangent unit and orthogonal.
+                let data: Vec<[f32; 4]> = tangents
+                    .iter()
+                    .zip(&set.normals)
+                    .map(|(t, n)| {
+                        let t4 = Vec4::from_array(*t);
+                        let t3 = t4.truncate();
+                        let ortho = (t3 - *n * n.dot(t3)).try_normalize().unwrap_or(t3);
+                        [
+                            ortho.x,
+                            ortho.y,
+                            ortho.z,
+                            if t4.w < 0.0 { -1.0 } else { 1.0 },
+                        ]
+                    })
+                    .collect();
+                let had_bounds = json["accessors"][ta].get("min").is_some();
+                put(
+                    &mut json,
+                    &mut buffers,
+                    &mut changed,
+                    &mut rewrote_quantized,
+                    ta,
+                    &data,
+                )
+                .map_err(fail)?;
+                if had_bounds {
+                    accessor::set_bounds(&mut json, ta, &data);
+                }
+            }
+        }
+        if rewrote_quantized && !quantization_still_needed(&json) {
+            drop_extension(&mut json, "KHR_mesh_quantization");
+        }
+        let out_dir = out
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        container::relocate_uris(&mut json, &self.base_dir, out_dir);
+        match kind {
+            OutputKind::Binary => {
+                let (json, bin) = container::merge_buffers(json, buffers, &self.origins);
+                let bytes = container::write_glb(&json, &bin).map_err(fail)?;
+                write_atomic(out, &bytes, overwrite)
+            }
+            OutputKind::Text => {
+                let stem = out
+                    .file_stem()
+                    .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+                let mut companions = Vec::new();
+                for (i, origin) in self.origins.iter().enumerate() {
+                    let needs_file = match origin {
+                        BufferOrigin::Binary => true,
+                        BufferOrigin::External(_) => changed[i],
+                        BufferOrigin::DataUri => false,
+                    };
+                    if *origin == BufferOrigin::DataUri && changed[i] {
+                        json["buffers"][i]["uri"] = container::encode_data_uri(&buffers[i]).into();
+                    }
+                    if needs_file {
+                        let name = if i == 0 {
+                            format!("{stem}.bin")
+                        } else {
+                            format!("{stem}_{i}.bin")
+                        };
+                        json["buffers"][i]["uri"] = container::percent_encode(&name).into();
+                        companions.push((out_dir.join(&name), i));
+                    }
+                    json["buffers"][i]["byteLength"] = buffers[i].len().into();
+                }
+                // buffers added by export (no source buffer existed) go to the main companion
+                if self.origins.is_empty() && !buffers.is_empty() {
+                    let name = format!("{stem}.bin");
+                    json["buffers"][0]["uri"] = container::percent_encode(&name).into();
+                    companions.push((out_dir.join(&name), 0));
+                }
+                check_target(out, overwrite)?;
+                for (file, _) in &companions {
+                    check_target(file, overwrite)?;
+                }
+                for (file, i) in &companions {
+                    write_atomic(file, &buffers[*i], overwrite)?;
+                }
+                let text = serde_json::to_vec_pretty(&json).map_err(|e| fail(e.to_string()))?;
+                write_atomic(out, &text, overwrite)
+            }
+        }
+    }
+}

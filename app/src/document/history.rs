@@ -1,0 +1,141 @@
+//! Undo history: one stroke is one step, stored as sparse deltas of the vertices it moved.
+//!
+//! Undo and redo write stored positions back, so they are bit-exact; normals are recomputed
+//! from those positions by the same code that made them, so they come back bit-exact too. A
+//! memory budget drops the oldest steps.
+
+use super::geometry::Geometry;
+use glam::Vec3;
+use std::collections::VecDeque;
+
+/// The vertices of one set that a step moved, before and after.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Delta {
+    /// Which vertex set.
+    pub set: usize,
+    /// Local vertex indices, increasing.
+    pub indices: Vec<u32>,
+    /// Their positions before the step.
+    pub before: Vec<Vec3>,
+    /// Their positions after it.
+    pub after: Vec<Vec3>,
+}
+
+impl Delta {
+    fn bytes(&self) -> usize {
+        self.indices.len() * (4 + 2 * 12) + size_of::<Self>()
+    }
+}
+
+/// One undoable action (a whole stroke: press, drags, release).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Step {
+    /// Per-set changes.
+    pub deltas: Vec<Delta>,
+}
+
+impl Step {
+    /// Memory the step holds.
+    pub fn bytes(&self) -> usize {
+        self.deltas.iter().map(Delta::bytes).sum::<usize>() + size_of::<Self>()
+    }
+
+    /// Whether it changes nothing.
+    pub fn is_empty(&self) -> bool {
+        self.deltas.iter().all(|d| d.indices.is_empty())
+    }
+}
+
+/// Default memory budget: 1 GiB.
+pub const DEFAULT_BUDGET_BYTES: usize = 1 << 30;
+
+/// Undo and redo stacks under a memory budget.
+#[derive(Debug, Clone)]
+pub struct History {
+    undo: VecDeque<Step>,
+    redo: Vec<Step>,
+    budget_bytes: usize,
+    used_bytes: usize,
+}
+
+impl Default for History {
+    fn default() -> Self {
+        Self::new(DEFAULT_BUDGET_BYTES)
+    }
+}
+
+fn apply(geometry: &mut Geometry, step: &Step, forward: bool) {
+    for d in &step.deltas {
+        let values = if forward { &d.after } else { &d.before };
+        let set = &mut geometry.sets[d.set];
+        for (&i, &p) in d.indices.iter().zip(values) {
+            set.positions[i as usize] = p;
+        }
+        let rewritten = set.update_normals(&d.indices);
+        geometry.refresh_set(d.set, &rewritten);
+    }
+}
+
+impl History {
+    /// An empty history that keeps at most `budget_bytes` of steps.
+    pub fn new(budget_bytes: usize) -> Self {
+        Self {
+            undo: VecDeque::new(),
+            redo: Vec::new(),
+            budget_bytes,
+            used_bytes: 0,
+        }
+    }
+
+    /// Records a step that has already been applied; clears the redo stack.
+    pub fn push(&mut self, step: Step) {
+        if step.is_empty() {
+            return;
+        }
+        self.redo.clear();
+        self.used_bytes = self.undo.iter().map(Step::bytes).sum::<usize>() + step.bytes();
+        self.undo.push_back(step);
+        while self.used_bytes > self.budget_bytes && self.undo.len() > 1 {
+            if let Some(old) = self.undo.pop_front() {
+                self.used_bytes -= old.bytes();
+            }
+        }
+    }
+
+    /// Reverts the newest step; false when there is none.
+    pub fn undo(&mut self, geometry: &mut Geometry) -> bool {
+        let Some(step) = self.undo.pop_back() else {
+            return false;
+        };
+        apply(geometry, &step, false);
+        self.used_bytes -= step.bytes();
+        self.redo.push(step);
+        true
+    }
+
+    /// Re-applies the newest undone step; false when there is none.
+    pub fn redo(&mut self, geometry: &mut Geometry) -> bool {
+        let Some(step) = self.redo.pop() else {
+            return false;
+        };
+        apply(geometry, &step, true);
+        self.used_bytes += step.bytes();
+        self.undo.push_back(step);
+        true
+    }
+
+    /// Steps that can be undone.
+    pub fn undo_len(&self) -> usize {
+        self.undo.len()
+    }
+
+    /// Steps that can be redone.
+    pub fn redo_len(&self) -> usize {
+        self.redo.len()
+    }
+
+    /// Memory held by the undo stack.
+    pub fn used_bytes(&self) -> usize {
+        self.used_bytes
+    }
+}

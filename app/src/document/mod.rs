@@ -1,0 +1,192 @@
+//! The mesh document: a file's sculptable geometry plus everything needed to write it back.
+//!
+//! No GUI here. [`Document::open`] reads OBJ, glTF or GLB; [`Document::save`] writes any of
+//! them (glTF/GLB losslessly from a glTF source; OBJ line for line from an OBJ source).
+
+pub mod error;
+pub mod geometry;
+pub mod gltf;
+pub mod history;
+pub mod obj;
+pub mod save;
+pub mod stroke;
+
+pub use error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
+pub use geometry::{Geometry, Instance, VertexSet};
+
+use std::path::{Path, PathBuf};
+
+/// File formats by extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Wavefront `.obj`.
+    Obj,
+    /// `.gltf` (JSON).
+    Gltf,
+    /// `.glb` (binary glTF).
+    Glb,
+}
+
+impl Format {
+    /// The format an extension names (case-insensitive).
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "obj" => Some(Format::Obj),
+            "gltf" => Some(Format::Gltf),
+            "glb" => Some(Format::Glb),
+            _ => None,
+        }
+    }
+
+    /// Display name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Obj => "OBJ",
+            Format::Gltf => "glTF",
+            Format::Glb => "GLB",
+        }
+    }
+}
+
+/// What the file was, for writing it back.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// An OBJ's text and line map.
+    Obj(obj::ObjSource),
+    /// A glTF's JSON and buffers.
+    Gltf(Box<gltf::GltfSource>),
+}
+
+/// An open mesh file.
+#[derive(Debug, Clone)]
+pub struct Document {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// Its format (by content for glTF: a `.gltf` holding GLB bytes reads as GLB).
+    pub format: Format,
+    /// The sculptable geometry.
+    pub geometry: Geometry,
+    /// The file's own data.
+    pub source: Source,
+}
+
+impl Document {
+    /// Reads `path`; `progress` receives fractions in [0, 1] as loading proceeds.
+    pub fn open(path: &Path, progress: &mut dyn FnMut(f32)) -> Result<Document, LoadError> {
+        let ext = path
+            .extension()
+            .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
+        let format = Format::from_path(path)
+            .ok_or_else(|| LoadError::new(path, LoadErrorKind::UnknownFormat(ext)))?;
+        let bytes = std::fs::read(path).map_err(|source| {
+            LoadError::new(
+                path,
+                LoadErrorKind::Io {
+                    what: "the file".into(),
+                    source,
+                },
+            )
+        })?;
+        progress(0.05);
+        Self::from_bytes(path, format, bytes, progress)
+    }
+
+    /// Parses file contents as if read from `path`.
+    pub fn from_bytes(
+        path: &Path,
+        format: Format,
+        bytes: Vec<u8>,
+        progress: &mut dyn FnMut(f32),
+    ) -> Result<Document, LoadError> {
+        let (geometry, source, format) = match format {
+            Format::Obj => {
+                let text = String::from_utf8(bytes).map_err(|e| {
+                    LoadError::malformed(
+                        path,
+                        format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+                    )
+                })?;
+                let (g, s) = obj::parse(path, text)?;
+                (g, Source::Obj(s), Format::Obj)
+            }
+            Format::Gltf | Format::Glb => {
+                let (g, s) = gltf::load(path, &bytes, progress)?;
+                let format = if s.was_binary {
+                    Format::Glb
+                } else {
+                    Format::Gltf
+                };
+                (g, Source::Gltf(Box::new(s)), format)
+            }
+        };
+        progress(1.0);
+        Ok(Document {
+            path: path.to_path_buf(),
+            format,
+            geometry,
+            source,
+        })
+    }
+
+    /// Writes the document to `out` in the format its extension names; refuses to replace an
+    /// existing file unless `overwrite`.
+    pub fn save(&self, out: &Path, overwrite: bool) -> Result<(), SaveError> {
+        let ext = out
+            .extension()
+            .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
+        let format = Format::from_path(out)
+            .ok_or_else(|| SaveError::new(out, SaveErrorKind::UnknownFormat(ext)))?;
+        match (&self.source, format) {
+            (Source::Obj(src), Format::Obj) => {
+                let text = src.export(&self.geometry.sets[0]);
+                save::write_atomic(out, text.as_bytes(), overwrite)
+            }
+            (Source::Gltf(src), Format::Gltf | Format::Glb) => {
+                let kind = if format == Format::Glb {
+                    gltf::OutputKind::Binary
+                } else {
+                    gltf::OutputKind::Text
+                };
+                src.export(&self.geometry, out, kind, overwrite)
+            }
+            (Source::Gltf(_), Format::Obj) => {
+                let text = obj_from_geometry(&self.geometry);
+                save::write_atomic(out, text.as_bytes(), overwrite)
+            }
+            (Source::Obj(_), Format::Gltf | Format::Glb) => Err(SaveError::new(
+                out,
+                SaveErrorKind::Unsupported(
+                    "exporting an OBJ as glTF is not supported yet; export as .obj".into(),
+                ),
+            )),
+        }
+    }
+}
+
+/// A plain OBJ of the world mesh (for glTF sources exported as OBJ): `v`, `vn` and `f` lines,
+/// one group per instance.
+fn obj_from_geometry(g: &Geometry) -> String {
+    use std::fmt::Write;
+    let mut out = String::from("# exported by Kelvin Sculpt\n");
+    for (p, n) in g.world_positions.iter().zip(&g.world_normals) {
+        let _ = writeln!(out, "v {} {} {}", p.x, p.y, p.z);
+        let _ = writeln!(out, "vn {} {} {}", n.x, n.y, n.z);
+    }
+    let mut current = u32::MAX;
+    for (tri, &inst) in g.world_triangles.iter().zip(&g.triangle_instance) {
+        if inst != current {
+            current = inst;
+            let _ = writeln!(
+                out,
+                "g {}",
+                g.instances[inst as usize]
+                    .label
+                    .replace(char::is_whitespace, "_")
+            );
+        }
+        let [a, b, c] = tri.map(|v| v + 1);
+        let _ = writeln!(out, "f {a}//{a} {b}//{b} {c}//{c}");
+    }
+    out
+}

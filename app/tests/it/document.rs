@@ -1,0 +1,271 @@
+//! Import, export and round trips of every fixture, checked against numbers read from the
+//! files themselves (JSON accessor counts and bounds, OBJ lines), not from our importer.
+
+use crate::fixtures::{MESHES, fixture, scratch};
+use glam::Vec3;
+use kelvin_sculpt::document::{Document, LoadErrorKind};
+use serde_json::Value;
+use std::path::Path;
+
+fn open(rel: &str) -> Document {
+    Document::open(&fixture(rel), &mut |_| {}).unwrap_or_else(|e| panic!("{rel}: {e}"))
+}
+
+fn glb_json(bytes: &[u8]) -> Value {
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    serde_json::from_slice(&bytes[20..20 + len]).unwrap()
+}
+
+fn file_json(path: &Path) -> Value {
+    let bytes = std::fs::read(path).unwrap();
+    if bytes.starts_with(b"glTF") {
+        glb_json(&bytes)
+    } else {
+        serde_json::from_slice(&bytes).unwrap()
+    }
+}
+
+fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
+    v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+}
+
+#[test]
+fn every_fixture_imports_with_the_counts_and_bounds_the_file_states() {
+    for rel in MESHES {
+        let doc = open(rel);
+        let path = fixture(rel);
+        if rel.ends_with(".obj") {
+            let text = std::fs::read_to_string(&path).unwrap();
+            let v_lines = text.lines().filter(|l| l.starts_with("v ")).count();
+            assert_eq!(doc.geometry.sets[0].positions.len(), v_lines, "{rel}");
+            let corners: usize = text
+                .lines()
+                .filter(|l| l.starts_with("f "))
+                .map(|l| l.split_whitespace().count() - 1 - 2)
+                .sum();
+            assert_eq!(
+                doc.geometry.world_triangles.len(),
+                corners,
+                "{rel}: fan triangles"
+            );
+            continue;
+        }
+        let json = file_json(&path);
+        let kelvin_sculpt::document::Source::Gltf(src) = &doc.source else {
+            panic!("{rel}")
+        };
+        for (set, &acc) in doc.geometry.sets.iter().zip(src.position_accessors()) {
+            let a = &json["accessors"][acc];
+            assert_eq!(
+                set.positions.len() as u64,
+                a["count"].as_u64().unwrap(),
+                "{rel}"
+            );
+            let (lo, hi) = set
+                .positions
+                .iter()
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &p| {
+                    (l.min(p), h.max(p))
+                });
+            for c in 0..3 {
+                let (mn, mx) = (
+                    a["min"][c].as_f64().unwrap() as f32,
+                    a["max"][c].as_f64().unwrap() as f32,
+                );
+                assert!(
+                    (lo[c] - mn).abs() <= 1e-6 * mn.abs().max(1.0),
+                    "{rel}: min {lo} vs {mn}"
+                );
+                assert!(
+                    (hi[c] - mx).abs() <= 1e-6 * mx.abs().max(1.0),
+                    "{rel}: max {hi} vs {mx}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn linked_duplicates_share_one_set() {
+    // SimpleMeshes: one mesh used by two nodes, one of them translated.
+    let doc = open("SimpleMeshes/glTF/SimpleMeshes.gltf");
+    assert_eq!(doc.geometry.sets.len(), 1);
+    assert_eq!(doc.geometry.instances.len(), 2);
+    // TextureTransformTest: nine meshes share one 4-vertex POSITION accessor.
+    let doc = open("TextureTransformTest/glTF/TextureTransformTest.gltf");
+    assert_eq!(doc.geometry.sets.len(), 1);
+    assert_eq!(doc.geometry.sets[0].positions.len(), 4);
+    assert!(doc.geometry.instances.len() >= 9);
+    // the milk truck's wheels: one mesh, two nodes
+    let doc = open("CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb");
+    assert!(doc.geometry.instances.len() > doc.geometry.sets.len());
+}
+
+#[test]
+fn draco_is_refused_with_a_clear_message() {
+    let err = Document::open(&fixture("Box/glTF-Draco/Box.gltf"), &mut |_| {}).unwrap_err();
+    assert!(matches!(err.kind, LoadErrorKind::Unsupported(_)));
+    let msg = err.to_string();
+    assert!(
+        msg.contains("Draco") && msg.contains("Box.gltf") && msg.contains("decompress"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn round_trip_without_edits_is_bit_identical() {
+    let dir = scratch("roundtrip");
+    for (k, rel) in MESHES.iter().enumerate() {
+        let doc = open(rel);
+        let outs: &[&str] = if rel.ends_with(".obj") {
+            &["obj"]
+        } else {
+            &["glb", "gltf", "obj"]
+        };
+        for ext in outs {
+            let out = dir.join(format!("{k}.{ext}"));
+            doc.save(&out, false)
+                .unwrap_or_else(|e| panic!("{rel} → {ext}: {e}"));
+            let again =
+                Document::open(&out, &mut |_| {}).unwrap_or_else(|e| panic!("{rel} → {ext}: {e}"));
+            if *ext == "obj" && !rel.ends_with(".obj") {
+                assert_eq!(
+                    bits(&again.geometry.world_positions),
+                    bits(&doc.geometry.world_positions),
+                    "{rel} → obj"
+                );
+                continue;
+            }
+            assert_eq!(
+                again.geometry.sets.len(),
+                doc.geometry.sets.len(),
+                "{rel} → {ext}"
+            );
+            for (a, b) in again.geometry.sets.iter().zip(&doc.geometry.sets) {
+                assert_eq!(bits(&a.positions), bits(&b.positions), "{rel} → {ext}");
+                assert_eq!(a.triangles, b.triangles, "{rel} → {ext}");
+            }
+            if rel.ends_with(".obj") {
+                assert_eq!(
+                    std::fs::read(&out).unwrap(),
+                    std::fs::read(fixture(rel)).unwrap(),
+                    "{rel}: bytes"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn edits_survive_export_and_nothing_else_changes() {
+    let dir = scratch("edits");
+    for (k, rel) in MESHES.iter().enumerate() {
+        let mut doc = open(rel);
+        // move every vertex of set 0 a little, deterministically
+        let set = &mut doc.geometry.sets[0];
+        for (i, p) in set.positions.iter_mut().enumerate() {
+            *p += Vec3::new(0.01, -0.02, 0.005) * (i % 7) as f32;
+        }
+        set.recompute_all_normals();
+        let edited = bits(&doc.geometry.sets[0].positions);
+        let outs: &[&str] = if rel.ends_with(".obj") {
+            &["obj"]
+        } else {
+            &["glb", "gltf"]
+        };
+        for ext in outs {
+            let out = dir.join(format!("{k}.{ext}"));
+            doc.save(&out, false)
+                .unwrap_or_else(|e| panic!("{rel} → {ext}: {e}"));
+            let again = Document::open(&out, &mut |_| {}).unwrap();
+            assert_eq!(
+                bits(&again.geometry.sets[0].positions),
+                edited,
+                "{rel} → {ext}"
+            );
+            for s in 1..doc.geometry.sets.len() {
+                assert_eq!(
+                    bits(&again.geometry.sets[s].positions),
+                    bits(&doc.geometry.sets[s].positions)
+                );
+            }
+            if rel.ends_with(".obj") {
+                // only v and vn lines differ
+                let (a, b) = (
+                    std::fs::read_to_string(fixture(rel)).unwrap(),
+                    std::fs::read_to_string(&out).unwrap(),
+                );
+                let (a, b): (Vec<_>, Vec<_>) = (a.lines().collect(), b.lines().collect());
+                assert_eq!(a.len(), b.len());
+                for (x, y) in a.iter().zip(&b) {
+                    if x != y {
+                        assert!(
+                            x.starts_with("v ") || x.starts_with("vn "),
+                            "{rel}: {x} → {y}"
+                        );
+                    }
+                }
+                continue;
+            }
+            // everything but accessors, buffer views and buffers is the same JSON
+            let (a, b) = (file_json(&fixture(rel)), file_json(&out));
+            for key in a.as_object().unwrap().keys() {
+                if matches!(
+                    key.as_str(),
+                    "accessors" | "bufferViews" | "buffers" | "images"
+                ) {
+                    continue;
+                }
+                assert_eq!(a[key], b[key], "{rel} → {ext}: '{key}' changed");
+            }
+            // accessors differ at most in min/max of the edited ones
+            for (i, (x, y)) in a["accessors"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .zip(b["accessors"].as_array().unwrap())
+                .enumerate()
+            {
+                let strip = |v: &Value| {
+                    let mut v = v.clone();
+                    let o = v.as_object_mut().unwrap();
+                    o.remove("min");
+                    o.remove("max");
+                    if *ext == "glb" {
+                        o.remove("byteOffset");
+                    }
+                    v
+                };
+                assert_eq!(strip(x), strip(y), "{rel} → {ext}: accessor {i}");
+            }
+        }
+    }
+}
+
+#[test]
+fn refuses_to_overwrite_unless_asked() {
+    let dir = scratch("overwrite");
+    let doc = open("Box/glTF/Box.gltf");
+    let out = dir.join("b.glb");
+    doc.save(&out, false).unwrap();
+    let before = std::fs::read(&out).unwrap();
+    assert!(doc.save(&out, false).is_err());
+    assert_eq!(std::fs::read(&out).unwrap(), before);
+    doc.save(&out, true).unwrap();
+}
+
+#[test]
+fn corrupt_files_end_in_ok_or_an_error_never_a_panic() {
+    for rel in MESHES {
+        let bytes = std::fs::read(fixture(rel)).unwrap();
+        let path = fixture(rel);
+        let format = kelvin_sculpt::document::Format::from_path(&path).unwrap();
+        let step = (bytes.len() / 97).max(1);
+        for cut in (0..bytes.len()).step_by(step) {
+            let _ = Document::from_bytes(&path, format, bytes[..cut].to_vec(), &mut |_| {});
+            let mut flipped = bytes.clone();
+            flipped[cut] ^= 0x5a;
+            let _ = Document::from_bytes(&path, format, flipped, &mut |_| {});
+        }
+    }
+}
