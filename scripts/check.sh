@@ -8,7 +8,11 @@ cd "$(dirname "$0")/.."
 export KELVIN_REQUIRE_TOOLS=1
 export CARGO_TERM_COLOR=never
 
-# Nothing outside Rust is needed yet; later tools (apt/npm) are installed here, idempotently.
+# The Khronos glTF-Validator (npm) checks every glTF export in the end-to-end tests.
+if [ ! -d tests/validator/node_modules/gltf-validator ]; then
+  command -v npm >/dev/null || { apt-get update -qq && apt-get install -y -qq nodejs npm; }
+  npm ci --prefix tests/validator --no-audit --no-fund
+fi
 
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings

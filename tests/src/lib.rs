@@ -81,3 +81,48 @@ pub fn tool_available(tool: &str, probe: &[&str]) -> bool {
     }
     found
 }
+
+/// `assets/fixtures/<rel>`.
+pub fn fixture(rel: &str) -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../assets/fixtures")
+        .join(rel)
+}
+
+/// A fresh, empty folder for one test's outputs.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("kelvin-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir is writable");
+    dir
+}
+
+/// The glTF-Validator's report (`issues` object) for `file`, or `None` when the validator is
+/// not installed (`npm ci --prefix tests/validator`), which [`tool_available`] reports.
+pub fn validate(file: &std::path::Path) -> Option<serde_json::Value> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("validator");
+    let installed = dir.join("node_modules/gltf-validator").exists();
+    if !installed || !tool_available("node", &["--version"]) {
+        if installed {
+            return None;
+        }
+        assert!(
+            std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
+            "gltf-validator is required (KELVIN_REQUIRE_TOOLS=1): run npm ci --prefix tests/validator"
+        );
+        println!("skipped: gltf-validator not installed (npm ci --prefix tests/validator)");
+        return None;
+    }
+    let out = Command::new("node")
+        .arg(dir.join("validate.mjs"))
+        .arg(file)
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "validator failed on {}: {}",
+        file.display(),
+        stderr(&out)
+    );
+    Some(serde_json::from_slice(&out.stdout).expect("the validator prints JSON"))
+}

@@ -1,9 +1,11 @@
-//! The command line: `kelvin-sculpt profile …` and `kelvin-sculpt bench …`.
+//! The command line: `profile`, `bench`, `info` and `apply`.
 //!
 //! Parsing is clap's (bad arguments: a message and exit status 2); each command returns
 //! `anyhow::Result` and `main` prints `error: {err:#}` once.
 
+mod apply;
 mod bench;
+mod info;
 mod profile;
 
 use clap::{Parser, Subcommand};
@@ -25,6 +27,10 @@ pub enum Command {
     Profile(profile::ProfileArgs),
     /// Time one full brush pass over a point cloud for every kernel (median of many runs).
     Bench(bench::BenchArgs),
+    /// Describe a mesh file: meshes, instances, counts, bounds, attributes, extensions.
+    Info(info::InfoArgs),
+    /// Apply grabs to a mesh and write the result (headless sculpting).
+    Apply(apply::ApplyArgs),
 }
 
 /// Exit status for arguments that parse but make no sense (as clap uses for bad syntax).
@@ -42,6 +48,8 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Profile(args) => profile::run(&args, &mut stdout),
         Command::Bench(args) => bench::run(&args, &mut stdout),
+        Command::Info(args) => info::run(&args, &mut stdout),
+        Command::Apply(args) => apply::run(&args, &mut stdout),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

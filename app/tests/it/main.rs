@@ -5,3 +5,4 @@
 
 mod document;
 mod fixtures;
+mod strokes;

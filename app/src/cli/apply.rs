@@ -1,0 +1,136 @@
+//! `kelvin-sculpt apply FILE -o OUT --grab c:d …`: headless sculpting, each grab on the result
+//! of the one before, in world space.
+
+use super::BadArguments;
+use crate::document::Document;
+use crate::document::history::History;
+use crate::document::stroke::Stroke;
+use anyhow::{Context, Result};
+use clap::Args;
+use glam::Vec3;
+use kelvinlets::{BrushShape, Falloff, Material};
+use std::io::Write;
+use std::path::PathBuf;
+
+/// One grab: centre and displacement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grab {
+    /// The grabbed point (world space).
+    pub center: Vec3,
+    /// How far it moves.
+    pub displacement: Vec3,
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    let [x, y, z] = parts.as_slice() else {
+        return Err(format!("'{s}' is not three comma-separated numbers"));
+    };
+    let num = |t: &str| {
+        t.trim()
+            .parse::<f32>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("'{t}' is not a finite number"))
+    };
+    Ok(Vec3::new(num(x)?, num(y)?, num(z)?))
+}
+
+/// Parses `cx,cy,cz:dx,dy,dz`.
+pub fn parse_grab(s: &str) -> Result<Grab, String> {
+    let (c, d) = s
+        .split_once(':')
+        .ok_or_else(|| format!("'{s}' should look like cx,cy,cz:dx,dy,dz"))?;
+    Ok(Grab {
+        center: parse_vec3(c)?,
+        displacement: parse_vec3(d)?,
+    })
+}
+
+/// Arguments of `apply`.
+#[derive(Debug, Args)]
+pub struct ApplyArgs {
+    /// The mesh to edit (.obj, .gltf, .glb).
+    pub file: PathBuf,
+    /// Where to write the result; its extension picks the format.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Brush scale ε in world units (default: 5% of the bounding-box diagonal).
+    #[arg(long, allow_negative_numbers = true)]
+    pub eps: Option<f64>,
+    /// Poisson ratio ν in [0, 0.5].
+    #[arg(long, default_value_t = 0.4, allow_negative_numbers = true)]
+    pub nu: f64,
+    /// 0 smooth … 1 cusped.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub sharpness: f64,
+    /// 0 Kelvinlet … 1 Laplacian … 2 bi-Laplacian.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub locality: f64,
+    /// A grab `cx,cy,cz:dx,dy,dz` (repeatable; applied in order). Negative numbers work:
+    /// `--grab=-1,0.5,2:0,0.1,0`.
+    #[arg(long, value_parser = parse_grab, allow_hyphen_values = true)]
+    pub grab: Vec<Grab>,
+    /// Replace OUT if it exists.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Loads, applies the grabs, and saves.
+pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
+    let material = Material::new(1.0, args.nu).map_err(|e| BadArguments(e.to_string()))?;
+    let falloff = Falloff::Sharp {
+        sharpness: args.sharpness,
+        locality: args.locality,
+    };
+    // Validate the brush before reading anything.
+    BrushShape::new(args.eps.unwrap_or(1.0), material, falloff)
+        .map_err(|e| BadArguments(e.to_string()))?;
+    if crate::document::Format::from_path(&args.output).is_none() {
+        return Err(BadArguments(format!(
+            "{}: the output must end in .obj, .gltf or .glb",
+            args.output.display()
+        ))
+        .into());
+    }
+    let mut doc = Document::open(&args.file, &mut |_| {})?;
+    let eps = match args.eps {
+        Some(e) => e,
+        None => {
+            let (lo, hi) = doc.geometry.bounds().context("the mesh has no extent")?;
+            let diag = (hi - lo).length() as f64;
+            if diag > 0.0 { 0.05 * diag } else { 1.0 }
+        }
+    };
+    let shape = BrushShape::new(eps, material, falloff).map_err(|e| BadArguments(e.to_string()))?;
+    let mut history = History::default();
+    for grab in &args.grab {
+        let mut stroke = Stroke::begin(&doc.geometry, shape.clone(), grab.center, None)?;
+        stroke.update(&mut doc.geometry, grab.displacement)?;
+        let moved = stroke.num_affected();
+        history.push(stroke.end(&doc.geometry));
+        writeln!(
+            out,
+            "grab at {} by {}: {moved} vertices within reach",
+            grab.center, grab.displacement
+        )?;
+    }
+    doc.save(&args.output, args.force)?;
+    writeln!(out, "wrote {}", args.output.display())?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grabs_parse_with_negative_numbers_and_refuse_junk() {
+        let g = parse_grab("-1,0.5,2:0,-0.1,0").unwrap();
+        assert_eq!(g.center, Vec3::new(-1.0, 0.5, 2.0));
+        assert_eq!(g.displacement, Vec3::new(0.0, -0.1, 0.0));
+        assert!(parse_grab("1,2:3,4,5").is_err());
+        assert!(parse_grab("1,2,3").is_err());
+        assert!(parse_grab("1,2,nan:0,0,0").is_err());
+    }
+}

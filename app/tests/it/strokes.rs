@@ -1,0 +1,126 @@
+//! Strokes and undo history on real meshes.
+
+use crate::fixtures::fixture;
+use glam::Vec3;
+use kelvin_sculpt::document::history::History;
+use kelvin_sculpt::document::stroke::Stroke;
+use kelvin_sculpt::document::{Document, Geometry};
+use kelvinlets::{BrushShape, Falloff, Material};
+use proptest::prelude::*;
+
+fn spot() -> Document {
+    Document::open(&fixture("spot/spot_quadrangulated.obj"), &mut |_| {}).unwrap()
+}
+
+fn shape(eps: f64, sharpness: f64, locality: f64) -> BrushShape {
+    BrushShape::new(
+        eps,
+        Material::default(),
+        Falloff::Sharp {
+            sharpness,
+            locality,
+        },
+    )
+    .unwrap()
+}
+
+fn snapshot(g: &Geometry) -> (Vec<[u32; 3]>, Vec<[u32; 3]>) {
+    let b = |v: &[Vec3]| v.iter().map(|p| p.to_array().map(f32::to_bits)).collect();
+    (b(&g.world_positions), b(&g.world_normals))
+}
+
+#[test]
+fn the_grabbed_vertex_follows_the_drag_and_far_vertices_stay() {
+    let mut doc = spot();
+    let g = &mut doc.geometry;
+    let center = g.world_positions[100];
+    let mut stroke = Stroke::begin(g, shape(0.05, 0.5, 1.5), center, Some(0)).unwrap();
+    assert!(stroke.num_affected() > 0 && stroke.num_affected() < g.world_positions.len());
+    let before = g.world_positions.clone();
+    for d in [Vec3::new(0.0, 0.02, 0.0), Vec3::new(0.01, 0.05, -0.02)] {
+        stroke.update(g, d).unwrap();
+        let moved = g.world_positions[100] - center;
+        assert!((moved - d).length() <= 1e-6, "u(c) = {moved}, d = {d}");
+    }
+    let step = stroke.end(g);
+    let changed: Vec<usize> = (0..before.len())
+        .filter(|&i| before[i] != g.world_positions[i])
+        .collect();
+    assert_eq!(step.deltas[0].indices.len(), changed.len());
+    assert!(
+        changed.len() < before.len() / 2,
+        "a local brush moved {} of {}",
+        changed.len(),
+        before.len()
+    );
+}
+
+#[test]
+fn linked_instances_follow_a_stroke_on_one_of_them() {
+    let mut doc =
+        Document::open(&fixture("SimpleMeshes/glTF/SimpleMeshes.gltf"), &mut |_| {}).unwrap();
+    let g = &mut doc.geometry;
+    let second = &g.instances[1];
+    let off = second.world_offset as usize;
+    let center = g.world_positions[off + 2];
+    let mut stroke = Stroke::begin(g, shape(0.5, 0.0, 0.0), center, Some(1)).unwrap();
+    stroke.update(g, Vec3::new(0.0, 0.0, 0.3)).unwrap();
+    let _ = stroke.end(g);
+    assert!((g.world_positions[off + 2] - (center + Vec3::new(0.0, 0.0, 0.3))).length() < 1e-6);
+    // the other instance shows the same local edit in its own frame
+    for inst in &g.instances {
+        for (v, &local) in g.sets[0].positions.iter().enumerate() {
+            let w = g.world_positions[inst.world_offset as usize + v];
+            assert!((w - inst.world_from_local.transform_point3(local)).length() < 1e-6);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+    #[test]
+    fn undo_all_restores_the_original_and_redo_all_the_end_bit_for_bit(
+        strokes in prop::collection::vec(
+            (0usize..2930, -0.05f32..0.05, -0.05f32..0.05, -0.05f32..0.05, 0.02f64..0.2, 0.0f64..=1.0, 0.0f64..=2.0),
+            1..6,
+        )
+    ) {
+        let mut doc = spot();
+        let g = &mut doc.geometry;
+        let original = snapshot(g);
+        let mut history = History::default();
+        for (v, dx, dy, dz, eps, s, l) in strokes {
+            let center = g.world_positions[v];
+            let mut stroke = Stroke::begin(g, shape(eps, s, l), center, None).unwrap();
+            stroke.update(g, Vec3::new(dx, dy, dz) * 0.5).unwrap();
+            stroke.update(g, Vec3::new(dx, dy, dz)).unwrap();
+            history.push(stroke.end(g));
+        }
+        let end = snapshot(g);
+        while history.undo(g) {}
+        prop_assert_eq!(snapshot(g), original);
+        while history.redo(g) {}
+        prop_assert_eq!(snapshot(g), end);
+    }
+}
+
+#[test]
+fn the_memory_budget_drops_the_oldest_steps() {
+    let mut doc = spot();
+    let g = &mut doc.geometry;
+    let mut history = History::new(200_000);
+    for k in 0..20 {
+        let center = g.world_positions[k * 97];
+        let mut stroke = Stroke::begin(g, shape(0.3, 0.0, 0.0), center, None).unwrap();
+        stroke.update(g, Vec3::Y * 0.01).unwrap();
+        history.push(stroke.end(g));
+    }
+    assert!(history.used_bytes() <= 200_000 || history.undo_len() == 1);
+    assert!(history.undo_len() < 20);
+    let kept = history.undo_len();
+    let mut undone = 0;
+    while history.undo(g) {
+        undone += 1;
+    }
+    assert_eq!(undone, kept);
+}

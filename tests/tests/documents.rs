@@ -1,0 +1,215 @@
+//! `info` and `apply` on the real fixtures, with every glTF export checked by the Khronos
+//! glTF-Validator.
+
+use kelvin_e2e::{fixture, run, scratch, stderr, stdout, validate};
+use serde_json::Value;
+use std::collections::BTreeSet;
+use std::path::Path;
+
+const GLTF: &[&str] = &[
+    "Box/glTF/Box.gltf",
+    "Box/glTF-Binary/Box.glb",
+    "Box/glTF-Embedded/Box.gltf",
+    "BoxInterleaved/glTF/BoxInterleaved.gltf",
+    "BoxInterleaved/glTF-Binary/BoxInterleaved.glb",
+    "SimpleMeshes/glTF/SimpleMeshes.gltf",
+    "TriangleWithoutIndices/glTF/TriangleWithoutIndices.gltf",
+    "SimpleMorph/glTF/SimpleMorph.gltf",
+    "SimpleSkin/glTF/SimpleSkin.gltf",
+    "TextureCoordinateTest/glTF-Binary/TextureCoordinateTest.glb",
+    "TextureTransformTest/glTF/TextureTransformTest.gltf",
+    "CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb",
+];
+
+fn info(path: &Path) -> Value {
+    let out = run(&["info", "--json", path.to_str().expect("utf-8 path")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_str(&stdout(&out)).expect("info --json prints JSON")
+}
+
+fn warning_codes(report: &Value) -> BTreeSet<String> {
+    report["messages"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|m| m["severity"].as_u64() == Some(1))
+        .filter_map(|m| m["code"].as_str().map(str::to_owned))
+        .collect()
+}
+
+#[test]
+fn info_reports_what_the_files_state() {
+    let obj = info(&fixture("kenney-car-kit/sedan.obj"));
+    let text = std::fs::read_to_string(fixture("kenney-car-kit/sedan.obj")).expect("fixture");
+    assert_eq!(
+        obj["world_vertices"],
+        text.lines().filter(|l| l.starts_with("v ")).count()
+    );
+    assert_eq!(obj["attributes"], serde_json::json!(["v", "vt", "vn"]));
+    let truck = info(&fixture("CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb"));
+    assert_eq!(truck["format"], "GLB");
+    assert_eq!(truck["meshes"], 2);
+    assert_eq!(truck["primitives"], 4);
+    assert_eq!(truck["nodes"], 6);
+    let ttt = info(&fixture(
+        "TextureTransformTest/glTF/TextureTransformTest.gltf",
+    ));
+    assert_eq!(
+        ttt["vertex_sets"], 1,
+        "nine meshes share one POSITION accessor"
+    );
+    assert!(
+        ttt["extensions_used"]
+            .as_array()
+            .expect("list")
+            .iter()
+            .any(|e| e == "KHR_texture_transform")
+    );
+}
+
+#[test]
+fn apply_writes_valid_gltf_with_no_new_warnings() {
+    let dir = scratch("apply");
+    for (k, rel) in GLTF.iter().enumerate() {
+        let input = fixture(rel);
+        let meta = info(&input);
+        let lo: Vec<f64> = meta["bounds"][0]
+            .as_array()
+            .expect("min")
+            .iter()
+            .map(|v| v.as_f64().expect("num"))
+            .collect();
+        let hi: Vec<f64> = meta["bounds"][1]
+            .as_array()
+            .expect("max")
+            .iter()
+            .map(|v| v.as_f64().expect("num"))
+            .collect();
+        let grab = format!(
+            "--grab={},{},{}:0,{},0",
+            hi[0],
+            hi[1],
+            hi[2],
+            0.1 * (hi[1] - lo[1]).max(0.1)
+        );
+        let baseline = validate(&input);
+        for ext in ["glb", "gltf"] {
+            let out = dir.join(format!("{k}.{ext}"));
+            let res = run(&[
+                "apply",
+                input.to_str().expect("path"),
+                "-o",
+                out.to_str().expect("path"),
+                &grab,
+            ]);
+            assert!(res.status.success(), "{rel} → {ext}: {}", stderr(&res));
+            assert!(out.exists());
+            let (Some(before), Some(report)) = (&baseline, validate(&out)) else {
+                continue;
+            };
+            assert_eq!(report["numErrors"], 0, "{rel} → {ext}: {report:#}");
+            let new: Vec<String> = warning_codes(&report)
+                .difference(&warning_codes(before))
+                .cloned()
+                .collect();
+            assert!(new.is_empty(), "{rel} → {ext}: new warnings {new:?}");
+            // and the output reads back with the same counts
+            let again = info(&out);
+            assert_eq!(
+                again["world_vertices"], meta["world_vertices"],
+                "{rel} → {ext}"
+            );
+            assert_eq!(
+                again["world_triangles"], meta["world_triangles"],
+                "{rel} → {ext}"
+            );
+        }
+    }
+}
+
+#[test]
+fn apply_round_trip_without_grabs_keeps_obj_bytes() {
+    let dir = scratch("obj-roundtrip");
+    for rel in ["spot/spot_quadrangulated.obj", "kenney-car-kit/sedan.obj"] {
+        let out = dir.join("out.obj");
+        let res = run(&[
+            "apply",
+            fixture(rel).to_str().expect("path"),
+            "-o",
+            out.to_str().expect("path"),
+            "--force",
+        ]);
+        assert!(res.status.success(), "{}", stderr(&res));
+        assert_eq!(
+            std::fs::read(&out).expect("written"),
+            std::fs::read(fixture(rel)).expect("fixture")
+        );
+    }
+}
+
+#[test]
+fn bad_input_exits_1_with_the_file_named_and_writes_nothing() {
+    let dir = scratch("refuse");
+    let truncated = dir.join("truncated.glb");
+    let bytes = std::fs::read(fixture("Box/glTF-Binary/Box.glb")).expect("fixture");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).expect("write");
+    let missing_bin = dir.join("nobin.gltf");
+    std::fs::copy(fixture("Box/glTF/Box.gltf"), &missing_bin).expect("copy");
+    for (input, needle) in [
+        (fixture("Box/glTF-Draco/Box.gltf"), "Draco"),
+        (truncated.clone(), "truncated.glb"),
+        (missing_bin.clone(), "Box0.bin"),
+        (dir.join("absent.obj"), "absent.obj"),
+        (fixture("spot/README.txt"), "unknown file type"),
+    ] {
+        let out = dir.join("out.glb");
+        let res = run(&[
+            "apply",
+            input.to_str().expect("path"),
+            "-o",
+            out.to_str().expect("path"),
+        ]);
+        assert_eq!(
+            res.status.code(),
+            Some(1),
+            "{}: {}",
+            input.display(),
+            stderr(&res)
+        );
+        assert!(
+            stderr(&res).contains(needle),
+            "{}: {}",
+            input.display(),
+            stderr(&res)
+        );
+        assert!(!out.exists(), "no output on failure");
+    }
+}
+
+#[test]
+fn bad_apply_arguments_exit_2() {
+    let input = fixture("Box/glTF/Box.gltf");
+    for args in [
+        vec![
+            "apply",
+            input.to_str().expect("path"),
+            "-o",
+            "/tmp/x.glb",
+            "--grab",
+            "1,2:3",
+        ],
+        vec![
+            "apply",
+            input.to_str().expect("path"),
+            "-o",
+            "/tmp/x.glb",
+            "--sharpness",
+            "2",
+        ],
+        vec!["apply", input.to_str().expect("path"), "-o", "/tmp/x.stl"],
+        vec!["apply", input.to_str().expect("path")],
+    ] {
+        let res = run(&args);
+        assert_eq!(res.status.code(), Some(2), "{args:?}: {}", stderr(&res));
+    }
+}
