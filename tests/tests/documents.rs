@@ -213,3 +213,42 @@ fn bad_apply_arguments_exit_2() {
         assert_eq!(res.status.code(), Some(2), "{args:?}: {}", stderr(&res));
     }
 }
+
+#[test]
+fn quantized_and_sparse_files_export_valid_float32() {
+    let dir = scratch("synthetic");
+    let input = dir.join("synthetic.glb");
+    std::fs::write(
+        &input,
+        kelvin_sculpt::document::gltf::test_util::synthetic().glb,
+    )
+    .expect("write");
+    let baseline = validate(&input);
+    for ext in ["glb", "gltf"] {
+        let out = dir.join(format!("out.{ext}"));
+        let res = run(&[
+            "apply",
+            input.to_str().expect("path"),
+            "-o",
+            out.to_str().expect("path"),
+            "--eps",
+            "0.5",
+            "--grab=1,1,0:0,0,0.2",
+            "--grab=1,1,1.5:0.1,0,0",
+        ]);
+        assert!(res.status.success(), "{ext}: {}", stderr(&res));
+        let (Some(before), Some(report)) = (&baseline, validate(&out)) else {
+            continue;
+        };
+        assert_eq!(
+            before["numErrors"], 0,
+            "the synthetic input itself is valid: {before:#}"
+        );
+        assert_eq!(report["numErrors"], 0, "{ext}: {report:#}");
+        let new: Vec<String> = warning_codes(&report)
+            .difference(&warning_codes(before))
+            .cloned()
+            .collect();
+        assert!(new.is_empty(), "{ext}: new warnings {new:?}");
+    }
+}

@@ -9,6 +9,7 @@ use kelvinlets::workload::{ball_indices, point_cloud, standard_brushes};
 use kelvinlets::{GrabBrush, translate_par};
 use serde::Serialize;
 use std::io::Write;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Arguments of `bench`.
@@ -23,6 +24,10 @@ pub struct BenchArgs {
     /// One JSON object per line instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Benchmark the document pipeline (import, BVH, pick, stroke, export) on this mesh;
+    /// with `--mesh generated`, on a generated sphere of `--vertices` vertices.
+    #[arg(long)]
+    pub mesh: Option<PathBuf>,
 }
 
 /// One measured case, as printed with `--json`.
@@ -105,6 +110,10 @@ pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
 pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     if args.vertices == 0 {
         return Err(BadArguments("--vertices must be at least 1".into()).into());
+    }
+    if let Some(mesh) = &args.mesh {
+        let mesh = (mesh.as_os_str() != "generated").then_some(mesh.as_path());
+        return super::mesh_bench::run(mesh, args.vertices, out);
     }
     let threads = match args.threads {
         Some(0) => return Err(BadArguments("--threads must be at least 1".into()).into()),

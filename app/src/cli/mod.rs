@@ -6,6 +6,7 @@
 mod apply;
 mod bench;
 mod info;
+mod mesh_bench;
 mod profile;
 
 use clap::{Parser, Subcommand};

@@ -156,38 +156,60 @@ impl VertexSet {
         }
     }
 
-    /// Recomputes the normals that depend on `moved` vertices (the groups of every triangle
-    /// touching them); returns the vertices whose normal was rewritten.
-    pub fn update_normals(&mut self, moved: &[u32]) -> Vec<u32> {
+    /// The normals that depend on `moved` vertices: the groups of every triangle touching
+    /// them. A stroke computes this once and reuses it for every drag update.
+    pub fn normal_region(&self, moved: &[u32]) -> NormalRegion {
         let mut seen = vec![false; self.group_members.num_rows()];
-        let mut affected = Vec::new();
+        let mut groups = Vec::new();
         for &v in moved {
             let g = self.group_of[v as usize] as usize;
             for &t in self.group_triangles.row(g) {
                 for w in self.triangles[t as usize] {
-                    let h = self.group_of[w as usize] as usize;
-                    if !std::mem::replace(&mut seen[h], true) {
-                        affected.push(h);
+                    let h = self.group_of[w as usize];
+                    if !std::mem::replace(&mut seen[h as usize], true) {
+                        groups.push(h);
                     }
                 }
             }
         }
-        let normals: Vec<(usize, Option<Vec3>)> = affected
-            .par_iter()
-            .map(|&g| (g, self.group_normal(g)))
+        let vertices = groups
+            .iter()
+            .flat_map(|&g| self.group_members.row(g as usize).iter().copied())
             .collect();
-        let mut rewritten = Vec::new();
-        for (g, n) in normals {
+        NormalRegion { groups, vertices }
+    }
+
+    /// Recomputes the normals of `region` (in parallel).
+    pub fn update_normals_in(&mut self, region: &NormalRegion) {
+        let normals: Vec<Option<Vec3>> = region
+            .groups
+            .par_iter()
+            .map(|&g| self.group_normal(g as usize))
+            .collect();
+        for (&g, n) in region.groups.iter().zip(normals) {
             if let Some(n) = n {
-                for &v in self.group_members.row(g) {
+                for &v in self.group_members.row(g as usize) {
                     self.normals[v as usize] = n;
-                    rewritten.push(v);
                 }
             }
         }
-        rewritten.sort_unstable();
-        rewritten
     }
+
+    /// Recomputes the normals that depend on `moved` vertices; returns the vertices whose
+    /// normal may have changed.
+    pub fn update_normals(&mut self, moved: &[u32]) -> Vec<u32> {
+        let region = self.normal_region(moved);
+        self.update_normals_in(&region);
+        region.vertices
+    }
+}
+
+/// The normal groups (and their vertices) that a set of moved vertices affects.
+#[derive(Debug, Clone, Default)]
+pub struct NormalRegion {
+    groups: Vec<u32>,
+    /// Every vertex whose normal the region rewrites.
+    pub vertices: Vec<u32>,
 }
 
 /// A placement of a set's triangles in the world.

@@ -52,8 +52,9 @@ pub const DEFAULT_BUDGET_BYTES: usize = 1 << 30;
 /// Undo and redo stacks under a memory budget.
 #[derive(Debug, Clone)]
 pub struct History {
-    undo: VecDeque<Step>,
-    redo: Vec<Step>,
+    undo: VecDeque<(u64, Step)>,
+    redo: Vec<(u64, Step)>,
+    next_id: u64,
     budget_bytes: usize,
     used_bytes: usize,
 }
@@ -82,6 +83,7 @@ impl History {
         Self {
             undo: VecDeque::new(),
             redo: Vec::new(),
+            next_id: 1,
             budget_bytes,
             used_bytes: 0,
         }
@@ -93,10 +95,11 @@ impl History {
             return;
         }
         self.redo.clear();
-        self.used_bytes = self.undo.iter().map(Step::bytes).sum::<usize>() + step.bytes();
-        self.undo.push_back(step);
+        self.used_bytes += step.bytes();
+        self.undo.push_back((self.next_id, step));
+        self.next_id += 1;
         while self.used_bytes > self.budget_bytes && self.undo.len() > 1 {
-            if let Some(old) = self.undo.pop_front() {
+            if let Some((_, old)) = self.undo.pop_front() {
                 self.used_bytes -= old.bytes();
             }
         }
@@ -104,23 +107,23 @@ impl History {
 
     /// Reverts the newest step; false when there is none.
     pub fn undo(&mut self, geometry: &mut Geometry) -> bool {
-        let Some(step) = self.undo.pop_back() else {
+        let Some((id, step)) = self.undo.pop_back() else {
             return false;
         };
         apply(geometry, &step, false);
         self.used_bytes -= step.bytes();
-        self.redo.push(step);
+        self.redo.push((id, step));
         true
     }
 
     /// Re-applies the newest undone step; false when there is none.
     pub fn redo(&mut self, geometry: &mut Geometry) -> bool {
-        let Some(step) = self.redo.pop() else {
+        let Some((id, step)) = self.redo.pop() else {
             return false;
         };
         apply(geometry, &step, true);
         self.used_bytes += step.bytes();
-        self.undo.push_back(step);
+        self.undo.push_back((id, step));
         true
     }
 
@@ -132,6 +135,12 @@ impl History {
     /// Steps that can be redone.
     pub fn redo_len(&self) -> usize {
         self.redo.len()
+    }
+
+    /// Identifies the current state: the id of the newest applied step (0 before any). Equal
+    /// ids mean equal geometry, whatever was undone and redone in between.
+    pub fn state_id(&self) -> u64 {
+        self.undo.back().map_or(0, |(id, _)| *id)
     }
 
     /// Memory held by the undo stack.

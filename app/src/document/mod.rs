@@ -3,12 +3,14 @@
 //! No GUI here. [`Document::open`] reads OBJ, glTF or GLB; [`Document::save`] writes any of
 //! them (glTF/GLB losslessly from a glTF source; OBJ line for line from an OBJ source).
 
+pub mod bvh;
 pub mod error;
 pub mod geometry;
 pub mod gltf;
 pub mod history;
 pub mod obj;
 pub mod save;
+pub mod session;
 pub mod stroke;
 
 pub use error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};

@@ -5,7 +5,7 @@
 //! used by several instances is deformed through one of them (the picked one, else the one
 //! nearest the brush) and the others follow as linked duplicates.
 
-use super::geometry::Geometry;
+use super::geometry::{Geometry, NormalRegion};
 use super::history::{Delta, Step};
 use glam::{Mat4, Vec3};
 use kelvinlets::{BrushShape, GrabBrush, ParamError};
@@ -21,6 +21,7 @@ struct SetStroke {
     start_world: Vec<Vec3>,
     start_local: Vec<Vec3>,
     moved_world: Vec<Vec3>,
+    normals: NormalRegion,
 }
 
 /// A stroke in progress.
@@ -88,7 +89,9 @@ impl Stroke {
                 .iter()
                 .map(|&v| geometry.sets[s].positions[v as usize])
                 .collect();
+            let normals = geometry.sets[s].normal_region(&indices);
             sets.push(SetStroke {
+                normals,
                 set: s,
                 local_from_world: geometry.instances[chosen].local_from_world,
                 moved_world: start_world.clone(),
@@ -128,8 +131,8 @@ impl Stroke {
                     s.local_from_world.transform_point3(w)
                 };
             }
-            let rewritten = set.update_normals(&s.indices);
-            geometry.refresh_set(s.set, &rewritten);
+            set.update_normals_in(&s.normals);
+            geometry.refresh_set(s.set, &s.normals.vertices);
         }
         Ok(())
     }

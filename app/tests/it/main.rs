@@ -6,3 +6,4 @@
 mod document;
 mod fixtures;
 mod strokes;
+mod synthetic;

@@ -124,3 +124,41 @@ fn the_memory_budget_drops_the_oldest_steps() {
     }
     assert_eq!(undone, kept);
 }
+
+#[test]
+fn a_session_tracks_unsaved_edits_through_undo_and_redo() {
+    use kelvin_sculpt::document::session::Session;
+    let mut s = Session::new(spot());
+    assert!(!s.is_modified());
+    let origin = Vec3::new(0.0, 0.2, 3.0);
+    let pick = s
+        .pick(origin, Vec3::new(0.0, 0.0, -1.0))
+        .expect("the ray hits Spot");
+    assert!(pick.hit.point.z > 0.0 && pick.hit.point.z < 1.1);
+    // a brush much wider than a triangle, so the mesh's linear interpolation between vertices
+    // carries the grabbed surface point (almost) exactly by d
+    s.begin_stroke(pick, shape(0.3, 0.0, 1.0)).unwrap();
+    s.drag(Vec3::new(0.0, 0.0, 0.1)).unwrap();
+    s.end_stroke();
+    assert!(s.is_modified());
+    // the refit BVH sees the pulled surface
+    let again = s.pick(origin, Vec3::new(0.0, 0.0, -1.0)).unwrap();
+    assert!(
+        (again.hit.point.z - (pick.hit.point.z + 0.1)).abs() < 5e-3,
+        "{} vs {}",
+        again.hit.point.z,
+        pick.hit.point.z
+    );
+    s.mark_saved();
+    assert!(!s.is_modified());
+    assert!(s.undo());
+    assert!(s.is_modified());
+    assert!(s.redo());
+    assert!(!s.is_modified());
+    // undo, then a different stroke: same depth of history, different geometry
+    assert!(s.undo());
+    s.begin_stroke(pick, shape(0.1, 0.0, 0.0)).unwrap();
+    s.drag(Vec3::new(0.05, 0.0, 0.0)).unwrap();
+    s.end_stroke();
+    assert!(s.is_modified());
+}

@@ -9,6 +9,7 @@
 
 mod accessor;
 mod container;
+pub mod test_util;
 
 use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 use super::geometry::{Geometry, Instance, VertexSet};
@@ -19,6 +20,11 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 pub use container::OutputKind;
+
+/// A GLB file from a glTF JSON value and its BIN chunk.
+pub fn glb_bytes(json: &Value, bin: &[u8]) -> Result<Vec<u8>, String> {
+    container::write_glb(json, bin)
+}
 
 /// Extensions that change how geometry is stored, which we cannot decode.
 const COMPRESSION: [(&str, &str); 3] = [
@@ -262,8 +268,12 @@ fn build_geometry(
     let mut normal_links = Vec::new();
     let mut tangent_links = Vec::new();
     let mut instances = Vec::new();
-    let mut stack: Vec<(usize, Mat4, usize)> =
-        roots.into_iter().map(|r| (r, Mat4::IDENTITY, 0)).collect();
+    // depth-first in file order: sets and instances are numbered as the scene lists them
+    let mut stack: Vec<(usize, Mat4, usize)> = roots
+        .into_iter()
+        .rev()
+        .map(|r| (r, Mat4::IDENTITY, 0))
+        .collect();
     while let Some((n, parent, depth)) = stack.pop() {
         if depth > 1000 {
             return Err(bad("the node hierarchy has a cycle".into()));
@@ -272,7 +282,11 @@ fn build_geometry(
             .get(n)
             .ok_or_else(|| bad(format!("node {n} does not exist")))?;
         let world = parent * node_transform(node).map_err(|e| bad(format!("node {n}: {e}")))?;
-        for c in array(node, "children").iter().filter_map(Value::as_u64) {
+        for c in array(node, "children")
+            .iter()
+            .rev()
+            .filter_map(Value::as_u64)
+        {
             stack.push((c as usize, world, depth + 1));
         }
         let Some(m) = get_u64(node, "mesh") else {

@@ -1,0 +1,196 @@
+//! `kelvin-sculpt bench --mesh FILE` (or a generated 1M-vertex sphere): the document pipeline's
+//! medians: import, BVH build, pick, one stroke update at ~10% influence, stroke end, export.
+
+use crate::document::Document;
+use crate::document::bvh::Bvh;
+use crate::document::history::History;
+use crate::document::stroke::{CULL_TOLERANCE, Stroke};
+use anyhow::{Context, Result};
+use glam::Vec3;
+use kelvinlets::{BrushShape, Falloff, Material};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn time_ms(f: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    f();
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Writes a UV sphere of about `vertices` vertices as a GLB (float32 positions, u32 indices).
+pub fn write_sphere_glb(path: &Path, vertices: usize) -> Result<()> {
+    let n = ((vertices as f64).sqrt() as usize).max(3);
+    let (rings, segments) = (n, n);
+    let mut positions = Vec::with_capacity(rings * segments);
+    for i in 0..rings {
+        let theta = std::f32::consts::PI * (i as f32 + 0.5) / rings as f32;
+        for j in 0..segments {
+            let phi = std::f32::consts::TAU * j as f32 / segments as f32;
+            positions.push(Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            ));
+        }
+    }
+    let mut indices: Vec<u32> = Vec::with_capacity(rings * segments * 6);
+    for i in 0..rings - 1 {
+        for j in 0..segments {
+            let a = (i * segments + j) as u32;
+            let b = (i * segments + (j + 1) % segments) as u32;
+            let (c, d) = (a + segments as u32, b + segments as u32);
+            indices.extend_from_slice(&[a, c, b, b, c, d]);
+        }
+    }
+    let mut bin: Vec<u8> = Vec::with_capacity(positions.len() * 12 + indices.len() * 4);
+    for p in &positions {
+        for x in p.to_array() {
+            bin.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    let index_offset = bin.len();
+    for i in &indices {
+        bin.extend_from_slice(&i.to_le_bytes());
+    }
+    let json = serde_json::json!({
+        "asset": { "version": "2.0", "generator": "kelvin-sculpt bench" },
+        "scene": 0,
+        "scenes": [{ "nodes": [0] }],
+        "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0 }, "indices": 1 }] }],
+        "buffers": [{ "byteLength": bin.len() }],
+        "bufferViews": [
+            { "buffer": 0, "byteOffset": 0, "byteLength": index_offset, "target": 34962 },
+            { "buffer": 0, "byteOffset": index_offset, "byteLength": bin.len() - index_offset, "target": 34963 }
+        ],
+        "accessors": [
+            { "bufferView": 0, "componentType": 5126, "count": positions.len(), "type": "VEC3",
+              "min": [-1.0, -1.0, -1.0], "max": [1.0, 1.0, 1.0] },
+            { "bufferView": 1, "componentType": 5125, "count": indices.len(), "type": "SCALAR" }
+        ]
+    });
+    let bytes = crate::document::gltf::glb_bytes(&json, &bin).map_err(anyhow::Error::msg)?;
+    std::fs::write(path, bytes).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Runs the pipeline benchmark and prints a table.
+pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result<()> {
+    let scratch = std::env::temp_dir().join(format!("kelvin-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch)?;
+    let path: PathBuf = match mesh {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let p = scratch.join("sphere.glb");
+            write_sphere_glb(&p, vertices)?;
+            p
+        }
+    };
+    let mut import = Vec::new();
+    let mut doc = None;
+    for _ in 0..3 {
+        let mut loaded = None;
+        import.push(time_ms(|| {
+            loaded = Some(Document::open(&path, &mut |_| {}))
+        }));
+        doc = Some(loaded.context("loaded")??);
+    }
+    let mut doc = doc.context("loaded")?;
+    let g = &mut doc.geometry;
+    let mut build = Vec::new();
+    let mut bvh = None;
+    for _ in 0..5 {
+        build.push(time_ms(|| {
+            bvh = Some(Bvh::build(&g.world_positions, &g.world_triangles))
+        }));
+    }
+    let mut bvh = bvh.context("built")?;
+    let (lo, hi) = g.bounds().context("the mesh has no extent")?;
+    let center = (lo + hi) * 0.5;
+    let size = (hi - lo).length();
+    // rays from outside towards the middle, fanned a little
+    let mut picks = Vec::new();
+    let mut hit = None;
+    for k in 0..200 {
+        let a = k as f32 * 0.031;
+        let origin = center + Vec3::new(a.cos(), 0.3 * a.sin(), a.sin()) * size * 2.0;
+        let dir = center - origin + Vec3::new(0.0, size * 0.01 * (k % 7) as f32, 0.0);
+        picks.push(time_ms(|| {
+            hit = bvh.raycast(
+                &g.world_positions,
+                &g.world_triangles,
+                origin,
+                dir,
+                f32::INFINITY,
+            )
+        }));
+    }
+    let grab = hit.map(|h| h.point).unwrap_or(hi);
+    // ε so that the influence radius holds about 10% of the vertices
+    let unit = BrushShape::new(1.0, Material::default(), Falloff::default())?;
+    let reach_per_eps = unit.influence_radius(CULL_TOLERANCE)?;
+    let mut dists: Vec<f32> = g
+        .world_positions
+        .iter()
+        .map(|p| (*p - grab).length())
+        .collect();
+    let tenth = dists.len() / 10;
+    dists.select_nth_unstable_by(tenth, f32::total_cmp);
+    let eps = dists[tenth] as f64 / reach_per_eps;
+    let shape = BrushShape::new(eps, Material::default(), Falloff::default())?;
+    let (mut updates, mut ends) = (Vec::new(), Vec::new());
+    let mut history = History::default();
+    let mut affected = 0;
+    for s in 0..5 {
+        let mut stroke = Stroke::begin(g, shape.clone(), grab, None)?;
+        affected = stroke.num_affected();
+        for k in 1..=6 {
+            let d = Vec3::new(0.0, 0.01 * k as f32, 0.005 * s as f32) * size;
+            let mut r = Ok(());
+            updates.push(time_ms(|| r = stroke.update(g, d)));
+            r?;
+        }
+        ends.push(time_ms(|| {
+            bvh.refit(&g.world_positions, &g.world_triangles);
+            history.push(stroke.end(g));
+        }));
+    }
+    let ext = path
+        .extension()
+        .map_or_else(|| "glb".into(), |e| e.to_string_lossy().into_owned());
+    let mut export = Vec::new();
+    for k in 0..3 {
+        let target = scratch.join(format!("out{k}.{ext}"));
+        let mut r = Ok(());
+        export.push(time_ms(|| r = doc.save(&target, true)));
+        r?;
+    }
+    let g = &doc.geometry;
+    writeln!(
+        out,
+        "{}: {} world vertices, {} triangles; stroke touches {affected} vertices ({:.1}%)",
+        path.display(),
+        g.num_world_vertices(),
+        g.world_triangles.len(),
+        100.0 * affected as f64 / g.num_world_vertices().max(1) as f64
+    )?;
+    writeln!(out, "{:<28} {:>10}", "step", "median ms")?;
+    for (name, v) in [
+        ("import", median(import)),
+        ("bvh build", median(build)),
+        ("pick (one ray)", median(picks)),
+        ("stroke update (deform+normals)", median(updates)),
+        ("stroke end (refit+history)", median(ends)),
+        ("export", median(export)),
+    ] {
+        writeln!(out, "{name:<28} {v:>10.3}")?;
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
+    Ok(())
+}

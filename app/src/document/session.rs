@@ -1,0 +1,129 @@
+//! A document being sculpted: the document, its picking BVH, its undo history and the stroke in
+//! progress. This is the whole surface the GUI drives; it has no GUI dependency itself.
+
+use super::Document;
+use super::bvh::{Bvh, Hit};
+use super::history::History;
+use super::stroke::Stroke;
+use glam::Vec3;
+use kelvinlets::{BrushShape, ParamError};
+
+/// A hit on the world mesh, with the instance it belongs to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pick {
+    /// The triangle hit, its point and normal.
+    pub hit: Hit,
+    /// Which instance the triangle belongs to.
+    pub instance: usize,
+}
+
+/// See the module docs.
+#[derive(Debug)]
+pub struct Session {
+    /// The open file.
+    pub document: Document,
+    /// Picking structure over the world triangles (refit after each change).
+    pub bvh: Bvh,
+    /// Undo and redo.
+    pub history: History,
+    stroke: Option<Stroke>,
+    saved_state: u64,
+}
+
+impl Session {
+    /// Builds the BVH for `document`.
+    pub fn new(document: Document) -> Self {
+        let g = &document.geometry;
+        let bvh = Bvh::build(&g.world_positions, &g.world_triangles);
+        Self {
+            document,
+            bvh,
+            history: History::default(),
+            stroke: None,
+            saved_state: 0,
+        }
+    }
+
+    /// Nearest surface point along the ray `origin + t·direction`, t ≥ 0.
+    pub fn pick(&self, origin: Vec3, direction: Vec3) -> Option<Pick> {
+        let g = &self.document.geometry;
+        let hit = self.bvh.raycast(
+            &g.world_positions,
+            &g.world_triangles,
+            origin,
+            direction,
+            f32::INFINITY,
+        )?;
+        let instance = *g.triangle_instance.get(hit.triangle as usize)? as usize;
+        Some(Pick { hit, instance })
+    }
+
+    /// Starts a stroke at a picked point (ends any stroke in progress first).
+    pub fn begin_stroke(&mut self, at: Pick, shape: BrushShape) -> Result<(), ParamError> {
+        self.end_stroke();
+        self.stroke = Some(Stroke::begin(
+            &self.document.geometry,
+            shape,
+            at.hit.point,
+            Some(at.instance),
+        )?);
+        Ok(())
+    }
+
+    /// Moves the grabbed point to start + `displacement` (world space).
+    pub fn drag(&mut self, displacement: Vec3) -> Result<(), ParamError> {
+        match &mut self.stroke {
+            Some(stroke) => stroke.update(&mut self.document.geometry, displacement),
+            None => Ok(()),
+        }
+    }
+
+    /// Whether a stroke is in progress.
+    pub fn is_stroking(&self) -> bool {
+        self.stroke.is_some()
+    }
+
+    /// Ends the stroke in progress: refits the BVH and records one undo step.
+    pub fn end_stroke(&mut self) {
+        if let Some(stroke) = self.stroke.take() {
+            let g = &self.document.geometry;
+            self.bvh.refit(&g.world_positions, &g.world_triangles);
+            self.history.push(stroke.end(g));
+        }
+    }
+
+    /// Undoes the last stroke; false when there is nothing to undo.
+    pub fn undo(&mut self) -> bool {
+        self.end_stroke();
+        let done = self.history.undo(&mut self.document.geometry);
+        if done {
+            self.refit();
+        }
+        done
+    }
+
+    /// Redoes the last undone stroke; false when there is nothing to redo.
+    pub fn redo(&mut self) -> bool {
+        self.end_stroke();
+        let done = self.history.redo(&mut self.document.geometry);
+        if done {
+            self.refit();
+        }
+        done
+    }
+
+    fn refit(&mut self) {
+        let g = &self.document.geometry;
+        self.bvh.refit(&g.world_positions, &g.world_triangles);
+    }
+
+    /// Whether there are edits since the last save (or the load).
+    pub fn is_modified(&self) -> bool {
+        self.stroke.is_some() || self.history.state_id() != self.saved_state
+    }
+
+    /// Marks the current state as saved.
+    pub fn mark_saved(&mut self) {
+        self.saved_state = self.history.state_id();
+    }
+}
