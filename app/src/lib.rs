@@ -1,7 +1,10 @@
 //! Kelvin Sculpt: physically based sculpting with Sharp Kelvinlets.
 //!
-//! The program is a library plus a thin `main.rs`. This crate now holds the headless command
-//! line ([`cli`]); the mesh document and the window build on the same library.
+//! The program is a library plus a thin `main.rs`: the GUI-free [`document`] (mesh, IO,
+//! picking, strokes, history), the headless command line ([`cli`]), the wgpu [`render`]er and
+//! the egui [`ui`], which only turns input into calls on the document.
 
 pub mod cli;
 pub mod document;
+pub mod render;
+pub mod ui;

@@ -16,9 +16,11 @@ use std::process::ExitCode;
 #[derive(Debug, Parser)]
 #[command(name = "kelvin-sculpt", version, about)]
 pub struct Cli {
-    /// What to do.
+    /// What to do; with none, open the sculpting window.
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
+    /// A mesh to open in the window (.obj, .gltf, .glb); without one, the built-in Spot.
+    pub file: Option<std::path::PathBuf>,
 }
 
 /// The subcommands.
@@ -47,10 +49,13 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let mut stdout = std::io::stdout().lock();
     let result = match cli.command {
-        Command::Profile(args) => profile::run(&args, &mut stdout),
-        Command::Bench(args) => bench::run(&args, &mut stdout),
-        Command::Info(args) => info::run(&args, &mut stdout),
-        Command::Apply(args) => apply::run(&args, &mut stdout),
+        None => crate::ui::app::run(cli.file),
+        Some(command) => match command {
+            Command::Profile(args) => profile::run(&args, &mut stdout),
+            Command::Bench(args) => bench::run(&args, &mut stdout),
+            Command::Info(args) => info::run(&args, &mut stdout),
+            Command::Apply(args) => apply::run(&args, &mut stdout),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

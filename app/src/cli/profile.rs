@@ -114,7 +114,7 @@ mod tests {
                 .chain(std::iter::once("profile"))
                 .chain(args.iter().copied()),
         )?;
-        let crate::cli::Command::Profile(p) = cli.command else {
+        let Some(crate::cli::Command::Profile(p)) = cli.command else {
             unreachable!("parsed the profile subcommand")
         };
         let mut buf = Vec::new();

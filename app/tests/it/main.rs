@@ -5,5 +5,6 @@
 
 mod document;
 mod fixtures;
+mod panel;
 mod strokes;
 mod synthetic;

@@ -1,0 +1,189 @@
+//! The brush panel: sliders for ε, ν, sharpness and locality, the presets, and a live plot of
+//! the brush's profile.
+
+use egui_plot::{Line, Plot, PlotPoints};
+use kelvinlets::{BrushShape, Falloff, Material};
+use serde::{Deserialize, Serialize};
+
+/// The brush as the user set it; persisted between runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BrushSettings {
+    /// ε as a fraction of the mesh's bounding-box diagonal (so it suits any mesh size).
+    pub eps_fraction: f64,
+    /// Poisson ratio ν.
+    pub nu: f64,
+    /// 0 smooth … 1 cusped.
+    pub sharpness: f64,
+    /// 0 Kelvinlet … 1 Laplacian … 2 bi-Laplacian.
+    pub locality: f64,
+    /// A 2017 multi-scale preset instead of the sharp blend.
+    pub triscale: bool,
+    /// Show the log-log plot of |P| instead of the linear profile.
+    pub log_plot: bool,
+}
+
+impl Default for BrushSettings {
+    fn default() -> Self {
+        Self {
+            eps_fraction: 0.05,
+            nu: 0.4,
+            sharpness: 0.0,
+            locality: 1.0,
+            triscale: false,
+            log_plot: false,
+        }
+    }
+}
+
+/// A named preset: (label, sharpness, locality, tri-scale).
+pub const PRESETS: [(&str, f64, f64, bool); 6] = [
+    ("Kelvinlet", 0.0, 0.0, false),
+    ("Cusped", 1.0, 0.0, false),
+    ("Laplacian", 0.0, 1.0, false),
+    ("Bi-Laplacian", 0.0, 2.0, false),
+    ("Cusped Bi-Laplacian", 1.0, 2.0, false),
+    ("Tri-scale (2017)", 0.0, 0.0, true),
+];
+
+impl BrushSettings {
+    /// ε in world units for a mesh of bounding-box diagonal `diagonal`.
+    pub fn eps(&self, diagonal: f64) -> f64 {
+        self.eps_fraction * diagonal.max(1e-9)
+    }
+
+    /// The kernel blend.
+    pub fn falloff(&self) -> Falloff {
+        if self.triscale {
+            Falloff::TriScale
+        } else {
+            Falloff::Sharp {
+                sharpness: self.sharpness.clamp(0.0, 1.0),
+                locality: self.locality.clamp(0.0, 2.0),
+            }
+        }
+    }
+
+    /// The validated brush (sliders keep every value in range).
+    pub fn shape(&self, diagonal: f64) -> BrushShape {
+        let material = Material::new(1.0, self.nu.clamp(0.0, 0.5)).unwrap_or_default();
+        BrushShape::new(self.eps(diagonal), material, self.falloff())
+            .or_else(|_| BrushShape::new(1.0, material, Falloff::default()))
+            .expect("the default brush is valid")
+    }
+
+    /// Applies preset `i` of [`PRESETS`].
+    pub fn apply_preset(&mut self, i: usize) {
+        if let Some(&(_, s, l, tri)) = PRESETS.get(i) {
+            self.sharpness = s;
+            self.locality = l;
+            self.triscale = tri;
+        }
+    }
+
+    /// Which preset the settings match, if any.
+    pub fn preset(&self) -> Option<usize> {
+        PRESETS.iter().position(|&(_, s, l, tri)| {
+            tri == self.triscale && (tri || (s == self.sharpness && l == self.locality))
+        })
+    }
+}
+
+/// The panel; returns true when a setting changed.
+pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) -> bool {
+    let before = *settings;
+    ui.heading("Brush");
+    let mut eps_world = settings.eps(diagonal);
+    let (lo, hi) = (diagonal * 1e-3, diagonal * 0.5);
+    ui.add(
+        egui::Slider::new(&mut eps_world, lo..=hi)
+            .logarithmic(true)
+            .text("scale ε"),
+    );
+    settings.eps_fraction = eps_world / diagonal.max(1e-9);
+    ui.add(egui::Slider::new(&mut settings.nu, 0.0..=0.5).text("Poisson ν"));
+    ui.add_enabled_ui(!settings.triscale, |ui| {
+        ui.add(egui::Slider::new(&mut settings.sharpness, 0.0..=1.0).text("sharpness"));
+        ui.add(egui::Slider::new(&mut settings.locality, 0.0..=2.0).text("locality"));
+    });
+    ui.label("sharpness: smooth to cusped; locality: Kelvinlet, Laplacian, bi-Laplacian");
+    ui.separator();
+    ui.label("Presets");
+    ui.horizontal_wrapped(|ui| {
+        let current = settings.preset();
+        for (i, (name, ..)) in PRESETS.iter().enumerate() {
+            if ui.selectable_label(current == Some(i), *name).clicked() {
+                settings.apply_preset(i);
+            }
+        }
+    });
+    ui.separator();
+    ui.horizontal(|ui| {
+        ui.label("Profile P(x)/P(0)");
+        ui.checkbox(&mut settings.log_plot, "log-log |P|");
+    });
+    profile_plot_ui(ui, settings, diagonal);
+    *settings != before
+}
+
+fn profile_plot_ui(ui: &mut egui::Ui, settings: &BrushSettings, diagonal: f64) {
+    let shape = settings.shape(diagonal);
+    let eps = shape.eps();
+    let points: Vec<[f64; 2]> = if settings.log_plot {
+        (0..=240)
+            .map(|i| {
+                let x = eps * 10f64.powf(-2.0 + 5.0 * i as f64 / 240.0);
+                [(x / eps).log10(), shape.profile(x).abs().max(1e-30).log10()]
+            })
+            .collect()
+    } else {
+        (0..=400)
+            .map(|i| {
+                let x = eps * (-5.0 + 10.0 * i as f64 / 400.0);
+                [x / eps, shape.profile(x)]
+            })
+            .collect()
+    };
+    let (x_label, y_label) = if settings.log_plot {
+        ("log₁₀ x/ε", "log₁₀ |P|")
+    } else {
+        ("x/ε", "P/P(0)")
+    };
+    Plot::new("profile")
+        .height(180.0)
+        .x_axis_label(x_label)
+        .y_axis_label(y_label)
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            plot.line(Line::new("profile", PlotPoints::from(points)))
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_set_the_blend_and_are_recognised() {
+        let mut s = BrushSettings::default();
+        for i in 0..PRESETS.len() {
+            s.apply_preset(i);
+            assert_eq!(s.preset(), Some(i));
+        }
+        s.apply_preset(4);
+        assert_eq!(
+            s.falloff(),
+            Falloff::Sharp {
+                sharpness: 1.0,
+                locality: 2.0
+            }
+        );
+    }
+
+    #[test]
+    fn eps_follows_the_mesh_size() {
+        let s = BrushSettings::default();
+        assert!((s.eps(10.0) - 0.5).abs() < 1e-12);
+        assert!((s.shape(10.0).eps() - 0.5).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,6 @@
+//! The window: egui only, no mesh edits of its own. Widgets and input turn into calls on the
+//! document [`Session`](crate::document::session::Session); the renderer only reads the mesh.
+
+pub mod app;
+pub mod brush_panel;
+pub mod camera;
