@@ -74,6 +74,7 @@ pub struct SculptApp {
     frame_ms: f64,
     last_frame: Option<Instant>,
     title: String,
+    diagonal: f64,
 }
 
 impl SculptApp {
@@ -115,6 +116,7 @@ impl SculptApp {
             frame_ms: 0.0,
             last_frame: None,
             title: String::new(),
+            diagonal: 1.0,
         }
     }
 
@@ -127,6 +129,7 @@ impl SculptApp {
     pub fn set_session(&mut self, session: Session) {
         if let Some((lo, hi)) = session.document.geometry.bounds() {
             self.camera.frame(lo, hi);
+            self.diagonal = ((hi - lo).length() as f64).max(1e-9);
         }
         self.session = Some(session);
         self.mesh_version += 1;
@@ -170,11 +173,10 @@ impl SculptApp {
         }
     }
 
+    /// The mesh's bounding-box diagonal as loaded: ε is set relative to it, so it is measured
+    /// once per document (not per frame, and the brush does not resize as the mesh is pulled).
     fn diagonal(&self) -> f64 {
-        self.session
-            .as_ref()
-            .and_then(|s| s.document.geometry.bounds())
-            .map_or(1.0, |(lo, hi)| (hi - lo).length() as f64)
+        self.diagonal
     }
 
     /// Undo (Ctrl+Z).
