@@ -14,6 +14,11 @@ if [ ! -d tests/validator/node_modules/gltf-validator ]; then
   npm ci --prefix tests/validator --no-audit --no-fund
 fi
 
+# The window tests and image snapshots render through wgpu on lavapipe (Vulkan on the CPU).
+if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json >/dev/null 2>&1; then
+  apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers
+fi
+
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo test --workspace --locked

@@ -2,7 +2,7 @@
 //!
 //! The binary belongs to another workspace member, so Cargo does not build it for this crate's
 //! tests; [`binary`] builds it once (a no-op when it is up to date) in the same target
-//! directory and profile as the running test.
+//! directory, profile and feature set as the running test.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -24,16 +24,13 @@ pub fn binary() -> &'static PathBuf {
             .parent()
             .expect("target dir above the profile dir");
         let cargo = option_env!("CARGO").unwrap_or("cargo");
+        // The same build `cargo test --workspace` makes, so under it this is a no-op. A plain
+        // `cargo build -p kelvin-sculpt` would resolve features without the dev-dependencies
+        // and in the dev profile, rebuilding the egui stack and overwriting the test build's
+        // binary at the same path.
         let mut build = Command::new(cargo);
         build
-            .args([
-                "build",
-                "--quiet",
-                "-p",
-                "kelvin-sculpt",
-                "--bin",
-                "kelvin-sculpt",
-            ])
+            .args(["test", "--workspace", "--no-run", "--quiet"])
             .arg("--target-dir")
             .arg(target_dir)
             .current_dir(env!("CARGO_MANIFEST_DIR"));

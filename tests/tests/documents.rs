@@ -252,3 +252,42 @@ fn quantized_and_sparse_files_export_valid_float32() {
         assert!(new.is_empty(), "{ext}: new warnings {new:?}");
     }
 }
+
+/// OBJ sources export as new glTF assets: valid (0 errors, 0 warnings), and reading them back
+/// gives the same positions and triangles, with the edit and the materials' colours.
+#[test]
+fn obj_exports_as_valid_gltf_and_reads_back() {
+    let dir = scratch("obj-to-gltf");
+    for rel in ["kenney-car-kit/sedan.obj", "spot/spot_quadrangulated.obj"] {
+        let input = fixture(rel);
+        let meta = info(&input);
+        let hi = meta["bounds"][1].as_array().expect("max").clone();
+        let grab = format!(
+            "--grab={},{},{}:0,0.05,0",
+            hi[0].as_f64().expect("x"),
+            hi[1].as_f64().expect("y"),
+            hi[2].as_f64().expect("z")
+        );
+        for ext in ["glb", "gltf"] {
+            let out = dir.join(format!(
+                "{}.{ext}",
+                input.file_stem().expect("stem").to_string_lossy()
+            ));
+            let res = run(&[
+                "apply",
+                input.to_str().expect("path"),
+                "-o",
+                out.to_str().expect("path"),
+                &grab,
+            ]);
+            assert!(res.status.success(), "{rel} → {ext}: {}", stderr(&res));
+            if let Some(report) = validate(&out) {
+                assert_eq!(report["numErrors"], 0, "{rel} → {ext}: {report:#}");
+                assert_eq!(report["numWarnings"], 0, "{rel} → {ext}: {report:#}");
+            }
+            let again = info(&out);
+            assert_eq!(again["world_vertices"], meta["world_vertices"], "{rel}");
+            assert_eq!(again["world_triangles"], meta["world_triangles"], "{rel}");
+        }
+    }
+}

@@ -223,7 +223,8 @@ pub struct Instance {
     pub local_from_world: Mat4,
     /// The instance's triangles: a range of `sets[set].triangles`.
     pub triangles: Range<usize>,
-    /// Index of this instance's first vertex in the world arrays (it has all of its set's).
+    /// Index of this instance's first vertex in the world arrays: it has all of its set's,
+    /// shared with the other instances of the same set and placement.
     pub world_offset: u32,
     /// A name for messages and `info` (node and primitive).
     pub label: String,
@@ -232,6 +233,41 @@ pub struct Instance {
 impl Instance {
     fn normal_matrix(&self) -> Mat3 {
         Mat3::from_mat4(self.world_from_local).inverse().transpose()
+    }
+}
+
+/// Sorted indices as ranges; a hole of at most `gap` indices is bridged (so one upload covers
+/// both sides).
+pub fn merge_runs(sorted: &[u32], gap: u32) -> Vec<Range<u32>> {
+    let mut runs: Vec<Range<u32>> = Vec::new();
+    for &i in sorted {
+        match runs.last_mut() {
+            Some(r) if i <= r.end.saturating_add(gap) => r.end = r.end.max(i + 1),
+            _ => runs.push(i..i + 1),
+        }
+    }
+    runs
+}
+
+/// A material as the viewport draws it: the file's name for it and its base colour.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Surface {
+    /// The material's name in the file (empty when it had none).
+    pub name: String,
+    /// Linear RGBA (glTF `baseColorFactor`, OBJ `Kd`); textures are not drawn.
+    pub base_color: [f32; 4],
+}
+
+impl Surface {
+    /// The colour of surfaces whose file names no material: a light clay.
+    pub const CLAY: [f32; 4] = [0.57, 0.51, 0.45, 1.0];
+
+    /// A named surface in the default colour.
+    pub fn clay(name: impl Into<String>) -> Self {
+        Self {
+            name: name.into(),
+            base_color: Self::CLAY,
+        }
     }
 }
 
@@ -250,16 +286,30 @@ pub struct Geometry {
     pub world_triangles: Vec<[u32; 3]>,
     /// Instance of each world triangle.
     pub triangle_instance: Vec<u32>,
+    /// The materials (at least one).
+    pub surfaces: Vec<Surface>,
+    /// Surface of each world triangle (an index into `surfaces`).
+    pub triangle_surface: Vec<u32>,
 }
 
 impl Geometry {
     /// Lays out the world mesh for `sets` placed by `instances` (whose `world_offset` is
     /// assigned here).
     pub fn new(sets: Vec<VertexSet>, mut instances: Vec<Instance>) -> Self {
+        // Instances with the same set and placement (a mesh's primitives sharing one POSITION
+        // accessor) share their world vertices: one surface, not one copy per material.
         let mut offset = 0u32;
+        let mut placed: HashMap<(usize, [u32; 16]), u32> = HashMap::new();
         for inst in &mut instances {
-            inst.world_offset = offset;
-            offset += sets[inst.set].positions.len() as u32;
+            let key = (
+                inst.set,
+                inst.world_from_local.to_cols_array().map(f32::to_bits),
+            );
+            inst.world_offset = *placed.entry(key).or_insert_with(|| {
+                let at = offset;
+                offset += sets[inst.set].positions.len() as u32;
+                at
+            });
         }
         let mut world_triangles = Vec::new();
         let mut triangle_instance = Vec::new();
@@ -270,6 +320,8 @@ impl Geometry {
             }
         }
         let mut geometry = Self {
+            surfaces: vec![Surface::clay("")],
+            triangle_surface: vec![0; world_triangles.len()],
             world_positions: vec![Vec3::ZERO; offset as usize],
             world_normals: vec![Vec3::Z; offset as usize],
             sets,
@@ -281,6 +333,31 @@ impl Geometry {
             geometry.refresh_instance(i, None);
         }
         geometry
+    }
+
+    /// Sets the materials: `surface_of(instance, triangle of its set)` names each world
+    /// triangle's surface. Out-of-range indices fall back to a clay surface appended here, so a
+    /// bad material reference in a file never stops it from loading.
+    pub fn set_surfaces(
+        &mut self,
+        mut surfaces: Vec<Surface>,
+        surface_of: impl Fn(usize, usize) -> Option<u32>,
+    ) {
+        let fallback = surfaces.len() as u32;
+        let mut used_fallback = false;
+        let mut out = Vec::with_capacity(self.world_triangles.len());
+        for (i, inst) in self.instances.iter().enumerate() {
+            for t in inst.triangles.clone() {
+                let s = surface_of(i, t).filter(|&s| (s as usize) < surfaces.len());
+                used_fallback |= s.is_none();
+                out.push(s.unwrap_or(fallback));
+            }
+        }
+        if used_fallback || surfaces.is_empty() {
+            surfaces.push(Surface::clay(""));
+        }
+        self.surfaces = surfaces;
+        self.triangle_surface = out;
     }
 
     /// Recomputes instance `i`'s world positions and normals from its set (all vertices, or
@@ -319,13 +396,46 @@ impl Geometry {
         }
     }
 
-    /// Refreshes every instance of `set` at `vertices`.
+    /// Refreshes every instance of `set` at `vertices` (once per distinct world copy).
     pub fn refresh_set(&mut self, set: usize, vertices: &[u32]) {
+        let mut done = Vec::new();
         for i in 0..self.instances.len() {
-            if self.instances[i].set == set {
+            let inst = &self.instances[i];
+            if inst.set == set && !done.contains(&inst.world_offset) {
+                done.push(inst.world_offset);
                 self.refresh_instance(i, Some(vertices));
             }
         }
+    }
+
+    /// World positions as loaded (each instance's set's `original`, placed): what the
+    /// displacement heat map measures against.
+    pub fn world_original_positions(&self) -> Vec<Vec3> {
+        let mut out = vec![Vec3::ZERO; self.world_positions.len()];
+        for inst in &self.instances {
+            let set = &self.sets[inst.set];
+            let off = inst.world_offset as usize;
+            let m = inst.world_from_local;
+            out[off..off + set.original.len()]
+                .par_iter_mut()
+                .zip(&set.original)
+                .for_each(|(w, &p)| *w = m.transform_point3(p));
+        }
+        out
+    }
+
+    /// The world vertices of every instance of `set` at `vertices`, as sorted runs (bridging
+    /// holes of at most `gap`; see [`merge_runs`]).
+    pub fn world_runs(&self, set: usize, vertices: &[u32], gap: u32) -> Vec<Range<u32>> {
+        let mut world: Vec<u32> = self
+            .instances
+            .iter()
+            .filter(|inst| inst.set == set)
+            .flat_map(|inst| vertices.iter().map(move |&v| inst.world_offset + v))
+            .collect();
+        world.sort_unstable();
+        world.dedup();
+        merge_runs(&world, gap)
     }
 
     /// Number of world vertices.
@@ -419,6 +529,15 @@ mod tests {
     }
 
     #[test]
+    fn runs_cover_exactly_the_indices_up_to_the_gap() {
+        assert_eq!(merge_runs(&[], 4), Vec::<Range<u32>>::new());
+        assert_eq!(merge_runs(&[3, 4, 5, 9], 0), [3..6, 9..10]);
+        assert_eq!(merge_runs(&[3, 4, 5, 9], 2), [3..6, 9..10]);
+        assert_eq!(merge_runs(&[3, 4, 5, 9], 3), [3..10]);
+        assert_eq!(merge_runs(&[0, 0, 2], 0), [0..1, 2..3]);
+    }
+
+    #[test]
     fn linked_instances_follow_their_set() {
         let (p, t) = quad();
         let set = VertexSet::new(p, t, None);
@@ -432,11 +551,22 @@ mod tests {
             label: String::new(),
         };
         let mut g = Geometry::new(vec![set], vec![inst(Mat4::IDENTITY), inst(m)]);
+        assert_eq!(g.triangle_surface, [0; 4]);
+        let red = Surface {
+            name: "red".into(),
+            base_color: [1.0, 0.0, 0.0, 1.0],
+        };
+        // instance 1's second triangle names a material that does not exist
+        g.set_surfaces(vec![red.clone()], |i, t| Some((i * t) as u32));
+        assert_eq!(g.triangle_surface, [0, 0, 0, 1]);
+        assert_eq!(g.surfaces, [red, Surface::clay("")]);
         assert_eq!(g.world_positions.len(), 8);
         assert_eq!(g.world_triangles.len(), 4);
         g.sets[0].positions[2].z = 1.0;
         g.refresh_set(0, &[2]);
         assert_eq!(g.world_positions[2], Vec3::new(1.0, 1.0, 1.0));
         assert_eq!(g.world_positions[6], Vec3::new(6.0, 1.0, 1.0));
+        assert_eq!(g.world_runs(0, &[2], 0), [2..3, 6..7]);
+        assert_eq!(g.world_original_positions()[6], Vec3::new(6.0, 1.0, 0.0));
     }
 }

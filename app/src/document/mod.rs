@@ -3,6 +3,7 @@
 //! No GUI here. [`Document::open`] reads OBJ, glTF or GLB; [`Document::save`] writes any of
 //! them (glTF/GLB losslessly from a glTF source; OBJ line for line from an OBJ source).
 
+pub mod builtin;
 pub mod bvh;
 pub mod error;
 pub mod geometry;
@@ -12,9 +13,10 @@ pub mod obj;
 pub mod save;
 pub mod session;
 pub mod stroke;
+pub mod subdivide;
 
 pub use error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
-pub use geometry::{Geometry, Instance, VertexSet};
+pub use geometry::{Geometry, Instance, Surface, VertexSet};
 
 use std::path::{Path, PathBuf};
 
@@ -91,7 +93,12 @@ impl Document {
             )
         })?;
         progress(0.05);
-        Self::from_bytes(path, format, bytes, progress)
+        let mut doc = Self::from_bytes(path, format, bytes, progress)?;
+        if let Source::Obj(src) = &doc.source {
+            let folder = path.parent().unwrap_or(Path::new("."));
+            obj::apply_material_libraries(&mut doc.geometry, src, folder);
+        }
+        Ok(doc)
     }
 
     /// Parses file contents as if read from `path`.
@@ -156,12 +163,14 @@ impl Document {
                 let text = obj_from_geometry(&self.geometry);
                 save::write_atomic(out, text.as_bytes(), overwrite)
             }
-            (Source::Obj(_), Format::Gltf | Format::Glb) => Err(SaveError::new(
-                out,
-                SaveErrorKind::Unsupported(
-                    "exporting an OBJ as glTF is not supported yet; export as .obj".into(),
-                ),
-            )),
+            (Source::Obj(_), Format::Gltf | Format::Glb) => {
+                let kind = if format == Format::Glb {
+                    gltf::OutputKind::Binary
+                } else {
+                    gltf::OutputKind::Text
+                };
+                gltf::fresh::export(&self.geometry, out, kind, overwrite)
+            }
         }
     }
 }

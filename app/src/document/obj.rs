@@ -7,7 +7,7 @@
 //! which makes line-exact write-back impossible.
 
 use super::error::{LoadError, LoadErrorKind};
-use super::geometry::{Geometry, Instance, VertexSet};
+use super::geometry::{Geometry, Instance, Surface, VertexSet};
 use glam::{Mat4, Vec3};
 use std::path::Path;
 
@@ -71,6 +71,10 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
     let mut corner_normals = Vec::new();
     let mut material_libraries = Vec::new();
     let (mut num_groups, mut num_faces) = (0, 0);
+    // `usemtl` names in order of first use, and each triangle's index into them
+    let mut material_names: Vec<String> = Vec::new();
+    let mut current_material: Option<u32> = None;
+    let mut triangle_material: Vec<Option<u32>> = Vec::new();
     for (line_no, line) in text.lines().enumerate() {
         let at = |why: String| LoadError::malformed(path, format!("line {}: {why}", line_no + 1));
         let mut fields = line.split_whitespace();
@@ -122,9 +126,21 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
                     let tri = [corners[0], corners[k], corners[k + 1]];
                     triangles.push(tri.map(|c| c.0));
                     corner_normals.push(tri.map(|c| c.1));
+                    triangle_material.push(current_material);
                 }
             }
             Some("mtllib") => material_libraries.extend(fields.map(str::to_owned)),
+            Some("usemtl") => {
+                let name = fields.collect::<Vec<_>>().join(" ");
+                let index = match material_names.iter().position(|n| *n == name) {
+                    Some(i) => i,
+                    None => {
+                        material_names.push(name);
+                        material_names.len() - 1
+                    }
+                };
+                current_material = Some(index as u32);
+            }
             Some("o" | "g") => num_groups += 1,
             _ => {}
         }
@@ -154,7 +170,49 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
         num_faces,
         num_texcoords,
     };
-    Ok((Geometry::new(vec![set], vec![instance]), source))
+    let mut geometry = Geometry::new(vec![set], vec![instance]);
+    geometry.set_surfaces(
+        material_names.into_iter().map(Surface::clay).collect(),
+        |_, t| triangle_material[t],
+    );
+    Ok((geometry, source))
+}
+
+/// Colours the surfaces from the `Kd` lines of the file's `mtllib` libraries, read from
+/// `folder`. A missing or unreadable library is not an error (the surfaces stay clay): an OBJ
+/// is sculptable without its materials. Returns the libraries that could not be read.
+pub fn apply_material_libraries(
+    geometry: &mut Geometry,
+    source: &ObjSource,
+    folder: &Path,
+) -> Vec<String> {
+    let mut missing = Vec::new();
+    for lib in &source.material_libraries {
+        let Ok(text) = std::fs::read_to_string(folder.join(lib)) else {
+            missing.push(lib.clone());
+            continue;
+        };
+        let mut current: Option<usize> = None;
+        for line in text.lines() {
+            let mut fields = line.split_whitespace();
+            match fields.next() {
+                Some("newmtl") => {
+                    let name = fields.collect::<Vec<_>>().join(" ");
+                    current = geometry.surfaces.iter().position(|s| s.name == name);
+                }
+                Some("Kd") => {
+                    if let (Some(i), Ok(kd)) = (current, parse_floats::<3>(&mut fields))
+                        && kd.iter().all(|c| c.is_finite())
+                    {
+                        let [r, g, b] = kd.map(|c| c.clamp(0.0, 1.0));
+                        geometry.surfaces[i].base_color = [r, g, b, 1.0];
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    missing
 }
 
 impl ObjSource {

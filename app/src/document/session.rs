@@ -78,6 +78,11 @@ impl Session {
         }
     }
 
+    /// The world vertices the stroke in progress rewrites (see [`Stroke::world_runs`]).
+    pub fn stroke_runs(&self) -> Option<&[std::ops::Range<u32>]> {
+        self.stroke.as_ref().map(Stroke::world_runs)
+    }
+
     /// Whether a stroke is in progress.
     pub fn is_stroking(&self) -> bool {
         self.stroke.is_some()

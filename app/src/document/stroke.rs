@@ -9,6 +9,7 @@ use super::geometry::{Geometry, NormalRegion};
 use super::history::{Delta, Step};
 use glam::{Mat4, Vec3};
 use kelvinlets::{BrushShape, GrabBrush, ParamError};
+use std::ops::Range;
 
 /// Beyond the influence radius a vertex would move by less than this fraction of the drag.
 pub const CULL_TOLERANCE: f64 = 1e-4;
@@ -30,7 +31,11 @@ pub struct Stroke {
     shape: BrushShape,
     center: Vec3,
     sets: Vec<SetStroke>,
+    world_runs: Vec<Range<u32>>,
 }
+
+/// World vertices closer than this are uploaded as one run (fewer, larger GPU writes).
+const RUN_GAP: u32 = 64;
 
 fn distance_to_box(p: Vec3, lo: Vec3, hi: Vec3) -> f32 {
     (lo - p).max(p - hi).max(Vec3::ZERO).length()
@@ -100,11 +105,23 @@ impl Stroke {
                 start_local,
             });
         }
+        let mut world_runs: Vec<Range<u32>> = sets
+            .iter()
+            .flat_map(|s| geometry.world_runs(s.set, &s.normals.vertices, RUN_GAP))
+            .collect();
+        world_runs.sort_unstable_by_key(|r| r.start);
         Ok(Stroke {
             shape,
             center,
             sets,
+            world_runs,
         })
+    }
+
+    /// The world vertices an update can rewrite (positions or normals), as sorted runs: what
+    /// the viewport re-uploads after each update.
+    pub fn world_runs(&self) -> &[Range<u32>] {
+        &self.world_runs
     }
 
     /// Number of vertices the stroke can move.

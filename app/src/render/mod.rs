@@ -1,17 +1,32 @@
-//! The wgpu side of the viewport: one pipeline that draws the world mesh with smooth shading.
-//! No widgets here. GPU objects are built once and kept in egui-wgpu's callback resources; each
-//! frame hands over a small [`ViewportCallback`] (as egui's `custom3d_wgpu` demo does).
-//! Positions and normals live in separate vertex buffers, so an edit re-uploads only those.
+//! The wgpu side of the viewport. No widgets here. GPU objects are built once and kept in
+//! egui-wgpu's callback resources; each frame hands over a small [`ViewportCallback`] (as
+//! egui's `custom3d_wgpu` demo does). The mesh is drawn into an offscreen target in `prepare`
+//! and copied into egui's pass in `paint` (see [`offscreen`]).
+//!
+//! Positions and normals live in their own vertex buffers, so a stroke re-uploads only the runs
+//! of vertices it rewrote ([`MeshUpload::Runs`]).
 
+pub mod mesh;
+pub mod offscreen;
+
+use crate::document::Geometry;
 use egui_wgpu::wgpu;
-use glam::{Mat4, Vec3, Vec4};
-use std::sync::Arc;
+use glam::{Mat4, Vec3};
+use mesh::{GpuMesh, MeshPipelines};
+use offscreen::Offscreen;
+use std::ops::Range;
+use std::sync::{Arc, Mutex};
 
 /// WGSL source of the mesh shader.
 pub const SHADER: &str = include_str!("shader.wgsl");
+/// WGSL source of the blit shader.
+pub const BLIT_SHADER: &str = include_str!("blit.wgsl");
 
-/// Depth format: egui-wgpu attaches this when `NativeOptions::depth_buffer` is 24.
-pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth24Plus;
+/// Depth format of the offscreen target.
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// The viewport's background (linear RGB).
+pub const BACKGROUND: [f64; 3] = [0.012, 0.013, 0.016];
 
 /// The shader's uniform block.
 #[repr(C)]
@@ -21,191 +36,194 @@ pub struct Uniforms {
     pub clip_from_world: [[f32; 4]; 4],
     /// World → view (for view-space shading).
     pub view_from_world: [[f32; 4]; 4],
-    /// Surface colour (linear RGB, alpha unused).
-    pub base_color: [f32; 4],
+    /// World distance shown as full heat; 0 turns the heat map off.
+    pub heat_scale: f32,
+    /// 1 when the target is not sRGB, so the shader encodes (set in `prepare`).
+    pub encode_srgb: f32,
+    /// Opacity of the wireframe lines.
+    pub wire_alpha: f32,
+    /// Padding to 16 bytes.
+    pub pad: f32,
 }
 
 const _: () = assert!(size_of::<Uniforms>() == 144);
 
 impl Uniforms {
-    /// From the camera matrices and a colour.
-    pub fn new(clip_from_world: Mat4, view_from_world: Mat4, base_color: Vec4) -> Self {
+    /// From the camera matrices and the heat-map scale (0 = off).
+    pub fn new(clip_from_world: Mat4, view_from_world: Mat4, heat_scale: f32) -> Self {
         Self {
             clip_from_world: clip_from_world.to_cols_array_2d(),
             view_from_world: view_from_world.to_cols_array_2d(),
-            base_color: base_color.to_array(),
+            heat_scale,
+            encode_srgb: 0.0,
+            wire_alpha: 0.35,
+            pad: 0.0,
         }
     }
 }
 
-/// Mesh data to upload: all of it (new topology) or new positions and normals only.
+/// Everything drawn of a mesh, laid out for the GPU.
+#[derive(Debug, Clone)]
+pub struct MeshData {
+    /// World positions.
+    pub positions: Vec<Vec3>,
+    /// World normals.
+    pub normals: Vec<Vec3>,
+    /// World positions as loaded (the heat map's reference).
+    pub rest: Vec<Vec3>,
+    /// Triangles grouped by surface.
+    pub triangles: Vec<[u32; 3]>,
+    /// (surface, index range of `triangles`) per draw.
+    pub draws: Vec<(u32, Range<u32>)>,
+    /// Unique edges, for the wireframe.
+    pub edges: Vec<[u32; 2]>,
+    /// Linear RGBA per surface.
+    pub surface_colors: Vec<[f32; 4]>,
+}
+
+impl MeshData {
+    /// The world mesh of `g`.
+    pub fn new(g: &Geometry) -> Self {
+        let (triangles, draws) = mesh::group_by_surface(&g.world_triangles, &g.triangle_surface);
+        Self {
+            positions: g.world_positions.clone(),
+            normals: g.world_normals.clone(),
+            rest: g.world_original_positions(),
+            edges: mesh::unique_edges(&g.world_triangles),
+            triangles,
+            draws,
+            surface_colors: g.surfaces.iter().map(|s| s.base_color).collect(),
+        }
+    }
+}
+
+/// New positions and normals for consecutive vertices from `first`.
+#[derive(Debug, Clone)]
+pub struct VertexRun {
+    /// First world vertex.
+    pub first: u32,
+    /// Its positions.
+    pub positions: Vec<Vec3>,
+    /// Its normals.
+    pub normals: Vec<Vec3>,
+}
+
+/// Mesh data to upload: all of it (a new mesh) or some vertices' positions and normals.
 #[derive(Debug, Clone)]
 pub enum MeshUpload {
     /// A new mesh.
-    Full {
-        /// World positions.
-        positions: Vec<Vec3>,
-        /// World normals.
-        normals: Vec<Vec3>,
-        /// Triangles (indices into the two arrays).
-        triangles: Vec<[u32; 3]>,
-    },
-    /// Same topology, moved vertices.
-    Vertices {
-        /// World positions.
-        positions: Vec<Vec3>,
-        /// World normals.
-        normals: Vec<Vec3>,
-    },
+    Full(MeshData),
+    /// Same mesh, these vertices moved.
+    Runs(Vec<VertexRun>),
 }
 
-struct GpuMesh {
-    positions: wgpu::Buffer,
-    normals: wgpu::Buffer,
-    indices: wgpu::Buffer,
-    num_indices: u32,
-    num_vertices: usize,
+impl MeshUpload {
+    /// The vertices of `g` in `runs`.
+    pub fn runs(g: &Geometry, runs: &[Range<u32>]) -> Self {
+        MeshUpload::Runs(
+            runs.iter()
+                .filter_map(|r| mesh::run_of(&g.world_positions, &g.world_normals, r.clone()))
+                .collect(),
+        )
+    }
+
+    /// Bytes this upload sends.
+    pub fn num_bytes(&self) -> usize {
+        match self {
+            MeshUpload::Full(d) => (d.positions.len() * 3 + d.triangles.len() + d.edges.len()) * 12,
+            MeshUpload::Runs(runs) => runs.iter().map(|r| r.positions.len() * 24).sum(),
+        }
+    }
 }
 
 /// Long-lived GPU state, stored in the renderer's callback resources.
 pub struct ViewportResources {
-    pipeline: wgpu::RenderPipeline,
-    bind_group: wgpu::BindGroup,
-    uniforms: wgpu::Buffer,
+    pipelines: MeshPipelines,
+    offscreen: Offscreen,
     mesh: Option<GpuMesh>,
+    encode_srgb: bool,
 }
 
 impl ViewportResources {
-    /// Builds the pipeline for a `target` colour format.
+    /// Builds the pipelines for a `target` colour format.
     pub fn new(device: &wgpu::Device, target: wgpu::TextureFormat) -> Self {
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("kelvin mesh shader"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
-        });
-        let bind_group_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("kelvin uniforms layout"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("kelvin mesh layout"),
-            bind_group_layouts: &[Some(&bind_group_layout)],
-            immediate_size: 0,
-        });
-        const POSITION: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![0 => Float32x3];
-        const NORMAL: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![1 => Float32x3];
-        let vec3_buffer = |attributes: &'static [wgpu::VertexAttribute]| wgpu::VertexBufferLayout {
-            array_stride: 12,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes,
-        };
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("kelvin mesh pipeline"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vec3_buffer(&POSITION)), Some(vec3_buffer(&NORMAL))],
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(target.into())],
-            }),
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            multiview_mask: None,
-            cache: None,
-        });
-        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("kelvin uniforms"),
-            size: size_of::<Uniforms>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("kelvin uniforms"),
-            layout: &bind_group_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: uniforms.as_entire_binding(),
-            }],
-        });
         Self {
-            pipeline,
-            bind_group,
-            uniforms,
+            pipelines: MeshPipelines::new(device, target),
+            offscreen: Offscreen::new(device, target),
             mesh: None,
+            encode_srgb: !target.is_srgb(),
         }
     }
 
-    fn upload(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, upload: &MeshUpload) {
-        let vertex_buffer = |label: &str, data: &[Vec3]| {
-            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: (data.len().max(1) * 12) as u64,
-                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            queue.write_buffer(&buffer, 0, bytemuck::cast_slice(data));
-            buffer
-        };
-        match upload {
-            MeshUpload::Full {
-                positions,
-                normals,
-                triangles,
-            } => {
-                let indices = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("kelvin indices"),
-                    size: (triangles.len().max(1) * 12) as u64,
-                    usage: wgpu::BufferUsages::INDEX | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                queue.write_buffer(&indices, 0, bytemuck::cast_slice(triangles));
-                self.mesh = Some(GpuMesh {
-                    positions: vertex_buffer("kelvin positions", positions),
-                    normals: vertex_buffer("kelvin normals", normals),
-                    indices,
-                    num_indices: (triangles.len() * 3) as u32,
-                    num_vertices: positions.len(),
-                });
-            }
-            MeshUpload::Vertices { positions, normals } => {
-                if let Some(mesh) = &self.mesh
-                    && mesh.num_vertices == positions.len()
-                {
-                    queue.write_buffer(&mesh.positions, 0, bytemuck::cast_slice(positions));
-                    queue.write_buffer(&mesh.normals, 0, bytemuck::cast_slice(normals));
-                }
-            }
-        }
+    /// Registers the resources with an egui-wgpu render state (once, at start-up).
+    pub fn install(render_state: &egui_wgpu::RenderState) {
+        let resources = Self::new(&render_state.device, render_state.target_format);
+        render_state
+            .renderer
+            .write()
+            .callback_resources
+            .insert(resources);
     }
 }
 
-/// One frame's draw: the camera and, when the mesh changed, its new data.
+/// Mesh changes waiting for the GPU, in order. A queue, not a per-frame field: a frame whose
+/// output is never rendered (egui_kittest renders only when asked) must not lose its upload.
+#[derive(Debug, Clone, Default)]
+pub struct UploadQueue(Arc<Mutex<Vec<MeshUpload>>>);
+
+impl UploadQueue {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<MeshUpload>> {
+        // a panic elsewhere cannot leave a half-written Vec push behind
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Queues `upload` (a whole new mesh supersedes everything queued before it).
+    pub fn push(&self, upload: MeshUpload) {
+        let mut queue = self.lock();
+        if matches!(upload, MeshUpload::Full(_)) {
+            queue.clear();
+        }
+        queue.push(upload);
+    }
+
+    /// Everything queued, oldest first.
+    pub fn take(&self) -> Vec<MeshUpload> {
+        std::mem::take(&mut *self.lock())
+    }
+}
+
+/// One frame's draw: the camera, the viewport's size, and the queue of mesh changes.
 pub struct ViewportCallback {
-    /// Camera and colour.
+    /// Camera and settings.
     pub uniforms: Uniforms,
-    /// New mesh data, if any.
-    pub upload: Option<Arc<MeshUpload>>,
+    /// Mesh changes to apply before drawing.
+    pub uploads: UploadQueue,
+    /// The viewport in physical pixels.
+    pub size_px: [u32; 2],
+    /// Draw the edges.
+    pub wireframe: bool,
+}
+
+fn background(encode_srgb: bool) -> wgpu::Color {
+    let c = BACKGROUND.map(|c| {
+        if encode_srgb {
+            if c <= 0.003_130_8 {
+                c * 12.92
+            } else {
+                1.055 * c.powf(1.0 / 2.4) - 0.055
+            }
+        } else {
+            c
+        }
+    });
+    wgpu::Color {
+        r: c[0],
+        g: c[1],
+        b: c[2],
+        a: 1.0,
+    }
 }
 
 impl egui_wgpu::CallbackTrait for ViewportCallback {
@@ -214,14 +232,32 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         _screen: &egui_wgpu::ScreenDescriptor,
-        _encoder: &mut wgpu::CommandEncoder,
+        encoder: &mut wgpu::CommandEncoder,
         resources: &mut egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
-        if let Some(res) = resources.get_mut::<ViewportResources>() {
-            if let Some(upload) = &self.upload {
-                res.upload(device, queue, upload);
+        let Some(res) = resources.get_mut::<ViewportResources>() else {
+            return Vec::new();
+        };
+        for upload in self.uploads.take() {
+            match upload {
+                MeshUpload::Full(data) => {
+                    res.mesh = Some(res.pipelines.upload(device, queue, &data));
+                }
+                MeshUpload::Runs(runs) => {
+                    if let Some(mesh) = &res.mesh {
+                        mesh.write_runs(queue, &runs);
+                    }
+                }
             }
-            queue.write_buffer(&res.uniforms, 0, bytemuck::bytes_of(&self.uniforms));
+        }
+        let mut uniforms = self.uniforms;
+        uniforms.encode_srgb = if res.encode_srgb { 1.0 } else { 0.0 };
+        res.pipelines.write_uniforms(queue, &uniforms);
+        res.offscreen.ensure(device, self.size_px);
+        if let Some(mut pass) = res.offscreen.begin(encoder, background(res.encode_srgb))
+            && let Some(mesh) = &res.mesh
+        {
+            res.pipelines.draw(&mut pass, mesh, self.wireframe);
         }
         Vec::new()
     }
@@ -232,28 +268,26 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
         pass: &mut wgpu::RenderPass<'static>,
         resources: &egui_wgpu::CallbackResources,
     ) {
-        let Some(res) = resources.get::<ViewportResources>() else {
-            return;
-        };
-        let Some(mesh) = &res.mesh else { return };
-        pass.set_pipeline(&res.pipeline);
-        pass.set_bind_group(0, &res.bind_group, &[]);
-        pass.set_vertex_buffer(0, mesh.positions.slice(..));
-        pass.set_vertex_buffer(1, mesh.normals.slice(..));
-        pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-        pass.draw_indexed(0..mesh.num_indices, 0, 0..1);
+        if let Some(res) = resources.get::<ViewportResources>() {
+            res.offscreen.blit(pass);
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn the_shader_is_valid_wgsl() {
-        let module = naga::front::wgsl::parse_str(super::SHADER).expect("WGSL parses");
+    fn validate(source: &str) {
+        let module = naga::front::wgsl::parse_str(source).expect("WGSL parses");
         let mut validator = naga::valid::Validator::new(
             naga::valid::ValidationFlags::all(),
             naga::valid::Capabilities::all(),
         );
         validator.validate(&module).expect("WGSL validates");
+    }
+
+    #[test]
+    fn the_shaders_are_valid_wgsl() {
+        validate(super::SHADER);
+        validate(super::BLIT_SHADER);
     }
 }

@@ -47,6 +47,9 @@ pub const PRESETS: [(&str, f64, f64, bool); 6] = [
 ];
 
 impl BrushSettings {
+    /// The range of ε as a fraction of the mesh's diagonal (slider and F-key resize).
+    pub const EPS_FRACTION_RANGE: (f64, f64) = (1e-3, 0.5);
+
     /// ε in world units for a mesh of bounding-box diagonal `diagonal`.
     pub fn eps(&self, diagonal: f64) -> f64 {
         self.eps_fraction * diagonal.max(1e-9)
@@ -94,7 +97,8 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
     let before = *settings;
     ui.heading("Brush");
     let mut eps_world = settings.eps(diagonal);
-    let (lo, hi) = (diagonal * 1e-3, diagonal * 0.5);
+    let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
+    let (lo, hi) = (diagonal * lo, diagonal * hi);
     ui.add(
         egui::Slider::new(&mut eps_world, lo..=hi)
             .logarithmic(true)

@@ -4,3 +4,5 @@
 pub mod app;
 pub mod brush_panel;
 pub mod camera;
+pub mod files;
+pub mod viewport;

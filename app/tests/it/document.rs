@@ -269,3 +269,94 @@ fn corrupt_files_end_in_ok_or_an_error_never_a_panic() {
         }
     }
 }
+
+/// Every triangle of the Kenney sedan gets the material its face's `usemtl` names, coloured by
+/// the `Kd` line of `sedan.mtl`; both counted here straight from the two files.
+#[test]
+fn obj_materials_come_from_usemtl_and_the_mtl_library() {
+    let doc = open("kenney-car-kit/sedan.obj");
+    let g = &doc.geometry;
+    let obj = std::fs::read_to_string(fixture("kenney-car-kit/sedan.obj")).unwrap();
+    let mtl = std::fs::read_to_string(fixture("kenney-car-kit/sedan.mtl")).unwrap();
+    let mut kd = std::collections::HashMap::new();
+    let mut name = String::new();
+    for line in mtl.lines() {
+        if let Some(n) = line.strip_prefix("newmtl ") {
+            name = n.trim().to_owned();
+        } else if let Some(v) = line.strip_prefix("Kd ") {
+            let c: Vec<f32> = v.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            kd.insert(name.clone(), [c[0], c[1], c[2], 1.0]);
+        }
+    }
+    let mut expected = Vec::new();
+    let mut current = String::new();
+    for line in obj.lines() {
+        if let Some(n) = line.strip_prefix("usemtl ") {
+            current = n.trim().to_owned();
+        } else if let Some(f) = line.strip_prefix("f ") {
+            let corners = f.split_whitespace().count();
+            expected.extend(std::iter::repeat_n(current.clone(), corners - 2));
+        }
+    }
+    assert_eq!(g.triangle_surface.len(), expected.len());
+    for (t, want) in expected.iter().enumerate() {
+        let surface = &g.surfaces[g.triangle_surface[t] as usize];
+        assert_eq!(&surface.name, want, "triangle {t}");
+        assert_eq!(surface.base_color, kd[want], "colour of {want}");
+    }
+    assert!(
+        g.surfaces.iter().any(|s| s.base_color[1] < 0.3),
+        "paintRed is red"
+    );
+}
+
+/// Box.gltf's one material, "Red", with its baseColorFactor.
+#[test]
+fn gltf_materials_carry_their_base_colour() {
+    let doc = open("Box/glTF/Box.gltf");
+    let g = &doc.geometry;
+    let json = file_json(&fixture("Box/glTF/Box.gltf"));
+    let factor: Vec<f32> = json["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect();
+    assert!(g.triangle_surface.iter().all(|&s| s == 0));
+    assert_eq!(g.surfaces[0].name, "Red");
+    assert_eq!(g.surfaces[0].base_color.to_vec(), factor);
+}
+
+/// An OBJ exported as GLB reads back with the same world positions (bit for bit), triangles
+/// in the same places and every triangle's colour.
+#[test]
+fn obj_as_glb_keeps_positions_triangles_and_colours() {
+    let mut doc = open("kenney-car-kit/sedan.obj");
+    doc.geometry.sets[0].positions[0].y += 0.25;
+    doc.geometry.refresh_instance(0, None);
+    let out = scratch("obj-as-glb").join("sedan.glb");
+    doc.save(&out, false).unwrap();
+    let back = Document::open(&out, &mut |_| {}).unwrap();
+    let (a, b) = (&doc.geometry, &back.geometry);
+    assert_eq!(a.world_positions.len(), b.world_positions.len());
+    let first_difference = (0..a.world_positions.len())
+        .find(|&i| bits(&a.world_positions[i..=i]) != bits(&b.world_positions[i..=i]));
+    assert_eq!(
+        first_difference,
+        None,
+        "{:?}",
+        first_difference.map(|i| (a.world_positions[i], b.world_positions[i]))
+    );
+    // triangles are regrouped by material: compare them as sets of (corners, colour)
+    let keyed = |g: &kelvin_sculpt::document::Geometry| {
+        let mut v: Vec<([u32; 3], [u32; 4])> = g
+            .world_triangles
+            .iter()
+            .zip(&g.triangle_surface)
+            .map(|(t, &s)| (*t, g.surfaces[s as usize].base_color.map(f32::to_bits)))
+            .collect();
+        v.sort_unstable();
+        v
+    };
+    assert_eq!(keyed(a), keyed(b));
+}

@@ -3,8 +3,11 @@
 // Helpers outside #[test] functions unwrap too: a panic is a failing test with its message.
 #![allow(clippy::unwrap_used)]
 
+mod builtin;
 mod document;
 mod fixtures;
 mod panel;
+mod snapshots;
 mod strokes;
 mod synthetic;
+mod window;

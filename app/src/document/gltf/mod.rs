@@ -9,10 +9,11 @@
 
 mod accessor;
 mod container;
+pub mod fresh;
 pub mod test_util;
 
 use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
-use super::geometry::{Geometry, Instance, VertexSet};
+use super::geometry::{Geometry, Instance, Surface, VertexSet};
 use super::save::{check_target, write_atomic};
 use glam::{Mat4, Quat, Vec3, Vec4};
 use serde_json::Value;
@@ -268,6 +269,7 @@ fn build_geometry(
     let mut normal_links = Vec::new();
     let mut tangent_links = Vec::new();
     let mut instances = Vec::new();
+    let mut instance_material: Vec<Option<u32>> = Vec::new();
     // depth-first in file order: sets and instances are numbered as the scene lists them
     let mut stack: Vec<(usize, Mat4, usize)> = roots
         .into_iter()
@@ -377,6 +379,7 @@ fn build_geometry(
                 .get("name")
                 .and_then(Value::as_str)
                 .map_or_else(|| format!("node {n}"), str::to_owned);
+            instance_material.push(get_u64(prim, "material").map(|m| m as u32));
             instances.push(Instance {
                 set,
                 world_from_local: world,
@@ -403,10 +406,37 @@ fn build_geometry(
             )
         })
         .collect();
-    Ok((
-        Geometry::new(vertex_sets, instances),
-        (set_accessors, normal_links, tangent_links),
-    ))
+    let mut geometry = Geometry::new(vertex_sets, instances);
+    geometry.set_surfaces(surfaces(json), |i, _| instance_material[i]);
+    Ok((geometry, (set_accessors, normal_links, tangent_links)))
+}
+
+/// The file's materials with their `pbrMetallicRoughness.baseColorFactor` (white when absent,
+/// as the spec says).
+fn surfaces(json: &Value) -> Vec<Surface> {
+    array(json, "materials")
+        .iter()
+        .map(|m| {
+            let factor = m
+                .get("pbrMetallicRoughness")
+                .and_then(|p| p.get("baseColorFactor"))
+                .and_then(Value::as_array);
+            let mut base_color = [1.0f32; 4];
+            if let Some(f) = factor.filter(|f| f.len() == 4) {
+                for (c, v) in base_color.iter_mut().zip(f) {
+                    *c = v.as_f64().unwrap_or(1.0).clamp(0.0, 1.0) as f32;
+                }
+            }
+            Surface {
+                name: m
+                    .get("name")
+                    .and_then(Value::as_str)
+                    .unwrap_or("")
+                    .to_owned(),
+                base_color,
+            }
+        })
+        .collect()
 }
 
 /// Whether `KHR_mesh_quantization` is still needed: some attribute the core spec requires to be

@@ -1,0 +1,168 @@
+//! The viewport's own colour and depth targets, and the blit that copies the colour into
+//! egui's render pass. Drawing offscreen gives the 3D view its depth buffer whatever egui's
+//! pass has (eframe's window, or egui_kittest's snapshot renderer, which has none), and egui's
+//! pass then needs no depth buffer of its own.
+
+use super::DEPTH_FORMAT;
+use egui_wgpu::wgpu;
+
+/// Offscreen targets of one size, and the blit pipeline.
+pub struct Offscreen {
+    format: wgpu::TextureFormat,
+    blit: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+    targets: Option<Targets>,
+}
+
+struct Targets {
+    size: [u32; 2],
+    color: wgpu::TextureView,
+    depth: wgpu::TextureView,
+    bind_group: wgpu::BindGroup,
+}
+
+impl Offscreen {
+    /// The blit pipeline for a `format` target; textures come with the first [`Self::ensure`].
+    pub fn new(device: &wgpu::Device, format: wgpu::TextureFormat) -> Self {
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("kelvin blit shader"),
+            source: wgpu::ShaderSource::Wgsl(super::BLIT_SHADER.into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("kelvin blit bindings"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            }],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("kelvin blit layout"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let blit = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("kelvin blit"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_blit"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_blit"),
+                compilation_options: Default::default(),
+                targets: &[Some(format.into())],
+            }),
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            multiview_mask: None,
+            cache: None,
+        });
+        Self {
+            format,
+            blit,
+            layout,
+            targets: None,
+        }
+    }
+
+    /// Makes the targets `size` pixels (recreated only when the size changes).
+    pub fn ensure(&mut self, device: &wgpu::Device, size: [u32; 2]) {
+        let size = size.map(|s| s.max(1));
+        if self.targets.as_ref().is_some_and(|t| t.size == size) {
+            return;
+        }
+        let texture = |label, format, usage| {
+            device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size: wgpu::Extent3d {
+                        width: size[0],
+                        height: size[1],
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage,
+                    view_formats: &[],
+                })
+                .create_view(&wgpu::TextureViewDescriptor::default())
+        };
+        let color = texture(
+            "kelvin viewport colour",
+            self.format,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+        );
+        let depth = texture(
+            "kelvin viewport depth",
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("kelvin blit source"),
+            layout: &self.layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&color),
+            }],
+        });
+        self.targets = Some(Targets {
+            size,
+            color,
+            depth,
+            bind_group,
+        });
+    }
+
+    /// A render pass into the targets, cleared to `background` (encoded as the target wants).
+    pub fn begin<'e>(
+        &self,
+        encoder: &'e mut wgpu::CommandEncoder,
+        background: wgpu::Color,
+    ) -> Option<wgpu::RenderPass<'e>> {
+        let t = self.targets.as_ref()?;
+        Some(encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("kelvin viewport"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &t.color,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(background),
+                    store: wgpu::StoreOp::Store,
+                },
+                depth_slice: None,
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &t.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        }))
+    }
+
+    /// Copies the colour target into `pass` (egui's, with the callback's viewport set).
+    pub fn blit(&self, pass: &mut wgpu::RenderPass<'static>) {
+        if let Some(t) = &self.targets {
+            pass.set_pipeline(&self.blit);
+            pass.set_bind_group(0, &t.bind_group, &[]);
+            pass.draw(0..3, 0..1);
+        }
+    }
+}

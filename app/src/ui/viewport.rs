@@ -1,0 +1,473 @@
+//! The 3D view: camera gestures, the brush (hover ring, grab, F-key resize), and handing the
+//! changed mesh data to the renderer.
+
+use super::brush_panel::BrushSettings;
+use super::camera::OrbitCamera;
+use crate::document::session::{Pick, Session};
+use crate::render::{MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback};
+use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke as LineStroke};
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::ops::Range;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the view overlays on the mesh (persisted).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ViewOptions {
+    /// Draw the mesh's edges.
+    pub wireframe: bool,
+    /// Colour the mesh by how far each point moved from the loaded mesh.
+    pub heat_map: bool,
+}
+
+enum Gesture {
+    None,
+    Grab { anchor: Vec3, plane_normal: Vec3 },
+    Orbit,
+    Pan,
+}
+
+/// F pressed: the ring's screen radius follows the pointer's distance from `anchor`, a point
+/// placed so that the radius starts where it was.
+struct Resize {
+    center: Vec3,
+    normal: Vec3,
+    anchor: Pos2,
+    start_px: f32,
+    start_fraction: f64,
+}
+
+/// What changed in the mesh since the last upload.
+#[derive(Debug, Clone, PartialEq)]
+enum Pending {
+    Nothing,
+    Runs(Vec<Range<u32>>),
+    AllVertices,
+    Mesh,
+}
+
+impl Pending {
+    fn add(&mut self, other: Pending) {
+        *self = match (std::mem::replace(self, Pending::Nothing), other) {
+            (Pending::Mesh, _) | (_, Pending::Mesh) => Pending::Mesh,
+            (Pending::AllVertices, _) | (_, Pending::AllVertices) => Pending::AllVertices,
+            (Pending::Runs(mut a), Pending::Runs(b)) => {
+                a.extend(b);
+                Pending::Runs(a)
+            }
+            (Pending::Nothing, x) | (x, Pending::Nothing) => x,
+        };
+    }
+}
+
+/// The viewport's state.
+pub struct Viewport {
+    /// The camera.
+    pub camera: OrbitCamera,
+    /// Overlays.
+    pub options: ViewOptions,
+    gesture: Gesture,
+    hover: Option<Pick>,
+    resize: Option<Resize>,
+    pending: Pending,
+    uploads: UploadQueue,
+    /// World positions as loaded, for the heat map's scale.
+    rest: Arc<Vec<Vec3>>,
+    max_displacement: f32,
+    rect: Rect,
+    /// Milliseconds of the last drag update (deform + normals) and of building its upload.
+    pub deform_ms: f64,
+    /// See [`Self::deform_ms`].
+    pub upload_ms: f64,
+}
+
+impl Default for Viewport {
+    fn default() -> Self {
+        Self {
+            camera: OrbitCamera::default(),
+            options: ViewOptions::default(),
+            gesture: Gesture::None,
+            hover: None,
+            resize: None,
+            pending: Pending::Nothing,
+            uploads: UploadQueue::default(),
+            rest: Arc::default(),
+            max_displacement: 0.0,
+            rect: Rect::NOTHING,
+            deform_ms: 0.0,
+            upload_ms: 0.0,
+        }
+    }
+}
+
+fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
+    a.par_iter()
+        .zip(b)
+        .map(|(p, q)| p.distance(*q))
+        .reduce(|| 0.0, f32::max)
+}
+
+impl Viewport {
+    /// A new mesh: frame it and upload everything.
+    pub fn new_mesh(&mut self, session: &Session) {
+        if let Some((lo, hi)) = session.document.geometry.bounds() {
+            self.camera.frame(lo, hi);
+        }
+        self.gesture = Gesture::None;
+        self.resize = None;
+        self.pending = Pending::Mesh;
+    }
+
+    /// Every vertex may have moved (undo, redo).
+    pub fn vertices_changed(&mut self) {
+        self.pending.add(Pending::AllVertices);
+    }
+
+    /// The surface point under the pointer, if any.
+    pub fn hover(&self) -> Option<Pick> {
+        self.hover
+    }
+
+    /// Where a world point appears on screen (as of the last frame), if in front of the camera.
+    pub fn screen_of(&self, p: Vec3) -> Option<Pos2> {
+        let rect = self.rect;
+        self.to_screen(p, rect.width() / rect.height().max(1.0), rect)
+    }
+
+    /// Whether a grab is in progress.
+    pub fn is_grabbing(&self) -> bool {
+        matches!(self.gesture, Gesture::Grab { .. })
+    }
+
+    /// Whether the F-key resize is in progress.
+    pub fn is_resizing(&self) -> bool {
+        self.resize.is_some()
+    }
+
+    /// Frames the mesh (Home).
+    pub fn frame(&mut self, session: &Session) {
+        if let Some((lo, hi)) = session.document.geometry.bounds() {
+            self.camera.frame(lo, hi);
+        }
+    }
+
+    /// The viewport: input, then the paint callback and the brush rings.
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        mut session: Option<&mut Session>,
+        settings: &mut BrushSettings,
+        diagonal: f64,
+    ) {
+        let rect = ui.available_rect_before_wrap();
+        self.rect = rect;
+        let response = ui.allocate_rect(rect, Sense::click_and_drag());
+        let aspect = rect.width() / rect.height().max(1.0);
+        let ndc = |p: Pos2| {
+            Vec2::new(
+                (p.x - rect.left()) / rect.width() * 2.0 - 1.0,
+                1.0 - (p.y - rect.top()) / rect.height() * 2.0,
+            )
+        };
+        let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+        if self.resize.is_some() {
+            self.resize_input(ui, &response, settings, diagonal);
+        } else {
+            self.start_resize(ui, &response, settings, diagonal, aspect, rect);
+            self.gestures(
+                &response,
+                session.as_deref_mut(),
+                settings,
+                diagonal,
+                aspect,
+                rect,
+            );
+        }
+        if response.hovered()
+            && scroll != 0.0
+            && let Some(p) = response.hover_pos()
+        {
+            self.camera
+                .zoom_towards((-scroll * 0.002).exp(), ndc(p), aspect);
+        }
+        // hover pick for the brush cursor
+        if self.resize.is_none() {
+            self.hover = match (response.hover_pos(), session.as_deref(), &self.gesture) {
+                (Some(p), Some(s), Gesture::None | Gesture::Grab { .. }) => {
+                    let ray = self.camera.ray(ndc(p), aspect);
+                    s.pick(ray.origin, ray.direction)
+                }
+                _ => None,
+            };
+        }
+        if let Some(upload) = session.as_deref().and_then(|s| self.take_upload(s)) {
+            self.uploads.push(upload);
+        }
+        let heat_scale = if self.options.heat_map {
+            self.max_displacement.max(1e-6 * diagonal as f32)
+        } else {
+            0.0
+        };
+        let ppp = ui.ctx().pixels_per_point();
+        let size_px = [
+            ((rect.right() * ppp).round() - (rect.left() * ppp).round()).max(1.0) as u32,
+            ((rect.bottom() * ppp).round() - (rect.top() * ppp).round()).max(1.0) as u32,
+        ];
+        ui.painter().add(egui_wgpu::Callback::new_paint_callback(
+            rect,
+            ViewportCallback {
+                uniforms: Uniforms::new(
+                    self.camera.clip_from_world(aspect),
+                    self.camera.view_from_world(),
+                    heat_scale,
+                ),
+                uploads: self.uploads.clone(),
+                size_px,
+                wireframe: self.options.wireframe,
+            },
+        ));
+        self.rings_ui(ui, settings, diagonal, aspect, rect);
+    }
+
+    fn gestures(
+        &mut self,
+        response: &egui::Response,
+        session: Option<&mut Session>,
+        settings: &BrushSettings,
+        diagonal: f64,
+        aspect: f32,
+        rect: Rect,
+    ) {
+        let modifiers = response.ctx.input(|i| i.modifiers);
+        let ndc = |p: Pos2| {
+            Vec2::new(
+                (p.x - rect.left()) / rect.width() * 2.0 - 1.0,
+                1.0 - (p.y - rect.top()) / rect.height() * 2.0,
+            )
+        };
+        let Some(session) = session else {
+            self.gesture = Gesture::None;
+            return;
+        };
+        if response.drag_started() {
+            let primary = response.dragged_by(PointerButton::Primary);
+            let middle = response.dragged_by(PointerButton::Middle);
+            self.gesture = if middle && modifiers.shift {
+                Gesture::Pan
+            } else if middle || (primary && modifiers.alt) {
+                Gesture::Orbit
+            } else if primary {
+                // the press position, not where the drag was recognised
+                let origin = response
+                    .ctx
+                    .input(|i| i.pointer.press_origin())
+                    .or(response.interact_pointer_pos())
+                    .map(ndc);
+                let ray = origin.map(|at| self.camera.ray(at, aspect));
+                match ray.and_then(|r| session.pick(r.origin, r.direction)) {
+                    Some(pick) if session.begin_stroke(pick, settings.shape(diagonal)).is_ok() => {
+                        Gesture::Grab {
+                            anchor: pick.hit.point,
+                            plane_normal: self.camera.backward(),
+                        }
+                    }
+                    // a drag that starts off the mesh orbits, as in most sculpting apps
+                    _ => Gesture::Orbit,
+                }
+            } else {
+                Gesture::None
+            };
+        }
+        if response.dragged() {
+            let delta = response.drag_delta();
+            match self.gesture {
+                Gesture::Orbit => self.camera.orbit(Vec2::new(delta.x, delta.y) * 0.008),
+                Gesture::Pan => self.camera.pan(
+                    Vec2::new(delta.x / rect.width() * 2.0, -delta.y / rect.height() * 2.0),
+                    aspect,
+                ),
+                Gesture::Grab {
+                    anchor,
+                    plane_normal,
+                } => {
+                    if let Some(p) = response.interact_pointer_pos() {
+                        let ray = self.camera.ray(ndc(p), aspect);
+                        let denom = ray.direction.dot(plane_normal);
+                        if denom.abs() > 1e-6 {
+                            let t = (anchor - ray.origin).dot(plane_normal) / denom;
+                            let target = ray.origin + ray.direction * t;
+                            let start = Instant::now();
+                            if session.drag(target - anchor).is_ok() {
+                                self.deform_ms = start.elapsed().as_secs_f64() * 1e3;
+                                if let Some(runs) = session.stroke_runs() {
+                                    self.pending.add(Pending::Runs(runs.to_vec()));
+                                }
+                            }
+                        }
+                    }
+                }
+                Gesture::None => {}
+            }
+        }
+        if response.drag_stopped() {
+            if self.is_grabbing() {
+                session.end_stroke();
+            }
+            self.gesture = Gesture::None;
+        }
+    }
+
+    fn start_resize(
+        &mut self,
+        ui: &egui::Ui,
+        response: &egui::Response,
+        settings: &BrushSettings,
+        diagonal: f64,
+        aspect: f32,
+        rect: Rect,
+    ) {
+        let pressed = response.hovered()
+            && !self.is_grabbing()
+            && !ui.ctx().egui_wants_keyboard_input()
+            && ui.input_mut(|i| i.consume_key(egui::Modifiers::NONE, egui::Key::F));
+        let (Some(pick), Some(pointer), true) = (self.hover, response.hover_pos(), pressed) else {
+            return;
+        };
+        let eps = settings.eps(diagonal) as f32;
+        let center = pick.hit.point;
+        let tangent = pick.hit.normal.any_orthonormal_vector();
+        let to_screen = |p: Vec3| self.to_screen(p, aspect, rect);
+        let (Some(c), Some(edge)) = (to_screen(center), to_screen(center + tangent * eps)) else {
+            return;
+        };
+        let start_px = c.distance(edge).max(2.0);
+        self.resize = Some(Resize {
+            center,
+            normal: pick.hit.normal,
+            anchor: pointer - egui::vec2(start_px, 0.0),
+            start_px,
+            start_fraction: settings.eps_fraction,
+        });
+    }
+
+    fn resize_input(
+        &mut self,
+        ui: &egui::Ui,
+        response: &egui::Response,
+        settings: &mut BrushSettings,
+        _diagonal: f64,
+    ) {
+        let Some(resize) = &self.resize else { return };
+        let (confirm, cancel, pointer) = ui.input_mut(|i| {
+            let confirm = i.consume_key(egui::Modifiers::NONE, egui::Key::Enter)
+                || i.consume_key(egui::Modifiers::NONE, egui::Key::F)
+                || i.pointer.button_pressed(PointerButton::Primary);
+            let cancel = i.consume_key(egui::Modifiers::NONE, egui::Key::Escape)
+                || i.pointer.button_pressed(PointerButton::Secondary);
+            (confirm, cancel, i.pointer.latest_pos())
+        });
+        let _ = response;
+        if let Some(p) = pointer {
+            let px = p.distance(resize.anchor).max(1.0);
+            let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
+            settings.eps_fraction =
+                (resize.start_fraction * f64::from(px / resize.start_px)).clamp(lo, hi);
+        }
+        if cancel {
+            settings.eps_fraction = resize.start_fraction;
+        }
+        if confirm || cancel {
+            self.resize = None;
+        }
+    }
+
+    fn to_screen(&self, p: Vec3, aspect: f32, rect: Rect) -> Option<Pos2> {
+        self.camera.project(p, aspect).map(|n| {
+            Pos2::new(
+                rect.left() + (n.x + 1.0) * 0.5 * rect.width(),
+                rect.top() + (1.0 - n.y) * 0.5 * rect.height(),
+            )
+        })
+    }
+
+    /// Brush rings: radius ε, and fainter where the brush still moves 1% of the drag.
+    fn rings_ui(
+        &self,
+        ui: &egui::Ui,
+        settings: &BrushSettings,
+        diagonal: f64,
+        aspect: f32,
+        rect: Rect,
+    ) {
+        let (center, normal) = match (&self.resize, self.hover) {
+            (Some(r), _) => (r.center, r.normal),
+            (None, Some(pick)) => (pick.hit.point, pick.hit.normal),
+            (None, None) => return,
+        };
+        let shape = settings.shape(diagonal);
+        let reach = shape.influence_radius(1e-2).unwrap_or(shape.eps()) as f32;
+        let u = normal.any_orthonormal_vector();
+        let v = normal.cross(u);
+        let painter = ui.painter().with_clip_rect(rect);
+        for (radius, color) in [
+            (shape.eps() as f32, Color32::from_rgb(255, 170, 60)),
+            (reach, Color32::from_rgba_unmultiplied(255, 170, 60, 90)),
+        ] {
+            let points: Vec<Pos2> = (0..=64)
+                .filter_map(|k| {
+                    let a = k as f32 / 64.0 * std::f32::consts::TAU;
+                    self.to_screen(center + (u * a.cos() + v * a.sin()) * radius, aspect, rect)
+                })
+                .collect();
+            painter.add(egui::Shape::line(points, LineStroke::new(1.5, color)));
+        }
+        if self.resize.is_some()
+            && let Some(p) = ui.input(|i| i.pointer.latest_pos())
+        {
+            painter.text(
+                p + egui::vec2(14.0, -14.0),
+                egui::Align2::LEFT_BOTTOM,
+                format!(
+                    "ε = {:.4}  (click or Enter: keep · Esc: cancel)",
+                    shape.eps()
+                ),
+                egui::FontId::proportional(14.0),
+                Color32::from_rgb(255, 200, 120),
+            );
+        }
+    }
+
+    /// The data the renderer needs this frame, if anything changed.
+    fn take_upload(&mut self, session: &Session) -> Option<MeshUpload> {
+        let start = Instant::now();
+        let g = &session.document.geometry;
+        let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
+            Pending::Nothing => return None,
+            Pending::Mesh => {
+                let data = MeshData::new(g);
+                self.rest = Arc::new(data.rest.clone());
+                self.max_displacement = max_distance(&g.world_positions, &self.rest);
+                MeshUpload::Full(data)
+            }
+            Pending::AllVertices => {
+                self.max_displacement = max_distance(&g.world_positions, &self.rest);
+                MeshUpload::runs(g, &[0..g.world_positions.len() as u32])
+            }
+            Pending::Runs(runs) => {
+                for r in &runs {
+                    let r = r.start as usize..r.end as usize;
+                    if let (Some(p), Some(q)) = (g.world_positions.get(r.clone()), self.rest.get(r))
+                    {
+                        self.max_displacement = self.max_displacement.max(max_distance(p, q));
+                    }
+                }
+                MeshUpload::runs(g, &runs)
+            }
+        };
+        self.upload_ms = start.elapsed().as_secs_f64() * 1e3;
+        Some(upload)
+    }
+}

@@ -1,0 +1,51 @@
+//! Image snapshots rendered through wgpu (lavapipe in CI): the default mesh, the mesh after a
+//! grab with the heat map on, and the brush panel's profile plot. Compared to the PNGs in
+//! `app/tests/snapshots` with a tolerance for rasteriser differences; after a deliberate
+//! change, `UPDATE_SNAPSHOTS=1 cargo test -p kelvin-sculpt --test it snapshot` rewrites them.
+
+use crate::window::{app_harness_sized, drag, gpu_available, over_the_mesh};
+use egui_kittest::{Harness, SnapshotOptions};
+use kelvin_sculpt::ui::brush_panel::{BrushSettings, brush_panel_ui};
+
+/// Up to 1% of a `width`×`height` image's pixels may differ beyond the colour threshold.
+fn options(width: usize, height: usize) -> SnapshotOptions {
+    SnapshotOptions::new()
+        .output_path(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/snapshots"))
+        .max_failed_pixels(width * height / 100)
+}
+
+#[test]
+fn snapshot_default_mesh_and_after_a_grab_with_heat_map() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(800.0, 500.0);
+    harness.snapshot_options("default_mesh", &options(800, 500));
+    let at = over_the_mesh(harness.state());
+    harness.state_mut().settings.apply_preset(4); // cusped bi-Laplacian: a sharp point
+    harness.state_mut().viewport.options.heat_map = true;
+    drag(&mut harness, at, at + egui::vec2(0.0, -50.0));
+    harness.hover_at(egui::pos2(790.0, 10.0));
+    harness.run();
+    harness.snapshot_options("after_grab_heat_map", &options(800, 500));
+}
+
+#[test]
+fn snapshot_profile_plot() {
+    if !gpu_available() {
+        return;
+    }
+    let mut settings = BrushSettings::default();
+    settings.apply_preset(1); // cusped Kelvinlet: the cusp at 0 shows in the plot
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(300.0, 480.0))
+        .wgpu()
+        .build_ui_state(
+            |ui, s: &mut BrushSettings| {
+                brush_panel_ui(ui, s, 2.0);
+            },
+            settings,
+        );
+    harness.run();
+    harness.snapshot_options("brush_panel_cusped", &options(300, 480));
+}

@@ -1,0 +1,186 @@
+//! The whole app through egui_kittest, rendered with wgpu (lavapipe on a machine without a
+//! GPU): a grab on the default mesh, undo and redo by shortcut, a failed open, an export.
+
+use egui::{Key, Modifiers, Pos2};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use kelvin_sculpt::ui::app::SculptApp;
+use kelvin_sculpt::ui::brush_panel::BrushSettings;
+
+/// Whether wgpu finds an adapter here; without one the test skips (or fails under
+/// `KELVIN_REQUIRE_TOOLS=1`, as in CI, which installs lavapipe).
+pub fn gpu_available() -> bool {
+    let found = std::panic::catch_unwind(egui_kittest::wgpu::WgpuTestRenderer::new).is_ok();
+    if !found {
+        assert!(
+            std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
+            "a wgpu adapter is required (KELVIN_REQUIRE_TOOLS=1): apt-get install mesa-vulkan-drivers"
+        );
+        println!("skipped: no wgpu adapter (apt-get install mesa-vulkan-drivers)");
+    }
+    found
+}
+
+/// The app on its default mesh in a `width`×`height` window.
+pub fn app_harness_sized(width: f32, height: f32) -> Harness<'static, SculptApp> {
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(width, height))
+        .wgpu()
+        .build_eframe(|cc| {
+            let mut app = SculptApp::new(cc, None);
+            app.settings = BrushSettings::default();
+            app
+        });
+    harness.run_steps(2);
+    harness
+}
+
+/// The app on its default mesh in a 1280×800 window.
+pub fn app_harness() -> Harness<'static, SculptApp> {
+    app_harness_sized(1280.0, 800.0)
+}
+
+fn positions(app: &SculptApp) -> Vec<[u32; 3]> {
+    let g = &app.session().expect("a mesh is open").document.geometry;
+    g.world_positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect()
+}
+
+/// The screen point over the middle of the mesh's front.
+pub fn over_the_mesh(app: &SculptApp) -> Pos2 {
+    let g = &app.session().expect("a mesh is open").document.geometry;
+    let (lo, hi) = g.bounds().expect("bounds");
+    app.viewport
+        .screen_of((lo + hi) * 0.5)
+        .expect("the mesh is in view")
+}
+
+pub fn drag(harness: &mut Harness<'_, SculptApp>, from: Pos2, to: Pos2) {
+    harness.hover_at(from);
+    harness.run();
+    harness.drag_at(from);
+    harness.step();
+    // a grab repaints continuously, so step frame by frame until the release
+    for k in 1..=8 {
+        harness.hover_at(from + (to - from) * (k as f32 / 8.0));
+        harness.step();
+    }
+    harness.drop_at(to);
+    harness.run();
+}
+
+#[test]
+fn a_grab_moves_the_mesh_and_shortcuts_undo_and_redo_it_exactly() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let before = positions(harness.state());
+    let at = over_the_mesh(harness.state());
+    harness.hover_at(at);
+    harness.run();
+    assert!(
+        harness.state().viewport.hover().is_some(),
+        "the brush finds the surface"
+    );
+    drag(&mut harness, at, at + egui::vec2(0.0, -60.0));
+    let after = positions(harness.state());
+    let moved = before.iter().zip(&after).filter(|(a, b)| a != b).count();
+    assert!(moved > 100, "the grab moved {moved} vertices");
+    assert!(harness.state().session().expect("open").is_modified());
+    assert!(
+        harness.state().title().ends_with('•'),
+        "{}",
+        harness.state().title()
+    );
+
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    harness.run();
+    assert_eq!(
+        positions(harness.state()),
+        before,
+        "Ctrl+Z restores every bit"
+    );
+    assert!(!harness.state().session().expect("open").is_modified());
+
+    harness.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    harness.run();
+    assert_eq!(positions(harness.state()), after, "Ctrl+Shift+Z redoes it");
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    harness.run();
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Y);
+    harness.run();
+    assert_eq!(positions(harness.state()), after, "Ctrl+Y redoes it too");
+}
+
+#[test]
+fn a_failed_open_keeps_the_mesh_and_says_why() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let before = positions(harness.state());
+    harness.state_mut().open("/nonexistent/missing.glb".into());
+    for _ in 0..200 {
+        harness.step();
+        if !harness.state().is_loading() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    harness.run();
+    let app = harness.state();
+    assert_eq!(positions(app), before, "the open mesh stays");
+    let message = app.message().expect("an error is shown");
+    assert!(message.contains("missing.glb"), "{message}");
+}
+
+#[test]
+fn export_from_the_window_writes_a_glb_that_reopens_with_the_edit() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let at = over_the_mesh(harness.state());
+    drag(&mut harness, at, at + egui::vec2(30.0, -40.0));
+    let edited = positions(harness.state());
+    let dir = std::env::temp_dir().join(format!("kelvin-window-export-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("spot-sculpted.glb");
+    // Ctrl+Shift+S opens the dialog; type the path; Enter exports
+    harness.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::S);
+    harness.run();
+    harness
+        .get_by_role(egui::accesskit::Role::TextInput)
+        .focus();
+    harness.run();
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    harness.run();
+    harness
+        .get_by_role(egui::accesskit::Role::TextInput)
+        .type_text(out.to_str().unwrap());
+    harness.run();
+    harness.key_press(Key::Enter);
+    harness.run();
+    assert!(out.exists(), "exported: {:?}", harness.state().message());
+    assert!(
+        !harness.state().session().unwrap().is_modified(),
+        "saved state is marked"
+    );
+    assert!(!harness.state().title().ends_with('•'));
+    let back = kelvin_sculpt::document::Document::open(&out, &mut |_| {}).unwrap();
+    let reread: Vec<[u32; 3]> = back
+        .geometry
+        .world_positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect();
+    assert_eq!(reread, edited, "the GLB holds the edited mesh, bit for bit");
+    // Export again to the same file asks before replacing; Ctrl+S re-exports without asking
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    harness.run();
+    assert!(harness.state().message().unwrap().contains("exported"));
+}
