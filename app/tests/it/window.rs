@@ -184,3 +184,66 @@ fn export_from_the_window_writes_a_glb_that_reopens_with_the_edit() {
     harness.run();
     assert!(harness.state().message().unwrap().contains("exported"));
 }
+
+#[test]
+fn f_then_moving_the_mouse_resizes_the_brush_and_escape_cancels() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let at = over_the_mesh(harness.state());
+    harness.hover_at(at);
+    harness.run();
+    let start = harness.state().settings.eps_fraction;
+    harness.key_press(Key::F);
+    harness.step();
+    assert!(harness.state().viewport.is_resizing());
+    // the ring's radius follows the pointer's distance from a point one radius to the left of
+    // where F was pressed: moving right by one more radius doubles it
+    let pick = harness.state().viewport.hover().expect("on the mesh");
+    let eps = harness.state().settings.eps(harness_diagonal(&harness)) as f32;
+    let centre = harness.state().viewport.screen_of(pick.hit.point).unwrap();
+    let edge = harness
+        .state()
+        .viewport
+        .screen_of(pick.hit.point + pick.hit.normal.any_orthonormal_vector() * eps)
+        .unwrap();
+    let radius_px = centre.distance(edge);
+    harness.hover_at(at + egui::vec2(radius_px, 0.0));
+    harness.step();
+    let doubled = harness.state().settings.eps_fraction;
+    assert!(
+        (doubled / start - 2.0).abs() < 0.02,
+        "ε grew {:.3}×",
+        doubled / start
+    );
+    harness.key_press(Key::Escape);
+    harness.step();
+    assert!(!harness.state().viewport.is_resizing());
+    assert_eq!(
+        harness.state().settings.eps_fraction,
+        start,
+        "Esc restores ε"
+    );
+    // and Enter keeps a new size
+    harness.hover_at(at);
+    harness.run();
+    harness.key_press(Key::F);
+    harness.step();
+    harness.hover_at(at - egui::vec2(radius_px * 0.5, 0.0));
+    harness.step();
+    harness.key_press(Key::Enter);
+    harness.run();
+    let halved = harness.state().settings.eps_fraction;
+    assert!(
+        (halved / start - 0.5).abs() < 0.02,
+        "ε shrank to {:.3}×",
+        halved / start
+    );
+}
+
+fn harness_diagonal(harness: &Harness<'_, SculptApp>) -> f64 {
+    let g = &harness.state().session().unwrap().document.geometry;
+    let (lo, hi) = g.bounds().unwrap();
+    f64::from((hi - lo).length())
+}
