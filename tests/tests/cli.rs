@@ -212,3 +212,29 @@ fn bench_table_and_bad_arguments() {
     let out = run(&["bench", "--threads", "0"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// The pipeline benchmark runs on a small generated sphere and reports every step, the
+/// window's per-frame CPU work included.
+#[test]
+fn mesh_bench_reports_every_step() {
+    let out = run(&["bench", "--mesh", "generated", "--vertices", "4000"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    for step in [
+        "import",
+        "bvh build",
+        "pick (one ray)",
+        "stroke update (deform+normals)",
+        "upload runs (copy)",
+        "frame CPU (update+upload)",
+        "stroke end (refit+history)",
+        "export",
+    ] {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(step))
+            .unwrap_or_else(|| panic!("no '{step}' row in:\n{text}"));
+        let ms: f64 = line[step.len()..].trim().parse().expect("a number of ms");
+        assert!(ms.is_finite() && ms >= 0.0, "{line}");
+    }
+}

@@ -25,7 +25,8 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
     /// Benchmark the document pipeline (import, BVH, pick, stroke, export) on this mesh;
-    /// with `--mesh generated`, on a generated sphere of `--vertices` vertices.
+    /// with `--mesh generated`, on a generated sphere of `--vertices` vertices; with
+    /// `--mesh builtin`, on the window's default mesh.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
 }

@@ -1,10 +1,12 @@
 //! `kelvin-sculpt bench --mesh FILE` (or a generated 1M-vertex sphere): the document pipeline's
-//! medians: import, BVH build, pick, one stroke update at ~10% influence, stroke end, export.
+//! medians: import, BVH build, pick, one stroke update at ~10% influence, the copy of the vertex
+//! runs the window uploads after it, stroke end, export.
 
 use crate::document::Document;
 use crate::document::bvh::Bvh;
 use crate::document::history::History;
 use crate::document::stroke::{CULL_TOLERANCE, Stroke};
+use crate::render::MeshUpload;
 use anyhow::{Context, Result};
 use glam::Vec3;
 use kelvinlets::{BrushShape, Falloff, Material};
@@ -85,6 +87,11 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
     let scratch = std::env::temp_dir().join(format!("kelvin-bench-{}", std::process::id()));
     std::fs::create_dir_all(&scratch)?;
     let path: PathBuf = match mesh {
+        Some(p) if p.as_os_str() == "builtin" => {
+            let p = scratch.join("spot.obj");
+            crate::document::builtin::spot()?.save(&p, true)?;
+            p
+        }
         Some(p) => p.to_path_buf(),
         None => {
             let p = scratch.join("sphere.glb");
@@ -144,7 +151,8 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
     dists.select_nth_unstable_by(tenth, f32::total_cmp);
     let eps = dists[tenth] as f64 / reach_per_eps;
     let shape = BrushShape::new(eps, Material::default(), Falloff::default())?;
-    let (mut updates, mut ends) = (Vec::new(), Vec::new());
+    let (mut updates, mut uploads, mut frames, mut ends) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut history = History::default();
     let mut affected = 0;
     for s in 0..5 {
@@ -153,8 +161,15 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         for k in 1..=6 {
             let d = Vec3::new(0.0, 0.01 * k as f32, 0.005 * s as f32) * size;
             let mut r = Ok(());
-            updates.push(time_ms(|| r = stroke.update(g, d)));
+            let update = time_ms(|| r = stroke.update(g, d));
             r?;
+            // what the window hands the GPU after each update: the rewritten vertex runs
+            let mut bytes = 0;
+            let upload = time_ms(|| bytes = MeshUpload::runs(g, stroke.world_runs()).num_bytes());
+            std::hint::black_box(bytes);
+            updates.push(update);
+            uploads.push(upload);
+            frames.push(update + upload);
         }
         ends.push(time_ms(|| {
             bvh.refit(&g.world_positions, &g.world_triangles);
@@ -180,16 +195,18 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         g.world_triangles.len(),
         100.0 * affected as f64 / g.num_world_vertices().max(1) as f64
     )?;
-    writeln!(out, "{:<28} {:>10}", "step", "median ms")?;
+    writeln!(out, "{:<32} {:>10}", "step", "median ms")?;
     for (name, v) in [
         ("import", median(import)),
         ("bvh build", median(build)),
         ("pick (one ray)", median(picks)),
         ("stroke update (deform+normals)", median(updates)),
+        ("upload runs (copy)", median(uploads)),
+        ("frame CPU (update+upload)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
         ("export", median(export)),
     ] {
-        writeln!(out, "{name:<28} {v:>10.3}")?;
+        writeln!(out, "{name:<32} {v:>10.3}")?;
     }
     let _ = std::fs::remove_dir_all(&scratch);
     Ok(())

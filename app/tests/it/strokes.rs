@@ -162,3 +162,35 @@ fn a_session_tracks_unsaved_edits_through_undo_and_redo() {
     s.end_stroke();
     assert!(s.is_modified());
 }
+
+/// The window uploads only `Stroke::world_runs` after each update: every world vertex whose
+/// position or normal changed must lie inside them, on a plain mesh and on linked instances.
+#[test]
+fn world_runs_cover_every_vertex_an_update_changes() {
+    let mut docs = vec![spot()];
+    docs.push(
+        Document::open(&fixture("SimpleMeshes/glTF/SimpleMeshes.gltf"), &mut |_| {}).unwrap(),
+    );
+    for mut doc in docs {
+        let g = &mut doc.geometry;
+        let center = g.world_positions[2];
+        let mut stroke = Stroke::begin(g, shape(0.3, 0.5, 1.5), center, Some(0)).unwrap();
+        let runs = stroke.world_runs().to_vec();
+        let before = snapshot(g);
+        stroke.update(g, Vec3::new(0.02, 0.05, -0.01)).unwrap();
+        let after = snapshot(g);
+        let inside = |i: usize| runs.iter().any(|r| r.contains(&(i as u32)));
+        let mut changed = 0;
+        for i in 0..before.0.len() {
+            if before.0[i] != after.0[i] || before.1[i] != after.1[i] {
+                changed += 1;
+                assert!(inside(i), "vertex {i} changed outside the uploaded runs");
+            }
+        }
+        assert!(changed > 0, "the stroke changed something");
+        assert!(
+            runs.windows(2).all(|w| w[0].end <= w[1].start),
+            "sorted, disjoint"
+        );
+    }
+}

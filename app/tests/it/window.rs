@@ -247,3 +247,66 @@ fn harness_diagonal(harness: &Harness<'_, SculptApp>) -> f64 {
     let (lo, hi) = g.bounds().unwrap();
     f64::from((hi - lo).length())
 }
+
+fn sent(harness: &Harness<'_, SculptApp>, command: &egui::ViewportCommand) -> bool {
+    harness
+        .output()
+        .viewport_output
+        .get(&egui::ViewportId::ROOT)
+        .is_some_and(|v| v.commands.contains(command))
+}
+
+fn request_close(harness: &mut Harness<'_, SculptApp>, on: bool) {
+    let events = &mut harness
+        .input_mut()
+        .viewports
+        .entry(egui::ViewportId::ROOT)
+        .or_default()
+        .events;
+    events.clear();
+    if on {
+        events.push(egui::ViewportEvent::Close);
+    }
+}
+
+#[test]
+fn closing_with_unexported_edits_asks_first() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    // no edits: the window may close
+    request_close(&mut harness, true);
+    harness.step();
+    assert!(!sent(&harness, &egui::ViewportCommand::CancelClose));
+    request_close(&mut harness, false);
+    harness.run();
+
+    let at = over_the_mesh(harness.state());
+    drag(&mut harness, at, at + egui::vec2(0.0, -40.0));
+    request_close(&mut harness, true);
+    harness.step();
+    assert!(
+        sent(&harness, &egui::ViewportCommand::CancelClose),
+        "the close is held"
+    );
+    request_close(&mut harness, false);
+    harness.run();
+    harness.get_by_label("Cancel").click();
+    harness.run();
+    assert!(
+        harness.state().session().unwrap().is_modified(),
+        "Cancel keeps the edits"
+    );
+
+    request_close(&mut harness, true);
+    harness.step();
+    request_close(&mut harness, false);
+    harness.run();
+    harness.get_by_label("Quit without exporting").click();
+    harness.step();
+    assert!(
+        sent(&harness, &egui::ViewportCommand::Close),
+        "then it closes"
+    );
+}
