@@ -49,3 +49,20 @@ fn snapshot_profile_plot() {
     harness.run();
     harness.snapshot_options("brush_panel_cusped", &options(300, 480));
 }
+
+#[test]
+fn snapshot_obj_materials_and_wireframe() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(800.0, 500.0);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../assets/fixtures/kenney-car-kit/sedan.obj");
+    let doc = kelvin_sculpt::document::Document::open(&path, &mut |_| {}).unwrap();
+    harness
+        .state_mut()
+        .set_session(kelvin_sculpt::document::session::Session::new(doc));
+    harness.state_mut().viewport.options.wireframe = true;
+    harness.run();
+    harness.snapshot_options("sedan_materials_wireframe", &options(800, 500));
+}
