@@ -24,10 +24,12 @@ pub fn spot() -> Result<Document, LoadError> {
     let mut text = String::with_capacity(p.len() * 40 + t.len() * 24);
     text.push_str(
         "# Spot by Keenan Crane (public domain), subdivided by Kelvin Sculpt:\n\
-         # one Loop and two sqrt(3) steps of spot_quadrangulated.obj\n",
+         # one Loop and two sqrt(3) steps of spot_quadrangulated.obj, turned to face +z\n",
     );
+    // Spot looks down −z; turned half a turn about y she faces +z, glTF's "front", which is
+    // where the camera starts
     for v in &p {
-        let _ = writeln!(text, "v {} {} {}", v.x, v.y, v.z);
+        let _ = writeln!(text, "v {} {} {}", -v.x, v.y, -v.z);
     }
     for [a, b, c] in &t {
         let _ = writeln!(text, "f {} {} {}", a + 1, b + 1, c + 1);

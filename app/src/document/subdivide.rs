@@ -56,8 +56,11 @@ fn opposite(tri: [u32; 3], a: u32, b: u32) -> u32 {
         .unwrap_or(tri[0])
 }
 
+/// Per vertex: the sum of some neighbours' positions, and how many.
+type NeighbourSums = Vec<(Vec3, u32)>;
+
 /// Per vertex: the sum and number of its edge neighbours, and of its boundary neighbours.
-fn neighbourhoods(positions: &[Vec3], edges: &Edges) -> (Vec<(Vec3, u32)>, Vec<(Vec3, u32)>) {
+fn neighbourhoods(positions: &[Vec3], edges: &Edges) -> (NeighbourSums, NeighbourSums) {
     let mut all = vec![(Vec3::ZERO, 0u32); positions.len()];
     let mut boundary = vec![(Vec3::ZERO, 0u32); positions.len()];
     for (e, &(a, b)) in edges.ends.iter().enumerate() {

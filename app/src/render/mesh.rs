@@ -26,7 +26,7 @@ pub struct GpuMesh {
     rest: wgpu::Buffer,
     triangles: wgpu::Buffer,
     /// (surface, index range) per draw.
-    draws: Vec<(u32, Range<u32>)>,
+    draws: Vec<SurfaceDraw>,
     edges: wgpu::Buffer,
     num_edge_indices: u32,
     num_vertices: usize,
@@ -257,15 +257,18 @@ impl GpuMesh {
     }
 }
 
+/// One draw call: a surface and the range of the index buffer that holds its triangles.
+pub type SurfaceDraw = (u32, Range<u32>);
+
 /// The world mesh's triangles grouped by surface, and the draws that cover each group.
 pub fn group_by_surface(
     triangles: &[[u32; 3]],
     triangle_surface: &[u32],
-) -> (Vec<[u32; 3]>, Vec<(u32, Range<u32>)>) {
+) -> (Vec<[u32; 3]>, Vec<SurfaceDraw>) {
     let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
     order.sort_by_key(|&t| triangle_surface.get(t as usize).copied().unwrap_or(0));
     let sorted: Vec<[u32; 3]> = order.iter().map(|&t| triangles[t as usize]).collect();
-    let mut draws: Vec<(u32, Range<u32>)> = Vec::new();
+    let mut draws: Vec<SurfaceDraw> = Vec::new();
     for (k, &t) in order.iter().enumerate() {
         let s = triangle_surface.get(t as usize).copied().unwrap_or(0);
         let at = (k * 3) as u32;

@@ -56,7 +56,7 @@ impl Uniforms {
             view_from_world: view_from_world.to_cols_array_2d(),
             heat_scale,
             encode_srgb: 0.0,
-            wire_alpha: 0.35,
+            wire_alpha: 0.22,
             pad: 0.0,
         }
     }
@@ -74,7 +74,7 @@ pub struct MeshData {
     /// Triangles grouped by surface.
     pub triangles: Vec<[u32; 3]>,
     /// (surface, index range of `triangles`) per draw.
-    pub draws: Vec<(u32, Range<u32>)>,
+    pub draws: Vec<mesh::SurfaceDraw>,
     /// Unique edges, for the wireframe.
     pub edges: Vec<[u32; 2]>,
     /// Linear RGBA per surface.

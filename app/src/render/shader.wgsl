@@ -79,9 +79,10 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
         n = -n; // two-sided: open meshes show their inside lit too
     }
     var albedo = in.base_color;
-    // the heat map replaces the material where the mesh moved (by more than 0.1% of the scale)
-    if (in.heat > 0.001) {
-        albedo = heat_ramp(in.heat);
+    // the heat map fades in from the material over the first 8% of the scale, so the edge of
+    // the moved region reads as a falloff, not a seam
+    if (in.heat >= 0.0) {
+        albedo = mix(albedo, heat_ramp(in.heat), smoothstep(0.0, 0.08, in.heat));
     }
     let key = normalize(vec3<f32>(0.45, 0.75, 0.55));
     let fill = normalize(vec3<f32>(-0.7, 0.15, 0.35));

@@ -47,12 +47,17 @@ pub struct SculptApp {
     loading: Option<Loading>,
     dialog: Option<Dialog>,
     browse: Option<Browse>,
+    /// The path last typed or chosen in the Open dialog.
+    last_open: String,
     /// Where Ctrl+S exports (the last Export's target).
     last_export: Option<PathBuf>,
     message: Option<Message>,
     allow_close: bool,
-    frame_ms: f64,
+    /// Recent frame intervals while the window repaints continuously (a grab), for a median
+    /// that idle gaps between frames do not distort.
+    frame_times: std::collections::VecDeque<f64>,
     last_frame: Option<Instant>,
+    continuous: bool,
     title: String,
     diagonal: f64,
 }
@@ -91,11 +96,13 @@ impl SculptApp {
             loading: None,
             dialog: None,
             browse: None,
+            last_open: String::new(),
             last_export: None,
             message: None,
             allow_close: false,
-            frame_ms: 0.0,
+            frame_times: std::collections::VecDeque::new(),
             last_frame: None,
+            continuous: false,
             title: String::new(),
             diagonal: 1.0,
         }
@@ -138,6 +145,7 @@ impl SculptApp {
 
     /// Starts loading `path` on a worker thread; the current mesh stays until it succeeds.
     pub fn open(&mut self, path: PathBuf) {
+        self.last_open = path.display().to_string();
         self.loading = Some(Loading::start(path));
     }
 
@@ -222,7 +230,8 @@ impl SculptApp {
     }
 
     fn shortcuts(&mut self, ctx: &egui::Context) {
-        if self.dialog.is_some() {
+        // a dialog, or a text field being edited (a slider's number), keeps its own keys
+        if self.dialog.is_some() || ctx.egui_wants_keyboard_input() {
             return;
         }
         let command_shift = Modifiers::COMMAND | Modifiers::SHIFT;
@@ -247,7 +256,7 @@ impl SculptApp {
         }
         if open {
             self.dialog = Some(Dialog::Open {
-                path: String::new(),
+                path: self.last_open.clone(),
             });
         }
         if save_as {
@@ -255,6 +264,9 @@ impl SculptApp {
         } else if save {
             self.export();
         }
+    }
+
+    fn dropped_files(&mut self, ctx: &egui::Context) {
         let dropped: Vec<PathBuf> = ctx.input(|i| {
             i.raw
                 .dropped_files
@@ -366,6 +378,13 @@ impl SculptApp {
         }
     }
 
+    /// Median of the recent frame intervals while dragging, in ms (0 before any drag).
+    pub fn frame_ms(&self) -> f64 {
+        let mut v: Vec<f64> = self.frame_times.iter().copied().collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    }
+
     /// The window title as last sent.
     pub fn title(&self) -> &str {
         &self.title
@@ -389,8 +408,10 @@ impl SculptApp {
                 ));
             }
             ui.label(format!(
-                "deform {:.2} ms · upload {:.2} ms · frame {:.1} ms",
-                self.viewport.deform_ms, self.viewport.upload_ms, self.frame_ms
+                "deform {:.2} ms · upload {:.2} ms · frame {:.1} ms (median while dragging)",
+                self.viewport.deform_ms,
+                self.viewport.upload_ms,
+                self.frame_ms()
             ));
             if let Some(m) = &self.message {
                 let color = if m.error {
@@ -398,7 +419,8 @@ impl SculptApp {
                 } else {
                     ui.visuals().weak_text_color()
                 };
-                ui.colored_label(color, &m.text);
+                ui.add(egui::Label::new(egui::RichText::new(&m.text).color(color)).truncate())
+                    .on_hover_text(&m.text);
             }
         });
     }
@@ -407,7 +429,7 @@ impl SculptApp {
         ui.horizontal(|ui| {
             if ui.button("Open…").on_hover_text("Ctrl+O").clicked() {
                 self.dialog = Some(Dialog::Open {
-                    path: String::new(),
+                    path: self.last_open.clone(),
                 });
             }
             let has_mesh = self.session.is_some();
@@ -455,13 +477,20 @@ impl SculptApp {
 impl eframe::App for SculptApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let now = Instant::now();
-        if let Some(last) = self.last_frame {
-            self.frame_ms = now.duration_since(last).as_secs_f64() * 1e3;
+        if let Some(last) = self.last_frame
+            && self.continuous
+        {
+            self.frame_times
+                .push_back(now.duration_since(last).as_secs_f64() * 1e3);
+            if self.frame_times.len() > 60 {
+                self.frame_times.pop_front();
+            }
         }
         self.last_frame = Some(now);
         let ctx = ui.ctx().clone();
         self.poll_loading();
         self.handle_close(&ctx);
+        self.dropped_files(&ctx);
         self.shortcuts(&ctx);
         self.dialogs(&ctx);
         self.update_title(&ctx);
@@ -469,6 +498,7 @@ impl eframe::App for SculptApp {
             .exact_size(300.0)
             .show(ui, |ui| self.side_panel_ui(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
+        let was_grabbing = self.viewport.is_grabbing();
         egui::CentralPanel::no_frame().show(ui, |ui| {
             let rect = ui.available_rect_before_wrap();
             self.viewport
@@ -483,6 +513,11 @@ impl eframe::App for SculptApp {
                 );
             }
         });
+        if was_grabbing && !self.viewport.is_grabbing() {
+            // a finished stroke: last action's message (an old error, "exported") is stale
+            self.message = None;
+        }
+        self.continuous = self.viewport.is_grabbing();
         if self.loading.is_some()
             || self.browse.is_some()
             || self.viewport.is_grabbing()

@@ -189,8 +189,11 @@ pub fn dialog_ui(
                             .id_salt("open path"),
                     )
                     .labelled_by(label.id);
-                edit.request_focus();
-                let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+                if ui.memory(|m| m.focused().is_none()) {
+                    edit.request_focus();
+                }
+                // a single-line field gives up focus on Enter; either way Enter submits
+                let enter = ui.input(|i| i.key_pressed(egui::Key::Enter));
                 ui.horizontal(|ui| {
                     if (ui.button("Open").clicked() || enter) && !path.trim().is_empty() {
                         request = Some(Request::Open(PathBuf::from(path.trim())));
@@ -219,11 +222,14 @@ pub fn dialog_ui(
                             .id_salt("export path"),
                     )
                     .labelled_by(label.id);
+                if ui.memory(|m| m.focused().is_none()) {
+                    edit.request_focus();
+                }
                 if edit.changed() {
                     *confirm_replace = false;
                     *error = None;
                 }
-                let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+                let enter = ui.input(|i| i.key_pressed(egui::Key::Enter));
                 if let Some(e) = error {
                     ui.colored_label(egui::Color32::from_rgb(255, 120, 100), e.as_str());
                 }

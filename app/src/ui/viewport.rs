@@ -454,7 +454,10 @@ impl Viewport {
             }
             Pending::AllVertices => {
                 self.max_displacement = max_distance(&g.world_positions, &self.rest);
-                MeshUpload::runs(g, &[0..g.world_positions.len() as u32])
+                MeshUpload::runs(
+                    g,
+                    std::slice::from_ref(&(0..g.world_positions.len() as u32)),
+                )
             }
             Pending::Runs(runs) => {
                 for r in &runs {

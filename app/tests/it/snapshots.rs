@@ -22,9 +22,9 @@ fn snapshot_default_mesh_and_after_a_grab_with_heat_map() {
     let mut harness = app_harness_sized(800.0, 500.0);
     harness.snapshot_options("default_mesh", &options(800, 500));
     let at = over_the_mesh(harness.state());
-    harness.state_mut().settings.apply_preset(4); // cusped bi-Laplacian: a sharp point
+    harness.state_mut().settings.apply_preset(1); // cusped Kelvinlet: a sharp point
     harness.state_mut().viewport.options.heat_map = true;
-    drag(&mut harness, at, at + egui::vec2(0.0, -50.0));
+    drag(&mut harness, at, at + egui::vec2(70.0, -30.0));
     harness.hover_at(egui::pos2(790.0, 10.0));
     harness.run();
     harness.snapshot_options("after_grab_heat_map", &options(800, 500));

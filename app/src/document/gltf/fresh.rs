@@ -17,7 +17,7 @@ const UNSIGNED_INT: u32 = 5125;
 
 /// Appends `bytes` as a buffer view (4-byte aligned) and returns its index.
 fn push_view(bin: &mut Vec<u8>, views: &mut Vec<Value>, bytes: &[u8], target: u32) -> usize {
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     views.push(json!({
@@ -131,7 +131,7 @@ pub fn build(geometry: &Geometry) -> (Value, Vec<u8>) {
         })
         .collect();
     let scene_nodes: Vec<usize> = (0..nodes.len()).collect();
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let json = json!({
