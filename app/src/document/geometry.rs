@@ -533,7 +533,7 @@ mod tests {
         assert_eq!(merge_runs(&[], 4), Vec::<Range<u32>>::new());
         assert_eq!(merge_runs(&[3, 4, 5, 9], 0), [3..6, 9..10]);
         assert_eq!(merge_runs(&[3, 4, 5, 9], 2), [3..6, 9..10]);
-        assert_eq!(merge_runs(&[3, 4, 5, 9], 3), [3..10]);
+        assert_eq!(merge_runs(&[3, 4, 5, 9], 3), [Range { start: 3, end: 10 }]);
         assert_eq!(merge_runs(&[0, 0, 2], 0), [0..1, 2..3]);
     }
 
