@@ -4,9 +4,7 @@
 //! ε, ν, μ, sharpness and locality, precomputed once; a [`GrabBrush`] adds the centre and the
 //! tip displacement and runs the passes in [`crate::eval`].
 
-use crate::kernels::three_d::{
-    CuspVars, SmoothVars, bilaplacian, cusp, cusp_bilaplacian, cusp_laplacian, kelvinlet, laplacian,
-};
+use crate::kernels::three_d::SmoothVars;
 use crate::kernels::{Dimension, Kernel, Parts};
 use crate::material::{Material, ParamError};
 use crate::real::Real;
@@ -54,8 +52,8 @@ pub(crate) struct Weight<F> {
 #[derive(Debug, Clone)]
 pub(crate) enum Plan<F> {
     Sharp {
-        smooth: [Weight<F>; 3],
-        cusp: [Weight<F>; 3],
+        /// The blend's kernels as one pair of polynomials with pre-combined coefficients.
+        poly: Box<Poly<F>>,
         smooth_mask: u8,
         cusp_mask: u8,
         inv_eps2: F,
@@ -63,12 +61,239 @@ pub(crate) enum Plan<F> {
     Multi {
         /// 1/εᵢ².
         inv_eps2: [F; 3],
-        /// Aₐ, A_b weights (1/εᵢ folded in) and B_b weight (1/εᵢ³ folded in).
-        ka: [F; 3],
-        kb: [F; 3],
+        /// Weights of q and q³ in A (ka − kb and ka/2, 1/εᵢ folded in) and of q³ in B
+        /// (kb, 1/εᵢ³ folded in).
+        a1: [F; 3],
+        a3: [F; 3],
         k_b: [F; 3],
         count: usize,
     },
+}
+
+/// The weighted sum of a sharp blend's kernels, in the variables of
+/// [`crate::kernels::three_d`] (q = 1/R₁, s = 1/(R + R₁)) plus t = s/R and u = t/s²:
+///
+/// - α = q·Σⱼ q²ʲ·Σᵢ `a[j][i]`·s²ⁱ + `a_s`·s,
+/// - β = q·Σⱼ q²ʲ·(`b[j]` + t·Σᵢ `bt[j][i]`·s²ⁱ) + q⁵·u·Σᵢ `bu[i]`·s²ⁱ (1/ε² folded in),
+///
+/// so a blend of four kernels costs one evaluation of each polynomial (Estrin's scheme, with
+/// fused multiply-adds), with the material constants, the normalisations and the blend weights
+/// pre-multiplied.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Poly<F> {
+    a: [[F; 6]; 6],
+    a_s: F,
+    b: [F; 6],
+    bt: [[F; 6]; 6],
+    bu: [F; 6],
+}
+
+/// Which coefficients of a [`Poly`] a term feeds.
+#[derive(Clone, Copy)]
+enum Slot {
+    /// `a[j][i]`.
+    A,
+    /// `a_s` (the odd term of the cusp).
+    As,
+    /// `b[j]`.
+    B,
+    /// `bt[j][i]`.
+    Bt,
+    /// `bu[i]`.
+    Bu,
+}
+
+/// One term of a kernel: `coef`·(kb if `b` else ka) at q-power 2j + 1 and s-power 2i.
+#[derive(Clone, Copy)]
+struct Term {
+    slot: Slot,
+    j: usize,
+    i: usize,
+    coef: f64,
+    b: bool,
+}
+
+const fn term(slot: Slot, j: usize, i: usize, coef: f64, b: bool) -> Term {
+    Term {
+        slot,
+        j,
+        i,
+        coef,
+        b,
+    }
+}
+
+/// The six kernels of [`crate::kernels::three_d`] written as [`Term`]s (smooth orders 0–2, then
+/// cusped orders 0–2); A = ka·Aₐ + kb·A_b, B = kb·B_b (β/R for the cusped ones).
+const TERMS: [&[Term]; 6] = {
+    use Slot::{A, As, B, Bt, Bu};
+    const KA: bool = false;
+    const KB: bool = true;
+    [
+        // Kelvinlet: Aₐ = q + q³/2, A_b = −q, B_b = q³.
+        &[
+            term(A, 0, 0, 1.0, KA),
+            term(A, 1, 0, 0.5, KA),
+            term(A, 0, 0, -1.0, KB),
+            term(B, 1, 0, 1.0, KB),
+        ],
+        // Laplacian: Aₐ = 15/2 q⁷, A_b = −2q³ − 3q⁵, B_b = 6q⁵ + 15q⁷.
+        &[
+            term(A, 3, 0, 7.5, KA),
+            term(A, 1, 0, -2.0, KB),
+            term(A, 2, 0, -3.0, KB),
+            term(B, 2, 0, 6.0, KB),
+            term(B, 3, 0, 15.0, KB),
+        ],
+        // Bi-Laplacian: Aₐ = 945/2 q¹¹ − 315 q⁹, A_b = −105 q⁹, B_b = 945 q¹¹.
+        &[
+            term(A, 5, 0, 472.5, KA),
+            term(A, 4, 0, -315.0, KA),
+            term(A, 4, 0, -105.0, KB),
+            term(B, 5, 0, 945.0, KB),
+        ],
+        // Cusp: Aₐ = q(1 + 2s²), A_b = −2s, β/R = 2q·t.
+        &[
+            term(A, 0, 0, 1.0, KA),
+            term(A, 0, 1, 2.0, KA),
+            term(As, 0, 0, -2.0, KB),
+            term(Bt, 0, 0, 2.0, KB),
+        ],
+        // Cusped Laplacian: Aₐ = q⁵(15s² + 12s⁴ + 3s⁶), A_b = −2q³(1 + 6s² + 3s⁴),
+        // β/R = 3q⁵(1 + 9s² + 5s⁴ + s⁶)·u.
+        &[
+            term(A, 2, 1, 15.0, KA),
+            term(A, 2, 2, 12.0, KA),
+            term(A, 2, 3, 3.0, KA),
+            term(A, 1, 0, -2.0, KB),
+            term(A, 1, 1, -12.0, KB),
+            term(A, 1, 2, -6.0, KB),
+            term(Bu, 2, 0, 3.0, KB),
+            term(Bu, 2, 1, 27.0, KB),
+            term(Bu, 2, 2, 15.0, KB),
+            term(Bu, 2, 3, 3.0, KB),
+        ],
+        // Cusped bi-Laplacian: Aₐ = 9q⁹(−21 + 42s² + 48s⁴ + 27s⁶ + 8s⁸ + s¹⁰),
+        // A_b = −18q⁷(14s² + 14s⁴ + 6s⁶ + s⁸), β/R = 9q⁹(126 + 84s² + 36s⁴ + 9s⁶ + s⁸)·t.
+        &[
+            term(A, 4, 0, -189.0, KA),
+            term(A, 4, 1, 378.0, KA),
+            term(A, 4, 2, 432.0, KA),
+            term(A, 4, 3, 243.0, KA),
+            term(A, 4, 4, 72.0, KA),
+            term(A, 4, 5, 9.0, KA),
+            term(A, 3, 1, -252.0, KB),
+            term(A, 3, 2, -252.0, KB),
+            term(A, 3, 3, -108.0, KB),
+            term(A, 3, 4, -18.0, KB),
+            term(Bt, 4, 0, 1134.0, KB),
+            term(Bt, 4, 1, 756.0, KB),
+            term(Bt, 4, 2, 324.0, KB),
+            term(Bt, 4, 3, 81.0, KB),
+            term(Bt, 4, 4, 9.0, KB),
+        ],
+    ]
+};
+
+/// Which coefficients of a [`Poly`] can be non-zero for a blend of the kernels in
+/// `smooth` and `cusp` (bit m = Laplacian order m): the evaluation skips the others at compile
+/// time. Built from [`TERMS`], as the coefficients are, so the two always agree.
+#[derive(Clone, Copy)]
+struct Masks {
+    a: [u8; 6],
+    a_s: bool,
+    b: u8,
+    bt: [u8; 6],
+    bu: u8,
+}
+
+const fn masks(smooth: u8, cusp: u8) -> Masks {
+    let mut m = Masks {
+        a: [0; 6],
+        a_s: false,
+        b: 0,
+        bt: [0; 6],
+        bu: 0,
+    };
+    let mut k = 0;
+    while k < 6 {
+        let on = if k < 3 {
+            smooth >> k & 1 != 0
+        } else {
+            cusp >> (k - 3) & 1 != 0
+        };
+        let terms = TERMS[k];
+        let mut n = 0;
+        while on && n < terms.len() {
+            let t = terms[n];
+            match t.slot {
+                Slot::A => m.a[t.j] |= 1 << t.i,
+                Slot::As => m.a_s = true,
+                Slot::B => m.b |= 1 << t.j,
+                Slot::Bt => m.bt[t.j] |= 1 << t.i,
+                Slot::Bu => m.bu |= 1 << t.i,
+            }
+            n += 1;
+        }
+        k += 1;
+    }
+    m
+}
+
+impl Poly<f64> {
+    /// Adds kernel `k` (index into [`TERMS`]) with weight (ka, kb).
+    fn add(&mut self, k: usize, w: Weight<f64>, inv_eps2: f64) {
+        for t in TERMS[k] {
+            let c = t.coef * if t.b { w.kb } else { w.ka };
+            match t.slot {
+                Slot::A => self.a[t.j][t.i] += c,
+                Slot::As => self.a_s += c,
+                Slot::B => self.b[t.j] += c * inv_eps2,
+                Slot::Bt => self.bt[t.j][t.i] += c * inv_eps2,
+                Slot::Bu => self.bu[t.i] += c * inv_eps2,
+            }
+        }
+    }
+
+    fn to_f32(&self) -> Poly<f32> {
+        let row = |r: &[f64; 6]| r.map(|x| x as f32);
+        Poly {
+            a: self.a.map(|r| row(&r)),
+            a_s: self.a_s as f32,
+            b: row(&self.b),
+            bt: self.bt.map(|r| row(&r)),
+            bu: row(&self.bu),
+        }
+    }
+}
+
+/// Σᵢ `v[i]`·xⁱ over the set bits of `mask` (i < 6) by Estrin's scheme,
+/// (v₀ + v₁x) + x²·((v₂ + v₃x) + x²·(v₄ + v₅x)), given x² too: a dependency chain of three
+/// fused multiply-adds instead of Horner's five. `mask` is a compile-time constant in every
+/// caller (from the plan's [`Masks`]), so the absent terms cost nothing.
+#[inline(always)]
+fn estrin<F: Real>(v: &[F; 6], mask: u8, x: F, x2: F) -> F {
+    let mut acc = F::ZERO;
+    let mut started = false;
+    let mut k = 3;
+    while k > 0 {
+        k -= 1;
+        let (lo, hi) = (mask >> (2 * k) & 1 != 0, mask >> (2 * k + 1) & 1 != 0);
+        let pair = if lo && hi {
+            v[2 * k + 1].mul_add(x, v[2 * k])
+        } else if lo {
+            v[2 * k]
+        } else {
+            v[2 * k + 1] * x
+        };
+        if lo || hi {
+            acc = if started { acc.mul_add(x2, pair) } else { pair };
+            started = true;
+        } else if started {
+            acc = acc * x2;
+        }
+    }
+    acc
 }
 
 /// Everything about a brush except where it is and how far it pulls.
@@ -107,8 +332,8 @@ impl BrushShape {
                 }
                 let k = (locality.floor() as usize).min(2);
                 let t = locality - k as f64;
-                let mut smooth = [Weight::default(); 3];
-                let mut cusp = [Weight::default(); 3];
+                let inv_eps2 = 1.0 / (eps * eps);
+                let mut poly = Poly::default();
                 let (mut smooth_mask, mut cusp_mask) = (0u8, 0u8);
                 let mut slowest = 2;
                 for (order, w_order) in [(k, 1.0 - t), (k + 1, t)] {
@@ -129,21 +354,19 @@ impl BrushShape {
                             kb: c * b,
                         };
                         slowest = slowest.min(order);
+                        poly.add(order + if cusped { 3 } else { 0 }, weight, inv_eps2);
                         if cusped {
-                            cusp[order] = weight;
                             cusp_mask |= 1 << order;
                         } else {
-                            smooth[order] = weight;
                             smooth_mask |= 1 << order;
                         }
                     }
                 }
                 let plan = Plan::Sharp {
-                    smooth,
-                    cusp,
+                    poly: Box::new(poly),
                     smooth_mask,
                     cusp_mask,
-                    inv_eps2: 1.0 / (eps * eps),
+                    inv_eps2,
                 };
                 (plan, [1, 3, 9][slowest])
             }
@@ -166,15 +389,15 @@ impl BrushShape {
                 let norm: f64 = (0..count).map(|i| weights[i] * a0 / scales[i]).sum();
                 let mut plan = Plan::Multi {
                     inv_eps2: [0.0; 3],
-                    ka: [0.0; 3],
-                    kb: [0.0; 3],
+                    a1: [0.0; 3],
+                    a3: [0.0; 3],
                     k_b: [0.0; 3],
                     count,
                 };
                 if let Plan::Multi {
                     inv_eps2,
-                    ka,
-                    kb,
+                    a1,
+                    a3,
                     k_b,
                     ..
                 } = &mut plan
@@ -182,8 +405,8 @@ impl BrushShape {
                     for i in 0..count {
                         let c = weights[i] / norm;
                         inv_eps2[i] = 1.0 / e2[i];
-                        ka[i] = c * a / scales[i];
-                        kb[i] = c * b / scales[i];
+                        a1[i] = c * (a - b) / scales[i];
+                        a3[i] = 0.5 * c * a / scales[i];
                         k_b[i] = c * b / (scales[i] * e2[i]);
                     }
                 }
@@ -260,36 +483,28 @@ impl BrushShape {
 
 impl Plan<f64> {
     fn to_f32(&self) -> Plan<f32> {
-        let w = |w: &[Weight<f64>; 3]| {
-            w.map(|w| Weight {
-                ka: w.ka as f32,
-                kb: w.kb as f32,
-            })
-        };
         match self {
             Plan::Sharp {
-                smooth,
-                cusp,
+                poly,
                 smooth_mask,
                 cusp_mask,
                 inv_eps2,
             } => Plan::Sharp {
-                smooth: w(smooth),
-                cusp: w(cusp),
+                poly: Box::new(poly.to_f32()),
                 smooth_mask: *smooth_mask,
                 cusp_mask: *cusp_mask,
                 inv_eps2: *inv_eps2 as f32,
             },
             Plan::Multi {
                 inv_eps2,
-                ka,
-                kb,
+                a1,
+                a3,
                 k_b,
                 count,
             } => Plan::Multi {
                 inv_eps2: inv_eps2.map(|x| x as f32),
-                ka: ka.map(|x| x as f32),
-                kb: kb.map(|x| x as f32),
+                a1: a1.map(|x| x as f32),
+                a3: a3.map(|x| x as f32),
                 k_b: k_b.map(|x| x as f32),
                 count: *count,
             },
@@ -306,68 +521,98 @@ fn clamp_x<F: Real>(x: F) -> F {
 
 /// The per-point factors of a brush: u = α·d + β·(r·d)·r.
 pub(crate) trait Factors<F: Real>: Sync {
+    /// Cheap enough for the passes to evaluate it inside the gather/scatter loop; the costlier
+    /// evaluators run over blocks of squared distances instead, where they have all the vector
+    /// registers to themselves (measured: each choice is the faster one for its evaluators).
+    const FUSED: bool;
+
     fn factors(&self, r2: F) -> (F, F);
 }
 
 /// A sharp plan specialised at compile time on which kernels it blends, so a single-kernel
 /// brush evaluates exactly one kernel and no cusp variables unless it needs them.
-pub(crate) struct Sharp<'a, F, const SMOOTH: u8, const CUSP: u8>(pub &'a Plan<F>);
+pub(crate) struct Sharp<'a, F, const SMOOTH: u8, const CUSP: u8> {
+    poly: &'a Poly<F>,
+    inv_eps2: F,
+}
+
+impl<'a, F: Real, const SMOOTH: u8, const CUSP: u8> Sharp<'a, F, SMOOTH, CUSP> {
+    const MASKS: Masks = masks(SMOOTH, CUSP);
+
+    /// The evaluator of a [`Plan::Sharp`]'s fields.
+    #[inline(always)]
+    pub(crate) fn new(poly: &'a Poly<F>, inv_eps2: F) -> Self {
+        Self { poly, inv_eps2 }
+    }
+}
 
 impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOOTH, CUSP> {
+    /// All but the purely cusped blends of the Laplacian orders, which measured faster blocked.
+    const FUSED: bool = SMOOTH != 0 || CUSP == 1;
+
     #[inline(always)]
     fn factors(&self, r2: F) -> (F, F) {
-        let Plan::Sharp {
-            smooth,
-            cusp: cusp_w,
-            inv_eps2,
-            ..
-        } = self.0
-        else {
-            return (F::ZERO, F::ZERO);
-        };
-        let x = clamp_x(r2 * *inv_eps2);
-        let v = SmoothVars::new(x);
-        let mut alpha = F::ZERO;
-        let mut beta = F::ZERO;
-        let mut add = |w: Weight<F>, (aa, ab, bb): (F, F, F), beta_acc: &mut F| {
-            alpha = alpha + w.ka * aa + w.kb * ab;
-            *beta_acc = *beta_acc + w.kb * bb;
-        };
-        if SMOOTH & 1 != 0 {
-            add(smooth[0], kelvinlet(v), &mut beta);
-        }
-        if SMOOTH & 2 != 0 {
-            add(smooth[1], laplacian(v), &mut beta);
-        }
-        if SMOOTH & 4 != 0 {
-            add(smooth[2], bilaplacian(v), &mut beta);
-        }
-        if CUSP != 0 {
-            // B = β/R for the cusped kernels. One division gives both s = 1/(R + R₁) and 1/R:
-            // t = 1/(R(R + R₁)), s = R·t, 1/R = (R + R₁)·t. The floor on R keeps them finite at
-            // the centre, where (r·d)·r = 0 anyway.
+        let m = Self::MASKS;
+        let c = self.poly;
+        let x = clamp_x(r2 * self.inv_eps2);
+        // t = s/R = 1/(R(R + R₁)) from one division gives s = R·t and u = t/s² = (R + R₁)²·t.
+        // The floor on R keeps them finite at the centre, where (r·d)·r = 0 anyway. R₁ is a
+        // square root of its own, not (1 + x)·q, so that this division does not wait for q; q
+        // is then R₁·q² instead of a third square root (its one factor of q carries the
+        // uncompensated rounding of 1 + x, at most half an ulp).
+        let (q, q2, s, s2, t, u) = if CUSP != 0 {
+            let (sum, q2) = SmoothVars::sum_and_q2(x);
+            let r1 = sum.sqrt();
             let r = x.sqrt().max(F::c(1e-18));
-            let s_inv = r + v.r1(x);
+            let s_inv = r + r1;
             let t = F::ONE / (r * s_inv);
             let s = r * t;
-            let c = CuspVars {
-                s,
-                s2: s * s,
-                s_inv,
-            };
-            let mut beta_cusp = F::ZERO;
-            if CUSP & 1 != 0 {
-                add(cusp_w[0], cusp(v, c), &mut beta_cusp);
+            (r1 * q2, q2, s, s * s, t, s_inv * s_inv * t)
+        } else {
+            let v = SmoothVars::new(x);
+            (v.q, v.q2, F::ZERO, F::ZERO, F::ZERO, F::ZERO)
+        };
+        // Row j holds the coefficient of q²ʲ, a polynomial in s². Every mask is a compile-time
+        // constant, so this loop unrolls to just the rows and terms the blend has.
+        let (q4, s4) = (q2 * q2, s2 * s2);
+        let (mut rows_a, mut rows_b) = ([F::ZERO; 6], [F::ZERO; 6]);
+        let (mut mask_a, mut mask_b) = (0u8, 0u8);
+        let mut j = 0;
+        while j < 6 {
+            if m.a[j] != 0 {
+                rows_a[j] = estrin(&c.a[j], m.a[j], s2, s4);
+                mask_a |= 1 << j;
             }
-            if CUSP & 2 != 0 {
-                add(cusp_w[1], cusp_laplacian(v, c), &mut beta_cusp);
+            let has_b = m.b >> j & 1 != 0;
+            let has_bt = m.bt[j] != 0;
+            let has_bu = j == 2 && m.bu != 0;
+            let mut p = if has_b { c.b[j] } else { F::ZERO };
+            if has_bt {
+                let h = estrin(&c.bt[j], m.bt[j], s2, s4);
+                p = if has_b { t.mul_add(h, p) } else { t * h };
             }
-            if CUSP & 4 != 0 {
-                add(cusp_w[2], cusp_bilaplacian(v, c), &mut beta_cusp);
+            if has_bu {
+                let h = estrin(&c.bu, m.bu, s2, s4);
+                p = if has_b || has_bt {
+                    u.mul_add(h, p)
+                } else {
+                    u * h
+                };
             }
-            beta = beta + beta_cusp * (s_inv * t);
+            if has_b || has_bt || has_bu {
+                rows_b[j] = p;
+                mask_b |= 1 << j;
+            }
+            j += 1;
         }
-        (alpha, beta * *inv_eps2)
+        let alpha = estrin(&rows_a, mask_a, q2, q4);
+        let alpha = if m.a_s {
+            alpha.mul_add(q, c.a_s * s)
+        } else {
+            alpha * q
+        };
+        let beta = estrin(&rows_b, mask_b, q2, q4);
+        (alpha, beta * q)
     }
 }
 
@@ -376,25 +621,30 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
 pub(crate) struct Multi<'a, F, const N: usize>(pub &'a Plan<F>);
 
 impl<F: Real, const N: usize> Factors<F> for Multi<'_, F, N> {
+    const FUSED: bool = false;
+
     #[inline(always)]
     fn factors(&self, r2: F) -> (F, F) {
         let Plan::Multi {
             inv_eps2,
-            ka,
-            kb,
+            a1,
+            a3,
             k_b,
             ..
         } = self.0
         else {
             return (F::ZERO, F::ZERO);
         };
+        // Each Kelvinlet is ka·q(1 + q²/2) − kb·q in A and k_b·q³ in B (eq. 3), so with the
+        // pre-combined weights a₁ = ka − kb and a₃ = ka/2 it is q·a₁ + q³·a₃.
         let mut alpha = F::ZERO;
         let mut beta = F::ZERO;
         for i in 0..N {
             let x = clamp_x(r2 * inv_eps2[i]);
-            let (aa, ab, bb) = kelvinlet(SmoothVars::new(x));
-            alpha = alpha + ka[i] * aa + kb[i] * ab;
-            beta = beta + k_b[i] * bb;
+            let v = SmoothVars::new(x);
+            let q3 = v.q * v.q2;
+            alpha = a3[i].mul_add(q3, a1[i].mul_add(v.q, alpha));
+            beta = k_b[i].mul_add(q3, beta);
         }
         (alpha, beta)
     }
@@ -407,72 +657,73 @@ macro_rules! with_factors {
         let plan = $plan;
         match plan {
             Plan::Sharp {
+                poly,
                 smooth_mask,
                 cusp_mask,
-                ..
+                inv_eps2,
             } => match (*smooth_mask, *cusp_mask) {
                 (1, 0) => {
-                    let $e = Sharp::<_, 1, 0>(plan);
+                    let $e = Sharp::<_, 1, 0>::new(poly, *inv_eps2);
                     $body
                 }
                 (2, 0) => {
-                    let $e = Sharp::<_, 2, 0>(plan);
+                    let $e = Sharp::<_, 2, 0>::new(poly, *inv_eps2);
                     $body
                 }
                 (4, 0) => {
-                    let $e = Sharp::<_, 4, 0>(plan);
+                    let $e = Sharp::<_, 4, 0>::new(poly, *inv_eps2);
                     $body
                 }
                 (3, 0) => {
-                    let $e = Sharp::<_, 3, 0>(plan);
+                    let $e = Sharp::<_, 3, 0>::new(poly, *inv_eps2);
                     $body
                 }
                 (6, 0) => {
-                    let $e = Sharp::<_, 6, 0>(plan);
+                    let $e = Sharp::<_, 6, 0>::new(poly, *inv_eps2);
                     $body
                 }
                 (0, 1) => {
-                    let $e = Sharp::<_, 0, 1>(plan);
+                    let $e = Sharp::<_, 0, 1>::new(poly, *inv_eps2);
                     $body
                 }
                 (0, 2) => {
-                    let $e = Sharp::<_, 0, 2>(plan);
+                    let $e = Sharp::<_, 0, 2>::new(poly, *inv_eps2);
                     $body
                 }
                 (0, 4) => {
-                    let $e = Sharp::<_, 0, 4>(plan);
+                    let $e = Sharp::<_, 0, 4>::new(poly, *inv_eps2);
                     $body
                 }
                 (0, 3) => {
-                    let $e = Sharp::<_, 0, 3>(plan);
+                    let $e = Sharp::<_, 0, 3>::new(poly, *inv_eps2);
                     $body
                 }
                 (0, 6) => {
-                    let $e = Sharp::<_, 0, 6>(plan);
+                    let $e = Sharp::<_, 0, 6>::new(poly, *inv_eps2);
                     $body
                 }
                 (1, 1) => {
-                    let $e = Sharp::<_, 1, 1>(plan);
+                    let $e = Sharp::<_, 1, 1>::new(poly, *inv_eps2);
                     $body
                 }
                 (2, 2) => {
-                    let $e = Sharp::<_, 2, 2>(plan);
+                    let $e = Sharp::<_, 2, 2>::new(poly, *inv_eps2);
                     $body
                 }
                 (4, 4) => {
-                    let $e = Sharp::<_, 4, 4>(plan);
+                    let $e = Sharp::<_, 4, 4>::new(poly, *inv_eps2);
                     $body
                 }
                 (3, 3) => {
-                    let $e = Sharp::<_, 3, 3>(plan);
+                    let $e = Sharp::<_, 3, 3>::new(poly, *inv_eps2);
                     $body
                 }
                 (6, 6) => {
-                    let $e = Sharp::<_, 6, 6>(plan);
+                    let $e = Sharp::<_, 6, 6>::new(poly, *inv_eps2);
                     $body
                 }
                 _ => {
-                    let $e = Sharp::<_, 7, 7>(plan);
+                    let $e = Sharp::<_, 7, 7>::new(poly, *inv_eps2);
                     $body
                 }
             },

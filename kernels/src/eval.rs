@@ -9,10 +9,29 @@ use rayon::prelude::*;
 /// Points per rayon task: large enough to amortise scheduling, small enough to balance.
 pub const CHUNK: usize = 8192;
 
-/// Points per block of the inner loops. The kernel factors are computed over a block of plain
-/// `f32` squared distances, a loop with no stride-3 loads that the compiler vectorises; the
-/// gather before and scatter after stay cheap.
+/// Points per block of the inner loops of the costlier evaluators (see [`Factors::FUSED`]). Their
+/// factors are computed over a block of plain `f32` squared distances, a loop with no stride-3
+/// loads that the compiler vectorises and unrolls (four independent 16-lane iterations with
+/// AVX-512, which hides the latency of the long polynomial chains); the gather before and
+/// scatter after stay cheap.
 const BLOCK: usize = 64;
+
+/// |r|², with fused multiply-adds.
+#[inline(always)]
+fn length2(r: Vec3) -> f32 {
+    r.x.mul_add(r.x, r.y.mul_add(r.y, r.z * r.z))
+}
+
+/// p + α·d + (β·(r·d))·r, with fused multiply-adds.
+#[inline(always)]
+fn moved(p: Vec3, r: Vec3, d: Vec3, alpha: f32, beta: f32) -> Vec3 {
+    let k = beta * r.x.mul_add(d.x, r.y.mul_add(d.y, r.z * d.z));
+    Vec3::new(
+        k.mul_add(r.x, alpha.mul_add(d.x, p.x)),
+        k.mul_add(r.y, alpha.mul_add(d.y, p.y)),
+        k.mul_add(r.z, alpha.mul_add(d.z, p.z)),
+    )
+}
 
 #[inline(always)]
 fn factors_block<E: Factors<f32>>(
@@ -30,17 +49,25 @@ fn factors_block<E: Factors<f32>>(
 
 #[inline(always)]
 fn displace_all<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], out: &mut [Vec3]) {
+    if E::FUSED {
+        // One loop: the de-interleaved coordinates stay in registers from load to store.
+        for (o, &p) in out.iter_mut().zip(rest) {
+            let r = p - center;
+            let (alpha, beta) = e.factors(length2(r));
+            *o = moved(p, r, d, alpha, beta);
+        }
+        return;
+    }
     let mut r2 = [0.0f32; BLOCK];
     let mut alpha = [0.0f32; BLOCK];
     let mut beta = [0.0f32; BLOCK];
     for (rest, out) in rest.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
         for (r2, &p) in r2.iter_mut().zip(rest) {
-            *r2 = (p - center).length_squared();
+            *r2 = length2(p - center);
         }
         factors_block(e, &r2, &mut alpha, &mut beta);
         for (((o, &p), &alpha), &beta) in out.iter_mut().zip(rest).zip(&alpha).zip(&beta) {
-            let r = p - center;
-            *o = p + alpha * d + (beta * r.dot(d)) * r;
+            *o = moved(p, p - center, d, alpha, beta);
         }
     }
 }
@@ -60,49 +87,92 @@ fn displace_indexed<E: Factors<f32>>(
     let mut beta = [0.0f32; BLOCK];
     for block in indices.chunks(BLOCK) {
         for (r2, &i) in r2.iter_mut().zip(block) {
-            *r2 = (rest[i as usize] - center).length_squared();
+            *r2 = length2(rest[i as usize] - center);
         }
         factors_block(e, &r2, &mut alpha, &mut beta);
         for ((&i, &alpha), &beta) in block.iter().zip(&alpha).zip(&beta) {
             let p = rest[i as usize];
-            let r = p - center;
-            out[i as usize - offset] = p + alpha * d + (beta * r.dot(d)) * r;
+            out[i as usize - offset] = moved(p, p - center, d, alpha, beta);
         }
     }
 }
 
-/// Runs `$f(args…)` compiled for AVX2 where the processor has it, else for the baseline target.
-/// Both builds use the same IEEE operations (no FMA contraction), so their results are
-/// bit-identical; AVX2 only doubles the vector width (and speeds up the stride-3 shuffles).
-macro_rules! simd_dispatch {
-    ($f:ident::<$e:ty>($($arg:expr),* $(,)?)) => {{
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                #[target_feature(enable = "avx2")]
-                fn wide<E: Factors<f32>>(
-                    e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>,
-                ) {
-                    match a {
-                        Args::All(out) => displace_all(e, center, d, rest, out),
-                        Args::Indexed(indices, out, offset) => {
-                            displace_indexed(e, center, d, rest, indices, out, offset)
-                        }
-                    }
-                }
-                // SAFETY: the processor supports AVX2 (checked just above), the only
-                // requirement of calling a function compiled for it.
-                #[allow(unsafe_code)]
-                unsafe {
-                    wide::<$e>($($arg),*)
-                };
-            } else {
-                narrow::<$e>($($arg),*)
+/// An instruction-set level the passes are compiled for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Tier {
+    /// The build target's own (x86-64: SSE2, no FMA unit: `mul_add` is a correctly rounded
+    /// library call).
+    Baseline,
+    /// AVX2 with FMA: 8 lanes.
+    Avx2,
+    /// AVX-512F (which includes FMA): 16 lanes, and two-source shuffles for the stride-3 loads.
+    Avx512,
+}
+
+impl Tier {
+    /// Whether this processor can run code compiled for `self`.
+    fn supported(self) -> bool {
+        match self {
+            Tier::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx2 => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
             }
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        narrow::<$e>($($arg),*)
-    }};
+    }
+
+    /// The widest supported tier.
+    fn best() -> Tier {
+        [Tier::Avx512, Tier::Avx2]
+            .into_iter()
+            .find(|t| t.supported())
+            .unwrap_or(Tier::Baseline)
+    }
+}
+
+/// One block of work compiled for `tier` (the baseline build if the processor lacks it).
+///
+/// Every tier computes each point with the same IEEE operations in the same order; the
+/// multiply-adds are explicit fused ones (`mul_add`) everywhere and the compiler contracts
+/// nothing else, so all tiers agree bit for bit. The wider ones only process more points per
+/// instruction.
+fn run_on<E: Factors<f32>>(tier: Tier, e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if tier == Tier::Avx512 && tier.supported() {
+            #[target_feature(enable = "avx512f")]
+            fn wide512<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
+                narrow(e, center, d, rest, a)
+            }
+            // SAFETY: the processor supports AVX-512F (checked just above), the only
+            // requirement of calling a function compiled for it.
+            #[allow(unsafe_code)]
+            unsafe {
+                wide512(e, center, d, rest, a)
+            };
+            return;
+        }
+        if tier == Tier::Avx2 && tier.supported() {
+            #[target_feature(enable = "avx2,fma")]
+            fn wide256<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
+                narrow(e, center, d, rest, a)
+            }
+            // SAFETY: the processor supports AVX2 and FMA (checked just above), the only
+            // requirement of calling a function compiled for them.
+            #[allow(unsafe_code)]
+            unsafe {
+                wide256(e, center, d, rest, a)
+            };
+            return;
+        }
+    }
+    let _ = tier;
+    narrow(e, center, d, rest, a)
 }
 
 /// The output side of one pass: every point, or the listed ones.
@@ -111,6 +181,8 @@ enum Args<'a> {
     Indexed(&'a [u32], &'a mut [Vec3], usize),
 }
 
+/// The passes' body, inlined into each tier's build (and the baseline build itself).
+#[inline(always)]
 fn narrow<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
     match a {
         Args::All(out) => displace_all(e, center, d, rest, out),
@@ -122,7 +194,7 @@ fn narrow<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<
 
 /// One block of work, at the widest vector width the processor has.
 fn run<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
-    simd_dispatch!(wide::<E>(e, center, d, rest, a))
+    run_on(Tier::best(), e, center, d, rest, a)
 }
 
 fn split_sparse<E: Factors<f32>>(
@@ -245,25 +317,57 @@ mod tests {
     use crate::brush::with_factors;
     use crate::workload::{point_cloud, standard_brushes};
 
-    /// The AVX2 build and the baseline build of a pass give the same bits.
+    /// Every instruction-set build of a pass this processor can run gives the baseline build's
+    /// bits, on the full and the indexed path.
     #[test]
     fn wide_and_narrow_builds_agree_bit_for_bit() {
-        let rest = point_cloud(5_000);
-        for case in standard_brushes() {
-            let brush = &case.brush;
-            let (c, d) = (brush.center(), brush.displacement());
-            let mut wide = vec![Vec3::ZERO; rest.len()];
-            let mut base = vec![Vec3::ONE; rest.len()];
-            with_factors!(&brush.shape().plan32, e => {
-                run(&e, c, d, &rest, Args::All(&mut wide));
-                narrow(&e, c, d, &rest, Args::All(&mut base));
-            });
-            let bits = |v: &[Vec3]| {
-                v.iter()
-                    .flat_map(|p| p.to_array().map(f32::to_bits))
-                    .collect::<Vec<_>>()
-            };
-            assert_eq!(bits(&wide), bits(&base), "{}", case.name);
+        use crate::{BrushShape, Falloff, GrabBrush, Material};
+        let rest = point_cloud(5_003);
+        let indices: Vec<u32> = (0..rest.len() as u32).filter(|i| i % 7 != 3).collect();
+        let mut brushes: Vec<(String, GrabBrush)> = standard_brushes()
+            .into_iter()
+            .map(|c| (c.name.to_string(), c.brush))
+            .collect();
+        for falloff in [
+            Falloff::Sharp {
+                sharpness: 0.3,
+                locality: 0.7,
+            },
+            Falloff::Sharp {
+                sharpness: 0.0,
+                locality: 0.4,
+            },
+            Falloff::BiScale,
+        ] {
+            let shape = BrushShape::new(0.3, Material::default(), falloff).unwrap();
+            let brush = GrabBrush::new(shape, Vec3::new(0.1, -0.2, 0.3), Vec3::ONE).unwrap();
+            brushes.push((format!("{falloff:?}"), brush));
+        }
+        let bits = |v: &[Vec3]| {
+            v.iter()
+                .flat_map(|p| p.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        for tier in [Tier::Avx2, Tier::Avx512] {
+            if !tier.supported() {
+                continue;
+            }
+            for (name, brush) in &brushes {
+                let (c, d) = (brush.center(), brush.displacement());
+                let mut wide = vec![Vec3::ZERO; rest.len()];
+                let mut base = vec![Vec3::ONE; rest.len()];
+                let mut wide_sparse = rest.clone();
+                let mut base_sparse = rest.clone();
+                with_factors!(&brush.shape().plan32, e => {
+                    run_on(tier, &e, c, d, &rest, Args::All(&mut wide));
+                    narrow(&e, c, d, &rest, Args::All(&mut base));
+                    run_on(tier, &e, c, d, &rest, Args::Indexed(&indices, &mut wide_sparse, 0));
+                    narrow(&e, c, d, &rest, Args::Indexed(&indices, &mut base_sparse, 0));
+                });
+                assert_eq!(bits(&wide), bits(&base), "{tier:?} {name}");
+                assert_eq!(bits(&wide_sparse), bits(&base_sparse), "{tier:?} {name}");
+                assert!(wide != rest, "{name} moved nothing");
+            }
         }
     }
 }

@@ -30,6 +30,9 @@ pub trait Real:
     fn to_f64(self) -> f64;
     /// Square root.
     fn sqrt(self) -> Self;
+    /// `self * a + b` with a single rounding (IEEE 754 fusedMultiplyAdd): the same bits on every
+    /// processor, with or without a hardware FMA unit.
+    fn mul_add(self, a: Self, b: Self) -> Self;
     /// `ln(1 + self)`, accurate for small `self`.
     fn ln_1p(self) -> Self;
     /// Natural logarithm.
@@ -61,6 +64,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn sqrt(self) -> Self {
                 <$t>::sqrt(self)
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                <$t>::mul_add(self, a, b)
             }
             #[inline(always)]
             fn ln_1p(self) -> Self {

@@ -29,12 +29,18 @@ impl<F: Real> SmoothVars<F> {
     /// keeps the `f32` kernels within 1e-6 of A(0).
     #[inline(always)]
     pub fn new(x: F) -> Self {
+        let (_, q2) = Self::sum_and_q2(x);
+        Self { q: q2.sqrt(), q2 }
+    }
+
+    /// The rounded 1 + x and the compensated q² of [`SmoothVars::new`].
+    #[inline(always)]
+    pub fn sum_and_q2(x: F) -> (F, F) {
         let sum = F::ONE + x;
         let x_part = sum - F::ONE;
         let lost = (F::ONE - (sum - x_part)) + (x - x_part);
         let inv = F::ONE / sum;
-        let q2 = inv - inv * inv * lost;
-        Self { q: q2.sqrt(), q2 }
+        (sum, inv - inv * inv * lost)
     }
 
     /// R₁ = √(1+R²) = (1 + x)·q.
