@@ -12,7 +12,11 @@ pub const MAX_SURFACES: usize = 256;
 
 /// Pipelines and uniforms, built once.
 pub struct MeshPipelines {
+    /// Two-sided: open meshes show their inside.
     fill: wgpu::RenderPipeline,
+    /// Back faces culled, for closed meshes (whose back faces are always hidden): half the
+    /// triangles never reach the rasteriser, which is what bounds llvmpipe.
+    fill_closed: wgpu::RenderPipeline,
     wire: wgpu::RenderPipeline,
     bind_group: wgpu::BindGroup,
     uniforms: wgpu::Buffer,
@@ -30,6 +34,7 @@ pub struct GpuMesh {
     edges: wgpu::Buffer,
     num_edge_indices: u32,
     num_vertices: usize,
+    closed: bool,
 }
 
 fn vec3_layout(attributes: &'static [wgpu::VertexAttribute]) -> wgpu::VertexBufferLayout<'static> {
@@ -78,31 +83,38 @@ impl MeshPipelines {
                 bias: Default::default(),
             })
         };
-        let fill = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("kelvin mesh fill"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[
-                    Some(vec3_layout(&POSITION)),
-                    Some(vec3_layout(&NORMAL)),
-                    Some(vec3_layout(&REST)),
-                ],
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(target.into())],
-            }),
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: depth(true),
-            multisample: Default::default(),
-            multiview_mask: None,
-            cache: None,
-        });
+        let fill_pipeline = |cull_mode| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("kelvin mesh fill"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[
+                        Some(vec3_layout(&POSITION)),
+                        Some(vec3_layout(&NORMAL)),
+                        Some(vec3_layout(&REST)),
+                    ],
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(target.into())],
+                }),
+                primitive: wgpu::PrimitiveState {
+                    cull_mode,
+                    ..Default::default()
+                },
+                depth_stencil: depth(true),
+                multisample: Default::default(),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let fill = fill_pipeline(None);
+        let fill_closed = fill_pipeline(Some(wgpu::Face::Back));
         let wire = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("kelvin mesh wireframe"),
             layout: Some(&layout),
@@ -159,6 +171,7 @@ impl MeshPipelines {
         });
         Self {
             fill,
+            fill_closed,
             wire,
             bind_group,
             uniforms,
@@ -216,13 +229,18 @@ impl MeshPipelines {
             edges: buffer("kelvin edges", bytemuck::cast_slice(&data.edges), index),
             num_edge_indices: (data.edges.len() * 2) as u32,
             num_vertices: data.positions.len(),
+            closed: data.closed,
         }
     }
 
     /// Draws `mesh`, and its edges when `wireframe`.
     pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, wireframe: bool) {
         pass.set_bind_group(0, &self.bind_group, &[]);
-        pass.set_pipeline(&self.fill);
+        pass.set_pipeline(if mesh.closed {
+            &self.fill_closed
+        } else {
+            &self.fill
+        });
         pass.set_vertex_buffer(0, mesh.positions.slice(..));
         pass.set_vertex_buffer(1, mesh.normals.slice(..));
         pass.set_vertex_buffer(2, mesh.rest.slice(..));
@@ -260,17 +278,51 @@ impl GpuMesh {
 /// One draw call: a surface and the range of the index buffer that holds its triangles.
 pub type SurfaceDraw = (u32, Range<u32>);
 
-/// The world mesh's triangles grouped by surface, and the draws that cover each group.
+/// Spreads the low 10 bits of `v` to every third bit (for a 30-bit Morton code).
+fn spread_bits(v: u32) -> u32 {
+    let mut x = v & 0x3ff;
+    x = (x | (x << 16)) & 0x0300_00ff;
+    x = (x | (x << 8)) & 0x0300_f00f;
+    x = (x | (x << 4)) & 0x030c_30c3;
+    (x | (x << 2)) & 0x0924_9249
+}
+
+/// The world mesh's triangles grouped by surface, and the draws that cover each group. Within
+/// a surface the triangles follow a Morton curve through their centres, so consecutive
+/// triangles share vertices: software rasterisers (llvmpipe) then find them in their vertex
+/// cache instead of shading each vertex about six times.
 pub fn group_by_surface(
+    positions: &[Vec3],
     triangles: &[[u32; 3]],
     triangle_surface: &[u32],
 ) -> (Vec<[u32; 3]>, Vec<SurfaceDraw>) {
-    let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
-    order.sort_by_key(|&t| triangle_surface.get(t as usize).copied().unwrap_or(0));
-    let sorted: Vec<[u32; 3]> = order.iter().map(|&t| triangles[t as usize]).collect();
+    let (lo, hi) = positions.iter().fold(
+        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    );
+    let scale = 1023.0 / (hi - lo).max(Vec3::splat(1e-30));
+    let morton = |t: &[u32; 3]| {
+        let c = t
+            .iter()
+            .map(|&v| positions.get(v as usize).copied().unwrap_or(lo))
+            .sum::<Vec3>()
+            / 3.0;
+        let q = ((c - lo) * scale).clamp(Vec3::ZERO, Vec3::splat(1023.0));
+        spread_bits(q.x as u32) | (spread_bits(q.y as u32) << 1) | (spread_bits(q.z as u32) << 2)
+    };
+    let surface_of = |t: usize| triangle_surface.get(t).copied().unwrap_or(0);
+    let mut order: Vec<(u32, u32, u32)> = triangles
+        .iter()
+        .enumerate()
+        .map(|(t, tri)| (surface_of(t), morton(tri), t as u32))
+        .collect();
+    order.sort_unstable();
+    let sorted: Vec<[u32; 3]> = order
+        .iter()
+        .map(|&(_, _, t)| triangles[t as usize])
+        .collect();
     let mut draws: Vec<SurfaceDraw> = Vec::new();
-    for (k, &t) in order.iter().enumerate() {
-        let s = triangle_surface.get(t as usize).copied().unwrap_or(0);
+    for (k, &(s, _, _)) in order.iter().enumerate() {
         let at = (k * 3) as u32;
         match draws.last_mut() {
             Some((last, range)) if *last == s => range.end = at + 3,
@@ -278,6 +330,23 @@ pub fn group_by_surface(
         }
     }
     (sorted, draws)
+}
+
+/// Whether `triangles` bound a closed, consistently wound surface: every directed edge appears
+/// once and its reverse once (so no back face can ever be seen from outside).
+pub fn is_closed(triangles: &[[u32; 3]]) -> bool {
+    let mut directed: Vec<u64> = triangles
+        .iter()
+        .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
+        .map(|(a, b)| (u64::from(a) << 32) | u64::from(b))
+        .collect();
+    directed.sort_unstable();
+    let unique = directed.windows(2).all(|w| w[0] != w[1]);
+    unique
+        && !directed.is_empty()
+        && directed
+            .iter()
+            .all(|&k| directed.binary_search(&(k.rotate_left(32))).is_ok())
 }
 
 /// Every edge of `triangles` once.
@@ -310,10 +379,30 @@ mod tests {
 
     #[test]
     fn triangles_group_by_surface_and_draws_cover_them() {
-        let tris = [[0, 1, 2], [1, 2, 3], [2, 3, 4], [3, 4, 5]];
-        let (sorted, draws) = group_by_surface(&tris, &[1, 0, 1, 7]);
+        // a strip along x: Morton order within a surface is left to right
+        let positions: Vec<Vec3> = (0..6)
+            .map(|i| Vec3::new(i as f32, (i % 2) as f32, 0.0))
+            .collect();
+        let tris = [[2, 3, 4], [1, 2, 3], [0, 1, 2], [3, 4, 5]];
+        let (sorted, draws) = group_by_surface(&positions, &tris, &[1, 0, 1, 7]);
         assert_eq!(sorted, [[1, 2, 3], [0, 1, 2], [2, 3, 4], [3, 4, 5]]);
         assert_eq!(draws, [(0, 0..3), (1, 3..9), (7, 9..12)]);
+    }
+
+    #[test]
+    fn morton_bits_interleave() {
+        assert_eq!(spread_bits(0b11), 0b1001);
+        assert_eq!(spread_bits(0x3ff).count_ones(), 10);
+        assert_eq!(spread_bits(1 << 9), 1 << 27);
+    }
+
+    #[test]
+    fn closed_means_every_edge_has_its_twin() {
+        let tetrahedron = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]];
+        assert!(is_closed(&tetrahedron));
+        assert!(!is_closed(&tetrahedron[..3]), "a missing face opens it");
+        let flipped = [[0, 1, 2], [0, 1, 3], [1, 2, 3], [2, 0, 3]];
+        assert!(!is_closed(&flipped), "inconsistent winding");
     }
 
     #[test]

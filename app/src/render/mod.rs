@@ -79,17 +79,21 @@ pub struct MeshData {
     pub edges: Vec<[u32; 2]>,
     /// Linear RGBA per surface.
     pub surface_colors: Vec<[f32; 4]>,
+    /// A closed surface: back faces can be culled.
+    pub closed: bool,
 }
 
 impl MeshData {
     /// The world mesh of `g`.
     pub fn new(g: &Geometry) -> Self {
-        let (triangles, draws) = mesh::group_by_surface(&g.world_triangles, &g.triangle_surface);
+        let (triangles, draws) =
+            mesh::group_by_surface(&g.world_positions, &g.world_triangles, &g.triangle_surface);
         Self {
             positions: g.world_positions.clone(),
             normals: g.world_normals.clone(),
             rest: g.world_original_positions(),
             edges: mesh::unique_edges(&g.world_triangles),
+            closed: mesh::is_closed(&g.world_triangles),
             triangles,
             draws,
             surface_colors: g.surfaces.iter().map(|s| s.base_color).collect(),
