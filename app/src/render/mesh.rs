@@ -12,11 +12,7 @@ pub const MAX_SURFACES: usize = 256;
 
 /// Pipelines and uniforms, built once.
 pub struct MeshPipelines {
-    /// Two-sided: open meshes show their inside.
     fill: wgpu::RenderPipeline,
-    /// Back faces culled, for closed meshes (whose back faces are always hidden): half the
-    /// triangles never reach the rasteriser, which is what bounds llvmpipe.
-    fill_closed: wgpu::RenderPipeline,
     wire: wgpu::RenderPipeline,
     bind_group: wgpu::BindGroup,
     uniforms: wgpu::Buffer,
@@ -34,7 +30,6 @@ pub struct GpuMesh {
     edges: wgpu::Buffer,
     num_edge_indices: u32,
     num_vertices: usize,
-    closed: bool,
 }
 
 fn vec3_layout(attributes: &'static [wgpu::VertexAttribute]) -> wgpu::VertexBufferLayout<'static> {
@@ -83,38 +78,33 @@ impl MeshPipelines {
                 bias: Default::default(),
             })
         };
-        let fill_pipeline = |cull_mode| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("kelvin mesh fill"),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[
-                        Some(vec3_layout(&POSITION)),
-                        Some(vec3_layout(&NORMAL)),
-                        Some(vec3_layout(&REST)),
-                    ],
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some("fs_main"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(target.into())],
-                }),
-                primitive: wgpu::PrimitiveState {
-                    cull_mode,
-                    ..Default::default()
-                },
-                depth_stencil: depth(true),
-                multisample: Default::default(),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let fill = fill_pipeline(None);
-        let fill_closed = fill_pipeline(Some(wgpu::Face::Back));
+        let fill = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("kelvin mesh fill"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[
+                    Some(vec3_layout(&POSITION)),
+                    Some(vec3_layout(&NORMAL)),
+                    Some(vec3_layout(&REST)),
+                ],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(target.into())],
+            }),
+            // two-sided: open meshes show their inside, and so do the folds a grab pulls
+            // into a closed one (culling back faces made those look like holes)
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: depth(true),
+            multisample: Default::default(),
+            multiview_mask: None,
+            cache: None,
+        });
         let wire = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("kelvin mesh wireframe"),
             layout: Some(&layout),
@@ -171,7 +161,6 @@ impl MeshPipelines {
         });
         Self {
             fill,
-            fill_closed,
             wire,
             bind_group,
             uniforms,
@@ -229,18 +218,13 @@ impl MeshPipelines {
             edges: buffer("kelvin edges", bytemuck::cast_slice(&data.edges), index),
             num_edge_indices: (data.edges.len() * 2) as u32,
             num_vertices: data.positions.len(),
-            closed: data.closed,
         }
     }
 
     /// Draws `mesh`, and its edges when `wireframe`.
     pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, wireframe: bool) {
         pass.set_bind_group(0, &self.bind_group, &[]);
-        pass.set_pipeline(if mesh.closed {
-            &self.fill_closed
-        } else {
-            &self.fill
-        });
+        pass.set_pipeline(&self.fill);
         pass.set_vertex_buffer(0, mesh.positions.slice(..));
         pass.set_vertex_buffer(1, mesh.normals.slice(..));
         pass.set_vertex_buffer(2, mesh.rest.slice(..));
@@ -332,23 +316,6 @@ pub fn group_by_surface(
     (sorted, draws)
 }
 
-/// Whether `triangles` bound a closed, consistently wound surface: every directed edge appears
-/// once and its reverse once (so no back face can ever be seen from outside).
-pub fn is_closed(triangles: &[[u32; 3]]) -> bool {
-    let mut directed: Vec<u64> = triangles
-        .iter()
-        .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
-        .map(|(a, b)| (u64::from(a) << 32) | u64::from(b))
-        .collect();
-    directed.sort_unstable();
-    let unique = directed.windows(2).all(|w| w[0] != w[1]);
-    unique
-        && !directed.is_empty()
-        && directed
-            .iter()
-            .all(|&k| directed.binary_search(&(k.rotate_left(32))).is_ok())
-}
-
 /// Every edge of `triangles` once.
 pub fn unique_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
     let mut keys: Vec<u64> = triangles
@@ -394,15 +361,6 @@ mod tests {
         assert_eq!(spread_bits(0b11), 0b1001);
         assert_eq!(spread_bits(0x3ff).count_ones(), 10);
         assert_eq!(spread_bits(1 << 9), 1 << 27);
-    }
-
-    #[test]
-    fn closed_means_every_edge_has_its_twin() {
-        let tetrahedron = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]];
-        assert!(is_closed(&tetrahedron));
-        assert!(!is_closed(&tetrahedron[..3]), "a missing face opens it");
-        let flipped = [[0, 1, 2], [0, 1, 3], [1, 2, 3], [2, 0, 3]];
-        assert!(!is_closed(&flipped), "inconsistent winding");
     }
 
     #[test]

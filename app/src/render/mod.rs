@@ -79,8 +79,6 @@ pub struct MeshData {
     pub edges: Vec<[u32; 2]>,
     /// Linear RGBA per surface.
     pub surface_colors: Vec<[f32; 4]>,
-    /// A closed surface: back faces can be culled.
-    pub closed: bool,
 }
 
 impl MeshData {
@@ -93,7 +91,6 @@ impl MeshData {
             normals: g.world_normals.clone(),
             rest: g.world_original_positions(),
             edges: mesh::unique_edges(&g.world_triangles),
-            closed: mesh::is_closed(&g.world_triangles),
             triangles,
             draws,
             surface_colors: g.surfaces.iter().map(|s| s.base_color).collect(),
