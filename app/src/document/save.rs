@@ -15,14 +15,25 @@ pub fn check_target(path: &Path, overwrite: bool) -> Result<(), SaveError> {
     Ok(())
 }
 
+/// The folder a file is written into: its parent, or `.` for a bare file name.
+pub fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// The name companion files of `out` take (`NAME.bin` beside `NAME.gltf`).
+pub fn output_stem(out: &Path) -> String {
+    out.file_stem()
+        .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned())
+}
+
 /// Writes `bytes` to `path` atomically (see the module docs).
 pub fn write_atomic(path: &Path, bytes: &[u8], overwrite: bool) -> Result<(), SaveError> {
     check_target(path, overwrite)?;
     let io = |e: std::io::Error| SaveError::new(path, SaveErrorKind::Io(e));
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
+    let dir = folder_of(path);
     let name = path
         .file_name()
         .map_or_else(|| "out".into(), |n| n.to_string_lossy());

@@ -103,6 +103,14 @@ impl Default for Viewport {
     }
 }
 
+/// `p` in normalised device coordinates of the viewport `rect` (x, y ∈ [−1, 1], y up).
+fn ndc_in(rect: Rect, p: Pos2) -> Vec2 {
+    Vec2::new(
+        (p.x - rect.left()) / rect.width() * 2.0 - 1.0,
+        1.0 - (p.y - rect.top()) / rect.height() * 2.0,
+    )
+}
+
 fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
     a.par_iter()
         .zip(b)
@@ -166,15 +174,10 @@ impl Viewport {
         self.rect = rect;
         let response = ui.allocate_rect(rect, Sense::click_and_drag());
         let aspect = rect.width() / rect.height().max(1.0);
-        let ndc = |p: Pos2| {
-            Vec2::new(
-                (p.x - rect.left()) / rect.width() * 2.0 - 1.0,
-                1.0 - (p.y - rect.top()) / rect.height() * 2.0,
-            )
-        };
+        let ndc = |p: Pos2| ndc_in(rect, p);
         let scroll = ui.input(|i| i.smooth_scroll_delta.y);
         if self.resize.is_some() {
-            self.resize_input(ui, &response, settings, diagonal);
+            self.resize_input(ui, settings);
         } else {
             self.start_resize(ui, &response, settings, diagonal, aspect, rect);
             self.gestures(
@@ -242,12 +245,7 @@ impl Viewport {
         rect: Rect,
     ) {
         let modifiers = response.ctx.input(|i| i.modifiers);
-        let ndc = |p: Pos2| {
-            Vec2::new(
-                (p.x - rect.left()) / rect.width() * 2.0 - 1.0,
-                1.0 - (p.y - rect.top()) / rect.height() * 2.0,
-            )
-        };
+        let ndc = |p: Pos2| ndc_in(rect, p);
         let Some(session) = session else {
             self.gesture = Gesture::None;
             return;
@@ -353,13 +351,7 @@ impl Viewport {
         });
     }
 
-    fn resize_input(
-        &mut self,
-        ui: &egui::Ui,
-        response: &egui::Response,
-        settings: &mut BrushSettings,
-        _diagonal: f64,
-    ) {
+    fn resize_input(&mut self, ui: &egui::Ui, settings: &mut BrushSettings) {
         let Some(resize) = &self.resize else { return };
         let (confirm, cancel, pointer) = ui.input_mut(|i| {
             let confirm = i.consume_key(egui::Modifiers::NONE, egui::Key::Enter)
@@ -369,7 +361,6 @@ impl Viewport {
                 || i.pointer.button_pressed(PointerButton::Secondary);
             (confirm, cancel, i.pointer.latest_pos())
         });
-        let _ = response;
         if let Some(p) = pointer {
             let px = p.distance(resize.anchor).max(1.0);
             let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;

@@ -5,7 +5,7 @@
 use super::container::{percent_encode, write_glb};
 use super::{OutputKind, SaveError, SaveErrorKind};
 use crate::document::geometry::Geometry;
-use crate::document::save::{check_target, write_atomic};
+use crate::document::save::{check_target, folder_of, output_stem, write_atomic};
 use glam::Vec3;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -160,15 +160,8 @@ pub fn export(
     match kind {
         OutputKind::Binary => write_atomic(out, &write_glb(&json, &bin).map_err(fail)?, overwrite),
         OutputKind::Text => {
-            let stem = out
-                .file_stem()
-                .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
-            let name = format!("{stem}.bin");
-            let dir = out
-                .parent()
-                .filter(|d| !d.as_os_str().is_empty())
-                .unwrap_or(Path::new("."));
-            let bin_path = dir.join(&name);
+            let name = format!("{}.bin", output_stem(out));
+            let bin_path = folder_of(out).join(&name);
             json["buffers"][0]["uri"] = percent_encode(&name).into();
             check_target(out, overwrite)?;
             check_target(&bin_path, overwrite)?;

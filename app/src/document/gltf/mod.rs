@@ -14,7 +14,7 @@ pub mod test_util;
 
 use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
-use super::save::{check_target, write_atomic};
+use super::save::{check_target, folder_of, output_stem, write_atomic};
 use glam::{Mat4, Quat, Vec3, Vec4};
 use serde_json::Value;
 use std::collections::HashMap;
@@ -612,10 +612,7 @@ impl GltfSource {
         if rewrote_quantized && !quantization_still_needed(&json) {
             drop_extension(&mut json, "KHR_mesh_quantization");
         }
-        let out_dir = out
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
+        let out_dir = folder_of(out);
         container::relocate_uris(&mut json, &self.base_dir, out_dir);
         match kind {
             OutputKind::Binary => {
@@ -624,9 +621,7 @@ impl GltfSource {
                 write_atomic(out, &bytes, overwrite)
             }
             OutputKind::Text => {
-                let stem = out
-                    .file_stem()
-                    .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+                let stem = output_stem(out);
                 let mut companions = Vec::new();
                 for (i, origin) in self.origins.iter().enumerate() {
                     let needs_file = match origin {
