@@ -1,6 +1,7 @@
 //! The built-in default mesh: Keenan Crane's Spot (public domain), embedded in the binary and
 //! subdivided to about 100k vertices, dense enough that a small cusped brush shows its point.
 
+use super::morton;
 use super::subdivide::{loop_step, sqrt3_step};
 use super::{Document, Format, LoadError};
 use std::fmt::Write;
@@ -21,10 +22,14 @@ pub fn spot() -> Result<Document, LoadError> {
     let (p, t) = loop_step(&set.positions, &set.triangles);
     let (p, t) = sqrt3_step(&p, &t);
     let (p, t) = sqrt3_step(&p, &t);
+    // subdivision appends new vertices at the end; laid out along a Morton curve, a brush's
+    // neighbourhood is contiguous in memory (faster strokes, fewer upload runs)
+    let (p, t) = morton::reorder(&p, &t);
     let mut text = String::with_capacity(p.len() * 40 + t.len() * 24);
     text.push_str(
         "# Spot by Keenan Crane (public domain), subdivided by Kelvin Sculpt:\n\
-         # one Loop and two sqrt(3) steps of spot_quadrangulated.obj, turned to face +z\n",
+         # one Loop and two sqrt(3) steps of spot_quadrangulated.obj, turned to face +z,\n\
+         # vertices in Morton order\n",
     );
     // Spot looks down −z; turned half a turn about y she faces +z, glTF's "front", which is
     // where the camera starts

@@ -176,15 +176,54 @@ impl VertexSet {
             .iter()
             .flat_map(|&g| self.group_members.row(g as usize).iter().copied())
             .collect();
-        NormalRegion { groups, vertices }
+        // each triangle around the region once, and per group where its triangles are
+        let mut slot_of = vec![u32::MAX; self.triangles.len()];
+        let mut triangles = Vec::new();
+        let mut slot_starts = Vec::with_capacity(groups.len() + 1);
+        let mut slots = Vec::new();
+        slot_starts.push(0);
+        for &g in &groups {
+            for &t in self.group_triangles.row(g as usize) {
+                let slot = &mut slot_of[t as usize];
+                if *slot == u32::MAX {
+                    *slot = triangles.len() as u32;
+                    triangles.push(t);
+                }
+                slots.push(*slot);
+            }
+            slot_starts.push(slots.len() as u32);
+        }
+        NormalRegion {
+            groups,
+            vertices,
+            triangles,
+            slot_starts,
+            slots,
+        }
     }
 
-    /// Recomputes the normals of `region` (in parallel).
+    /// Recomputes the normals of `region` (in parallel): each triangle's area-weighted normal
+    /// once, then each group's sum (in the same order as [`Self::recompute_all_normals`], so
+    /// the result is the same to the bit).
     pub fn update_normals_in(&mut self, region: &NormalRegion) {
-        let normals: Vec<Option<Vec3>> = region
-            .groups
+        let face: Vec<Vec3> = region
+            .triangles
             .par_iter()
-            .map(|&g| self.group_normal(g as usize))
+            .map(|&t| {
+                let [a, b, c] = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+                (b - a).cross(c - a)
+            })
+            .collect();
+        let normals: Vec<Option<Vec3>> = region
+            .slot_starts
+            .par_windows(2)
+            .map(|w| {
+                let mut sum = Vec3::ZERO;
+                for &s in &region.slots[w[0] as usize..w[1] as usize] {
+                    sum += face[s as usize];
+                }
+                sum.try_normalize()
+            })
             .collect();
         for (&g, n) in region.groups.iter().zip(normals) {
             if let Some(n) = n {
@@ -210,6 +249,11 @@ pub struct NormalRegion {
     groups: Vec<u32>,
     /// Every vertex whose normal the region rewrites.
     pub vertices: Vec<u32>,
+    /// The triangles around the groups, each once.
+    triangles: Vec<u32>,
+    /// Group k's triangles are `slots[slot_starts[k]..slot_starts[k + 1]]` (into `triangles`).
+    slot_starts: Vec<u32>,
+    slots: Vec<u32>,
 }
 
 /// A placement of a set's triangles in the world.

@@ -9,6 +9,7 @@ pub mod error;
 pub mod geometry;
 pub mod gltf;
 pub mod history;
+pub mod morton;
 pub mod obj;
 pub mod save;
 pub mod session;

@@ -83,6 +83,11 @@ impl Session {
         self.stroke.as_ref().map(Stroke::world_runs)
     }
 
+    /// The world vertices the stroke in progress can fold (see [`Stroke::fold_runs`]).
+    pub fn stroke_fold_runs(&self) -> Option<&[std::ops::Range<u32>]> {
+        self.stroke.as_ref().map(Stroke::fold_runs)
+    }
+
     /// Whether a stroke is in progress.
     pub fn is_stroking(&self) -> bool {
         self.stroke.is_some()

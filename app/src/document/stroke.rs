@@ -14,6 +14,11 @@ use std::ops::Range;
 /// Beyond the influence radius a vertex would move by less than this fraction of the drag.
 pub const CULL_TOLERANCE: f64 = 1e-4;
 
+/// Where a grab moves points by less than this fraction of the drag (outside the brush's outer
+/// ring) the motion is a gentle, nearly rigid drift that cannot fold the surface over itself;
+/// inside, it can, and the viewport draws those triangles two-sided.
+pub const FOLD_TOLERANCE: f64 = 1e-2;
+
 #[derive(Debug, Clone)]
 struct SetStroke {
     set: usize,
@@ -32,6 +37,7 @@ pub struct Stroke {
     center: Vec3,
     sets: Vec<SetStroke>,
     world_runs: Vec<Range<u32>>,
+    fold_runs: Vec<Range<u32>>,
 }
 
 /// World vertices closer than this are uploaded as one run (fewer, larger GPU writes).
@@ -51,7 +57,9 @@ impl Stroke {
         picked_instance: Option<usize>,
     ) -> Result<Stroke, ParamError> {
         let radius = shape.influence_radius(CULL_TOLERANCE)? as f32;
+        let fold_radius = shape.influence_radius(FOLD_TOLERANCE)? as f32;
         let mut sets = Vec::new();
+        let mut fold_runs = Vec::new();
         for s in 0..geometry.sets.len() {
             let candidates: Vec<usize> = (0..geometry.instances.len())
                 .filter(|&i| geometry.instances[i].set == s)
@@ -94,6 +102,12 @@ impl Stroke {
                 .iter()
                 .map(|&v| geometry.sets[s].positions[v as usize])
                 .collect();
+            let near: Vec<u32> = indices
+                .iter()
+                .copied()
+                .filter(|&v| (world[v as usize] - center).length() <= fold_radius)
+                .collect();
+            fold_runs.extend(geometry.world_runs(s, &near, 0));
             let normals = geometry.sets[s].normal_region(&indices);
             sets.push(SetStroke {
                 normals,
@@ -110,11 +124,13 @@ impl Stroke {
             .flat_map(|s| geometry.world_runs(s.set, &s.normals.vertices, RUN_GAP))
             .collect();
         world_runs.sort_unstable_by_key(|r| r.start);
+        fold_runs.sort_unstable_by_key(|r| r.start);
         Ok(Stroke {
             shape,
             center,
             sets,
             world_runs,
+            fold_runs,
         })
     }
 
@@ -122,6 +138,12 @@ impl Stroke {
     /// the viewport re-uploads after each update.
     pub fn world_runs(&self) -> &[Range<u32>] {
         &self.world_runs
+    }
+
+    /// The world vertices (in every instance of their set) that the stroke can move by more
+    /// than [`FOLD_TOLERANCE`] of the drag, as sorted runs.
+    pub fn fold_runs(&self) -> &[Range<u32>] {
+        &self.fold_runs
     }
 
     /// Number of vertices the stroke can move.

@@ -3,7 +3,7 @@
 use crate::fixtures::fixture;
 use glam::Vec3;
 use kelvin_sculpt::document::history::History;
-use kelvin_sculpt::document::stroke::Stroke;
+use kelvin_sculpt::document::stroke::{FOLD_TOLERANCE, Stroke};
 use kelvin_sculpt::document::{Document, Geometry};
 use kelvinlets::{BrushShape, Falloff, Material};
 use proptest::prelude::*;
@@ -193,4 +193,38 @@ fn world_runs_cover_every_vertex_an_update_changes() {
             "sorted, disjoint"
         );
     }
+}
+
+/// The viewport draws `Stroke::fold_runs` two-sided and may cull the rest: every vertex that
+/// an update moves by more than `FOLD_TOLERANCE` of the drag must lie inside them, and most of
+/// a large mesh outside the brush's outer ring must not.
+#[test]
+fn fold_runs_hold_every_vertex_that_moves_much() {
+    let mut doc = spot();
+    let g = &mut doc.geometry;
+    let center = g.world_positions[100];
+    // a cusped bi-Laplacian: a local brush, whose outer ring holds a small part of the mesh
+    let mut stroke = Stroke::begin(g, shape(0.05, 1.0, 2.0), center, Some(0)).unwrap();
+    let runs = stroke.fold_runs().to_vec();
+    let before = g.world_positions.clone();
+    let d = Vec3::new(0.02, 0.05, -0.01);
+    stroke.update(g, d).unwrap();
+    let inside = |i: usize| runs.iter().any(|r| r.contains(&(i as u32)));
+    let limit = FOLD_TOLERANCE as f32 * d.length();
+    let mut far = 0;
+    for (i, (p, q)) in before.iter().zip(&g.world_positions).enumerate() {
+        if p.distance(*q) > limit {
+            assert!(
+                inside(i),
+                "vertex {i} moved {} outside the fold runs",
+                p.distance(*q)
+            );
+        }
+        far += usize::from(!inside(i));
+    }
+    assert!(inside(100), "the grabbed vertex folds");
+    assert!(
+        far > before.len() / 2,
+        "only {far} vertices outside the fold runs"
+    );
 }
