@@ -1,22 +1,28 @@
 //! The mesh on the GPU: one buffer per attribute (positions, normals, loaded positions for the
-//! heat map), triangles grouped by material, edges for the wireframe, and the two pipelines
-//! that draw them into the offscreen target.
+//! heat map), triangles in draws per material (culled or two-sided, see [`super::order`]),
+//! edges for the wireframe, and the pipelines that draw them into the offscreen target.
 
+use super::order::Draw;
 use super::{DEPTH_FORMAT, MeshData, Uniforms, VertexRun};
+use crate::document::morton;
 use egui_wgpu::wgpu;
 use glam::Vec3;
 use std::ops::Range;
 
-/// Materials the shader's colour table holds; further ones reuse colours modulo this.
+/// Materials with a colour of their own; further ones reuse colours modulo this.
 pub const MAX_SURFACES: usize = 256;
 
 /// Pipelines and uniforms, built once.
 pub struct MeshPipelines {
-    fill: wgpu::RenderPipeline,
+    /// `[heat map][culled]`: the heat map needs the loaded positions and one more value per
+    /// vertex, which the plain shading does not pay for.
+    fill: [[wgpu::RenderPipeline; 2]; 2],
     wire: wgpu::RenderPipeline,
     bind_group: wgpu::BindGroup,
     uniforms: wgpu::Buffer,
+    /// One colour per surface, each at its own dynamic offset.
     surfaces: wgpu::Buffer,
+    surface_stride: u32,
 }
 
 /// One uploaded mesh.
@@ -25,8 +31,8 @@ pub struct GpuMesh {
     normals: wgpu::Buffer,
     rest: wgpu::Buffer,
     triangles: wgpu::Buffer,
-    /// (surface, index range) per draw.
-    draws: Vec<SurfaceDraw>,
+    num_triangles: usize,
+    draws: Vec<Draw>,
     edges: wgpu::Buffer,
     num_edge_indices: u32,
     num_vertices: usize,
@@ -47,19 +53,19 @@ impl MeshPipelines {
             label: Some("kelvin mesh shader"),
             source: wgpu::ShaderSource::Wgsl(super::SHADER.into()),
         });
-        let uniform_entry = |binding| wgpu::BindGroupLayoutEntry {
+        let uniform_entry = |binding, has_dynamic_offset| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
             ty: wgpu::BindingType::Buffer {
                 ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
+                has_dynamic_offset,
                 min_binding_size: None,
             },
             count: None,
         };
         let bind_group_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("kelvin mesh bindings"),
-            entries: &[uniform_entry(0), uniform_entry(1)],
+            entries: &[uniform_entry(0, false), uniform_entry(1, true)],
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("kelvin mesh layout"),
@@ -78,33 +84,44 @@ impl MeshPipelines {
                 bias: Default::default(),
             })
         };
-        let fill = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("kelvin mesh fill"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[
-                    Some(vec3_layout(&POSITION)),
-                    Some(vec3_layout(&NORMAL)),
-                    Some(vec3_layout(&REST)),
-                ],
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(target.into())],
-            }),
-            // two-sided: open meshes show their inside, and so do the folds a grab pulls
-            // into a closed one (culling back faces made those look like holes)
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: depth(true),
-            multisample: Default::default(),
-            multiview_mask: None,
-            cache: None,
-        });
+        let fill_pipeline = |heat: bool, culled: bool| {
+            let (vs, fs) = if heat {
+                ("vs_heat", "fs_heat")
+            } else {
+                ("vs_main", "fs_main")
+            };
+            let buffers = [
+                Some(vec3_layout(&POSITION)),
+                Some(vec3_layout(&NORMAL)),
+                Some(vec3_layout(&REST)),
+            ];
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("kelvin mesh fill"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: if heat { &buffers } else { &buffers[..2] },
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(target.into())],
+                }),
+                primitive: wgpu::PrimitiveState {
+                    cull_mode: culled.then_some(wgpu::Face::Back),
+                    ..Default::default()
+                },
+                depth_stencil: depth(true),
+                multisample: Default::default(),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let fill =
+            [false, true].map(|heat| [false, true].map(|culled| fill_pipeline(heat, culled)));
         let wire = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("kelvin mesh wireframe"),
             layout: Some(&layout),
@@ -139,9 +156,10 @@ impl MeshPipelines {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let surface_stride = device.limits().min_uniform_buffer_offset_alignment.max(16);
         let surfaces = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("kelvin surface colours"),
-            size: (MAX_SURFACES * 16) as u64,
+            size: MAX_SURFACES as u64 * u64::from(surface_stride),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -155,7 +173,11 @@ impl MeshPipelines {
                 },
                 wgpu::BindGroupEntry {
                     binding: 1,
-                    resource: surfaces.as_entire_binding(),
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &surfaces,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(16),
+                    }),
                 },
             ],
         });
@@ -165,6 +187,7 @@ impl MeshPipelines {
             bind_group,
             uniforms,
             surfaces,
+            surface_stride,
         }
     }
 
@@ -188,9 +211,10 @@ impl MeshPipelines {
         };
         let vertex = wgpu::BufferUsages::VERTEX;
         let index = wgpu::BufferUsages::INDEX;
-        let mut colors = [[0.0f32; 4]; MAX_SURFACES];
-        for (slot, c) in colors.iter_mut().zip(&data.surface_colors) {
-            *slot = *c;
+        let stride = self.surface_stride as usize / 4;
+        let mut colors = vec![0.0f32; MAX_SURFACES * stride];
+        for (slot, c) in colors.chunks_exact_mut(stride).zip(&data.surface_colors) {
+            slot[..4].copy_from_slice(c);
         }
         queue.write_buffer(&self.surfaces, 0, bytemuck::cast_slice(&colors));
         GpuMesh {
@@ -214,6 +238,7 @@ impl MeshPipelines {
                 bytemuck::cast_slice(&data.triangles),
                 index,
             ),
+            num_triangles: data.triangles.len(),
             draws: data.draws.clone(),
             edges: buffer("kelvin edges", bytemuck::cast_slice(&data.edges), index),
             num_edge_indices: (data.edges.len() * 2) as u32,
@@ -221,18 +246,28 @@ impl MeshPipelines {
         }
     }
 
-    /// Draws `mesh`, and its edges when `wireframe`.
-    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, wireframe: bool) {
-        pass.set_bind_group(0, &self.bind_group, &[]);
-        pass.set_pipeline(&self.fill);
+    /// Draws `mesh` (coloured by displacement when `heat_map`), and its edges when `wireframe`.
+    pub fn draw(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        mesh: &GpuMesh,
+        heat_map: bool,
+        wireframe: bool,
+    ) {
         pass.set_vertex_buffer(0, mesh.positions.slice(..));
         pass.set_vertex_buffer(1, mesh.normals.slice(..));
-        pass.set_vertex_buffer(2, mesh.rest.slice(..));
+        if heat_map {
+            pass.set_vertex_buffer(2, mesh.rest.slice(..));
+        }
         pass.set_index_buffer(mesh.triangles.slice(..), wgpu::IndexFormat::Uint32);
-        for (surface, range) in &mesh.draws {
-            pass.draw_indexed(range.clone(), 0, *surface..*surface + 1);
+        for draw in &mesh.draws {
+            let slot = draw.surface % MAX_SURFACES as u32;
+            pass.set_bind_group(0, &self.bind_group, &[slot * self.surface_stride]);
+            pass.set_pipeline(&self.fill[usize::from(heat_map)][usize::from(draw.culled)]);
+            pass.draw_indexed(draw.indices.clone(), 0, 0..1);
         }
         if wireframe && mesh.num_edge_indices > 0 {
+            pass.set_bind_group(0, &self.bind_group, &[0]);
             pass.set_pipeline(&self.wire);
             pass.set_index_buffer(mesh.edges.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..mesh.num_edge_indices, 0, 0..1);
@@ -257,63 +292,48 @@ impl GpuMesh {
             queue.write_buffer(&self.normals, offset, bytemuck::cast_slice(&run.normals));
         }
     }
+
+    /// Replaces the triangle order and draws (the same triangles, laid out anew).
+    pub fn write_triangles(&mut self, queue: &wgpu::Queue, triangles: &[[u32; 3]], draws: &[Draw]) {
+        if triangles.len() != self.num_triangles {
+            return;
+        }
+        queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(triangles));
+        self.draws = draws.to_vec();
+    }
 }
 
-/// One draw call: a surface and the range of the index buffer that holds its triangles.
-pub type SurfaceDraw = (u32, Range<u32>);
-
-/// Spreads the low 10 bits of `v` to every third bit (for a 30-bit Morton code).
-fn spread_bits(v: u32) -> u32 {
-    let mut x = v & 0x3ff;
-    x = (x | (x << 16)) & 0x0300_00ff;
-    x = (x | (x << 8)) & 0x0300_f00f;
-    x = (x | (x << 4)) & 0x030c_30c3;
-    (x | (x << 2)) & 0x0924_9249
-}
-
-/// The world mesh's triangles grouped by surface, and the draws that cover each group. Within
-/// a surface the triangles follow a Morton curve through their centres, so consecutive
-/// triangles share vertices: software rasterisers (llvmpipe) then find them in their vertex
-/// cache instead of shading each vertex about six times.
+/// The world mesh's triangles (as indices into `triangles`) grouped by surface, and each
+/// surface's range of that order. Within a surface the triangles follow a Morton curve through
+/// their centres, so consecutive triangles share vertices: software rasterisers (llvmpipe) then
+/// find them in their vertex cache instead of shading each vertex about six times.
 pub fn group_by_surface(
     positions: &[Vec3],
     triangles: &[[u32; 3]],
     triangle_surface: &[u32],
-) -> (Vec<[u32; 3]>, Vec<SurfaceDraw>) {
-    let (lo, hi) = positions.iter().fold(
-        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-        |(lo, hi), &p| (lo.min(p), hi.max(p)),
-    );
-    let scale = 1023.0 / (hi - lo).max(Vec3::splat(1e-30));
-    let morton = |t: &[u32; 3]| {
-        let c = t
-            .iter()
-            .map(|&v| positions.get(v as usize).copied().unwrap_or(lo))
+) -> (Vec<u32>, Vec<(u32, Range<usize>)>) {
+    let centre = |t: &[u32; 3]| {
+        t.iter()
+            .map(|&v| positions.get(v as usize).copied().unwrap_or(Vec3::NAN))
             .sum::<Vec3>()
-            / 3.0;
-        let q = ((c - lo) * scale).clamp(Vec3::ZERO, Vec3::splat(1023.0));
-        spread_bits(q.x as u32) | (spread_bits(q.y as u32) << 1) | (spread_bits(q.z as u32) << 2)
+            / 3.0
     };
+    let morton = morton::codes(triangles.iter().map(centre));
     let surface_of = |t: usize| triangle_surface.get(t).copied().unwrap_or(0);
-    let mut order: Vec<(u32, u32, u32)> = triangles
+    let mut keyed: Vec<(u32, u32, u32)> = triangles
         .iter()
         .enumerate()
-        .map(|(t, tri)| (surface_of(t), morton(tri), t as u32))
+        .map(|(t, _)| (surface_of(t), morton[t], t as u32))
         .collect();
-    order.sort_unstable();
-    let sorted: Vec<[u32; 3]> = order
-        .iter()
-        .map(|&(_, _, t)| triangles[t as usize])
-        .collect();
-    let mut draws: Vec<SurfaceDraw> = Vec::new();
-    for (k, &(s, _, _)) in order.iter().enumerate() {
-        let at = (k * 3) as u32;
-        match draws.last_mut() {
-            Some((last, range)) if *last == s => range.end = at + 3,
-            _ => draws.push((s, at..at + 3)),
+    keyed.sort_unstable();
+    let mut surfaces: Vec<(u32, Range<usize>)> = Vec::new();
+    for (k, &(s, _, _)) in keyed.iter().enumerate() {
+        match surfaces.last_mut() {
+            Some((last, range)) if *last == s => range.end = k + 1,
+            _ => surfaces.push((s, k..k + 1)),
         }
     }
-    (sorted, draws)
+    (keyed.into_iter().map(|(_, _, t)| t).collect(), surfaces)
 }
 
 /// Every edge of `triangles` once.
@@ -351,16 +371,9 @@ mod tests {
             .map(|i| Vec3::new(i as f32, (i % 2) as f32, 0.0))
             .collect();
         let tris = [[2, 3, 4], [1, 2, 3], [0, 1, 2], [3, 4, 5]];
-        let (sorted, draws) = group_by_surface(&positions, &tris, &[1, 0, 1, 7]);
-        assert_eq!(sorted, [[1, 2, 3], [0, 1, 2], [2, 3, 4], [3, 4, 5]]);
-        assert_eq!(draws, [(0, 0..3), (1, 3..9), (7, 9..12)]);
-    }
-
-    #[test]
-    fn morton_bits_interleave() {
-        assert_eq!(spread_bits(0b11), 0b1001);
-        assert_eq!(spread_bits(0x3ff).count_ones(), 10);
-        assert_eq!(spread_bits(1 << 9), 1 << 27);
+        let (order, surfaces) = group_by_surface(&positions, &tris, &[1, 0, 1, 7]);
+        assert_eq!(order, [1, 2, 0, 3]);
+        assert_eq!(surfaces, [(0, 0..1), (1, 1..3), (7, 3..4)]);
     }
 
     #[test]

@@ -6,14 +6,17 @@
 //! Positions and normals live in their own vertex buffers, so a stroke re-uploads only the runs
 //! of vertices it rewrote ([`MeshUpload::Runs`]).
 
+pub mod backdrop;
 pub mod mesh;
 pub mod offscreen;
+pub mod order;
 
 use crate::document::Geometry;
 use egui_wgpu::wgpu;
 use glam::{Mat4, Vec3};
 use mesh::{GpuMesh, MeshPipelines};
 use offscreen::Offscreen;
+use order::{Draw, TriangleOrder};
 use std::ops::Range;
 use std::sync::{Arc, Mutex};
 
@@ -21,6 +24,8 @@ use std::sync::{Arc, Mutex};
 pub const SHADER: &str = include_str!("shader.wgsl");
 /// WGSL source of the blit shader.
 pub const BLIT_SHADER: &str = include_str!("blit.wgsl");
+/// WGSL source of the panel backdrop shader.
+pub const FILL_SHADER: &str = include_str!("fill.wgsl");
 
 /// Depth format of the offscreen target.
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
@@ -36,27 +41,40 @@ pub struct Uniforms {
     pub clip_from_world: [[f32; 4]; 4],
     /// World → view (for view-space shading).
     pub view_from_world: [[f32; 4]; 4],
+    /// Maps a framebuffer pixel (x, y) to its view-space ray (x·[0] + [1], y·[2] + [3], −1),
+    /// so the fragment stage needs no interpolated position.
+    pub view_ray: [f32; 4],
     /// World distance shown as full heat; 0 turns the heat map off.
     pub heat_scale: f32,
     /// 1 when the target is not sRGB, so the shader encodes (set in `prepare`).
     pub encode_srgb: f32,
-    /// Opacity of the wireframe lines.
+    /// Opacity of the wireframe lines (set in `prepare`, for the target's blending).
     pub wire_alpha: f32,
     /// Padding to 16 bytes.
     pub pad: f32,
 }
 
-const _: () = assert!(size_of::<Uniforms>() == 144);
+const _: () = assert!(size_of::<Uniforms>() == 160);
 
 impl Uniforms {
-    /// From the camera matrices and the heat-map scale (0 = off).
-    pub fn new(clip_from_world: Mat4, view_from_world: Mat4, heat_scale: f32) -> Self {
+    /// From the camera's symmetric perspective projection and view, the target's size in
+    /// pixels, and the heat-map scale (0 = off).
+    pub fn new(
+        clip_from_view: Mat4,
+        view_from_world: Mat4,
+        size_px: [u32; 2],
+        heat_scale: f32,
+    ) -> Self {
+        let (fx, fy) = (clip_from_view.x_axis.x, clip_from_view.y_axis.y);
+        let [w, h] = size_px.map(|s| s.max(1) as f32);
         Self {
-            clip_from_world: clip_from_world.to_cols_array_2d(),
+            clip_from_world: (clip_from_view * view_from_world).to_cols_array_2d(),
             view_from_world: view_from_world.to_cols_array_2d(),
+            // ndc = (2x/w − 1, 1 − 2y/h); a view ray at z = −1 is (ndc.x/fx, ndc.y/fy)
+            view_ray: [2.0 / (w * fx), -1.0 / fx, -2.0 / (h * fy), 1.0 / fy],
             heat_scale,
             encode_srgb: 0.0,
-            wire_alpha: 0.22,
+            wire_alpha: 0.0,
             pad: 0.0,
         }
     }
@@ -71,10 +89,10 @@ pub struct MeshData {
     pub normals: Vec<Vec3>,
     /// World positions as loaded (the heat map's reference).
     pub rest: Vec<Vec3>,
-    /// Triangles grouped by surface.
+    /// Triangles in draw order.
     pub triangles: Vec<[u32; 3]>,
-    /// (surface, index range of `triangles`) per draw.
-    pub draws: Vec<mesh::SurfaceDraw>,
+    /// The draws covering `triangles`.
+    pub draws: Vec<Draw>,
     /// Unique edges, for the wireframe.
     pub edges: Vec<[u32; 2]>,
     /// Linear RGBA per surface.
@@ -82,10 +100,9 @@ pub struct MeshData {
 }
 
 impl MeshData {
-    /// The world mesh of `g`.
-    pub fn new(g: &Geometry) -> Self {
-        let (triangles, draws) =
-            mesh::group_by_surface(&g.world_positions, &g.world_triangles, &g.triangle_surface);
+    /// The world mesh of `g`, its triangles laid out by `order` with nothing touched yet.
+    pub fn new(g: &Geometry, order: &TriangleOrder) -> Self {
+        let (triangles, draws) = order.layout(&vec![false; g.world_positions.len()]);
         Self {
             positions: g.world_positions.clone(),
             normals: g.world_normals.clone(),
@@ -116,6 +133,8 @@ pub enum MeshUpload {
     Full(MeshData),
     /// Same mesh, these vertices moved.
     Runs(Vec<VertexRun>),
+    /// Same triangles in a new order and draws (which are culled changed).
+    Triangles(Vec<[u32; 3]>, Vec<Draw>),
 }
 
 impl MeshUpload {
@@ -133,6 +152,7 @@ impl MeshUpload {
         match self {
             MeshUpload::Full(d) => (d.positions.len() * 3 + d.triangles.len() + d.edges.len()) * 12,
             MeshUpload::Runs(runs) => runs.iter().map(|r| r.positions.len() * 24).sum(),
+            MeshUpload::Triangles(t, _) => t.len() * 12,
         }
     }
 }
@@ -148,11 +168,13 @@ pub struct ViewportResources {
 impl ViewportResources {
     /// Builds the pipelines for a `target` colour format.
     pub fn new(device: &wgpu::Device, target: wgpu::TextureFormat) -> Self {
+        let offscreen = Offscreen::new(device, target);
+        let format = offscreen.render_format();
         Self {
-            pipelines: MeshPipelines::new(device, target),
-            offscreen: Offscreen::new(device, target),
+            pipelines: MeshPipelines::new(device, format),
+            offscreen,
             mesh: None,
-            encode_srgb: !target.is_srgb(),
+            encode_srgb: !format.is_srgb(),
         }
     }
 
@@ -249,16 +271,26 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
                         mesh.write_runs(queue, &runs);
                     }
                 }
+                MeshUpload::Triangles(triangles, draws) => {
+                    if let Some(mesh) = &mut res.mesh {
+                        mesh.write_triangles(queue, &triangles, &draws);
+                    }
+                }
             }
         }
         let mut uniforms = self.uniforms;
         uniforms.encode_srgb = if res.encode_srgb { 1.0 } else { 0.0 };
+        // an sRGB target blends in linear light, where the same lines need more opacity to
+        // look as dark as gamma-space blending makes them
+        uniforms.wire_alpha = if res.encode_srgb { 0.22 } else { 0.4 };
         res.pipelines.write_uniforms(queue, &uniforms);
         res.offscreen.ensure(device, self.size_px);
         if let Some(mut pass) = res.offscreen.begin(encoder, background(res.encode_srgb))
             && let Some(mesh) = &res.mesh
         {
-            res.pipelines.draw(&mut pass, mesh, self.wireframe);
+            let heat_map = self.uniforms.heat_scale > 0.0;
+            res.pipelines
+                .draw(&mut pass, mesh, heat_map, self.wireframe);
         }
         Vec::new()
     }
@@ -290,5 +322,6 @@ mod tests {
     fn the_shaders_are_valid_wgsl() {
         validate(super::SHADER);
         validate(super::BLIT_SHADER);
+        validate(super::FILL_SHADER);
     }
 }

@@ -2,13 +2,20 @@
 //! egui's render pass. Drawing offscreen gives the 3D view its depth buffer whatever egui's
 //! pass has (eframe's window, or egui_kittest's snapshot renderer, which has none), and egui's
 //! pass then needs no depth buffer of its own.
+//!
+//! The colour is rendered through an sRGB view where the target format has one (the
+//! rasteriser encodes, which is cheaper than `pow` in the shader) and read back through a view
+//! of the target's own format, so the bytes reach egui's target as they are.
 
 use super::DEPTH_FORMAT;
 use egui_wgpu::wgpu;
 
 /// Offscreen targets of one size, and the blit pipeline.
 pub struct Offscreen {
+    /// egui's target format, which the blit writes and reads its source as.
     format: wgpu::TextureFormat,
+    /// The format the mesh is drawn in: `format` with an sRGB encoding where it has one.
+    render_format: wgpu::TextureFormat,
     blit: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
     targets: Option<Targets>,
@@ -16,6 +23,7 @@ pub struct Offscreen {
 
 struct Targets {
     size: [u32; 2],
+    /// Rendered into, in `render_format`.
     color: wgpu::TextureView,
     depth: wgpu::TextureView,
     bind_group: wgpu::BindGroup,
@@ -69,10 +77,16 @@ impl Offscreen {
         });
         Self {
             format,
+            render_format: format.add_srgb_suffix(),
             blit,
             layout,
             targets: None,
         }
+    }
+
+    /// The colour format the mesh pipelines must draw in.
+    pub fn render_format(&self) -> wgpu::TextureFormat {
+        self.render_format
     }
 
     /// Makes the targets `size` pixels (recreated only when the size changes).
@@ -81,40 +95,50 @@ impl Offscreen {
         if self.targets.as_ref().is_some_and(|t| t.size == size) {
             return;
         }
-        let texture = |label, format, usage| {
-            device
-                .create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: wgpu::Extent3d {
-                        width: size[0],
-                        height: size[1],
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage,
-                    view_formats: &[],
-                })
-                .create_view(&wgpu::TextureViewDescriptor::default())
+        let texture = |label, format, usage, view_formats: &[wgpu::TextureFormat]| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: size[0],
+                    height: size[1],
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats,
+            })
         };
-        let color = texture(
+        let color_texture = texture(
             "kelvin viewport colour",
-            self.format,
+            self.render_format,
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            if self.render_format == self.format {
+                &[]
+            } else {
+                std::slice::from_ref(&self.format)
+            },
         );
+        let color = color_texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let source = color_texture.create_view(&wgpu::TextureViewDescriptor {
+            format: Some(self.format),
+            ..Default::default()
+        });
         let depth = texture(
             "kelvin viewport depth",
             DEPTH_FORMAT,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+            &[],
+        )
+        .create_view(&wgpu::TextureViewDescriptor::default());
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("kelvin blit source"),
             layout: &self.layout,
             entries: &[wgpu::BindGroupEntry {
                 binding: 0,
-                resource: wgpu::BindingResource::TextureView(&color),
+                resource: wgpu::BindingResource::TextureView(&source),
             }],
         });
         self.targets = Some(Targets {

@@ -1,11 +1,19 @@
 // Kelvin Sculpt viewport: the mesh in a soft studio light, an optional heat map of how far each
 // point moved from the loaded mesh, and an optional wireframe. Lighting is computed in linear
-// RGB and encoded to sRGB here when the target does not do it.
+// RGB; the target is sRGB where the format allows (the hardware encodes), else we encode here.
+//
+// Software rasterisers (llvmpipe) pay per triangle for every value passed from the vertex to
+// the fragment stage, and a dense mesh's triangles cover a pixel or two. So the plain shader
+// passes only the normal: the material colour is a per-draw uniform, and the direction to the
+// eye comes from the fragment's position in the target.
 
 struct Uniforms {
     clip_from_world: mat4x4<f32>,
     view_from_world: mat4x4<f32>,
-    // world distance shown as full heat; 0 turns the heat map off
+    // view-space direction to the pixel at framebuffer (x, y), with z = -1:
+    // (x * view_ray.x + view_ray.y, y * view_ray.z + view_ray.w, -1)
+    view_ray: vec4<f32>,
+    // world distance shown as full heat (used by the heat-map entry points)
     heat_scale: f32,
     // 1 when the target is not an sRGB format, so the shader encodes
     encode_srgb: f32,
@@ -13,37 +21,43 @@ struct Uniforms {
     _pad: f32,
 };
 
-const MAX_SURFACES: u32 = 256u;
+struct Surface {
+    // linear RGBA base colour of the draw's material
+    color: vec4<f32>,
+};
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
-// linear RGBA base colour of each material; instance_index picks one per draw
-@group(0) @binding(1) var<uniform> surfaces: array<vec4<f32>, MAX_SURFACES>;
+@group(0) @binding(1) var<uniform> surface: Surface;
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) normal_view: vec3<f32>,
-    @location(1) position_view: vec3<f32>,
-    @location(2) base_color: vec3<f32>,
-    @location(3) heat: f32,
+};
+
+struct HeatOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) normal_view: vec3<f32>,
+    @location(1) heat: f32,
 };
 
 @vertex
-fn vs_main(
-    @location(0) position: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) rest: vec3<f32>,
-    @builtin(instance_index) surface: u32,
-) -> VsOut {
+fn vs_main(@location(0) position: vec3<f32>, @location(1) normal: vec3<f32>) -> VsOut {
     var out: VsOut;
     out.clip = u.clip_from_world * vec4<f32>(position, 1.0);
     out.normal_view = (u.view_from_world * vec4<f32>(normal, 0.0)).xyz;
-    out.position_view = (u.view_from_world * vec4<f32>(position, 1.0)).xyz;
-    out.base_color = surfaces[surface % MAX_SURFACES].rgb;
-    if (u.heat_scale > 0.0) {
-        out.heat = length(position - rest) / u.heat_scale;
-    } else {
-        out.heat = -1.0;
-    }
+    return out;
+}
+
+@vertex
+fn vs_heat(
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) rest: vec3<f32>,
+) -> HeatOut {
+    var out: HeatOut;
+    out.clip = u.clip_from_world * vec4<f32>(position, 1.0);
+    out.normal_view = (u.view_from_world * vec4<f32>(normal, 0.0)).xyz;
+    out.heat = length(position - rest) / u.heat_scale;
     return out;
 }
 
@@ -71,28 +85,45 @@ fn encode(linear: vec3<f32>) -> vec3<f32> {
     return select(high, low, c <= vec3<f32>(0.0031308));
 }
 
-@fragment
-fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
-    let to_eye = normalize(-in.position_view);
-    var n = normalize(in.normal_view);
+// x^48 by squaring (pow is exp2(log2) in software rasterisers)
+fn pow48(x: f32) -> f32 {
+    let x3 = x * x * x;
+    let x6 = x3 * x3;
+    let x12 = x6 * x6;
+    let x24 = x12 * x12;
+    return x24 * x24;
+}
+
+fn shade(frag: vec4<f32>, normal_view: vec3<f32>, albedo: vec3<f32>) -> vec4<f32> {
+    let ray = vec3<f32>(frag.x * u.view_ray.x + u.view_ray.y, frag.y * u.view_ray.z + u.view_ray.w, -1.0);
+    let to_eye = normalize(-ray);
+    var n = normalize(normal_view);
     if (dot(n, to_eye) < 0.0) {
-        n = -n; // two-sided: open meshes show their inside lit too
-    }
-    var albedo = in.base_color;
-    // the heat map fades in from the material over the first 8% of the scale, so the edge of
-    // the moved region reads as a falloff, not a seam
-    if (in.heat >= 0.0) {
-        albedo = mix(albedo, heat_ramp(in.heat), smoothstep(0.0, 0.08, in.heat));
+        n = -n; // two-sided: open meshes and folds show their inside lit too
     }
     let key = normalize(vec3<f32>(0.45, 0.75, 0.55));
     let fill = normalize(vec3<f32>(-0.7, 0.15, 0.35));
     let diffuse = 0.75 * max(dot(n, key), 0.0) + 0.2 * max(dot(n, fill), 0.0);
     let sky = 0.5 + 0.5 * n.y;
     let half_vector = normalize(key + to_eye);
-    let specular = 0.12 * pow(max(dot(n, half_vector), 0.0), 48.0);
-    let rim = 0.08 * pow(1.0 - max(dot(n, to_eye), 0.0), 3.0);
+    let specular = 0.12 * pow48(max(dot(n, half_vector), 0.0));
+    let edge = 1.0 - max(dot(n, to_eye), 0.0);
+    let rim = 0.08 * edge * edge * edge;
     let linear = albedo * (0.06 + 0.12 * sky + diffuse) + vec3<f32>(specular + rim);
     return vec4<f32>(encode(linear), 1.0);
+}
+
+@fragment
+fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
+    return shade(in.clip, in.normal_view, surface.color.rgb);
+}
+
+// The heat map fades in from the material over the first 8% of the scale, so the edge of the
+// moved region reads as a falloff, not a seam.
+@fragment
+fn fs_heat(in: HeatOut) -> @location(0) vec4<f32> {
+    let albedo = mix(surface.color.rgb, heat_ramp(in.heat), smoothstep(0.0, 0.08, in.heat));
+    return shade(in.clip, in.normal_view, albedo);
 }
 
 // The wireframe: the mesh's edges as lines, pulled a little towards the eye so they win the
@@ -106,5 +137,6 @@ fn vs_wire(@location(0) position: vec3<f32>) -> @builtin(position) vec4<f32> {
 
 @fragment
 fn fs_wire() -> @location(0) vec4<f32> {
-    return vec4<f32>(0.04, 0.04, 0.05, u.wire_alpha);
+    // near-black, in the target's encoding
+    return vec4<f32>(encode(vec3<f32>(0.0031, 0.0031, 0.0039)), u.wire_alpha);
 }

@@ -7,6 +7,7 @@ use super::viewport::{ViewOptions, Viewport};
 use crate::document::builtin;
 use crate::document::session::Session;
 use crate::render::ViewportResources;
+use crate::render::backdrop::{Backdrop, BackdropResources};
 use egui::{Color32, Key, Modifiers};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -67,6 +68,7 @@ impl SculptApp {
     pub fn new(cc: &eframe::CreationContext<'_>, file: Option<PathBuf>) -> Self {
         if let Some(rs) = &cc.wgpu_render_state {
             ViewportResources::install(rs);
+            BackdropResources::install(rs);
         }
         let settings = cc
             .storage
@@ -494,10 +496,23 @@ impl eframe::App for SculptApp {
         self.shortcuts(&ctx);
         self.dialogs(&ctx);
         self.update_title(&ctx);
-        egui::Panel::left("brush")
+        // the panels' backgrounds are opaque backdrops, painted under them (see
+        // render::backdrop); egui's frames only keep their margins and outline
+        let fill = ui.visuals().panel_fill;
+        let frame = egui::Frame::side_top_panel(ui.style()).fill(Color32::TRANSPARENT);
+        let under_side = ui.painter().add(egui::Shape::Noop);
+        let side = egui::Panel::left("brush")
             .exact_size(300.0)
+            .frame(frame)
             .show(ui, |ui| self.side_panel_ui(ui));
-        egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
+        ui.painter()
+            .set(under_side, Backdrop::shape(side.response.rect, fill));
+        let under_status = ui.painter().add(egui::Shape::Noop);
+        let status = egui::Panel::bottom("status")
+            .frame(frame)
+            .show(ui, |ui| self.status_ui(ui));
+        ui.painter()
+            .set(under_status, Backdrop::shape(status.response.rect, fill));
         let was_grabbing = self.viewport.is_grabbing();
         egui::CentralPanel::no_frame().show(ui, |ui| {
             let rect = ui.available_rect_before_wrap();

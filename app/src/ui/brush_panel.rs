@@ -1,6 +1,7 @@
 //! The brush panel: sliders for ε, ν, sharpness and locality, the presets, and a live plot of
 //! the brush's profile.
 
+use crate::render::backdrop::Backdrop;
 use egui_plot::{Line, Plot, PlotPoints};
 use kelvinlets::{BrushShape, Falloff, Material};
 use serde::{Deserialize, Serialize};
@@ -153,14 +154,31 @@ fn profile_plot_ui(ui: &mut egui::Ui, settings: &BrushSettings, diagonal: f64) {
     } else {
         ("x/ε", "P/P(0)")
     };
-    Plot::new("profile")
+    // the plot's background is an opaque backdrop (see render::backdrop), its outline egui's
+    let under = ui.painter().add(egui::Shape::Noop);
+    let plot = Plot::new("profile")
         .height(180.0)
         .x_axis_label(x_label)
         .y_axis_label(y_label)
         .allow_scroll(false)
+        .show_background(false)
         .show(ui, |plot| {
             plot.line(Line::new("profile", PlotPoints::from(points)))
         });
+    let rect = plot.response.rect;
+    let visuals = ui.visuals();
+    ui.painter().set(
+        under,
+        egui::Shape::Vec(vec![
+            Backdrop::shape(rect, visuals.extreme_bg_color),
+            egui::Shape::rect_stroke(
+                rect,
+                0,
+                visuals.widgets.noninteractive.bg_stroke,
+                egui::StrokeKind::Inside,
+            ),
+        ]),
+    );
 }
 
 #[cfg(test)]

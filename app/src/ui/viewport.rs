@@ -4,6 +4,8 @@
 use super::brush_panel::BrushSettings;
 use super::camera::OrbitCamera;
 use crate::document::session::{Pick, Session};
+use crate::document::stroke::FOLD_TOLERANCE;
+use crate::render::order::TriangleOrder;
 use crate::render::{MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback};
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke as LineStroke};
 use glam::{Vec2, Vec3};
@@ -73,8 +75,12 @@ pub struct Viewport {
     hover: Option<Pick>,
     resize: Option<Resize>,
     pending: Pending,
+    /// The vertices that may move changed (a stroke began, undo, redo): lay the triangles
+    /// out anew, so that those around them are drawn two-sided.
+    relayout: bool,
     uploads: UploadQueue,
-    /// World positions as loaded, for the heat map's scale.
+    order: TriangleOrder,
+    /// World positions as loaded: the heat map's reference, and what "touched" compares to.
     rest: Arc<Vec<Vec3>>,
     max_displacement: f32,
     rect: Rect,
@@ -93,7 +99,9 @@ impl Default for Viewport {
             hover: None,
             resize: None,
             pending: Pending::Nothing,
+            relayout: false,
             uploads: UploadQueue::default(),
+            order: TriangleOrder::default(),
             rest: Arc::default(),
             max_displacement: 0.0,
             rect: Rect::NOTHING,
@@ -132,6 +140,7 @@ impl Viewport {
     /// Every vertex may have moved (undo, redo).
     pub fn vertices_changed(&mut self) {
         self.pending.add(Pending::AllVertices);
+        self.relayout = true;
     }
 
     /// The surface point under the pointer, if any.
@@ -206,8 +215,8 @@ impl Viewport {
                 _ => None,
             };
         }
-        if let Some(upload) = session.as_deref().and_then(|s| self.take_upload(s)) {
-            self.uploads.push(upload);
+        if let Some(s) = session.as_deref() {
+            self.push_uploads(s);
         }
         let heat_scale = if self.options.heat_map {
             self.max_displacement.max(1e-6 * diagonal as f32)
@@ -223,8 +232,9 @@ impl Viewport {
             rect,
             ViewportCallback {
                 uniforms: Uniforms::new(
-                    self.camera.clip_from_world(aspect),
+                    self.camera.clip_from_view(aspect),
                     self.camera.view_from_world(),
+                    size_px,
                     heat_scale,
                 ),
                 uploads: self.uploads.clone(),
@@ -267,6 +277,7 @@ impl Viewport {
                 let ray = origin.map(|at| self.camera.ray(at, aspect));
                 match ray.and_then(|r| session.pick(r.origin, r.direction)) {
                     Some(pick) if session.begin_stroke(pick, settings.shape(diagonal)).is_ok() => {
+                        self.relayout = true;
                         Gesture::Grab {
                             anchor: pick.hit.point,
                             plane_normal: self.camera.backward(),
@@ -399,7 +410,9 @@ impl Viewport {
             (None, None) => return,
         };
         let shape = settings.shape(diagonal);
-        let reach = shape.influence_radius(1e-2).unwrap_or(shape.eps()) as f32;
+        let reach = shape
+            .influence_radius(FOLD_TOLERANCE)
+            .unwrap_or(shape.eps()) as f32;
         let u = normal.any_orthonormal_vector();
         let v = normal.cross(u);
         let painter = ui.painter().with_clip_rect(rect);
@@ -432,23 +445,27 @@ impl Viewport {
     }
 
     /// The data the renderer needs this frame, if anything changed.
-    fn take_upload(&mut self, session: &Session) -> Option<MeshUpload> {
+    /// Queues what changed since the last frame for the GPU.
+    fn push_uploads(&mut self, session: &Session) {
         let start = Instant::now();
         let g = &session.document.geometry;
         let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
-            Pending::Nothing => return None,
+            Pending::Nothing => None,
             Pending::Mesh => {
-                let data = MeshData::new(g);
+                self.order =
+                    TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
+                self.relayout = false;
+                let data = MeshData::new(g, &self.order);
                 self.rest = Arc::new(data.rest.clone());
                 self.max_displacement = max_distance(&g.world_positions, &self.rest);
-                MeshUpload::Full(data)
+                Some(MeshUpload::Full(data))
             }
             Pending::AllVertices => {
                 self.max_displacement = max_distance(&g.world_positions, &self.rest);
-                MeshUpload::runs(
+                Some(MeshUpload::runs(
                     g,
                     std::slice::from_ref(&(0..g.world_positions.len() as u32)),
-                )
+                ))
             }
             Pending::Runs(runs) => {
                 for r in &runs {
@@ -458,10 +475,39 @@ impl Viewport {
                         self.max_displacement = self.max_displacement.max(max_distance(p, q));
                     }
                 }
-                MeshUpload::runs(g, &runs)
+                Some(MeshUpload::runs(g, &runs))
             }
         };
+        if let Some(upload) = upload {
+            self.uploads.push(upload);
+        }
+        if std::mem::take(&mut self.relayout) && self.order.len() == g.world_triangles.len() {
+            let (triangles, draws) = self.order.layout(&self.touched(session));
+            self.uploads.push(MeshUpload::Triangles(triangles, draws));
+        }
         self.upload_ms = start.elapsed().as_secs_f64() * 1e3;
-        Some(upload)
+    }
+
+    /// Per world vertex: whether it may sit in a fold. That is, the stroke in progress may
+    /// move it by more than [`FOLD_TOLERANCE`] of its drag, or it has moved from where it was
+    /// loaded by more than that fraction of the largest move so far.
+    fn touched(&self, session: &Session) -> Vec<bool> {
+        let g = &session.document.geometry;
+        let moved = (FOLD_TOLERANCE as f32 * self.max_displacement).powi(2);
+        let mut touched: Vec<bool> = g
+            .world_positions
+            .par_iter()
+            .enumerate()
+            .map(|(v, p)| {
+                self.rest
+                    .get(v)
+                    .is_none_or(|r| r.distance_squared(*p) > moved)
+            })
+            .collect();
+        for run in session.stroke_fold_runs().unwrap_or_default() {
+            let r = run.start as usize..(run.end as usize).min(touched.len());
+            touched[r].fill(true);
+        }
+        touched
     }
 }

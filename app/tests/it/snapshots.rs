@@ -5,7 +5,19 @@
 
 use crate::window::{app_harness_sized, drag, gpu_available, over_the_mesh};
 use egui_kittest::{Harness, SnapshotOptions};
+use kelvin_sculpt::render::backdrop::BackdropResources;
 use kelvin_sculpt::ui::brush_panel::{BrushSettings, brush_panel_ui};
+
+/// The brush panel alone, in a window of its own.
+struct PanelOnly(BrushSettings);
+
+impl eframe::App for PanelOnly {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        egui::CentralPanel::default().show(ui, |ui| {
+            brush_panel_ui(ui, &mut self.0, 2.0);
+        });
+    }
+}
 
 /// Up to 1% of a `width`×`height` image's pixels may differ beyond the colour threshold.
 fn options(width: usize, height: usize) -> SnapshotOptions {
@@ -40,12 +52,13 @@ fn snapshot_profile_plot() {
     let mut harness = Harness::builder()
         .with_size(egui::vec2(300.0, 480.0))
         .wgpu()
-        .build_ui_state(
-            |ui, s: &mut BrushSettings| {
-                brush_panel_ui(ui, s, 2.0);
-            },
-            settings,
-        );
+        .build_eframe(|cc| {
+            // the plot's background is a backdrop, drawn by the app's own pipeline
+            if let Some(rs) = &cc.wgpu_render_state {
+                BackdropResources::install(rs);
+            }
+            PanelOnly(settings)
+        });
     harness.run();
     harness.snapshot_options("brush_panel_cusped", &options(300, 480));
 }

@@ -1,0 +1,350 @@
+//! Which of a mesh's triangles the viewport may cull, and the order it draws them in.
+//!
+//! A software rasteriser (llvmpipe) pays per triangle, and the back faces of a closed mesh are
+//! always hidden behind its front faces, so culling them halves the work. A grab can fold a
+//! closed mesh over itself, though, and a fold seen from behind must not look like a hole: the
+//! triangles that a stroke moves, or has moved, are drawn two-sided, and only the untouched
+//! triangles of closed, consistently wound components are culled.
+
+use glam::{DVec3, Vec3};
+use std::collections::HashMap;
+use std::ops::Range;
+
+/// One draw call: a surface's material and a range of the index buffer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Draw {
+    /// The surface (material) whose colour the draw uses.
+    pub surface: u32,
+    /// Indices (three per triangle) of the draw.
+    pub indices: Range<u32>,
+    /// Back faces culled.
+    pub culled: bool,
+}
+
+/// The triangles grouped by surface, what may be culled, and how to lay them out for a given
+/// set of touched vertices.
+#[derive(Debug, Clone, Default)]
+pub struct TriangleOrder {
+    /// Grouped by surface, in Morton order within each; the triangles of an inward-wound
+    /// closed component are flipped, so every cullable triangle faces out counter-clockwise.
+    triangles: Vec<[u32; 3]>,
+    /// Per triangle: on a closed, consistently wound component.
+    closed: Vec<bool>,
+    /// (surface, range of `triangles`).
+    surfaces: Vec<(u32, Range<usize>)>,
+}
+
+impl TriangleOrder {
+    /// Orders `triangles` (world vertex indices into `positions`, material per triangle in
+    /// `triangle_surface`) and finds which lie on closed components.
+    pub fn new(positions: &[Vec3], triangles: &[[u32; 3]], triangle_surface: &[u32]) -> Self {
+        let (closed_in, inward) = cullable_triangles(positions, triangles);
+        let (order, surfaces) =
+            super::mesh::group_by_surface(positions, triangles, triangle_surface);
+        let triangles = order
+            .iter()
+            .map(|&t| {
+                let [a, b, c] = triangles[t as usize];
+                if inward[t as usize] {
+                    [a, c, b]
+                } else {
+                    [a, b, c]
+                }
+            })
+            .collect();
+        let closed = order.iter().map(|&t| closed_in[t as usize]).collect();
+        Self {
+            triangles,
+            closed,
+            surfaces,
+        }
+    }
+
+    /// Number of triangles.
+    pub fn len(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// Whether there are no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.triangles.is_empty()
+    }
+
+    /// The index data and draws when the vertices flagged in `touched` may have moved: per
+    /// surface, its untouched closed triangles (culled), then the rest (two-sided). A vertex
+    /// missing from `touched` counts as touched.
+    pub fn layout(&self, touched: &[bool]) -> (Vec<[u32; 3]>, Vec<Draw>) {
+        let is_touched = |t: &[u32; 3]| {
+            t.iter()
+                .any(|&v| touched.get(v as usize).copied().unwrap_or(true))
+        };
+        let mut out = Vec::with_capacity(self.triangles.len());
+        let mut draws = Vec::new();
+        for (surface, range) in &self.surfaces {
+            let mut push_draw = |out: &Vec<[u32; 3]>, start: usize, culled: bool| {
+                if out.len() > start {
+                    draws.push(Draw {
+                        surface: *surface,
+                        indices: (start * 3) as u32..(out.len() * 3) as u32,
+                        culled,
+                    });
+                }
+            };
+            let cullable = |t: usize| self.closed[t] && !is_touched(&self.triangles[t]);
+            let start = out.len();
+            out.extend(
+                range
+                    .clone()
+                    .filter(|&t| cullable(t))
+                    .map(|t| self.triangles[t]),
+            );
+            push_draw(&out, start, true);
+            let start = out.len();
+            out.extend(
+                range
+                    .clone()
+                    .filter(|&t| !cullable(t))
+                    .map(|t| self.triangles[t]),
+            );
+            push_draw(&out, start, false);
+        }
+        (out, draws)
+    }
+}
+
+/// Per triangle: whether the viewport may cull its back face, and whether its component is
+/// wound inwards (negative volume, so it must be flipped first).
+///
+/// A triangle may be culled when its connected component is closed and consistently wound
+/// (every edge shared by exactly two triangles that traverse it in opposite directions) and
+/// it does not lie at a fold, an edge where the surface turns back on itself (the neighbours'
+/// normals more than 120° apart): there a back face can lie in front of a front face. Vertices
+/// at the same position count as one, so UV and normal seams do not open a mesh.
+pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bool>, Vec<bool>) {
+    let mut welded_id: HashMap<[u32; 3], u32> = HashMap::with_capacity(positions.len());
+    let weld: Vec<u32> = positions
+        .iter()
+        .enumerate()
+        .map(|(v, p)| {
+            *welded_id
+                .entry(p.to_array().map(f32::to_bits))
+                .or_insert(v as u32)
+        })
+        .collect();
+    let id = |v: u32| weld.get(v as usize).copied();
+    let welded: Vec<Option<[u32; 3]>> = triangles
+        .iter()
+        .map(|t| Some([id(t[0])?, id(t[1])?, id(t[2])?]))
+        .collect();
+    let point = |v: u32| positions[v as usize].as_dvec3();
+    let face_normal = |t: usize| {
+        welded[t].map_or(DVec3::ZERO, |[a, b, c]| {
+            (point(b) - point(a)).cross(point(c) - point(a))
+        })
+    };
+
+    let mut parent: Vec<u32> = (0..positions.len() as u32).collect();
+    fn root(parent: &mut [u32], mut v: u32) -> u32 {
+        while parent[v as usize] != v {
+            let up = parent[parent[v as usize] as usize];
+            parent[v as usize] = up;
+            v = up;
+        }
+        v
+    }
+    for [a, b, c] in welded.iter().flatten().copied() {
+        for (x, y) in [(a, b), (a, c)] {
+            let (rx, ry) = (root(&mut parent, x), root(&mut parent, y));
+            if rx != ry {
+                parent[rx.max(ry) as usize] = rx.min(ry);
+            }
+        }
+    }
+
+    // directed edges (from, to) with their triangle, sorted
+    let mut edges: Vec<(u64, u32)> = welded
+        .iter()
+        .enumerate()
+        .filter_map(|(t, tri)| Some((t, (*tri)?)))
+        .flat_map(|(t, [a, b, c])| [(a, b, t), (b, c, t), (c, a, t)])
+        .map(|(a, b, t)| ((u64::from(a) << 32) | u64::from(b), t as u32))
+        .collect();
+    edges.sort_unstable();
+    let mut open = vec![false; positions.len()];
+    let mut folded = vec![false; triangles.len()];
+    let cos_fold = (120f64).to_radians().cos();
+    for (k, &(e, t)) in edges.iter().enumerate() {
+        let (a, b) = ((e >> 32) as u32, e as u32);
+        let repeated = edges.get(k + 1).is_some_and(|n| n.0 == e) || (k > 0 && edges[k - 1].0 == e);
+        let twin = (u64::from(b) << 32) | u64::from(a);
+        let found = edges.binary_search_by_key(&twin, |&(key, _)| key).ok();
+        match found {
+            Some(j) if !repeated => {
+                let (n, m) = (face_normal(t as usize), face_normal(edges[j].1 as usize));
+                if n.dot(m) < cos_fold * n.length() * m.length() {
+                    folded[t as usize] = true;
+                }
+            }
+            _ => {
+                let r = root(&mut parent, a);
+                open[r as usize] = true;
+            }
+        }
+    }
+
+    let mut volume = vec![0.0f64; positions.len()];
+    for [a, b, c] in welded.iter().flatten().copied() {
+        let r = root(&mut parent, a);
+        volume[r as usize] += point(a).dot(point(b).cross(point(c)));
+    }
+    // a component with no volume (flat, or folded onto itself) has no outside to face
+    let has_volume = |v: f64| v.abs() > 0.0 && v.is_finite();
+    let mut cullable = Vec::with_capacity(triangles.len());
+    let mut inward = Vec::with_capacity(triangles.len());
+    for (t, tri) in welded.iter().enumerate() {
+        let (c, i) = match tri {
+            Some([a, ..]) => {
+                let r = root(&mut parent, *a) as usize;
+                let closed = !open[r] && has_volume(volume[r]);
+                (closed && !folded[t], closed && volume[r] < 0.0)
+            }
+            None => (false, false),
+        };
+        cullable.push(c);
+        inward.push(i);
+    }
+    (cullable, inward)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit cube: 8 corners, 12 outward counter-clockwise triangles.
+    fn cube() -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let p = (0..8)
+            .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
+            .collect();
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3], // z = 0, facing -z
+            [4, 5, 6],
+            [5, 7, 6], // z = 1
+            [0, 1, 4],
+            [1, 5, 4], // y = 0
+            [2, 6, 3],
+            [3, 6, 7], // y = 1
+            [0, 4, 2],
+            [2, 4, 6], // x = 0
+            [1, 3, 5],
+            [3, 7, 5], // x = 1
+        ];
+        (p, t)
+    }
+
+    #[test]
+    fn a_cube_is_closed_and_outward() {
+        let (p, t) = cube();
+        let (closed, inward) = cullable_triangles(&p, &t);
+        assert!(closed.iter().all(|&c| c));
+        assert!(inward.iter().all(|&i| !i));
+        let flipped: Vec<[u32; 3]> = t.iter().map(|&[a, b, c]| [a, c, b]).collect();
+        let (closed, inward) = cullable_triangles(&p, &flipped);
+        assert!(closed.iter().all(|&c| c) && inward.iter().all(|&i| i));
+    }
+
+    #[test]
+    fn a_missing_face_or_a_flipped_triangle_opens_only_its_component() {
+        let (p, t) = cube();
+        // a second cube beside the first
+        let mut p2 = p.clone();
+        p2.extend(p.iter().map(|q| *q + Vec3::X * 3.0));
+        let mut t2 = t.clone();
+        t2.extend(t.iter().map(|tri| tri.map(|v| v + 8)));
+        t2.remove(0); // the first cube loses a triangle
+        let (closed, _) = cullable_triangles(&p2, &t2);
+        assert!(closed[..11].iter().all(|&c| !c));
+        assert!(closed[11..].iter().all(|&c| c));
+
+        let mut t3 = t.clone();
+        t3[3] = [5, 6, 7]; // wound against its neighbours
+        let (closed, _) = cullable_triangles(&p, &t3);
+        assert!(closed.iter().all(|&c| !c));
+    }
+
+    #[test]
+    fn seams_do_not_open_a_mesh() {
+        // the cube with corner 0 split into two vertices at the same place (a UV seam)
+        let (mut p, mut t) = cube();
+        p.push(p[0]);
+        for tri in t.iter_mut().skip(4) {
+            for v in tri.iter_mut() {
+                if *v == 0 {
+                    *v = 8;
+                }
+            }
+        }
+        let (closed, _) = cullable_triangles(&p, &t);
+        assert!(closed.iter().all(|&c| c));
+    }
+
+    #[test]
+    fn touched_triangles_are_drawn_two_sided_and_every_triangle_once() {
+        let (p, mut t) = cube();
+        // an open flap in a second material
+        let mut p = p;
+        p.extend([
+            Vec3::new(5.0, 0.0, 0.0),
+            Vec3::new(6.0, 0.0, 0.0),
+            Vec3::new(5.0, 1.0, 0.0),
+        ]);
+        t.push([8, 9, 10]);
+        let mut surface = vec![0; 12];
+        surface.push(1);
+        let order = TriangleOrder::new(&p, &t, &surface);
+        let mut touched = vec![false; p.len()];
+        let (tris, draws) = order.layout(&touched);
+        assert_eq!(
+            draws,
+            [
+                Draw {
+                    surface: 0,
+                    indices: 0..36,
+                    culled: true
+                },
+                Draw {
+                    surface: 1,
+                    indices: 36..39,
+                    culled: false
+                },
+            ]
+        );
+        assert_eq!(tris.len(), 13);
+
+        touched[7] = true; // corner (1, 1, 1): three triangles touch it
+        let (tris, draws) = order.layout(&touched);
+        assert_eq!(
+            draws[0],
+            Draw {
+                surface: 0,
+                indices: 0..27,
+                culled: true
+            }
+        );
+        assert_eq!(
+            draws[1],
+            Draw {
+                surface: 0,
+                indices: 27..36,
+                culled: false
+            }
+        );
+        assert!(tris[9..12].iter().all(|tri| tri.contains(&7)));
+        assert!(tris[..9].iter().all(|tri| !tri.contains(&7)));
+        let mut all = tris.clone();
+        all.sort();
+        let mut expected = t.clone();
+        expected.sort();
+        assert_eq!(all, expected);
+    }
+}
