@@ -10,6 +10,7 @@ use crate::render::ViewportResources;
 use crate::render::backdrop::{Backdrop, BackdropResources};
 use egui::{Color32, Key, Modifiers};
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Opens the window on `file`, or on the built-in mesh.
@@ -61,6 +62,17 @@ pub struct SculptApp {
     continuous: bool,
     title: String,
     diagonal: f64,
+    /// A grab update running on another thread while the frame is drawn; it holds the
+    /// session until [`Self::settle_drag`] takes it back, at the start of the next frame.
+    drag_job: Option<DragJob>,
+}
+
+/// A drag update on its thread: the session it holds, and the brush's verdict with the seconds
+/// it took. The session lives in a shared slot so that nothing can lose it: not a failed spawn,
+/// not a panic.
+struct DragJob {
+    session: Arc<Mutex<Option<Session>>>,
+    thread: std::thread::JoinHandle<(bool, f64)>,
 }
 
 impl SculptApp {
@@ -107,10 +119,12 @@ impl SculptApp {
             continuous: false,
             title: String::new(),
             diagonal: 1.0,
+            drag_job: None,
         }
     }
 
-    /// The open session, if any.
+    /// The open session, if any. Between frames of a grab the session is away on its drag
+    /// update (see [`Viewport::take_deferred_drag`]); every frame takes it back first.
     pub fn session(&self) -> Option<&Session> {
         self.session.as_ref()
     }
@@ -380,6 +394,72 @@ impl SculptApp {
         }
     }
 
+    /// Takes the session back from a drag update started last frame.
+    fn settle_drag(&mut self) {
+        let Some(job) = self.drag_job.take() else {
+            return;
+        };
+        let (ok, seconds) = job.thread.join().unwrap_or((false, 0.0));
+        let session = job
+            .session
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take();
+        if let Some(session) = session {
+            self.viewport.drag_applied(&session, ok, seconds);
+            self.session = Some(session);
+        }
+    }
+
+    /// Applies this frame's grab on another thread, overlapping the frame's drawing.
+    fn start_drag(&mut self) {
+        let Some(displacement) = self.viewport.take_deferred_drag() else {
+            return;
+        };
+        let Some(session) = self.session.take() else {
+            return;
+        };
+        let slot = Arc::new(Mutex::new(Some(session)));
+        let held = Arc::clone(&slot);
+        let spawned = std::thread::Builder::new()
+            .name("kelvin-drag".into())
+            .spawn(move || {
+                let start = Instant::now();
+                let mut guard = held
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner);
+                let ok = guard.as_mut().is_some_and(|session| {
+                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        session.drag(displacement).is_ok()
+                    }))
+                    .unwrap_or(false)
+                });
+                (ok, start.elapsed().as_secs_f64())
+            });
+        match spawned {
+            Ok(thread) => {
+                self.drag_job = Some(DragJob {
+                    session: slot,
+                    thread,
+                })
+            }
+            Err(_) => {
+                // no thread: apply it here
+                let mut session = slot
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .take();
+                if let Some(session) = session.as_mut() {
+                    let start = Instant::now();
+                    let ok = session.drag(displacement).is_ok();
+                    self.viewport
+                        .drag_applied(session, ok, start.elapsed().as_secs_f64());
+                }
+                self.session = session;
+            }
+        }
+    }
+
     /// Median of the recent frame intervals while dragging, in ms (0 before any drag).
     pub fn frame_ms(&self) -> f64 {
         let mut v: Vec<f64> = self.frame_times.iter().copied().collect();
@@ -490,6 +570,7 @@ impl eframe::App for SculptApp {
         }
         self.last_frame = Some(now);
         let ctx = ui.ctx().clone();
+        self.settle_drag();
         self.poll_loading();
         self.handle_close(&ctx);
         self.dropped_files(&ctx);
@@ -533,6 +614,7 @@ impl eframe::App for SculptApp {
             self.message = None;
         }
         self.continuous = self.viewport.is_grabbing();
+        self.start_drag();
         if self.loading.is_some()
             || self.browse.is_some()
             || self.viewport.is_grabbing()

@@ -88,6 +88,9 @@ pub struct Viewport {
     pub deform_ms: f64,
     /// See [`Self::deform_ms`].
     pub upload_ms: f64,
+    /// This frame's grab displacement, applied off the UI thread while the frame is drawn
+    /// (see [`Self::take_deferred_drag`]).
+    deferred_drag: Option<Vec3>,
 }
 
 impl Default for Viewport {
@@ -107,6 +110,7 @@ impl Default for Viewport {
             rect: Rect::NOTHING,
             deform_ms: 0.0,
             upload_ms: 0.0,
+            deferred_drag: None,
         }
     }
 }
@@ -157,6 +161,24 @@ impl Viewport {
     /// Whether a grab is in progress.
     pub fn is_grabbing(&self) -> bool {
         matches!(self.gesture, Gesture::Grab { .. })
+    }
+
+    /// The displacement of this frame's grab, not yet applied. The app applies it with
+    /// [`Session::drag`] on another thread while egui draws the frame (llvmpipe's present blocks
+    /// the UI thread until the frame is rendered), then reports back through
+    /// [`Self::drag_applied`] before the next frame: the view shows each drag one frame later.
+    pub fn take_deferred_drag(&mut self) -> Option<Vec3> {
+        self.deferred_drag.take()
+    }
+
+    /// A drag update finished (`ok`: the brush accepted it) after `seconds`: upload its runs.
+    pub fn drag_applied(&mut self, session: &Session, ok: bool, seconds: f64) {
+        if ok {
+            self.deform_ms = seconds * 1e3;
+            if let Some(runs) = session.stroke_runs() {
+                self.pending.add(Pending::Runs(runs.to_vec()));
+            }
+        }
     }
 
     /// Whether the F-key resize is in progress.
@@ -308,13 +330,7 @@ impl Viewport {
                         if denom.abs() > 1e-6 {
                             let t = (anchor - ray.origin).dot(plane_normal) / denom;
                             let target = ray.origin + ray.direction * t;
-                            let start = Instant::now();
-                            if session.drag(target - anchor).is_ok() {
-                                self.deform_ms = start.elapsed().as_secs_f64() * 1e3;
-                                if let Some(runs) = session.stroke_runs() {
-                                    self.pending.add(Pending::Runs(runs.to_vec()));
-                                }
-                            }
+                            self.deferred_drag = Some(target - anchor);
                         }
                     }
                 }
@@ -323,6 +339,12 @@ impl Viewport {
         }
         if response.drag_stopped() {
             if self.is_grabbing() {
+                // the release frame's own motion first, or the stroke would end short of it
+                if let Some(d) = self.deferred_drag.take() {
+                    let start = Instant::now();
+                    let result = session.drag(d);
+                    self.drag_applied(session, result.is_ok(), start.elapsed().as_secs_f64());
+                }
                 session.end_stroke();
             }
             self.gesture = Gesture::None;
