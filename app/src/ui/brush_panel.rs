@@ -134,17 +134,19 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
 fn profile_plot_ui(ui: &mut egui::Ui, settings: &BrushSettings, diagonal: f64) {
     let shape = settings.shape(diagonal);
     let eps = shape.eps();
+    // about two pixels a segment: each is a few thin triangles, which software rasterisers pay
+    // for by the block; x = 0 is a sample, so a cusp keeps its point
     let points: Vec<[f64; 2]> = if settings.log_plot {
-        (0..=240)
+        (0..=120)
             .map(|i| {
-                let x = eps * 10f64.powf(-2.0 + 5.0 * i as f64 / 240.0);
+                let x = eps * 10f64.powf(-2.0 + 5.0 * i as f64 / 120.0);
                 [(x / eps).log10(), shape.profile(x).abs().max(1e-30).log10()]
             })
             .collect()
     } else {
-        (0..=400)
+        (0..=160)
             .map(|i| {
-                let x = eps * (-5.0 + 10.0 * i as f64 / 400.0);
+                let x = eps * (-5.0 + 10.0 * i as f64 / 160.0);
                 [x / eps, shape.profile(x)]
             })
             .collect()
