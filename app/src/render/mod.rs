@@ -227,6 +227,75 @@ pub struct ViewportCallback {
     pub size_px: [u32; 2],
     /// Draw the edges.
     pub wireframe: bool,
+    /// [`render_now`] drew this frame already: `prepare` draws again only if something
+    /// changed since (an upload, a new size).
+    pub pre_rendered: bool,
+}
+
+impl ViewportCallback {
+    /// Applies the queued uploads and draws the mesh into the offscreen target; false when
+    /// there was nothing to draw into.
+    fn render(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        res: &mut ViewportResources,
+    ) -> bool {
+        let uploads = self.uploads.take();
+        if self.pre_rendered && uploads.is_empty() && res.offscreen.has_size(self.size_px) {
+            return true;
+        }
+        for upload in uploads {
+            match upload {
+                MeshUpload::Full(data) => {
+                    res.mesh = Some(res.pipelines.upload(device, queue, &data));
+                }
+                MeshUpload::Runs(runs) => {
+                    if let Some(mesh) = &res.mesh {
+                        mesh.write_runs(queue, &runs);
+                    }
+                }
+                MeshUpload::Triangles(triangles, draws) => {
+                    if let Some(mesh) = &mut res.mesh {
+                        mesh.write_triangles(queue, &triangles, &draws);
+                    }
+                }
+            }
+        }
+        let mut uniforms = self.uniforms;
+        uniforms.encode_srgb = if res.encode_srgb { 1.0 } else { 0.0 };
+        // an sRGB target blends in linear light, where the same lines need more opacity to
+        // look as dark as gamma-space blending makes them
+        uniforms.wire_alpha = if res.encode_srgb { 0.22 } else { 0.4 };
+        res.pipelines.write_uniforms(queue, &uniforms);
+        res.offscreen.ensure(device, self.size_px);
+        let Some(mut pass) = res.offscreen.begin(encoder, background(res.encode_srgb)) else {
+            return false;
+        };
+        if let Some(mesh) = &res.mesh {
+            let heat_map = self.uniforms.heat_scale > 0.0;
+            res.pipelines
+                .draw(&mut pass, mesh, heat_map, self.wireframe);
+        }
+        true
+    }
+}
+
+/// Draws `callback`'s frame now and submits it on its own, ahead of egui's work for the frame
+/// (see `Viewport::render_early`); false when the resources are not installed.
+pub fn render_now(render_state: &egui_wgpu::RenderState, callback: &ViewportCallback) -> bool {
+    let mut renderer = render_state.renderer.write();
+    let Some(res) = renderer.callback_resources.get_mut::<ViewportResources>() else {
+        return false;
+    };
+    let (device, queue) = (&render_state.device, &render_state.queue);
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("kelvin early viewport"),
+    });
+    let drawn = callback.render(device, queue, &mut encoder, res);
+    queue.submit([encoder.finish()]);
+    drawn
 }
 
 fn background(encode_srgb: bool) -> wgpu::Color {
@@ -258,39 +327,8 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
         encoder: &mut wgpu::CommandEncoder,
         resources: &mut egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
-        let Some(res) = resources.get_mut::<ViewportResources>() else {
-            return Vec::new();
-        };
-        for upload in self.uploads.take() {
-            match upload {
-                MeshUpload::Full(data) => {
-                    res.mesh = Some(res.pipelines.upload(device, queue, &data));
-                }
-                MeshUpload::Runs(runs) => {
-                    if let Some(mesh) = &res.mesh {
-                        mesh.write_runs(queue, &runs);
-                    }
-                }
-                MeshUpload::Triangles(triangles, draws) => {
-                    if let Some(mesh) = &mut res.mesh {
-                        mesh.write_triangles(queue, &triangles, &draws);
-                    }
-                }
-            }
-        }
-        let mut uniforms = self.uniforms;
-        uniforms.encode_srgb = if res.encode_srgb { 1.0 } else { 0.0 };
-        // an sRGB target blends in linear light, where the same lines need more opacity to
-        // look as dark as gamma-space blending makes them
-        uniforms.wire_alpha = if res.encode_srgb { 0.22 } else { 0.4 };
-        res.pipelines.write_uniforms(queue, &uniforms);
-        res.offscreen.ensure(device, self.size_px);
-        if let Some(mut pass) = res.offscreen.begin(encoder, background(res.encode_srgb))
-            && let Some(mesh) = &res.mesh
-        {
-            let heat_map = self.uniforms.heat_scale > 0.0;
-            res.pipelines
-                .draw(&mut pass, mesh, heat_map, self.wireframe);
+        if let Some(res) = resources.get_mut::<ViewportResources>() {
+            self.render(device, queue, encoder, res);
         }
         Vec::new()
     }

@@ -89,6 +89,13 @@ impl Offscreen {
         self.render_format
     }
 
+    /// Whether the targets exist at `size` pixels.
+    pub fn has_size(&self, size: [u32; 2]) -> bool {
+        self.targets
+            .as_ref()
+            .is_some_and(|t| t.size == size.map(|s| s.max(1)))
+    }
+
     /// Makes the targets `size` pixels (recreated only when the size changes).
     pub fn ensure(&mut self, device: &wgpu::Device, size: [u32; 2]) {
         let size = size.map(|s| s.max(1));

@@ -557,7 +557,7 @@ impl SculptApp {
 }
 
 impl eframe::App for SculptApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let now = Instant::now();
         if let Some(last) = self.last_frame
             && self.continuous
@@ -571,6 +571,9 @@ impl eframe::App for SculptApp {
         self.last_frame = Some(now);
         let ctx = ui.ctx().clone();
         self.settle_drag();
+        if let (Some(rs), Some(s)) = (frame.wgpu_render_state(), &self.session) {
+            self.viewport.render_early(rs, s);
+        }
         self.poll_loading();
         self.handle_close(&ctx);
         self.dropped_files(&ctx);

@@ -91,6 +91,11 @@ pub struct Viewport {
     /// This frame's grab displacement, applied off the UI thread while the frame is drawn
     /// (see [`Self::take_deferred_drag`]).
     deferred_drag: Option<Vec3>,
+    /// [`Self::render_early`] drew this frame's mesh already.
+    rendered_early: bool,
+    /// The last frame's scale and brush-range diagonal, for [`Self::render_early`].
+    pixels_per_point: f32,
+    diagonal: f64,
 }
 
 impl Default for Viewport {
@@ -111,6 +116,9 @@ impl Default for Viewport {
             deform_ms: 0.0,
             upload_ms: 0.0,
             deferred_drag: None,
+            rendered_early: false,
+            pixels_per_point: 1.0,
+            diagonal: 1.0,
         }
     }
 }
@@ -181,6 +189,47 @@ impl Viewport {
         }
     }
 
+    /// This frame's draw of the mesh into a `rect` of the window (logical points, `ppp`
+    /// pixels per point).
+    fn callback(&self, rect: Rect, ppp: f32, diagonal: f64) -> ViewportCallback {
+        let heat_scale = if self.options.heat_map {
+            self.max_displacement.max(1e-6 * diagonal as f32)
+        } else {
+            0.0
+        };
+        let size_px = [
+            ((rect.right() * ppp).round() - (rect.left() * ppp).round()).max(1.0) as u32,
+            ((rect.bottom() * ppp).round() - (rect.top() * ppp).round()).max(1.0) as u32,
+        ];
+        let aspect = rect.width() / rect.height().max(1.0);
+        ViewportCallback {
+            uniforms: Uniforms::new(
+                self.camera.clip_from_view(aspect),
+                self.camera.view_from_world(),
+                size_px,
+                heat_scale,
+            ),
+            uploads: self.uploads.clone(),
+            size_px,
+            wireframe: self.options.wireframe,
+            pre_rendered: false,
+        }
+    }
+
+    /// While grabbing, draws the mesh at the start of the frame (with the camera and size of
+    /// the last one, which a grab does not change) and submits it at once. llvmpipe's vertex
+    /// work then runs while egui lays out and tessellates the rest of the frame, instead of
+    /// after it; the frame's paint callback only copies the image.
+    pub fn render_early(&mut self, render_state: &egui_wgpu::RenderState, session: &Session) {
+        if !self.is_grabbing() || self.rect == Rect::NOTHING {
+            return;
+        }
+        self.push_uploads(session);
+        let ppp = self.pixels_per_point;
+        let callback = self.callback(self.rect, ppp, self.diagonal);
+        self.rendered_early = crate::render::render_now(render_state, &callback);
+    }
+
     /// Whether the F-key resize is in progress.
     pub fn is_resizing(&self) -> bool {
         self.resize.is_some()
@@ -203,6 +252,8 @@ impl Viewport {
     ) {
         let rect = ui.available_rect_before_wrap();
         self.rect = rect;
+        self.pixels_per_point = ui.ctx().pixels_per_point();
+        self.diagonal = diagonal;
         let response = ui.allocate_rect(rect, Sense::click_and_drag());
         let aspect = rect.width() / rect.height().max(1.0);
         let ndc = |p: Pos2| ndc_in(rect, p);
@@ -240,30 +291,11 @@ impl Viewport {
         if let Some(s) = session.as_deref() {
             self.push_uploads(s);
         }
-        let heat_scale = if self.options.heat_map {
-            self.max_displacement.max(1e-6 * diagonal as f32)
-        } else {
-            0.0
-        };
         let ppp = ui.ctx().pixels_per_point();
-        let size_px = [
-            ((rect.right() * ppp).round() - (rect.left() * ppp).round()).max(1.0) as u32,
-            ((rect.bottom() * ppp).round() - (rect.top() * ppp).round()).max(1.0) as u32,
-        ];
-        ui.painter().add(egui_wgpu::Callback::new_paint_callback(
-            rect,
-            ViewportCallback {
-                uniforms: Uniforms::new(
-                    self.camera.clip_from_view(aspect),
-                    self.camera.view_from_world(),
-                    size_px,
-                    heat_scale,
-                ),
-                uploads: self.uploads.clone(),
-                size_px,
-                wireframe: self.options.wireframe,
-            },
-        ));
+        let mut callback = self.callback(rect, ppp, diagonal);
+        callback.pre_rendered = std::mem::take(&mut self.rendered_early);
+        ui.painter()
+            .add(egui_wgpu::Callback::new_paint_callback(rect, callback));
         self.rings_ui(ui, settings, diagonal, aspect, rect);
     }
 
