@@ -1,5 +1,6 @@
-//! Image snapshots rendered through wgpu (lavapipe in CI): the default mesh, the mesh after a
-//! grab with the heat map on, and the brush panel's profile plot. Compared to the PNGs in
+//! Image snapshots rendered through wgpu (lavapipe in CI): the default mesh, the mesh during
+//! and after a grab (the heat map on after), the brush panel's profile plot, and a multi-material
+//! OBJ with the wireframe. Compared to the PNGs in
 //! `app/tests/snapshots` with a tolerance for rasteriser differences; after a deliberate
 //! change, `UPDATE_SNAPSHOTS=1 cargo test -p kelvin-sculpt --test it snapshot` rewrites them.
 
@@ -78,4 +79,28 @@ fn snapshot_obj_materials_and_wireframe() {
     harness.state_mut().viewport.options.wireframe = true;
     harness.run();
     harness.snapshot_options("sedan_materials_wireframe", &options(800, 500));
+}
+
+/// Mid-grab the mesh is drawn at the start of each frame, ahead of egui (see
+/// `Viewport::render_early`); the paint callback only copies it. The image must show the grab.
+#[test]
+fn snapshot_during_a_grab() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(800.0, 500.0);
+    let at = over_the_mesh(harness.state());
+    harness.state_mut().settings.apply_preset(1); // cusped Kelvinlet: a sharp point
+    harness.hover_at(at);
+    harness.run();
+    harness.drag_at(at);
+    harness.step();
+    for k in 1..=8 {
+        harness.hover_at(at + egui::vec2(70.0, -30.0) * (k as f32 / 8.0));
+        harness.step();
+    }
+    assert!(harness.state().viewport.is_grabbing());
+    harness.snapshot_options("during_grab", &options(800, 500));
+    harness.drop_at(at + egui::vec2(70.0, -30.0));
+    harness.run();
 }
