@@ -76,11 +76,14 @@ impl BrushSettings {
             .expect("the default brush is valid")
     }
 
-    /// Applies preset `i` of [`PRESETS`].
+    /// Applies preset `i` of [`PRESETS`]. Tri-scale has no sharpness or locality; it keeps
+    /// the sliders' values, so they come back as they were when it is turned off.
     pub fn apply_preset(&mut self, i: usize) {
         if let Some(&(_, s, l, tri)) = PRESETS.get(i) {
-            self.sharpness = s;
-            self.locality = l;
+            if !tri {
+                self.sharpness = s;
+                self.locality = l;
+            }
             self.triscale = tri;
         }
     }
@@ -111,7 +114,11 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
         ui.add(egui::Slider::new(&mut settings.sharpness, 0.0..=1.0).text("sharpness"));
         ui.add(egui::Slider::new(&mut settings.locality, 0.0..=2.0).text("locality"));
     });
-    ui.label("sharpness: smooth to cusped; locality: Kelvinlet, Laplacian, bi-Laplacian");
+    if settings.triscale {
+        ui.label("Tri-scale (2017): three Kelvinlets at ε, 1.5ε, 2.25ε; sharpness and locality do not apply");
+    } else {
+        ui.label("sharpness: smooth to cusped; locality: Kelvinlet, Laplacian, bi-Laplacian");
+    }
     ui.separator();
     ui.label("Presets");
     ui.horizontal_wrapped(|ui| {
@@ -194,6 +201,13 @@ mod tests {
             s.apply_preset(i);
             assert_eq!(s.preset(), Some(i));
         }
+        // Tri-scale leaves the sliders as they were, and the blend comes back with them
+        s.apply_preset(3);
+        s.apply_preset(5);
+        assert_eq!(s.falloff(), Falloff::TriScale);
+        assert_eq!((s.sharpness, s.locality), (0.0, 2.0));
+        s.triscale = false;
+        assert_eq!(s.preset(), Some(3));
         s.apply_preset(4);
         assert_eq!(
             s.falloff(),
