@@ -253,8 +253,37 @@ fn quantized_and_sparse_files_export_valid_float32() {
     }
 }
 
+/// Distinct (`v`, `vt`) pairs among an OBJ's face corners: the vertices a format with one UV
+/// per vertex needs.
+fn distinct_corners(obj: &str) -> usize {
+    let (mut vs, mut vts) = (0i64, 0i64);
+    let mut corners = std::collections::HashSet::new();
+    let resolve = |i: i64, count: i64| if i < 0 { count + i } else { i - 1 };
+    for line in obj.lines() {
+        let mut fields = line.split_whitespace();
+        match fields.next() {
+            Some("v") => vs += 1,
+            Some("vt") => vts += 1,
+            Some("f") => {
+                for token in fields {
+                    let mut parts = token.split('/');
+                    let v: i64 = parts.next().expect("v").parse().expect("an index");
+                    let vt = parts
+                        .next()
+                        .filter(|s| !s.is_empty())
+                        .map(|s| resolve(s.parse().expect("an index"), vts));
+                    corners.insert((resolve(v, vs), vt));
+                }
+            }
+            _ => {}
+        }
+    }
+    corners.len()
+}
+
 /// OBJ sources export as new glTF assets: valid (0 errors, 0 warnings), and reading them back
-/// gives the same positions and triangles, with the edit and the materials' colours.
+/// gives the same triangles, one vertex per distinct (`v`, `vt`) corner (so the texture
+/// coordinates survive), with the edit and the materials' colours.
 #[test]
 fn obj_exports_as_valid_gltf_and_reads_back() {
     let dir = scratch("obj-to-gltf");
@@ -286,7 +315,8 @@ fn obj_exports_as_valid_gltf_and_reads_back() {
                 assert_eq!(report["numWarnings"], 0, "{rel} → {ext}: {report:#}");
             }
             let again = info(&out);
-            assert_eq!(again["world_vertices"], meta["world_vertices"], "{rel}");
+            let text = std::fs::read_to_string(&input).expect("the fixture");
+            assert_eq!(again["world_vertices"], distinct_corners(&text), "{rel}");
             assert_eq!(again["world_triangles"], meta["world_triangles"], "{rel}");
         }
     }

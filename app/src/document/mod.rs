@@ -164,13 +164,14 @@ impl Document {
                 let text = obj_from_geometry(&self.geometry);
                 save::write_atomic(out, text.as_bytes(), overwrite)
             }
-            (Source::Obj(_), Format::Gltf | Format::Glb) => {
+            (Source::Obj(src), Format::Gltf | Format::Glb) => {
                 let kind = if format == Format::Glb {
                     gltf::OutputKind::Binary
                 } else {
                     gltf::OutputKind::Text
                 };
-                gltf::fresh::export(&self.geometry, out, kind, overwrite)
+                let uvs = src.corner_texcoords();
+                gltf::fresh::export(&self.geometry, uvs, out, kind, overwrite)
             }
         }
     }

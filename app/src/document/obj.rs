@@ -29,6 +29,20 @@ pub struct ObjSource {
     pub num_faces: usize,
     /// Number of `vt` lines.
     pub num_texcoords: usize,
+    /// The `vt` coordinates (u, v), in order.
+    texcoords: Vec<[f32; 2]>,
+    /// The `vt` index of each triangle corner, if the face gave one.
+    corner_texcoords: Vec<[Option<u32>; 3]>,
+}
+
+/// Texture coordinates by triangle corner: what a format with one UV per vertex (glTF) needs
+/// to split vertices along UV seams.
+#[derive(Debug, Clone, Copy)]
+pub struct CornerTexcoords<'a> {
+    /// (u, v) with v up, as OBJ has it.
+    pub texcoords: &'a [[f32; 2]],
+    /// Per triangle of the set, each corner's index into `texcoords`.
+    pub corners: &'a [[Option<u32>; 3]],
 }
 
 fn parse_floats<const N: usize>(
@@ -66,9 +80,10 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
     let mut normals_loaded = Vec::new();
     let mut v_lines = Vec::new();
     let mut vn_lines = Vec::new();
-    let mut num_texcoords = 0usize;
+    let mut texcoords: Vec<[f32; 2]> = Vec::new();
     let mut triangles = Vec::new();
     let mut corner_normals = Vec::new();
+    let mut corner_texcoords = Vec::new();
     let mut material_libraries = Vec::new();
     let (mut num_groups, mut num_faces) = (0, 0);
     // `usemtl` names in order of first use, and each triangle's index into them
@@ -98,21 +113,31 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
                 normals_loaded.push(Vec3::from_array(n));
                 vn_lines.push(line_no);
             }
-            Some("vt") => num_texcoords += 1,
+            Some("vt") => {
+                // u, and v and w where given (w, for 3D textures, is not kept)
+                let mut uv = [0.0f32; 2];
+                for (k, token) in fields.take(2).enumerate() {
+                    uv[k] = token
+                        .parse()
+                        .map_err(|_| at(format!("'{token}' is not a number")))?;
+                }
+                texcoords.push(uv);
+            }
             Some("f") => {
                 let mut corners = Vec::new();
                 for token in fields {
                     let mut parts = token.split('/');
                     let v = resolve(parts.next().unwrap_or(""), positions.len(), "vertex")
                         .map_err(at)?;
-                    if let Some(vt) = parts.next().filter(|s| !s.is_empty()) {
-                        resolve(vt, num_texcoords, "texture").map_err(at)?;
-                    }
+                    let vt = match parts.next().filter(|s| !s.is_empty()) {
+                        Some(vt) => Some(resolve(vt, texcoords.len(), "texture").map_err(at)?),
+                        None => None,
+                    };
                     let vn = match parts.next().filter(|s| !s.is_empty()) {
                         Some(vn) => Some(resolve(vn, normals_loaded.len(), "normal").map_err(at)?),
                         None => None,
                     };
-                    corners.push((v, vn));
+                    corners.push((v, vt, vn));
                 }
                 if corners.len() < 3 {
                     return Err(at(format!(
@@ -125,7 +150,8 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
                 for k in 1..corners.len() - 1 {
                     let tri = [corners[0], corners[k], corners[k + 1]];
                     triangles.push(tri.map(|c| c.0));
-                    corner_normals.push(tri.map(|c| c.1));
+                    corner_texcoords.push(tri.map(|c| c.1));
+                    corner_normals.push(tri.map(|c| c.2));
                     triangle_material.push(current_material);
                 }
             }
@@ -168,7 +194,9 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
         material_libraries,
         num_groups,
         num_faces,
-        num_texcoords,
+        num_texcoords: texcoords.len(),
+        texcoords,
+        corner_texcoords,
     };
     let mut geometry = Geometry::new(vec![set], vec![instance]);
     geometry.set_surfaces(
@@ -216,6 +244,14 @@ pub fn apply_material_libraries(
 }
 
 impl ObjSource {
+    /// The file's texture coordinates by corner, when it has any `vt`.
+    pub fn corner_texcoords(&self) -> Option<CornerTexcoords<'_>> {
+        (!self.texcoords.is_empty()).then_some(CornerTexcoords {
+            texcoords: &self.texcoords,
+            corners: &self.corner_texcoords,
+        })
+    }
+
     /// Number of `vn` lines.
     pub fn num_normals(&self) -> usize {
         self.vn_lines.len()

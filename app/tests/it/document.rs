@@ -327,36 +327,34 @@ fn gltf_materials_carry_their_base_colour() {
     assert_eq!(g.surfaces[0].base_color.to_vec(), factor);
 }
 
-/// An OBJ exported as GLB reads back with the same world positions (bit for bit), triangles
-/// in the same places and every triangle's colour.
+/// An OBJ exported as GLB reads back with the same triangles: the same corner positions (bit
+/// for bit, the edit included) and every triangle's colour. Vertices are split where the
+/// OBJ's texture coordinates have seams, so compare corners by position, not by index.
 #[test]
 fn obj_as_glb_keeps_positions_triangles_and_colours() {
     let mut doc = open("kenney-car-kit/sedan.obj");
     doc.geometry.sets[0].positions[0].y += 0.25;
     doc.geometry.refresh_instance(0, None);
+    let edited = doc.geometry.world_positions[0];
     let out = scratch("obj-as-glb").join("sedan.glb");
     doc.save(&out, false).unwrap();
     let back = Document::open(&out, &mut |_| {}).unwrap();
     let (a, b) = (&doc.geometry, &back.geometry);
-    assert_eq!(a.world_positions.len(), b.world_positions.len());
-    let first_difference = (0..a.world_positions.len())
-        .find(|&i| bits(&a.world_positions[i..=i]) != bits(&b.world_positions[i..=i]));
-    assert_eq!(
-        first_difference,
-        None,
-        "{:?}",
-        first_difference.map(|i| (a.world_positions[i], b.world_positions[i]))
-    );
     // triangles are regrouped by material: compare them as sets of (corners, colour)
     let keyed = |g: &kelvin_sculpt::document::Geometry| {
-        let mut v: Vec<([u32; 3], [u32; 4])> = g
+        let mut v: Vec<([[u32; 3]; 3], [u32; 4])> = g
             .world_triangles
             .iter()
             .zip(&g.triangle_surface)
-            .map(|(t, &s)| (*t, g.surfaces[s as usize].base_color.map(f32::to_bits)))
+            .map(|(t, &s)| {
+                let corners = t.map(|c| g.world_positions[c as usize].to_array().map(f32::to_bits));
+                (corners, g.surfaces[s as usize].base_color.map(f32::to_bits))
+            })
             .collect();
         v.sort_unstable();
         v
     };
     assert_eq!(keyed(a), keyed(b));
+    assert!(b.world_positions.contains(&edited), "the edit is exported");
+    assert!(b.world_positions.len() >= a.world_positions.len());
 }

@@ -1,13 +1,16 @@
 //! A new glTF 2.0 file from geometry that did not come from one (an OBJ): one node and mesh
-//! per instance, one primitive per material, float positions and normals, u32 indices, and a
-//! PBR material per surface with its base colour. Written as GLB or as `.gltf` + `.bin`.
+//! per instance, one primitive per material, float positions and normals, the OBJ's texture
+//! coordinates (vertices split where a UV seam needs it), u32 indices, and a PBR material per
+//! surface with its base colour. Written as GLB or as `.gltf` + `.bin`.
 
 use super::container::{percent_encode, write_glb};
 use super::{OutputKind, SaveError, SaveErrorKind};
 use crate::document::geometry::Geometry;
+use crate::document::obj::CornerTexcoords;
 use crate::document::save::{check_target, folder_of, output_stem, write_atomic};
 use glam::Vec3;
 use serde_json::{Value, json};
+use std::collections::HashMap;
 use std::path::Path;
 
 const ARRAY_BUFFER: u32 = 34962;
@@ -30,8 +33,61 @@ fn push_view(bin: &mut Vec<u8>, views: &mut Vec<Value>, bytes: &[u8], target: u3
     views.len() - 1
 }
 
-/// The JSON and binary buffer of `geometry` as a new glTF asset.
-pub fn build(geometry: &Geometry) -> (Value, Vec<u8>) {
+/// A set's vertices as glTF needs them.
+struct Split {
+    /// Each glTF vertex's vertex in the set.
+    source: Vec<u32>,
+    /// Each glTF vertex's UV (glTF's v points down, OBJ's up), when the file had any.
+    uv: Option<Vec<[f32; 2]>>,
+    /// The set's triangles, renumbered.
+    triangles: Vec<[u32; 3]>,
+}
+
+/// glTF vertices for a set's triangles: the set's own, or with corner texture coordinates one
+/// per distinct (vertex, `vt`) pair.
+fn split_by_uv(
+    num_vertices: usize,
+    triangles: &[[u32; 3]],
+    uvs: Option<CornerTexcoords<'_>>,
+) -> Split {
+    let Some(uvs) = uvs.filter(|u| u.corners.len() == triangles.len()) else {
+        return Split {
+            source: (0..num_vertices as u32).collect(),
+            uv: None,
+            triangles: triangles.to_vec(),
+        };
+    };
+    let mut index: HashMap<(u32, Option<u32>), u32> = HashMap::new();
+    let (mut source, mut uv) = (Vec::new(), Vec::new());
+    let renumbered = triangles
+        .iter()
+        .zip(uvs.corners)
+        .map(|(tri, corners)| {
+            std::array::from_fn(|c| {
+                let key = (tri[c], corners[c]);
+                *index.entry(key).or_insert_with(|| {
+                    source.push(tri[c]);
+                    let [u, v] = key
+                        .1
+                        .and_then(|t| uvs.texcoords.get(t as usize))
+                        .copied()
+                        .unwrap_or([0.0, 0.0]);
+                    uv.push([u, 1.0 - v]);
+                    (source.len() - 1) as u32
+                })
+            })
+        })
+        .collect();
+    Split {
+        source,
+        uv: Some(uv),
+        triangles: renumbered,
+    }
+}
+
+/// The JSON and binary buffer of `geometry` as a new glTF asset; `uvs`, the texture
+/// coordinates of set 0's triangle corners (an OBJ's).
+pub fn build(geometry: &Geometry, uvs: Option<CornerTexcoords<'_>>) -> (Value, Vec<u8>) {
     let mut bin = Vec::new();
     let mut views = Vec::new();
     let mut accessors = Vec::new();
@@ -42,25 +98,31 @@ pub fn build(geometry: &Geometry) -> (Value, Vec<u8>) {
     let mut world_triangle = 0;
     for inst in &g.instances {
         let set = &g.sets[inst.set];
-        let (lo, hi) = set.positions.iter().fold(
+        let set_uvs = if inst.set == 0 { uvs } else { None };
+        let Split {
+            source,
+            uv,
+            triangles,
+        } = split_by_uv(set.positions.len(), &set.triangles, set_uvs);
+        let positions: Vec<Vec3> = source.iter().map(|&v| set.positions[v as usize]).collect();
+        let (lo, hi) = positions.iter().fold(
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
         );
         let pv = push_view(
             &mut bin,
             &mut views,
-            bytemuck::cast_slice(&set.positions),
+            bytemuck::cast_slice(&positions),
             ARRAY_BUFFER,
         );
         accessors.push(json!({
-            "bufferView": pv, "componentType": FLOAT, "count": set.positions.len(),
+            "bufferView": pv, "componentType": FLOAT, "count": positions.len(),
             "type": "VEC3", "min": lo.to_array(), "max": hi.to_array(),
         }));
         let position = accessors.len() - 1;
-        let normals: Vec<Vec3> = set
-            .normals
+        let normals: Vec<Vec3> = source
             .iter()
-            .map(|n| n.normalize_or(Vec3::Z))
+            .map(|&v| set.normals[v as usize].normalize_or(Vec3::Z))
             .collect();
         let nv = push_view(
             &mut bin,
@@ -72,11 +134,23 @@ pub fn build(geometry: &Geometry) -> (Value, Vec<u8>) {
             "bufferView": nv, "componentType": FLOAT, "count": normals.len(), "type": "VEC3",
         }));
         let normal = accessors.len() - 1;
+        let texcoord = uv.map(|uv| {
+            let tv = push_view(
+                &mut bin,
+                &mut views,
+                bytemuck::cast_slice(&uv),
+                ARRAY_BUFFER,
+            );
+            accessors.push(json!({
+                "bufferView": tv, "componentType": FLOAT, "count": uv.len(), "type": "VEC2",
+            }));
+            accessors.len() - 1
+        });
         // the instance's triangles by surface, in order of first use
         let first_world = world_triangle;
         world_triangle += inst.triangles.len();
         let mut by_surface: Vec<(u32, Vec<u32>)> = Vec::new();
-        for (k, tri) in set.triangles[inst.triangles.clone()].iter().enumerate() {
+        for (k, tri) in triangles[inst.triangles.clone()].iter().enumerate() {
             let s = g
                 .triangle_surface
                 .get(first_world + k)
@@ -99,8 +173,12 @@ pub fn build(geometry: &Geometry) -> (Value, Vec<u8>) {
                 "bufferView": iv, "componentType": UNSIGNED_INT, "count": indices.len(),
                 "type": "SCALAR",
             }));
+            let mut attributes = json!({ "POSITION": position, "NORMAL": normal });
+            if let Some(t) = texcoord {
+                attributes["TEXCOORD_0"] = t.into();
+            }
             primitives.push(json!({
-                "attributes": { "POSITION": position, "NORMAL": normal },
+                "attributes": attributes,
                 "indices": accessors.len() - 1,
                 "material": surface,
                 "mode": 4,
@@ -148,15 +226,17 @@ pub fn build(geometry: &Geometry) -> (Value, Vec<u8>) {
     (json, bin)
 }
 
-/// Writes `geometry` as a new glTF to `out` (GLB, or `.gltf` with `NAME.bin` beside it).
+/// Writes `geometry` (with `uvs`, see [`build`]) as a new glTF to `out` (GLB, or `.gltf`
+/// with `NAME.bin` beside it).
 pub fn export(
     geometry: &Geometry,
+    uvs: Option<CornerTexcoords<'_>>,
     out: &Path,
     kind: OutputKind,
     overwrite: bool,
 ) -> Result<(), SaveError> {
     let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
-    let (mut json, bin) = build(geometry);
+    let (mut json, bin) = build(geometry, uvs);
     match kind {
         OutputKind::Binary => write_atomic(out, &write_glb(&json, &bin).map_err(fail)?, overwrite),
         OutputKind::Text => {
@@ -169,5 +249,71 @@ pub fn export(
             let text = serde_json::to_vec_pretty(&json).map_err(|e| fail(e.to_string()))?;
             write_atomic(out, &text, overwrite)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::document::obj;
+
+    /// The floats of accessor `a` (tightly packed, as `build` writes them).
+    fn floats(json: &Value, bin: &[u8], a: usize, width: usize) -> Vec<Vec<f32>> {
+        let acc = &json["accessors"][a];
+        let view = &json["bufferViews"][acc["bufferView"].as_u64().unwrap() as usize];
+        let start = view["byteOffset"].as_u64().unwrap() as usize;
+        let count = acc["count"].as_u64().unwrap() as usize;
+        let data: &[f32] = bytemuck::cast_slice(&bin[start..start + count * width * 4]);
+        data.chunks(width).map(<[f32]>::to_vec).collect()
+    }
+
+    fn attribute(json: &Value, name: &str) -> Option<usize> {
+        json["meshes"][0]["primitives"][0]["attributes"][name]
+            .as_u64()
+            .map(|a| a as usize)
+    }
+
+    /// A quad whose first corner has a different `vt` on each of its two triangles.
+    const SEAMED_QUAD: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n\
+        vt 0 0\nvt 1 0\nvt 1 1\nvt 0.5 0.25\n\
+        f 1/1 2/2 3/3\nf 1/4 3/3 4/1\n";
+
+    #[test]
+    fn uv_seams_split_vertices_and_v_points_down() {
+        let (g, src) = obj::parse(Path::new("quad.obj"), SEAMED_QUAD.into()).unwrap();
+        let (json, bin) = build(&g, src.corner_texcoords());
+        // (v1, vt1) (v2, vt2) (v3, vt3) (v1, vt4) (v4, vt1)
+        let positions = floats(&json, &bin, attribute(&json, "POSITION").unwrap(), 3);
+        let uvs = floats(&json, &bin, attribute(&json, "TEXCOORD_0").unwrap(), 2);
+        assert_eq!(
+            positions,
+            [
+                [0., 0., 0.],
+                [1., 0., 0.],
+                [1., 1., 0.],
+                [0., 0., 0.],
+                [0., 1., 0.]
+            ]
+        );
+        assert_eq!(uvs, [[0., 1.], [1., 1.], [1., 0.], [0.5, 0.75], [0., 1.]]);
+        let indices = json["meshes"][0]["primitives"][0]["indices"]
+            .as_u64()
+            .unwrap() as usize;
+        let view = &json["bufferViews"]
+            [json["accessors"][indices]["bufferView"].as_u64().unwrap() as usize];
+        let start = view["byteOffset"].as_u64().unwrap() as usize;
+        let idx: &[u32] = bytemuck::cast_slice(&bin[start..start + 24]);
+        assert_eq!(idx, [0, 1, 2, 3, 2, 4]);
+    }
+
+    #[test]
+    fn without_texcoords_the_vertices_stay_the_files() {
+        let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 5 5 5\nf 1 2 3\n";
+        let (g, src) = obj::parse(Path::new("tri.obj"), text.into()).unwrap();
+        assert!(src.corner_texcoords().is_none());
+        let (json, bin) = build(&g, src.corner_texcoords());
+        assert!(attribute(&json, "TEXCOORD_0").is_none());
+        let positions = floats(&json, &bin, attribute(&json, "POSITION").unwrap(), 3);
+        assert_eq!(positions.len(), 4, "unused vertices kept, as before");
     }
 }
