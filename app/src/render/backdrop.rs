@@ -100,11 +100,7 @@ impl BackdropResources {
     /// Registers the resources with an egui-wgpu render state (once, at start-up).
     pub fn install(render_state: &egui_wgpu::RenderState) {
         let resources = Self::new(&render_state.device, render_state.target_format);
-        render_state
-            .renderer
-            .write()
-            .callback_resources
-            .insert(resources);
+        super::insert_resources(render_state, resources);
     }
 
     /// The palette slot of `color`, adding it if there is room (else the last slot is reused).

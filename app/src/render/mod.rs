@@ -181,12 +181,17 @@ impl ViewportResources {
     /// Registers the resources with an egui-wgpu render state (once, at start-up).
     pub fn install(render_state: &egui_wgpu::RenderState) {
         let resources = Self::new(&render_state.device, render_state.target_format);
-        render_state
-            .renderer
-            .write()
-            .callback_resources
-            .insert(resources);
+        insert_resources(render_state, resources);
     }
+}
+
+/// Puts `resources` where egui-wgpu hands them to paint callbacks.
+fn insert_resources<T: Send + Sync + 'static>(render_state: &egui_wgpu::RenderState, resources: T) {
+    render_state
+        .renderer
+        .write()
+        .callback_resources
+        .insert(resources);
 }
 
 /// Mesh changes waiting for the GPU, in order. A queue, not a per-frame field: a frame whose

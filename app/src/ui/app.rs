@@ -3,7 +3,7 @@
 
 use super::brush_panel::{BrushSettings, brush_panel_ui};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
-use super::viewport::{ViewOptions, Viewport};
+use super::viewport::{ViewOptions, Viewport, timed_drag};
 use crate::document::builtin;
 use crate::document::session::Session;
 use crate::render::ViewportResources;
@@ -424,17 +424,15 @@ impl SculptApp {
         let spawned = std::thread::Builder::new()
             .name("kelvin-drag".into())
             .spawn(move || {
-                let start = Instant::now();
                 let mut guard = held
                     .lock()
                     .unwrap_or_else(std::sync::PoisonError::into_inner);
-                let ok = guard.as_mut().is_some_and(|session| {
+                guard.as_mut().map_or((false, 0.0), |session| {
                     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        session.drag(displacement).is_ok()
+                        timed_drag(session, displacement)
                     }))
-                    .unwrap_or(false)
-                });
-                (ok, start.elapsed().as_secs_f64())
+                    .unwrap_or((false, 0.0))
+                })
             });
         match spawned {
             Ok(thread) => {
@@ -450,10 +448,7 @@ impl SculptApp {
                     .unwrap_or_else(std::sync::PoisonError::into_inner)
                     .take();
                 if let Some(session) = session.as_mut() {
-                    let start = Instant::now();
-                    let ok = session.drag(displacement).is_ok();
-                    self.viewport
-                        .drag_applied(session, ok, start.elapsed().as_secs_f64());
+                    self.viewport.apply_drag(session, displacement);
                 }
                 self.session = session;
             }

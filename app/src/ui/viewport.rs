@@ -123,6 +123,14 @@ impl Default for Viewport {
     }
 }
 
+/// Applies `displacement` to the session's stroke: whether the brush accepted it, and the
+/// seconds it took (the status bar's deform time).
+pub fn timed_drag(session: &mut Session, displacement: Vec3) -> (bool, f64) {
+    let start = Instant::now();
+    let ok = session.drag(displacement).is_ok();
+    (ok, start.elapsed().as_secs_f64())
+}
+
 /// `p` in normalised device coordinates of the viewport `rect` (x, y ∈ [−1, 1], y up).
 fn ndc_in(rect: Rect, p: Pos2) -> Vec2 {
     Vec2::new(
@@ -177,6 +185,12 @@ impl Viewport {
     /// [`Self::drag_applied`] before the next frame: the view shows each drag one frame later.
     pub fn take_deferred_drag(&mut self) -> Option<Vec3> {
         self.deferred_drag.take()
+    }
+
+    /// Applies a drag update here and now (see [`timed_drag`]).
+    pub fn apply_drag(&mut self, session: &mut Session, displacement: Vec3) {
+        let (ok, seconds) = timed_drag(session, displacement);
+        self.drag_applied(session, ok, seconds);
     }
 
     /// A drag update finished (`ok`: the brush accepted it) after `seconds`: upload its runs.
@@ -373,9 +387,7 @@ impl Viewport {
             if self.is_grabbing() {
                 // the release frame's own motion first, or the stroke would end short of it
                 if let Some(d) = self.deferred_drag.take() {
-                    let start = Instant::now();
-                    let result = session.drag(d);
-                    self.drag_applied(session, result.is_ok(), start.elapsed().as_secs_f64());
+                    self.apply_drag(session, d);
                 }
                 session.end_stroke();
             }
@@ -498,9 +510,12 @@ impl Viewport {
         }
     }
 
-    /// The data the renderer needs this frame, if anything changed.
-    /// Queues what changed since the last frame for the GPU.
+    /// Queues what changed since the last frame for the GPU (a frame can call this twice,
+    /// see [`Self::render_early`]; `upload_ms` times the call that had something to do).
     fn push_uploads(&mut self, session: &Session) {
+        if self.pending == Pending::Nothing && !self.relayout {
+            return;
+        }
         let start = Instant::now();
         let g = &session.document.geometry;
         let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
