@@ -1,12 +1,14 @@
 //! `kelvin-sculpt bench --mesh FILE` (or a generated 1M-vertex sphere): the document pipeline's
 //! medians: import, BVH build, pick, one stroke update at ~10% influence, the copy of the vertex
-//! runs the window uploads after it, stroke end, export.
+//! runs the window uploads after it, dropping back faces for the next draw, stroke end, export.
 
 use crate::document::Document;
 use crate::document::bvh::Bvh;
 use crate::document::history::History;
 use crate::document::stroke::{CULL_TOLERANCE, Stroke};
 use crate::render::MeshUpload;
+use crate::render::facing::drop_back_faces;
+use crate::render::order::TriangleOrder;
 use anyhow::{Context, Result};
 use glam::Vec3;
 use kelvinlets::{BrushShape, Falloff, Material};
@@ -151,8 +153,13 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
     dists.select_nth_unstable_by(tenth, f32::total_cmp);
     let eps = dists[tenth] as f64 / reach_per_eps;
     let shape = BrushShape::new(eps, Material::default(), Falloff::default())?;
-    let (mut updates, mut uploads, mut frames, mut ends) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut updates, mut uploads, mut facings, mut frames, mut ends) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    // the viewport's triangles with nothing touched, seen from where the picks came from; the
+    // drag thread drops their back faces on one core
+    let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
+    let (triangles, draws) = order.layout(&vec![false; g.world_positions.len()]);
+    let eye = center + Vec3::new(1.0, 0.3, 0.0) * size * 2.0;
     let mut history = History::default();
     let mut affected = 0;
     for s in 0..5 {
@@ -167,9 +174,17 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
             let mut bytes = 0;
             let upload = time_ms(|| bytes = MeshUpload::runs(g, stroke.world_runs()).num_bytes());
             std::hint::black_box(bytes);
+            let mut kept = 0;
+            let facing = time_ms(|| {
+                kept = drop_back_faces(&g.world_positions, &triangles, &draws, eye, false)
+                    .0
+                    .len()
+            });
+            std::hint::black_box(kept);
             updates.push(update);
             uploads.push(upload);
-            frames.push(update + upload);
+            facings.push(facing);
+            frames.push(update + upload + facing);
         }
         ends.push(time_ms(|| {
             bvh.refit(&g.world_positions, &g.world_triangles);
@@ -202,7 +217,8 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         ("pick (one ray)", median(picks)),
         ("stroke update (deform+normals)", median(updates)),
         ("upload runs (copy)", median(uploads)),
-        ("frame CPU (update+upload)", median(frames)),
+        ("drop back faces (one thread)", median(facings)),
+        ("frame CPU (update+upload+faces)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
         ("export", median(export)),
     ] {

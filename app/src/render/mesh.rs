@@ -293,9 +293,11 @@ impl GpuMesh {
         }
     }
 
-    /// Replaces the triangle order and draws (the same triangles, laid out anew).
+    /// Replaces the triangle order and draws (the mesh's triangles laid out anew, or some of
+    /// them: see [`super::facing`]).
     pub fn write_triangles(&mut self, queue: &wgpu::Queue, triangles: &[[u32; 3]], draws: &[Draw]) {
-        if triangles.len() != self.num_triangles {
+        let fits = |d: &Draw| d.indices.end as usize <= triangles.len() * 3;
+        if triangles.len() > self.num_triangles || !draws.iter().all(fits) {
             return;
         }
         queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(triangles));

@@ -7,6 +7,7 @@
 //! of vertices it rewrote ([`MeshUpload::Runs`]).
 
 pub mod backdrop;
+pub mod facing;
 pub mod mesh;
 pub mod offscreen;
 pub mod order;
@@ -133,7 +134,8 @@ pub enum MeshUpload {
     Full(MeshData),
     /// Same mesh, these vertices moved.
     Runs(Vec<VertexRun>),
-    /// Same triangles in a new order and draws (which are culled changed).
+    /// Triangles in a new order and draws (which are culled changed, or back faces were
+    /// dropped: at most as many as the mesh has).
     Triangles(Vec<[u32; 3]>, Vec<Draw>),
 }
 

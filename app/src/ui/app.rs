@@ -3,7 +3,7 @@
 
 use super::brush_panel::{BrushSettings, brush_panel_ui};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
-use super::viewport::{ViewOptions, Viewport, timed_drag};
+use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
 use crate::document::builtin;
 use crate::document::session::Session;
 use crate::render::ViewportResources;
@@ -72,7 +72,7 @@ pub struct SculptApp {
 /// not a panic.
 struct DragJob {
     session: Arc<Mutex<Option<Session>>>,
-    thread: std::thread::JoinHandle<(bool, f64)>,
+    thread: std::thread::JoinHandle<(bool, f64, Option<FrontFaces>)>,
 }
 
 impl SculptApp {
@@ -399,14 +399,14 @@ impl SculptApp {
         let Some(job) = self.drag_job.take() else {
             return;
         };
-        let (ok, seconds) = job.thread.join().unwrap_or((false, 0.0));
+        let (ok, seconds, front) = job.thread.join().unwrap_or((false, 0.0, None));
         let session = job
             .session
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
             .take();
         if let Some(session) = session {
-            self.viewport.drag_applied(&session, ok, seconds);
+            self.viewport.drag_applied(&session, ok, seconds, front);
             self.session = Some(session);
         }
     }
@@ -421,17 +421,23 @@ impl SculptApp {
         };
         let slot = Arc::new(Mutex::new(Some(session)));
         let held = Arc::clone(&slot);
+        let facing = self.viewport.facing_request();
         let spawned = std::thread::Builder::new()
             .name("kelvin-drag".into())
             .spawn(move || {
                 let mut guard = held
                     .lock()
                     .unwrap_or_else(std::sync::PoisonError::into_inner);
-                guard.as_mut().map_or((false, 0.0), |session| {
+                guard.as_mut().map_or((false, 0.0, None), |session| {
                     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        timed_drag(session, displacement)
+                        let (ok, seconds) = timed_drag(session, displacement);
+                        // the next frame's triangles too, while this one is still drawn (on
+                        // this thread alone: llvmpipe's rasterisers want the other cores)
+                        let positions = &session.document.geometry.world_positions;
+                        let front = ok.then(|| facing.run(positions, false));
+                        (ok, seconds, front)
                     }))
-                    .unwrap_or((false, 0.0))
+                    .unwrap_or((false, 0.0, None))
                 })
             });
         match spawned {

@@ -5,7 +5,8 @@ use super::brush_panel::BrushSettings;
 use super::camera::OrbitCamera;
 use crate::document::session::{Pick, Session};
 use crate::document::stroke::FOLD_TOLERANCE;
-use crate::render::order::TriangleOrder;
+use crate::render::facing;
+use crate::render::order::{Draw, TriangleOrder};
 use crate::render::{MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback};
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke as LineStroke};
 use glam::{Vec2, Vec3};
@@ -80,6 +81,14 @@ pub struct Viewport {
     relayout: bool,
     uploads: UploadQueue,
     order: TriangleOrder,
+    /// The triangles as [`TriangleOrder::layout`] last laid them out, before
+    /// [`facing::drop_back_faces`].
+    layout: Arc<Layout>,
+    /// The eye that the uploaded triangles had their back faces dropped for; `None` once the
+    /// vertices or the layout changed since.
+    facing_eye: Option<Vec3>,
+    /// Back faces dropped on the drag thread, for the vertices its drag left.
+    precomputed: Option<FrontFaces>,
     /// World positions as loaded: the heat map's reference, and what "touched" compares to.
     rest: Arc<Vec<Vec3>>,
     max_displacement: f32,
@@ -110,6 +119,9 @@ impl Default for Viewport {
             relayout: false,
             uploads: UploadQueue::default(),
             order: TriangleOrder::default(),
+            layout: Arc::default(),
+            facing_eye: None,
+            precomputed: None,
             rest: Arc::default(),
             max_displacement: 0.0,
             rect: Rect::NOTHING,
@@ -119,6 +131,41 @@ impl Default for Viewport {
             rendered_early: false,
             pixels_per_point: 1.0,
             diagonal: 1.0,
+        }
+    }
+}
+
+/// Triangles and their draws, as [`TriangleOrder::layout`] lays them out.
+type Layout = (Vec<[u32; 3]>, Vec<Draw>);
+
+/// What dropping back faces needs besides the vertices: the layout and the eye.
+pub struct FacingRequest {
+    layout: Arc<Layout>,
+    eye: Vec3,
+}
+
+/// A layout with the back faces seen from an eye dropped.
+pub struct FrontFaces {
+    request: FacingRequest,
+    triangles: Vec<[u32; 3]>,
+    draws: Vec<Draw>,
+}
+
+impl FacingRequest {
+    /// Drops the back faces for `positions`, on rayon's threads if `parallel` (see
+    /// [`facing::drop_back_faces`]).
+    pub fn run(self, positions: &[Vec3], parallel: bool) -> FrontFaces {
+        let (triangles, draws) = facing::drop_back_faces(
+            positions,
+            &self.layout.0,
+            &self.layout.1,
+            self.eye,
+            parallel,
+        );
+        FrontFaces {
+            request: self,
+            triangles,
+            draws,
         }
     }
 }
@@ -155,12 +202,14 @@ impl Viewport {
         self.gesture = Gesture::None;
         self.resize = None;
         self.pending = Pending::Mesh;
+        self.precomputed = None;
     }
 
     /// Every vertex may have moved (undo, redo).
     pub fn vertices_changed(&mut self) {
         self.pending.add(Pending::AllVertices);
         self.relayout = true;
+        self.precomputed = None;
     }
 
     /// The surface point under the pointer, if any.
@@ -190,15 +239,34 @@ impl Viewport {
     /// Applies a drag update here and now (see [`timed_drag`]).
     pub fn apply_drag(&mut self, session: &mut Session, displacement: Vec3) {
         let (ok, seconds) = timed_drag(session, displacement);
-        self.drag_applied(session, ok, seconds);
+        self.drag_applied(session, ok, seconds, None);
     }
 
-    /// A drag update finished (`ok`: the brush accepted it) after `seconds`: upload its runs.
-    pub fn drag_applied(&mut self, session: &Session, ok: bool, seconds: f64) {
+    /// What the drag thread needs to drop back faces after its update, so that the next
+    /// frame need not (the camera does not move during a grab; if it did, the frame drops
+    /// them again itself).
+    pub fn facing_request(&self) -> FacingRequest {
+        FacingRequest {
+            layout: Arc::clone(&self.layout),
+            eye: self.camera.eye(),
+        }
+    }
+
+    /// A drag update finished (`ok`: the brush accepted it) after `seconds`: upload its runs,
+    /// and the triangles `front` left if they were dropped for the vertices it left.
+    pub fn drag_applied(
+        &mut self,
+        session: &Session,
+        ok: bool,
+        seconds: f64,
+        front: Option<FrontFaces>,
+    ) {
+        self.precomputed = None;
         if ok {
             self.deform_ms = seconds * 1e3;
             if let Some(runs) = session.stroke_runs() {
                 self.pending.add(Pending::Runs(runs.to_vec()));
+                self.precomputed = front;
             }
         }
     }
@@ -512,12 +580,17 @@ impl Viewport {
 
     /// Queues what changed since the last frame for the GPU (a frame can call this twice,
     /// see [`Self::render_early`]; `upload_ms` times the call that had something to do).
+    /// Back faces are dropped for this frame's eye whenever it or the vertices moved.
     fn push_uploads(&mut self, session: &Session) {
-        if self.pending == Pending::Nothing && !self.relayout {
+        let eye = self.camera.eye();
+        if self.pending == Pending::Nothing && !self.relayout && self.facing_eye == Some(eye) {
             return;
         }
         let start = Instant::now();
         let g = &session.document.geometry;
+        if self.pending != Pending::Nothing {
+            self.facing_eye = None;
+        }
         let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
             Pending::Nothing => None,
             Pending::Mesh => {
@@ -525,6 +598,7 @@ impl Viewport {
                     TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
                 self.relayout = false;
                 let data = MeshData::new(g, &self.order);
+                self.layout = Arc::new((data.triangles.clone(), data.draws.clone()));
                 self.rest = Arc::new(data.rest.clone());
                 self.max_displacement = max_distance(&g.world_positions, &self.rest);
                 Some(MeshUpload::Full(data))
@@ -551,8 +625,19 @@ impl Viewport {
             self.uploads.push(upload);
         }
         if std::mem::take(&mut self.relayout) && self.order.len() == g.world_triangles.len() {
-            let (triangles, draws) = self.order.layout(&self.touched(session));
-            self.uploads.push(MeshUpload::Triangles(triangles, draws));
+            self.layout = Arc::new(self.order.layout(&self.touched(session)));
+            self.facing_eye = None;
+        }
+        if self.facing_eye != Some(eye) && self.layout.0.len() == g.world_triangles.len() {
+            let front = match self.precomputed.take() {
+                Some(f) if f.request.eye == eye && Arc::ptr_eq(&f.request.layout, &self.layout) => {
+                    f
+                }
+                _ => self.facing_request().run(&g.world_positions, true),
+            };
+            self.uploads
+                .push(MeshUpload::Triangles(front.triangles, front.draws));
+            self.facing_eye = Some(eye);
         }
         self.upload_ms = start.elapsed().as_secs_f64() * 1e3;
     }
@@ -578,5 +663,101 @@ impl Viewport {
             touched[r].fill(true);
         }
         touched
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::document::{Document, Format};
+
+    /// An octahedron as an OBJ: closed, every triangle cullable.
+    fn octahedron() -> Session {
+        let obj = "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n\
+                   f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n";
+        let path = std::path::Path::new("octahedron.obj");
+        let doc = Document::from_bytes(path, Format::Obj, obj.into(), &mut |_| {});
+        Session::new(doc.expect("the OBJ parses"))
+    }
+
+    /// The triangles of the last triangle upload queued.
+    fn uploaded_triangles(v: &Viewport) -> Option<Vec<[u32; 3]>> {
+        v.uploads.take().into_iter().rev().find_map(|u| match u {
+            MeshUpload::Triangles(t, _) => Some(t),
+            _ => None,
+        })
+    }
+
+    fn front_faces(session: &Session, eye: Vec3) -> Vec<[u32; 3]> {
+        let g = &session.document.geometry;
+        g.world_triangles
+            .iter()
+            .copied()
+            .filter(|&t| !facing::is_back_facing(&g.world_positions, t, eye))
+            .collect()
+    }
+
+    fn sorted(mut t: Vec<[u32; 3]>) -> Vec<[u32; 3]> {
+        t.iter_mut().for_each(|t| {
+            let k = (0..3).min_by_key(|&k| t[k]).unwrap_or(0);
+            t.rotate_left(k);
+        });
+        t.sort_unstable();
+        t
+    }
+
+    #[test]
+    fn the_uploaded_triangles_are_the_front_faces_of_this_frames_eye() {
+        let session = octahedron();
+        let mut v = Viewport::default();
+        v.new_mesh(&session);
+        v.push_uploads(&session);
+        let seen = uploaded_triangles(&v).expect("a new mesh uploads its triangles");
+        let eye = v.camera.eye();
+        assert_eq!(sorted(seen.clone()), sorted(front_faces(&session, eye)));
+        assert!(seen.len() < 8, "some of the octahedron faces away");
+        // nothing moved: nothing to upload
+        v.push_uploads(&session);
+        assert!(uploaded_triangles(&v).is_none());
+        // the camera moved: the faces towards the new eye
+        v.camera.orbit(Vec2::new(2.0, 0.4));
+        v.push_uploads(&session);
+        let seen = uploaded_triangles(&v).expect("a new eye, new triangles");
+        assert_eq!(sorted(seen), sorted(front_faces(&session, v.camera.eye())));
+    }
+
+    #[test]
+    fn faces_dropped_elsewhere_are_used_only_for_the_same_eye_and_layout() {
+        let session = octahedron();
+        let mut v = Viewport::default();
+        v.new_mesh(&session);
+        v.push_uploads(&session);
+        v.uploads.take();
+        let positions = &session.document.geometry.world_positions;
+        // as if the drag thread had dropped them for another eye: not used
+        let mut stale = v.facing_request();
+        stale.eye = -stale.eye;
+        let stale = stale.run(positions, false);
+        v.pending.add(Pending::AllVertices);
+        v.precomputed = Some(stale);
+        v.push_uploads(&session);
+        let seen = uploaded_triangles(&v).expect("vertices moved: new triangles");
+        assert_eq!(sorted(seen), sorted(front_faces(&session, v.camera.eye())));
+        // for this eye and layout: used as they are
+        let mut fresh = v.facing_request().run(positions, false);
+        fresh.triangles.truncate(1); // marked, to tell it from a fresh computation
+        v.pending.add(Pending::AllVertices);
+        v.precomputed = Some(fresh);
+        v.push_uploads(&session);
+        assert_eq!(uploaded_triangles(&v).map(|t| t.len()), Some(1));
+        // a layout laid anew in between (a stroke began): not used
+        let mut old = v.facing_request().run(positions, false);
+        old.triangles.truncate(1);
+        v.pending.add(Pending::AllVertices);
+        v.relayout = true;
+        v.precomputed = Some(old);
+        v.push_uploads(&session);
+        let seen = uploaded_triangles(&v).expect("a new layout, new triangles");
+        assert_eq!(sorted(seen), sorted(front_faces(&session, v.camera.eye())));
     }
 }
