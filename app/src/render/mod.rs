@@ -168,9 +168,10 @@ pub struct ViewportResources {
 }
 
 impl ViewportResources {
-    /// Builds the pipelines for a `target` colour format.
-    pub fn new(device: &wgpu::Device, target: wgpu::TextureFormat) -> Self {
-        let offscreen = Offscreen::new(device, target);
+    /// Builds the pipelines for a `target` colour format (see [`Offscreen::new`] for
+    /// `srgb_view`).
+    pub fn new(device: &wgpu::Device, target: wgpu::TextureFormat, srgb_view: bool) -> Self {
+        let offscreen = Offscreen::new(device, target, srgb_view);
         let format = offscreen.render_format();
         Self {
             pipelines: MeshPipelines::new(device, format),
@@ -180,9 +181,21 @@ impl ViewportResources {
         }
     }
 
-    /// Registers the resources with an egui-wgpu render state (once, at start-up).
+    /// Registers the resources with an egui-wgpu render state (once, at start-up), with an
+    /// sRGB view of the offscreen target where the adapter supports view formats.
     pub fn install(render_state: &egui_wgpu::RenderState) {
-        let resources = Self::new(&render_state.device, render_state.target_format);
+        let srgb_view = render_state
+            .adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::VIEW_FORMATS);
+        Self::install_with(render_state, srgb_view);
+    }
+
+    /// [`Self::install`] with the choice of `srgb_view` made by the caller (a test can take
+    /// the path of a backend without view formats on any adapter).
+    pub fn install_with(render_state: &egui_wgpu::RenderState, srgb_view: bool) {
+        let resources = Self::new(&render_state.device, render_state.target_format, srgb_view);
         insert_resources(render_state, resources);
     }
 }

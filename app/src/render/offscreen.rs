@@ -3,9 +3,10 @@
 //! pass has (eframe's window, or egui_kittest's snapshot renderer, which has none), and egui's
 //! pass then needs no depth buffer of its own.
 //!
-//! The colour is rendered through an sRGB view where the target format has one (the
-//! rasteriser encodes, which is cheaper than `pow` in the shader) and read back through a view
-//! of the target's own format, so the bytes reach egui's target as they are.
+//! The colour is rendered through an sRGB view where the target format has one and the device
+//! can view a texture in another format (the rasteriser encodes, which is cheaper than `pow` in
+//! the shader) and read back through a view of the target's own format, so the bytes reach
+//! egui's target as they are.
 
 use super::DEPTH_FORMAT;
 use egui_wgpu::wgpu;
@@ -31,7 +32,9 @@ struct Targets {
 
 impl Offscreen {
     /// The blit pipeline for a `format` target; textures come with the first [`Self::ensure`].
-    pub fn new(device: &wgpu::Device, format: wgpu::TextureFormat) -> Self {
+    /// `srgb_view`: the device can view a texture in another format (a downlevel backend such
+    /// as GL may not: there the mesh is drawn in `format` and the shader encodes).
+    pub fn new(device: &wgpu::Device, format: wgpu::TextureFormat, srgb_view: bool) -> Self {
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("kelvin blit shader"),
             source: wgpu::ShaderSource::Wgsl(super::BLIT_SHADER.into()),
@@ -77,7 +80,11 @@ impl Offscreen {
         });
         Self {
             format,
-            render_format: format.add_srgb_suffix(),
+            render_format: if srgb_view {
+                format.add_srgb_suffix()
+            } else {
+                format
+            },
             blit,
             layout,
             targets: None,

@@ -1,4 +1,5 @@
-//! Image snapshots rendered through wgpu (lavapipe in CI): the default mesh, the mesh during
+//! Image snapshots rendered through wgpu (lavapipe in CI): the default mesh (also with the
+//! shader's own sRGB encoding), the mesh during
 //! and after a grab (the heat map on after), the brush panel's profile plot, and a multi-material
 //! OBJ with the wireframe. Compared to the PNGs in
 //! `app/tests/snapshots` with a tolerance for rasteriser differences; after a deliberate
@@ -6,7 +7,9 @@
 
 use crate::window::{app_harness_sized, drag, gpu_available, over_the_mesh};
 use egui_kittest::{Harness, SnapshotOptions};
+use kelvin_sculpt::render::ViewportResources;
 use kelvin_sculpt::render::backdrop::BackdropResources;
+use kelvin_sculpt::ui::app::SculptApp;
 use kelvin_sculpt::ui::brush_panel::{BrushSettings, brush_panel_ui};
 
 /// The brush panel alone, in a window of its own.
@@ -41,6 +44,29 @@ fn snapshot_default_mesh_and_after_a_grab_with_heat_map() {
     harness.hover_at(egui::pos2(790.0, 10.0));
     harness.run();
     harness.snapshot_options("after_grab_heat_map", &options(800, 500));
+}
+
+/// A backend without view formats (GL) draws the mesh in the target's own format and the
+/// shader encodes sRGB; the picture must be the one the rasteriser's encoding gives.
+#[test]
+fn snapshot_default_mesh_encoded_by_the_shader() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(800.0, 500.0))
+        .wgpu()
+        .build_eframe(|cc| {
+            let mut app = SculptApp::new(cc, None);
+            if let Some(rs) = &cc.wgpu_render_state {
+                ViewportResources::install_with(rs, false);
+            }
+            app.settings = BrushSettings::default();
+            app
+        });
+    harness.run_steps(2);
+    harness.run();
+    harness.snapshot_options("default_mesh", &options(800, 500));
 }
 
 #[test]
