@@ -226,7 +226,8 @@ fn mesh_bench_reports_every_step() {
         "pick (one ray)",
         "stroke update (deform+normals)",
         "upload runs (copy)",
-        "frame CPU (update+upload)",
+        "drop back faces (one thread)",
+        "frame CPU (update+upload+faces)",
         "stroke end (refit+history)",
         "export",
     ] {
@@ -237,4 +238,42 @@ fn mesh_bench_reports_every_step() {
         let ms: f64 = line[step.len()..].trim().parse().expect("a number of ms");
         assert!(ms.is_finite() && ms >= 0.0, "{line}");
     }
+}
+
+/// The renderer benchmark draws the built-in mesh headless; dropping back faces on the CPU
+/// draws fewer triangles than the mesh has, the GPU-only case all of them.
+#[test]
+fn render_bench_reports_every_case() {
+    let out = run(&["bench", "--render"]);
+    if !out.status.success() && stderr(&out).contains("no wgpu adapter") {
+        assert!(
+            std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
+            "a wgpu adapter is required (KELVIN_REQUIRE_TOOLS=1): {}",
+            stderr(&out)
+        );
+        println!("skipped: no wgpu adapter (apt-get install mesa-vulkan-drivers)");
+        return;
+    }
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = stdout(&out);
+    let row = |case: &str| -> (usize, f64) {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(case) && l[case.len()..].starts_with("  "))
+            .unwrap_or_else(|| panic!("no '{case}' row in:\n{text}"));
+        let fields: Vec<&str> = line[case.len()..].split_whitespace().collect();
+        let triangles = fields[0].parse().expect("a triangle count");
+        let ms: f64 = fields[1].parse().expect("a number of ms");
+        assert!(ms.is_finite() && ms > 0.0, "{line}");
+        (triangles, ms)
+    };
+    let all = row("mesh, back faces culled by the GPU only").0;
+    let front = row("mesh").0;
+    assert_eq!(all, 210_816, "the built-in mesh's triangles");
+    assert!(
+        front > all / 4 && front < all * 3 / 4,
+        "{front} of {all} drawn"
+    );
+    assert_eq!(row("heat map").0, front);
+    assert_eq!(row("wireframe").0, front);
 }

@@ -27,8 +27,12 @@ pub struct BenchArgs {
     /// Benchmark the document pipeline (import, BVH, pick, stroke, export) on this mesh;
     /// with `--mesh generated`, on a generated sphere of `--vertices` vertices; with
     /// `--mesh builtin`, on the window's default mesh.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "render")]
     pub mesh: Option<PathBuf>,
+    /// Benchmark the viewport's renderer instead: the mesh pass and its copy on the built-in
+    /// mesh at 980×775 pixels, headless through wgpu (lavapipe where there is no GPU).
+    #[arg(long)]
+    pub render: bool,
 }
 
 /// One measured case, as printed with `--json`.
@@ -111,6 +115,9 @@ pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
 pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     if args.vertices == 0 {
         return Err(BadArguments("--vertices must be at least 1".into()).into());
+    }
+    if args.render {
+        return super::render_bench::run(out);
     }
     if let Some(mesh) = &args.mesh {
         let mesh = (mesh.as_os_str() != "generated").then_some(mesh.as_path());

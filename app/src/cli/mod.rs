@@ -8,6 +8,7 @@ mod bench;
 mod info;
 mod mesh_bench;
 mod profile;
+mod render_bench;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -75,6 +75,12 @@ impl MeshPipelines {
         const POSITION: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![0 => Float32x3];
         const NORMAL: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![1 => Float32x3];
         const REST: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![2 => Float32x3];
+        // the shader encodes sRGB itself only where the target cannot
+        let encode = [("ENCODE_SRGB", if target.is_srgb() { 0.0 } else { 1.0 })];
+        let compilation = wgpu::PipelineCompilationOptions {
+            constants: &encode,
+            ..Default::default()
+        };
         let depth = |write: bool| {
             Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
@@ -101,13 +107,13 @@ impl MeshPipelines {
                 vertex: wgpu::VertexState {
                     module: &shader,
                     entry_point: Some(vs),
-                    compilation_options: Default::default(),
+                    compilation_options: compilation.clone(),
                     buffers: if heat { &buffers } else { &buffers[..2] },
                 },
                 fragment: Some(wgpu::FragmentState {
                     module: &shader,
                     entry_point: Some(fs),
-                    compilation_options: Default::default(),
+                    compilation_options: compilation.clone(),
                     targets: &[Some(target.into())],
                 }),
                 primitive: wgpu::PrimitiveState {
@@ -128,13 +134,13 @@ impl MeshPipelines {
             vertex: wgpu::VertexState {
                 module: &shader,
                 entry_point: Some("vs_wire"),
-                compilation_options: Default::default(),
+                compilation_options: compilation.clone(),
                 buffers: &[Some(vec3_layout(&POSITION))],
             },
             fragment: Some(wgpu::FragmentState {
                 module: &shader,
                 entry_point: Some("fs_wire"),
-                compilation_options: Default::default(),
+                compilation_options: compilation.clone(),
                 targets: &[Some(wgpu::ColorTargetState {
                     format: target,
                     blend: Some(wgpu::BlendState::ALPHA_BLENDING),

@@ -47,12 +47,10 @@ pub struct Uniforms {
     pub view_ray: [f32; 4],
     /// World distance shown as full heat; 0 turns the heat map off.
     pub heat_scale: f32,
-    /// 1 when the target is not sRGB, so the shader encodes (set in `prepare`).
-    pub encode_srgb: f32,
     /// Opacity of the wireframe lines (set in `prepare`, for the target's blending).
     pub wire_alpha: f32,
     /// Padding to 16 bytes.
-    pub pad: f32,
+    pub pad: [f32; 2],
 }
 
 const _: () = assert!(size_of::<Uniforms>() == 160);
@@ -74,9 +72,8 @@ impl Uniforms {
             // ndc = (2x/w − 1, 1 − 2y/h); a view ray at z = −1 is (ndc.x/fx, ndc.y/fy)
             view_ray: [2.0 / (w * fx), -1.0 / fx, -2.0 / (h * fy), 1.0 / fy],
             heat_scale,
-            encode_srgb: 0.0,
             wire_alpha: 0.0,
-            pad: 0.0,
+            pad: [0.0; 2],
         }
     }
 }
@@ -284,7 +281,6 @@ impl ViewportCallback {
             }
         }
         let mut uniforms = self.uniforms;
-        uniforms.encode_srgb = if res.encode_srgb { 1.0 } else { 0.0 };
         // an sRGB target blends in linear light, where the same lines need more opacity to
         // look as dark as gamma-space blending makes them
         uniforms.wire_alpha = if res.encode_srgb { 0.22 } else { 0.4 };
@@ -314,6 +310,48 @@ pub fn render_now(render_state: &egui_wgpu::RenderState, callback: &ViewportCall
         label: Some("kelvin early viewport"),
     });
     let drawn = callback.render(device, queue, &mut encoder, res);
+    queue.submit([encoder.finish()]);
+    drawn
+}
+
+/// One frame of the viewport without egui: the mesh pass and its copy into `target` (a view
+/// in the render state's target format, `size_px` of the callback), in one submission. The
+/// renderer benchmark times this. False when the resources are not installed.
+pub fn render_into(
+    render_state: &egui_wgpu::RenderState,
+    callback: &ViewportCallback,
+    target: &wgpu::TextureView,
+) -> bool {
+    let mut renderer = render_state.renderer.write();
+    let Some(res) = renderer.callback_resources.get_mut::<ViewportResources>() else {
+        return false;
+    };
+    let (device, queue) = (&render_state.device, &render_state.queue);
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("kelvin viewport frame"),
+    });
+    let drawn = callback.render(device, queue, &mut encoder, res);
+    {
+        let mut pass = encoder
+            .begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("kelvin frame"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: target,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                    depth_slice: None,
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            })
+            .forget_lifetime();
+        res.offscreen.blit(&mut pass);
+    }
     queue.submit([encoder.finish()]);
     drawn
 }

@@ -15,11 +15,13 @@ struct Uniforms {
     view_ray: vec4<f32>,
     // world distance shown as full heat (used by the heat-map entry points)
     heat_scale: f32,
-    // 1 when the target is not an sRGB format, so the shader encodes
-    encode_srgb: f32,
     wire_alpha: f32,
-    _pad: f32,
+    _pad: vec2<f32>,
 };
+
+// True when the target is not an sRGB format, so the shader encodes. A pipeline constant, not
+// a uniform: llvmpipe pays for a uniform branch around the encoding even where it is skipped.
+override ENCODE_SRGB: bool = false;
 
 struct Surface {
     // linear RGBA base colour of the draw's material
@@ -76,7 +78,7 @@ fn heat_ramp(t: f32) -> vec3<f32> {
 }
 
 fn encode(linear: vec3<f32>) -> vec3<f32> {
-    if (u.encode_srgb < 0.5) {
+    if (!ENCODE_SRGB) {
         return linear;
     }
     let c = clamp(linear, vec3<f32>(0.0), vec3<f32>(1.0));

@@ -1,0 +1,160 @@
+//! `kelvin-sculpt bench --render`: the renderer's share of a frame, without a window. The
+//! viewport's mesh pass on the built-in mesh and its copy into a target, as the window draws
+//! them, timed from encoding to the GPU being idle. Under llvmpipe this is the rasteriser's
+//! work alone, free of egui and of the X server's present, so changes to the drawing can be
+//! compared to a millisecond.
+
+use crate::document::builtin;
+use crate::render::facing::drop_back_faces;
+use crate::render::order::TriangleOrder;
+use crate::render::{
+    MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback, ViewportResources, render_into,
+};
+use crate::ui::camera::OrbitCamera;
+use anyhow::{Context, Result, bail};
+use egui_wgpu::wgpu;
+use std::io::Write;
+use std::time::Instant;
+
+/// The viewport of a 1280×800 window (the side panel and status bar taken off).
+const SIZE: [u32; 2] = [980, 775];
+/// Frames timed per case, after two untimed ones.
+const FRAMES: usize = 25;
+
+/// One way of drawing the mesh.
+struct Case {
+    name: &'static str,
+    heat_map: bool,
+    wireframe: bool,
+    /// Drop the back faces on the CPU, as the window does.
+    drop_back_faces: bool,
+}
+
+const CASES: [Case; 4] = [
+    Case {
+        name: "mesh",
+        heat_map: false,
+        wireframe: false,
+        drop_back_faces: true,
+    },
+    Case {
+        name: "mesh, back faces culled by the GPU only",
+        heat_map: false,
+        wireframe: false,
+        drop_back_faces: false,
+    },
+    Case {
+        name: "heat map",
+        heat_map: true,
+        wireframe: false,
+        drop_back_faces: true,
+    },
+    Case {
+        name: "wireframe",
+        heat_map: false,
+        wireframe: true,
+        drop_back_faces: true,
+    },
+];
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs the renderer benchmark and prints a table.
+pub fn run(out: &mut impl Write) -> Result<()> {
+    let config = egui_wgpu::WgpuConfiguration::default();
+    let instance = pollster::block_on(config.wgpu_setup.new_instance());
+    let render_state = pollster::block_on(egui_wgpu::RenderState::create(
+        &config,
+        &instance,
+        None,
+        egui_wgpu::RendererOptions::default(),
+    ))
+    .context("no wgpu adapter to render with (apt-get install mesa-vulkan-drivers)")?;
+    ViewportResources::install(&render_state);
+    let document = builtin::spot()?;
+    let g = &document.geometry;
+    let (lo, hi) = g.bounds().context("the built-in mesh has no extent")?;
+    let mut camera = OrbitCamera::default();
+    camera.frame(lo, hi);
+    let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
+    let data = MeshData::new(g, &order);
+    let target = render_state
+        .device
+        .create_texture(&wgpu::TextureDescriptor {
+            label: Some("kelvin bench target"),
+            size: wgpu::Extent3d {
+                width: SIZE[0],
+                height: SIZE[1],
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: render_state.target_format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        })
+        .create_view(&wgpu::TextureViewDescriptor::default());
+    let info = render_state.adapter.get_info();
+    writeln!(
+        out,
+        "{} ({:?}); built-in mesh, {} triangles, {}x{} px; median of {FRAMES} frames",
+        info.name,
+        info.backend,
+        g.world_triangles.len(),
+        SIZE[0],
+        SIZE[1]
+    )?;
+    writeln!(out, "{:<44} {:>10} {:>10}", "case", "triangles", "ms")?;
+    let uploads = UploadQueue::default();
+    uploads.push(MeshUpload::Full(data.clone()));
+    for case in &CASES {
+        let (triangles, draws) = if case.drop_back_faces {
+            drop_back_faces(
+                &data.positions,
+                &data.triangles,
+                &data.draws,
+                camera.eye(),
+                true,
+            )
+        } else {
+            (data.triangles.clone(), data.draws.clone())
+        };
+        let drawn = triangles.len();
+        uploads.push(MeshUpload::Triangles(triangles, draws));
+        let aspect = SIZE[0] as f32 / SIZE[1] as f32;
+        // the heat map's scale is arbitrary here: the mesh has not moved, the cost is the same
+        let heat_scale = if case.heat_map { 0.1 } else { 0.0 };
+        let callback = ViewportCallback {
+            uniforms: Uniforms::new(
+                camera.clip_from_view(aspect),
+                camera.view_from_world(),
+                SIZE,
+                heat_scale,
+            ),
+            uploads: uploads.clone(),
+            size_px: SIZE,
+            wireframe: case.wireframe,
+            pre_rendered: false,
+        };
+        let mut times = Vec::with_capacity(FRAMES);
+        for frame in 0..FRAMES + 2 {
+            let start = Instant::now();
+            if !render_into(&render_state, &callback, &target) {
+                bail!("the viewport's resources are missing");
+            }
+            render_state
+                .device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .context("waiting for the GPU")?;
+            if frame >= 2 {
+                times.push(start.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        writeln!(out, "{:<44} {drawn:>10} {:>10.2}", case.name, median(times))?;
+    }
+    Ok(())
+}
