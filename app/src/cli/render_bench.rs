@@ -66,13 +66,16 @@ fn median(mut v: Vec<f64>) -> f64 {
 pub fn run(out: &mut impl Write) -> Result<()> {
     let config = egui_wgpu::WgpuConfiguration::default();
     let instance = pollster::block_on(config.wgpu_setup.new_instance());
-    let render_state = pollster::block_on(egui_wgpu::RenderState::create(
+    let mut render_state = pollster::block_on(egui_wgpu::RenderState::create(
         &config,
         &instance,
         None,
         egui_wgpu::RendererOptions::default(),
     ))
     .context("no wgpu adapter to render with (apt-get install mesa-vulkan-drivers)")?;
+    // the format of the window's swapchain under lavapipe on X11 (llvmpipe has fast paths
+    // for some formats only); headless, egui-wgpu would pick Rgba8Unorm
+    render_state.target_format = wgpu::TextureFormat::Bgra8Unorm;
     ViewportResources::install(&render_state);
     let document = builtin::spot()?;
     let g = &document.geometry;

@@ -19,6 +19,8 @@ pub struct Offscreen {
     render_format: wgpu::TextureFormat,
     blit: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
+    /// Nearest, clamped: the blit reads texel for texel.
+    nearest: wgpu::Sampler,
     targets: Option<Targets>,
 }
 
@@ -41,16 +43,24 @@ impl Offscreen {
         });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("kelvin blit bindings"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::FRAGMENT,
-                ty: wgpu::BindingType::Texture {
-                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                    view_dimension: wgpu::TextureViewDimension::D2,
-                    multisampled: false,
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
                 },
-                count: None,
-            }],
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::NonFiltering),
+                    count: None,
+                },
+            ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("kelvin blit layout"),
@@ -87,6 +97,10 @@ impl Offscreen {
             },
             blit,
             layout,
+            nearest: device.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("kelvin blit sampler"),
+                ..Default::default()
+            }),
             targets: None,
         }
     }
@@ -150,10 +164,16 @@ impl Offscreen {
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("kelvin blit source"),
             layout: &self.layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: wgpu::BindingResource::TextureView(&source),
-            }],
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(&source),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::Sampler(&self.nearest),
+                },
+            ],
         });
         self.targets = Some(Targets {
             size,
@@ -200,7 +220,7 @@ impl Offscreen {
         if let Some(t) = &self.targets {
             pass.set_pipeline(&self.blit);
             pass.set_bind_group(0, &t.bind_group, &[]);
-            pass.draw(0..3, 0..1);
+            pass.draw(0..6, 0..1);
         }
     }
 }
