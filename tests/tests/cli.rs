@@ -241,10 +241,11 @@ fn mesh_bench_reports_every_step() {
 }
 
 /// The renderer benchmark draws the built-in mesh headless; dropping back faces on the CPU
-/// draws fewer triangles than the mesh has, the GPU-only case all of them.
+/// draws fewer triangles than the mesh has, the GPU-only case all of them, and the wireframe
+/// only the edges of what is kept.
 #[test]
 fn render_bench_reports_every_case() {
-    let out = run(&["bench", "--render"]);
+    let out = run(&["bench", "--render", "--frames", "1"]);
     if !out.status.success() && stderr(&out).contains("no wgpu adapter") {
         assert!(
             std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
@@ -256,16 +257,17 @@ fn render_bench_reports_every_case() {
     }
     assert!(out.status.success(), "{}", stderr(&out));
     let text = stdout(&out);
-    let row = |case: &str| -> (usize, f64) {
+    let row = |case: &str| -> (usize, usize) {
         let line = text
             .lines()
             .find(|l| l.starts_with(case) && l[case.len()..].starts_with("  "))
             .unwrap_or_else(|| panic!("no '{case}' row in:\n{text}"));
         let fields: Vec<&str> = line[case.len()..].split_whitespace().collect();
         let triangles = fields[0].parse().expect("a triangle count");
-        let ms: f64 = fields[1].parse().expect("a number of ms");
+        let edges = fields[1].parse().expect("an edge count");
+        let ms: f64 = fields[2].parse().expect("a number of ms");
         assert!(ms.is_finite() && ms > 0.0, "{line}");
-        (triangles, ms)
+        (triangles, edges)
     };
     let all = row("mesh, back faces culled by the GPU only").0;
     let front = row("mesh").0;
@@ -274,6 +276,12 @@ fn render_bench_reports_every_case() {
         front > all / 4 && front < all * 3 / 4,
         "{front} of {all} drawn"
     );
-    assert_eq!(row("heat map").0, front);
-    assert_eq!(row("wireframe").0, front);
+    assert_eq!(row("heat map"), (front, 0));
+    // a closed mesh has 3/2 edges per triangle; the kept part, a little more (its rim)
+    let (triangles, edges) = row("wireframe");
+    assert_eq!(triangles, front);
+    assert!(
+        edges > front * 3 / 2 && edges < all * 3 / 2,
+        "{edges} edges"
+    );
 }

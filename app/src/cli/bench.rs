@@ -33,6 +33,9 @@ pub struct BenchArgs {
     /// mesh at 980×775 pixels, headless through wgpu (lavapipe where there is no GPU).
     #[arg(long)]
     pub render: bool,
+    /// Frames timed per case of `--render` (after two untimed ones).
+    #[arg(long, default_value_t = 25, requires = "render")]
+    pub frames: usize,
 }
 
 /// One measured case, as printed with `--json`.
@@ -117,7 +120,10 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         return Err(BadArguments("--vertices must be at least 1".into()).into());
     }
     if args.render {
-        return super::render_bench::run(out);
+        if args.frames == 0 {
+            return Err(BadArguments("--frames must be at least 1".into()).into());
+        }
+        return super::render_bench::run(args.frames, out);
     }
     if let Some(mesh) = &args.mesh {
         let mesh = (mesh.as_os_str() != "generated").then_some(mesh.as_path());

@@ -5,7 +5,7 @@
 //! compared to a millisecond.
 
 use crate::document::builtin;
-use crate::render::facing::drop_back_faces;
+use crate::render::facing::{drop_back_faces, edges_on};
 use crate::render::order::TriangleOrder;
 use crate::render::{
     MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback, ViewportResources, render_into,
@@ -18,8 +18,6 @@ use std::time::Instant;
 
 /// The viewport of a 1280×800 window (the side panel and status bar taken off).
 const SIZE: [u32; 2] = [980, 775];
-/// Frames timed per case, after two untimed ones.
-const FRAMES: usize = 25;
 
 /// One way of drawing the mesh.
 struct Case {
@@ -62,8 +60,9 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Runs the renderer benchmark and prints a table.
-pub fn run(out: &mut impl Write) -> Result<()> {
+/// Runs the renderer benchmark, timing `frames` frames per case (after two untimed ones), and
+/// prints a table.
+pub fn run(frames: usize, out: &mut impl Write) -> Result<()> {
     let config = egui_wgpu::WgpuConfiguration::default();
     let instance = pollster::block_on(config.wgpu_setup.new_instance());
     let mut render_state = pollster::block_on(egui_wgpu::RenderState::create(
@@ -104,14 +103,18 @@ pub fn run(out: &mut impl Write) -> Result<()> {
     let info = render_state.adapter.get_info();
     writeln!(
         out,
-        "{} ({:?}); built-in mesh, {} triangles, {}x{} px; median of {FRAMES} frames",
+        "{} ({:?}); built-in mesh, {} triangles, {}x{} px; median of {frames} frames",
         info.name,
         info.backend,
         g.world_triangles.len(),
         SIZE[0],
         SIZE[1]
     )?;
-    writeln!(out, "{:<44} {:>10} {:>10}", "case", "triangles", "ms")?;
+    writeln!(
+        out,
+        "{:<44} {:>10} {:>10} {:>10}",
+        "case", "triangles", "edges", "ms"
+    )?;
     let uploads = UploadQueue::default();
     uploads.push(MeshUpload::Full(data.clone()));
     for case in &CASES {
@@ -127,7 +130,15 @@ pub fn run(out: &mut impl Write) -> Result<()> {
             (data.triangles.clone(), data.draws.clone())
         };
         let drawn = triangles.len();
+        // the window draws the edges that the kept triangles hold
+        let edges = if case.drop_back_faces {
+            edges_on(data.positions.len(), &triangles, &data.edges)
+        } else {
+            data.edges.clone()
+        };
+        let edges_drawn = if case.wireframe { edges.len() } else { 0 };
         uploads.push(MeshUpload::Triangles(triangles, draws));
+        uploads.push(MeshUpload::Edges(edges));
         let aspect = SIZE[0] as f32 / SIZE[1] as f32;
         // the heat map's scale is arbitrary here: the mesh has not moved, the cost is the same
         let heat_scale = if case.heat_map { 0.1 } else { 0.0 };
@@ -143,8 +154,8 @@ pub fn run(out: &mut impl Write) -> Result<()> {
             wireframe: case.wireframe,
             pre_rendered: false,
         };
-        let mut times = Vec::with_capacity(FRAMES);
-        for frame in 0..FRAMES + 2 {
+        let mut times = Vec::with_capacity(frames);
+        for frame in 0..frames + 2 {
             let start = Instant::now();
             if !render_into(&render_state, &callback, &target) {
                 bail!("the viewport's resources are missing");
@@ -157,7 +168,12 @@ pub fn run(out: &mut impl Write) -> Result<()> {
                 times.push(start.elapsed().as_secs_f64() * 1e3);
             }
         }
-        writeln!(out, "{:<44} {drawn:>10} {:>10.2}", case.name, median(times))?;
+        writeln!(
+            out,
+            "{:<44} {drawn:>10} {edges_drawn:>10} {:>10.2}",
+            case.name,
+            median(times)
+        )?;
     }
     Ok(())
 }

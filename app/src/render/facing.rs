@@ -1,4 +1,4 @@
-//! Back faces dropped on the CPU, before the draw.
+//! Back faces dropped on the CPU, before the draw (and the wireframe's edges along with them).
 //!
 //! The GPU culls the back faces of the culled draws anyway, but a software rasteriser
 //! (llvmpipe) has shaded their vertices and set up each triangle on one thread by the time it
@@ -87,6 +87,26 @@ pub fn drop_back_faces(
         }
     }
     (out, kept)
+}
+
+/// The `edges` with both ends on a triangle of `kept` (what [`drop_back_faces`] left), for the
+/// wireframe. An edge whose two ends lie only on dropped triangles lies on dropped triangles
+/// itself, hidden like them; an edge kept although both its triangles were dropped (its ends
+/// are on kept ones) is hidden by the depth test, so the picture is the same.
+pub fn edges_on(num_vertices: usize, kept: &[[u32; 3]], edges: &[[u32; 2]]) -> Vec<[u32; 2]> {
+    let mut on_kept = vec![false; num_vertices];
+    for &v in kept.iter().flatten() {
+        if let Some(flag) = on_kept.get_mut(v as usize) {
+            *flag = true;
+        }
+    }
+    // an out-of-range index stays, as the GPU would have been given it anyway
+    let kept_end = |v: u32| on_kept.get(v as usize).copied().unwrap_or(true);
+    edges
+        .par_iter()
+        .copied()
+        .filter(|&[a, b]| kept_end(a) && kept_end(b))
+        .collect()
 }
 
 #[cfg(test)]
@@ -263,5 +283,70 @@ mod tests {
         assert!(out.is_empty() && kept.is_empty());
         let (out, kept) = drop_back_faces(&positions, &triangles, &draws, 5.0 * Vec3::Z, false);
         assert_eq!((out, kept), (triangles.to_vec(), draws.to_vec()));
+    }
+}
+
+#[cfg(test)]
+mod edge_tests {
+    use super::*;
+
+    #[test]
+    fn edges_go_with_the_triangles_at_both_ends() {
+        // two triangles of a strip; only the first is kept
+        let kept = [[0, 1, 2]];
+        let edges = [[0, 1], [1, 2], [0, 2], [1, 3], [2, 3], [3, 4], [2, 9]];
+        let on = edges_on(5, &kept, &edges);
+        // [1, 3] and [2, 3] belong to the dropped triangle only; [3, 4] to neither; [2, 9] has
+        // an index past the vertices and stays
+        assert_eq!(on, [[0, 1], [1, 2], [0, 2], [2, 9]]);
+        assert!(edges_on(5, &[], &edges[..6]).is_empty());
+    }
+
+    #[test]
+    fn a_closed_mesh_keeps_exactly_its_front_edges_seen_from_outside() {
+        // an octahedron seen along +x from far away: the four faces at x > 0 face the eye
+        let positions = [
+            Vec3::X,
+            Vec3::NEG_X,
+            Vec3::Y,
+            Vec3::NEG_Y,
+            Vec3::Z,
+            Vec3::NEG_Z,
+        ];
+        let triangles = [
+            [0, 2, 4],
+            [2, 1, 4],
+            [1, 3, 4],
+            [3, 0, 4],
+            [2, 0, 5],
+            [1, 2, 5],
+            [3, 1, 5],
+            [0, 3, 5],
+        ];
+        let draws = [Draw {
+            surface: 0,
+            indices: 0..24,
+            culled: true,
+        }];
+        let eye = Vec3::new(50.0, 0.0, 0.0);
+        let (kept, _) = drop_back_faces(&positions, &triangles, &draws, eye, false);
+        assert_eq!(kept, [[0, 2, 4], [3, 0, 4], [2, 0, 5], [0, 3, 5]]);
+        let edges = crate::render::mesh::unique_edges(&triangles);
+        assert_eq!(edges.len(), 12);
+        // the four spokes from vertex 0 and the square around it; never the four at x < 0
+        let on = edges_on(positions.len(), &kept, &edges);
+        assert_eq!(
+            on,
+            [
+                [0, 2],
+                [0, 3],
+                [0, 4],
+                [0, 5],
+                [2, 4],
+                [2, 5],
+                [3, 4],
+                [3, 5]
+            ]
+        );
     }
 }

@@ -34,6 +34,8 @@ pub struct GpuMesh {
     num_triangles: usize,
     draws: Vec<Draw>,
     edges: wgpu::Buffer,
+    /// Edges the buffer holds room for: all of the mesh's.
+    edge_capacity: usize,
     num_edge_indices: u32,
     num_vertices: usize,
 }
@@ -247,6 +249,7 @@ impl MeshPipelines {
             num_triangles: data.triangles.len(),
             draws: data.draws.clone(),
             edges: buffer("kelvin edges", bytemuck::cast_slice(&data.edges), index),
+            edge_capacity: data.edges.len(),
             num_edge_indices: (data.edges.len() * 2) as u32,
             num_vertices: data.positions.len(),
         }
@@ -297,6 +300,17 @@ impl GpuMesh {
             );
             queue.write_buffer(&self.normals, offset, bytemuck::cast_slice(&run.normals));
         }
+    }
+
+    /// Replaces the wireframe's edges by `edges`, some of the mesh's.
+    pub fn write_edges(&mut self, queue: &wgpu::Queue, edges: &[[u32; 2]]) {
+        if edges.len() > self.edge_capacity {
+            return;
+        }
+        if !edges.is_empty() {
+            queue.write_buffer(&self.edges, 0, bytemuck::cast_slice(edges));
+        }
+        self.num_edge_indices = (edges.len() * 2) as u32;
     }
 
     /// Replaces the triangle order and draws (the mesh's triangles laid out anew, or some of

@@ -34,6 +34,12 @@ pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// The viewport's background (linear RGB).
 pub const BACKGROUND: [f64; 3] = [0.012, 0.013, 0.016];
 
+/// How far towards the eye the wireframe is drawn, as a fraction of the distance: about a
+/// pixel's footprint at the default zoom. A fixed offset in clip space instead (as before)
+/// pulled the lines a fifth of the camera distance forwards with this camera's near plane,
+/// through thin parts of the mesh, so hidden edges showed.
+pub const WIRE_PULL: f32 = 1e-3;
+
 /// The shader's uniform block.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -49,8 +55,11 @@ pub struct Uniforms {
     pub heat_scale: f32,
     /// Opacity of the wireframe lines (set in `prepare`, for the target's blending).
     pub wire_alpha: f32,
+    /// Added to a wireframe vertex's clip z: the depth of the point [`WIRE_PULL`] of the way
+    /// towards the eye, so the lines win against their own triangles and no farther.
+    pub wire_depth_offset: f32,
     /// Padding to 16 bytes.
-    pub pad: [f32; 2],
+    pub pad: f32,
 }
 
 const _: () = assert!(size_of::<Uniforms>() == 160);
@@ -73,7 +82,10 @@ impl Uniforms {
             view_ray: [2.0 / (w * fx), -1.0 / fx, -2.0 / (h * fy), 1.0 / fy],
             heat_scale,
             wire_alpha: 0.0,
-            pad: [0.0; 2],
+            // clip z = a·z + b with b the matrix's (3, 2) entry; at z·(1 − p) it is
+            // a·z + b/(1 − p) after the division by w, so the offset is b·p/(1 − p)
+            wire_depth_offset: clip_from_view.w_axis.z * WIRE_PULL / (1.0 - WIRE_PULL),
+            pad: 0.0,
         }
     }
 }
@@ -134,6 +146,8 @@ pub enum MeshUpload {
     /// Triangles in a new order and draws (which are culled changed, or back faces were
     /// dropped: at most as many as the mesh has).
     Triangles(Vec<[u32; 3]>, Vec<Draw>),
+    /// The wireframe's edges, some of the mesh's (see [`facing::edges_on`]).
+    Edges(Vec<[u32; 2]>),
 }
 
 impl MeshUpload {
@@ -152,6 +166,7 @@ impl MeshUpload {
             MeshUpload::Full(d) => (d.positions.len() * 3 + d.triangles.len() + d.edges.len()) * 12,
             MeshUpload::Runs(runs) => runs.iter().map(|r| r.positions.len() * 24).sum(),
             MeshUpload::Triangles(t, _) => t.len() * 12,
+            MeshUpload::Edges(e) => e.len() * 8,
         }
     }
 }
@@ -276,6 +291,11 @@ impl ViewportCallback {
                 MeshUpload::Triangles(triangles, draws) => {
                     if let Some(mesh) = &mut res.mesh {
                         mesh.write_triangles(queue, &triangles, &draws);
+                    }
+                }
+                MeshUpload::Edges(edges) => {
+                    if let Some(mesh) = &mut res.mesh {
+                        mesh.write_edges(queue, &edges);
                     }
                 }
             }
@@ -412,6 +432,30 @@ mod tests {
             naga::valid::Capabilities::all(),
         );
         validator.validate(&module).expect("WGSL validates");
+    }
+
+    #[test]
+    fn the_wireframe_is_drawn_at_the_depth_of_a_point_a_little_nearer() {
+        let camera = crate::ui::camera::OrbitCamera::default();
+        let (clip_from_view, view_from_world) =
+            (camera.clip_from_view(1.5), camera.view_from_world());
+        let u = super::Uniforms::new(clip_from_view, view_from_world, [800, 600], 0.0);
+        for distance in [0.01, 0.5, 3.0, 40.0] {
+            // a point straight ahead at this distance, and the one WIRE_PULL nearer
+            let depth = |d: f32| {
+                let clip = clip_from_view * glam::Vec4::new(0.0, 0.0, -d, 1.0);
+                (clip.z, clip.w)
+            };
+            let (z, w) = depth(distance);
+            let (z_near, w_near) = depth(distance * (1.0 - super::WIRE_PULL));
+            let drawn = (z + u.wire_depth_offset) / w;
+            let expected = z_near / w_near;
+            assert!(
+                (drawn - expected).abs() <= 1e-6 * expected.abs().max(1e-3),
+                "at {distance}: {drawn} vs {expected}"
+            );
+            assert!(drawn < z / w, "nearer than the surface itself");
+        }
     }
 
     #[test]

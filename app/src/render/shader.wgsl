@@ -16,7 +16,9 @@ struct Uniforms {
     // world distance shown as full heat (used by the heat-map entry points)
     heat_scale: f32,
     wire_alpha: f32,
-    _pad: vec2<f32>,
+    // added to a wireframe vertex's clip z: the depth of a point a little towards the eye
+    wire_depth_offset: f32,
+    _pad: f32,
 };
 
 // True when the target is not an sRGB format, so the shader encodes. A pipeline constant, not
@@ -128,12 +130,13 @@ fn fs_heat(in: HeatOut) -> @location(0) vec4<f32> {
     return shade(in.clip, in.normal_view, albedo);
 }
 
-// The wireframe: the mesh's edges as lines, pulled a little towards the eye so they win the
-// depth test against their own triangles.
+// The wireframe: the mesh's edges as lines, drawn as if a little nearer the eye (a fixed
+// fraction of their distance) so they win the depth test against their own triangles but not
+// against a surface in front of them.
 @vertex
 fn vs_wire(@location(0) position: vec3<f32>) -> @builtin(position) vec4<f32> {
     var clip = u.clip_from_world * vec4<f32>(position, 1.0);
-    clip.z = clip.z - 2e-4 * clip.w;
+    clip.z = clip.z + u.wire_depth_offset;
     return clip;
 }
 

@@ -84,9 +84,11 @@ pub struct Viewport {
     /// The triangles as [`TriangleOrder::layout`] last laid them out, before
     /// [`facing::drop_back_faces`].
     layout: Arc<Layout>,
-    /// The eye that the uploaded triangles had their back faces dropped for; `None` once the
+    /// What the uploaded triangles had their back faces dropped for; `None` once the
     /// vertices or the layout changed since.
-    facing_eye: Option<Vec3>,
+    facing_for: Option<FacingKey>,
+    /// Every edge of the mesh, for the wireframe (see [`facing::edges_on`]).
+    edges: Arc<Vec<[u32; 2]>>,
     /// Back faces dropped on the drag thread, for the vertices its drag left.
     precomputed: Option<FrontFaces>,
     /// World positions as loaded: the heat map's reference, and what "touched" compares to.
@@ -120,7 +122,8 @@ impl Default for Viewport {
             uploads: UploadQueue::default(),
             order: TriangleOrder::default(),
             layout: Arc::default(),
-            facing_eye: None,
+            facing_for: None,
+            edges: Arc::default(),
             precomputed: None,
             rest: Arc::default(),
             max_displacement: 0.0,
@@ -138,22 +141,39 @@ impl Default for Viewport {
 /// Triangles and their draws, as [`TriangleOrder::layout`] lays them out.
 type Layout = (Vec<[u32; 3]>, Vec<Draw>);
 
-/// What dropping back faces needs besides the vertices: the layout and the eye.
+/// The eye that back faces are dropped for, and whether the wireframe's edges go with them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FacingKey {
+    eye: Vec3,
+    wireframe: bool,
+}
+
+/// What dropping back faces needs besides the vertices: the layout, the eye, and the edges
+/// when the wireframe is shown.
 pub struct FacingRequest {
     layout: Arc<Layout>,
     eye: Vec3,
+    edges: Option<Arc<Vec<[u32; 2]>>>,
 }
 
-/// A layout with the back faces seen from an eye dropped.
+/// A layout with the back faces seen from an eye dropped, and the edges left with them.
 pub struct FrontFaces {
     request: FacingRequest,
     triangles: Vec<[u32; 3]>,
     draws: Vec<Draw>,
+    edges: Option<Vec<[u32; 2]>>,
 }
 
 impl FacingRequest {
+    fn key(&self) -> FacingKey {
+        FacingKey {
+            eye: self.eye,
+            wireframe: self.edges.is_some(),
+        }
+    }
+
     /// Drops the back faces for `positions`, on rayon's threads if `parallel` (see
-    /// [`facing::drop_back_faces`]).
+    /// [`facing::drop_back_faces`]), and the edges that only dropped triangles hold.
     pub fn run(self, positions: &[Vec3], parallel: bool) -> FrontFaces {
         let (triangles, draws) = facing::drop_back_faces(
             positions,
@@ -162,10 +182,15 @@ impl FacingRequest {
             self.eye,
             parallel,
         );
+        let edges = self
+            .edges
+            .as_ref()
+            .map(|edges| facing::edges_on(positions.len(), &triangles, edges));
         FrontFaces {
             request: self,
             triangles,
             draws,
+            edges,
         }
     }
 }
@@ -249,6 +274,7 @@ impl Viewport {
         FacingRequest {
             layout: Arc::clone(&self.layout),
             eye: self.camera.eye(),
+            edges: self.options.wireframe.then(|| Arc::clone(&self.edges)),
         }
     }
 
@@ -582,14 +608,17 @@ impl Viewport {
     /// see [`Self::render_early`]; `upload_ms` times the call that had something to do).
     /// Back faces are dropped for this frame's eye whenever it or the vertices moved.
     fn push_uploads(&mut self, session: &Session) {
-        let eye = self.camera.eye();
-        if self.pending == Pending::Nothing && !self.relayout && self.facing_eye == Some(eye) {
+        let key = FacingKey {
+            eye: self.camera.eye(),
+            wireframe: self.options.wireframe,
+        };
+        if self.pending == Pending::Nothing && !self.relayout && self.facing_for == Some(key) {
             return;
         }
         let start = Instant::now();
         let g = &session.document.geometry;
         if self.pending != Pending::Nothing {
-            self.facing_eye = None;
+            self.facing_for = None;
         }
         let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
             Pending::Nothing => None,
@@ -599,6 +628,7 @@ impl Viewport {
                 self.relayout = false;
                 let data = MeshData::new(g, &self.order);
                 self.layout = Arc::new((data.triangles.clone(), data.draws.clone()));
+                self.edges = Arc::new(data.edges.clone());
                 self.rest = Arc::new(data.rest.clone());
                 self.max_displacement = max_distance(&g.world_positions, &self.rest);
                 Some(MeshUpload::Full(data))
@@ -626,18 +656,23 @@ impl Viewport {
         }
         if std::mem::take(&mut self.relayout) && self.order.len() == g.world_triangles.len() {
             self.layout = Arc::new(self.order.layout(&self.touched(session)));
-            self.facing_eye = None;
+            self.facing_for = None;
         }
-        if self.facing_eye != Some(eye) && self.layout.0.len() == g.world_triangles.len() {
+        if self.facing_for != Some(key) && self.layout.0.len() == g.world_triangles.len() {
             let front = match self.precomputed.take() {
-                Some(f) if f.request.eye == eye && Arc::ptr_eq(&f.request.layout, &self.layout) => {
+                Some(f)
+                    if f.request.key() == key && Arc::ptr_eq(&f.request.layout, &self.layout) =>
+                {
                     f
                 }
                 _ => self.facing_request().run(&g.world_positions, true),
             };
             self.uploads
                 .push(MeshUpload::Triangles(front.triangles, front.draws));
-            self.facing_eye = Some(eye);
+            if let Some(edges) = front.edges {
+                self.uploads.push(MeshUpload::Edges(edges));
+            }
+            self.facing_for = Some(key);
         }
         self.upload_ms = start.elapsed().as_secs_f64() * 1e3;
     }
@@ -724,6 +759,21 @@ mod tests {
         v.push_uploads(&session);
         let seen = uploaded_triangles(&v).expect("a new eye, new triangles");
         assert_eq!(sorted(seen), sorted(front_faces(&session, v.camera.eye())));
+        // the wireframe switched on: the edges of those faces go up with them
+        v.options.wireframe = true;
+        v.push_uploads(&session);
+        let queued = v.uploads.take();
+        let (triangles, edges) = match queued.as_slice() {
+            [MeshUpload::Triangles(t, _), MeshUpload::Edges(e)] => (t.clone(), e.clone()),
+            _ => panic!("expected triangles, then edges"),
+        };
+        let g = &session.document.geometry;
+        let all = crate::render::mesh::unique_edges(&g.world_triangles);
+        assert_eq!(
+            edges,
+            facing::edges_on(g.world_positions.len(), &triangles, &all)
+        );
+        assert!(!edges.is_empty() && edges.len() < all.len());
     }
 
     #[test]
