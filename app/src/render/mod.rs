@@ -321,17 +321,7 @@ impl ViewportCallback {
 /// Draws `callback`'s frame now and submits it on its own, ahead of egui's work for the frame
 /// (see `Viewport::render_early`); false when the resources are not installed.
 pub fn render_now(render_state: &egui_wgpu::RenderState, callback: &ViewportCallback) -> bool {
-    let mut renderer = render_state.renderer.write();
-    let Some(res) = renderer.callback_resources.get_mut::<ViewportResources>() else {
-        return false;
-    };
-    let (device, queue) = (&render_state.device, &render_state.queue);
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-        label: Some("kelvin early viewport"),
-    });
-    let drawn = callback.render(device, queue, &mut encoder, res);
-    queue.submit([encoder.finish()]);
-    drawn
+    submit(render_state, callback, None)
 }
 
 /// One frame of the viewport without egui: the mesh pass and its copy into `target` (a view
@@ -342,16 +332,26 @@ pub fn render_into(
     callback: &ViewportCallback,
     target: &wgpu::TextureView,
 ) -> bool {
+    submit(render_state, callback, Some(target))
+}
+
+/// The mesh pass of `callback`, then its copy into `target` if one is given, in one
+/// submission of its own.
+fn submit(
+    render_state: &egui_wgpu::RenderState,
+    callback: &ViewportCallback,
+    target: Option<&wgpu::TextureView>,
+) -> bool {
     let mut renderer = render_state.renderer.write();
     let Some(res) = renderer.callback_resources.get_mut::<ViewportResources>() else {
         return false;
     };
     let (device, queue) = (&render_state.device, &render_state.queue);
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-        label: Some("kelvin viewport frame"),
+        label: Some("kelvin viewport"),
     });
     let drawn = callback.render(device, queue, &mut encoder, res);
-    {
+    if let Some(target) = target {
         let mut pass = encoder
             .begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("kelvin frame"),
