@@ -285,3 +285,33 @@ fn render_bench_reports_every_case() {
         "{edges} edges"
     );
 }
+
+/// `profile … | head`: when the reader closes the pipe early the command stops quietly, with
+/// status 0, as filters do.
+#[test]
+fn profile_into_a_closed_pipe_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(kelvin_e2e::binary())
+        .args(["profile", "--kernel", "cusp", "--eps", "1", "--nu", "0.4"])
+        .args(["--samples", "200000"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    let mut first = String::new();
+    let stdout = child.stdout.take().expect("piped");
+    BufReader::new(stdout)
+        .read_line(&mut first)
+        .expect("a header line");
+    assert_eq!(first.trim(), "r,A,B,P");
+    // the reader is dropped here, mid-output: the next write fails with a broken pipe
+    let out = child.wait_with_output().expect("it ends");
+    assert!(
+        out.status.success(),
+        "status {:?}: {}",
+        out.status,
+        stderr(&out)
+    );
+    assert_eq!(stderr(&out), "", "no message for a closed pipe");
+}
