@@ -24,6 +24,18 @@ pub fn parse(bytes: &[u8]) -> Result<(Value, Option<Vec<u8>>, bool), String> {
             .map_err(|e| format!("the GLB's JSON chunk is invalid: {e}"))?;
         Ok((json, glb.bin.map(|b| b.into_owned()), true))
     } else {
+        // say which of the two it is not, rather than report a binary file's JSON syntax
+        match bytes.iter().find(|b| !b.is_ascii_whitespace()) {
+            None => return Err("the file is empty".into()),
+            Some(b'{') => {}
+            Some(_) => {
+                return Err(
+                    "neither a GLB (it does not start with \"glTF\") nor glTF JSON (it does \
+                     not start with '{')"
+                        .into(),
+                );
+            }
+        }
         let json: Value =
             serde_json::from_slice(bytes).map_err(|e| format!("not valid glTF JSON: {e}"))?;
         if !json.is_object() {
@@ -207,6 +219,21 @@ pub fn write_glb(json: &Value, bin: &[u8]) -> Result<Vec<u8>, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_that_is_neither_glb_nor_json_says_so() {
+        let garbage = [0x8f, 0x03, b'x', 0x00, 0xff, b'{'];
+        let err = parse(&garbage).expect_err("garbage");
+        assert!(
+            err.starts_with("neither a GLB") && err.contains("nor glTF JSON"),
+            "{err}"
+        );
+        assert_eq!(parse(b" \n\t").expect_err("blank"), "the file is empty");
+        // text that starts like JSON still gets the JSON parser's own message
+        let err = parse(b"{\"asset\": ").expect_err("cut short");
+        assert!(err.starts_with("not valid glTF JSON: EOF"), "{err}");
+        assert!(parse(b"  {\"asset\": {\"version\": \"2.0\"}}").is_ok());
+    }
 
     #[test]
     fn percent_coding_round_trips() {
