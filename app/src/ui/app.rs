@@ -482,6 +482,17 @@ impl SculptApp {
                         .text(format!("loading {}", l.path.display())),
                 );
             }
+            // the message first: it matters more than the counts and timings, and a long one
+            // (an error naming its file) is cut off at the end of the row
+            if let Some(m) = &self.message {
+                let color = if m.error {
+                    Color32::from_rgb(255, 120, 100)
+                } else {
+                    ui.visuals().weak_text_color()
+                };
+                ui.add(egui::Label::new(egui::RichText::new(&m.text).color(color)).truncate())
+                    .on_hover_text(&m.text);
+            }
             if let Some(s) = &self.session {
                 let g = &s.document.geometry;
                 ui.label(format!(
@@ -496,15 +507,6 @@ impl SculptApp {
                 self.viewport.upload_ms,
                 self.frame_ms()
             ));
-            if let Some(m) = &self.message {
-                let color = if m.error {
-                    Color32::from_rgb(255, 120, 100)
-                } else {
-                    ui.visuals().weak_text_color()
-                };
-                ui.add(egui::Label::new(egui::RichText::new(&m.text).color(color)).truncate())
-                    .on_hover_text(&m.text);
-            }
         });
     }
 
