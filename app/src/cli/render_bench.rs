@@ -132,7 +132,7 @@ pub fn run(frames: usize, out: &mut impl Write) -> Result<()> {
         let drawn = triangles.len();
         // the window draws the edges that the kept triangles hold
         let edges = if case.drop_back_faces {
-            edges_on(data.positions.len(), &triangles, &data.edges)
+            edges_on(data.positions.len(), &triangles, &data.edges, true)
         } else {
             data.edges.clone()
         };

@@ -60,7 +60,6 @@ pub fn drop_back_faces(
         };
         let start = out.len();
         if draw.culled {
-            // rayon's collect keeps the Morton order, which llvmpipe's vertex cache relies on
             let front = |chunk: &[[u32; 3]]| -> Vec<[u32; 3]> {
                 chunk
                     .iter()
@@ -92,8 +91,14 @@ pub fn drop_back_faces(
 /// The `edges` with both ends on a triangle of `kept` (what [`drop_back_faces`] left), for the
 /// wireframe. An edge whose two ends lie only on dropped triangles lies on dropped triangles
 /// itself, hidden like them; an edge kept although both its triangles were dropped (its ends
-/// are on kept ones) is hidden by the depth test, so the picture is the same.
-pub fn edges_on(num_vertices: usize, kept: &[[u32; 3]], edges: &[[u32; 2]]) -> Vec<[u32; 2]> {
+/// are on kept ones) is hidden by the depth test, so the picture is the same. `parallel` as
+/// for [`drop_back_faces`].
+pub fn edges_on(
+    num_vertices: usize,
+    kept: &[[u32; 3]],
+    edges: &[[u32; 2]],
+    parallel: bool,
+) -> Vec<[u32; 2]> {
     let mut on_kept = vec![false; num_vertices];
     for &v in kept.iter().flatten() {
         if let Some(flag) = on_kept.get_mut(v as usize) {
@@ -102,11 +107,12 @@ pub fn edges_on(num_vertices: usize, kept: &[[u32; 3]], edges: &[[u32; 2]]) -> V
     }
     // an out-of-range index stays, as the GPU would have been given it anyway
     let kept_end = |v: u32| on_kept.get(v as usize).copied().unwrap_or(true);
-    edges
-        .par_iter()
-        .copied()
-        .filter(|&[a, b]| kept_end(a) && kept_end(b))
-        .collect()
+    let on = |&[a, b]: &[u32; 2]| kept_end(a) && kept_end(b);
+    if parallel {
+        edges.par_iter().copied().filter(on).collect()
+    } else {
+        edges.iter().copied().filter(on).collect()
+    }
 }
 
 #[cfg(test)]
@@ -284,22 +290,17 @@ mod tests {
         let (out, kept) = drop_back_faces(&positions, &triangles, &draws, 5.0 * Vec3::Z, false);
         assert_eq!((out, kept), (triangles.to_vec(), draws.to_vec()));
     }
-}
-
-#[cfg(test)]
-mod edge_tests {
-    use super::*;
 
     #[test]
     fn edges_go_with_the_triangles_at_both_ends() {
         // two triangles of a strip; only the first is kept
         let kept = [[0, 1, 2]];
         let edges = [[0, 1], [1, 2], [0, 2], [1, 3], [2, 3], [3, 4], [2, 9]];
-        let on = edges_on(5, &kept, &edges);
+        let on = edges_on(5, &kept, &edges, true);
         // [1, 3] and [2, 3] belong to the dropped triangle only; [3, 4] to neither; [2, 9] has
         // an index past the vertices and stays
         assert_eq!(on, [[0, 1], [1, 2], [0, 2], [2, 9]]);
-        assert!(edges_on(5, &[], &edges[..6]).is_empty());
+        assert!(edges_on(5, &[], &edges[..6], false).is_empty());
     }
 
     #[test]
@@ -334,7 +335,8 @@ mod edge_tests {
         let edges = crate::render::mesh::unique_edges(&triangles);
         assert_eq!(edges.len(), 12);
         // the four spokes from vertex 0 and the square around it; never the four at x < 0
-        let on = edges_on(positions.len(), &kept, &edges);
+        let on = edges_on(positions.len(), &kept, &edges, false);
+        assert_eq!(on, edges_on(positions.len(), &kept, &edges, true));
         assert_eq!(
             on,
             [

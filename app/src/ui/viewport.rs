@@ -185,7 +185,7 @@ impl FacingRequest {
         let edges = self
             .edges
             .as_ref()
-            .map(|edges| facing::edges_on(positions.len(), &triangles, edges));
+            .map(|edges| facing::edges_on(positions.len(), &triangles, edges, parallel));
         FrontFaces {
             request: self,
             triangles,
@@ -771,7 +771,7 @@ mod tests {
         let all = crate::render::mesh::unique_edges(&g.world_triangles);
         assert_eq!(
             edges,
-            facing::edges_on(g.world_positions.len(), &triangles, &all)
+            facing::edges_on(g.world_positions.len(), &triangles, &all, true)
         );
         assert!(!edges.is_empty() && edges.len() < all.len());
     }
