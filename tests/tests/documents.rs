@@ -321,3 +321,51 @@ fn obj_exports_as_valid_gltf_and_reads_back() {
         }
     }
 }
+
+/// glTF sources exported as OBJ keep their texture coordinates: every face of the textured
+/// samples (whose primitives all have TEXCOORD_0) gets a `vt` at each corner, and the file
+/// reads back with the same triangles.
+#[test]
+fn textured_gltf_exports_as_obj_with_texture_coordinates() {
+    let dir = scratch("gltf-to-obj");
+    for rel in [
+        "CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb",
+        "TextureTransformTest/glTF/TextureTransformTest.gltf",
+    ] {
+        let input = fixture(rel);
+        let meta = info(&input);
+        let out = dir.join("out.obj");
+        let res = run(&[
+            "apply",
+            input.to_str().expect("path"),
+            "-o",
+            out.to_str().expect("path"),
+            "--force",
+        ]);
+        assert!(res.status.success(), "{rel}: {}", stderr(&res));
+        let text = std::fs::read_to_string(&out).expect("written");
+        let faces: Vec<&str> = text.lines().filter(|l| l.starts_with("f ")).collect();
+        assert_eq!(
+            serde_json::json!(faces.len()),
+            meta["world_triangles"],
+            "{rel}"
+        );
+        for face in &faces {
+            let corners: Vec<&str> = face.split_whitespace().skip(1).collect();
+            assert_eq!(corners.len(), 3, "{rel}: {face}");
+            assert!(
+                corners
+                    .iter()
+                    .all(|c| c.split('/').nth(1).is_some_and(|vt| !vt.is_empty())),
+                "{rel}: a corner without texture coordinates: {face}"
+            );
+        }
+        let again = info(&out);
+        assert_eq!(
+            again["attributes"],
+            serde_json::json!(["v", "vt", "vn"]),
+            "{rel}"
+        );
+        assert_eq!(again["world_triangles"], meta["world_triangles"], "{rel}");
+    }
+}

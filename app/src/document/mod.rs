@@ -1,7 +1,8 @@
 //! The mesh document: a file's sculptable geometry plus everything needed to write it back.
 //!
 //! No GUI here. [`Document::open`] reads OBJ, glTF or GLB; [`Document::save`] writes any of
-//! them (glTF/GLB losslessly from a glTF source; OBJ line for line from an OBJ source).
+//! them (glTF/GLB losslessly from a glTF source; OBJ line for line from an OBJ source; the
+//! other way round, new files: [`gltf::fresh`], [`obj_fresh`]).
 
 pub mod builtin;
 pub mod bvh;
@@ -11,6 +12,7 @@ pub mod gltf;
 pub mod history;
 pub mod morton;
 pub mod obj;
+pub mod obj_fresh;
 pub mod save;
 pub mod session;
 pub mod stroke;
@@ -160,8 +162,13 @@ impl Document {
                 };
                 src.export(&self.geometry, out, kind, overwrite)
             }
-            (Source::Gltf(_), Format::Obj) => {
-                let text = obj_from_geometry(&self.geometry);
+            (Source::Gltf(src), Format::Obj) => {
+                let (arrays, by_instance) = src.instance_texcoords(&self.geometry);
+                let uvs = obj_fresh::InstanceTexcoords {
+                    arrays: &arrays,
+                    by_instance: &by_instance,
+                };
+                let text = obj_fresh::export(&self.geometry, &uvs);
                 save::write_atomic(out, text.as_bytes(), overwrite)
             }
             (Source::Obj(src), Format::Gltf | Format::Glb) => {
@@ -175,31 +182,4 @@ impl Document {
             }
         }
     }
-}
-
-/// A plain OBJ of the world mesh (for glTF sources exported as OBJ): `v`, `vn` and `f` lines,
-/// one group per instance.
-fn obj_from_geometry(g: &Geometry) -> String {
-    use std::fmt::Write;
-    let mut out = String::from("# exported by Kelvin Sculpt\n");
-    for (p, n) in g.world_positions.iter().zip(&g.world_normals) {
-        let _ = writeln!(out, "v {} {} {}", p.x, p.y, p.z);
-        let _ = writeln!(out, "vn {} {} {}", n.x, n.y, n.z);
-    }
-    let mut current = u32::MAX;
-    for (tri, &inst) in g.world_triangles.iter().zip(&g.triangle_instance) {
-        if inst != current {
-            current = inst;
-            let _ = writeln!(
-                out,
-                "g {}",
-                g.instances[inst as usize]
-                    .label
-                    .replace(char::is_whitespace, "_")
-            );
-        }
-        let [a, b, c] = tri.map(|v| v + 1);
-        let _ = writeln!(out, "f {a}//{a} {b}//{b} {c}//{c}");
-    }
-    out
 }

@@ -58,6 +58,8 @@ pub struct GltfSource {
     normal_links: Vec<(usize, usize)>,
     /// TANGENT accessors to re-orthogonalise against a set's normals.
     tangent_links: Vec<(usize, usize)>,
+    /// The TEXCOORD_0 accessor of each instance's primitive, if it has one (for OBJ export).
+    instance_texcoords: Vec<Option<usize>>,
     /// Whether the file was a GLB.
     pub was_binary: bool,
 }
@@ -211,15 +213,22 @@ pub fn load(
             buffers,
             origins,
             base_dir,
-            set_accessors: links.0,
-            normal_links: links.1,
-            tangent_links: links.2,
+            set_accessors: links.set_accessors,
+            normal_links: links.normal_links,
+            tangent_links: links.tangent_links,
+            instance_texcoords: links.instance_texcoords,
             was_binary,
         },
     ))
 }
 
-type Links = (Vec<usize>, Vec<(usize, usize)>, Vec<(usize, usize)>);
+/// How the geometry maps back onto the file's accessors (see [`GltfSource`]'s fields).
+struct Links {
+    set_accessors: Vec<usize>,
+    normal_links: Vec<(usize, usize)>,
+    tangent_links: Vec<(usize, usize)>,
+    instance_texcoords: Vec<Option<usize>>,
+}
 
 /// A vertex set being gathered: POSITION accessor, positions, triangles, loaded normals.
 type PendingSet = (usize, Vec<[f32; 3]>, Vec<[u32; 3]>, Option<Vec<[f32; 3]>>);
@@ -270,6 +279,7 @@ fn build_geometry(
     let mut tangent_links = Vec::new();
     let mut instances = Vec::new();
     let mut instance_material: Vec<Option<u32>> = Vec::new();
+    let mut instance_texcoords: Vec<Option<usize>> = Vec::new();
     // depth-first in file order: sets and instances are numbered as the scene lists them
     let mut stack: Vec<(usize, Mat4, usize)> = roots
         .into_iter()
@@ -380,6 +390,11 @@ fn build_geometry(
                 .and_then(Value::as_str)
                 .map_or_else(|| format!("node {n}"), str::to_owned);
             instance_material.push(get_u64(prim, "material").map(|m| m as u32));
+            instance_texcoords.push(
+                attrs
+                    .and_then(|a| get_u64(a, "TEXCOORD_0"))
+                    .map(|a| a as usize),
+            );
             instances.push(Instance {
                 set,
                 world_from_local: world,
@@ -408,7 +423,15 @@ fn build_geometry(
         .collect();
     let mut geometry = Geometry::new(vertex_sets, instances);
     geometry.set_surfaces(surfaces(json), |i, _| instance_material[i]);
-    Ok((geometry, (set_accessors, normal_links, tangent_links)))
+    Ok((
+        geometry,
+        Links {
+            set_accessors,
+            normal_links,
+            tangent_links,
+            instance_texcoords,
+        },
+    ))
 }
 
 /// The file's materials with their `pbrMetallicRoughness.baseColorFactor` (white when absent,
@@ -495,6 +518,36 @@ impl GltfSource {
     /// The JSON as loaded (for `info`).
     pub fn json(&self) -> &Value {
         &self.json
+    }
+
+    /// Each instance's TEXCOORD_0, for formats that store texture coordinates per corner
+    /// (OBJ): the distinct coordinate arrays, and per instance the index of its array, one
+    /// (u, v) per vertex of its set. An instance whose primitive has no TEXCOORD_0, or one that
+    /// cannot be read or does not match the vertex count, has none: the glTF export keeps the
+    /// accessor as it is, and the OBJ writes that instance's corners without coordinates.
+    pub fn instance_texcoords(
+        &self,
+        geometry: &Geometry,
+    ) -> (Vec<Vec<[f32; 2]>>, Vec<Option<usize>>) {
+        let mut arrays = Vec::new();
+        let mut read: HashMap<(usize, usize), Option<usize>> = HashMap::new();
+        let per_instance = geometry
+            .instances
+            .iter()
+            .zip(&self.instance_texcoords)
+            .map(|(inst, &acc)| {
+                let acc = acc?;
+                let count = geometry.sets[inst.set].positions.len();
+                *read.entry((acc, count)).or_insert_with(|| {
+                    let uv = accessor::read_f32::<2>(&self.json, &self.buffers, acc).ok()?;
+                    (uv.len() == count && uv.iter().flatten().all(|x| x.is_finite())).then(|| {
+                        arrays.push(uv);
+                        arrays.len() - 1
+                    })
+                })
+            })
+            .collect();
+        (arrays, per_instance)
     }
 
     /// Writes the document to `out` as `kind`, changing only what the edits changed.
