@@ -273,6 +273,7 @@ impl SculptApp {
         if open {
             self.dialog = Some(Dialog::Open {
                 path: self.last_open.clone(),
+                listing: None,
             });
         }
         if save_as {
@@ -515,6 +516,7 @@ impl SculptApp {
             if ui.button("Open…").on_hover_text("Ctrl+O").clicked() {
                 self.dialog = Some(Dialog::Open {
                     path: self.last_open.clone(),
+                    listing: None,
                 });
             }
             let has_mesh = self.session.is_some();

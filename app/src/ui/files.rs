@@ -57,6 +57,8 @@ pub enum Dialog {
     Open {
         /// The typed path.
         path: String,
+        /// The folder it names, listed (read again when the folder changes).
+        listing: Option<Listing>,
     },
     /// Ctrl+Shift+S: where to export.
     Export {
@@ -149,6 +151,164 @@ impl Browse {
     }
 }
 
+/// What the open dialog shows of a folder: where no native dialog can open (as under Xvfb,
+/// or a desktop without a portal), the files still need to be found.
+#[derive(Debug)]
+pub struct Listing {
+    /// The folder.
+    pub folder: PathBuf,
+    /// Its subfolders and mesh files, or why it could not be read.
+    pub entries: Result<Vec<Entry>, String>,
+}
+
+/// One row of a [`Listing`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Entry {
+    /// The file or folder name.
+    pub name: String,
+    /// A folder (to go into) rather than a mesh file (to open).
+    pub is_dir: bool,
+}
+
+/// Extensions the open dialog lists (as [`Format::from_path`] reads them).
+fn is_mesh_file(name: &str) -> bool {
+    Format::from_path(Path::new(name)).is_some()
+}
+
+/// The folder a typed path points into: the path itself when it is a folder (or ends in a
+/// separator), else its parent; the working folder when empty.
+pub fn folder_of_typed(typed: &str) -> PathBuf {
+    let typed = typed.trim();
+    let path = Path::new(typed);
+    if typed.is_empty() {
+        PathBuf::from(".")
+    } else if typed.ends_with(std::path::MAIN_SEPARATOR) || typed.ends_with('/') || path.is_dir() {
+        path.to_path_buf()
+    } else {
+        match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            Some(parent) => parent.to_path_buf(),
+            None => PathBuf::from("."),
+        }
+    }
+}
+
+impl Listing {
+    /// Reads `folder`: its subfolders, then its OBJ, glTF and GLB files, each by name (hidden
+    /// ones left out).
+    pub fn read(folder: &Path) -> Self {
+        let entries = std::fs::read_dir(folder)
+            .map_err(|e| format!("cannot list {}: {e}", folder.display()))
+            .map(|dir| {
+                let mut entries: Vec<Entry> = dir
+                    .filter_map(Result::ok)
+                    .filter_map(|e| {
+                        let name = e.file_name().to_string_lossy().into_owned();
+                        let is_dir = e.path().is_dir();
+                        (!name.starts_with('.') && (is_dir || is_mesh_file(&name)))
+                            .then_some(Entry { name, is_dir })
+                    })
+                    .collect();
+                entries.sort_by(|a, b| {
+                    b.is_dir
+                        .cmp(&a.is_dir)
+                        .then_with(|| a.name.to_lowercase().cmp(&b.name.to_lowercase()))
+                        .then_with(|| a.name.cmp(&b.name))
+                });
+                entries
+            });
+        Self {
+            folder: folder.to_path_buf(),
+            entries,
+        }
+    }
+
+    /// `listing`, read again if the typed path now points into another folder.
+    fn refresh<'a>(listing: &'a mut Option<Listing>, typed: &str) -> &'a Listing {
+        let folder = folder_of_typed(typed);
+        if listing.as_ref().is_none_or(|l| l.folder != folder) {
+            *listing = None;
+        }
+        listing.get_or_insert_with(|| Listing::read(&folder))
+    }
+}
+
+/// The typed form of `folder` joined with `name` (a folder keeps a trailing separator, so the
+/// dialog lists it).
+fn typed_path(folder: &Path, name: &str, is_dir: bool) -> String {
+    let joined = if folder == Path::new(".") {
+        PathBuf::from(name)
+    } else {
+        folder.join(name)
+    };
+    let mut typed = joined.display().to_string();
+    if is_dir {
+        typed.push(std::path::MAIN_SEPARATOR);
+    }
+    typed
+}
+
+/// The folder list under the open dialog's path field; a click picks a file or goes into a
+/// folder (or up, with ".."), a double click on a file opens it.
+fn listing_ui(
+    ui: &mut egui::Ui,
+    path: &mut String,
+    listing: &mut Option<Listing>,
+) -> Option<PathBuf> {
+    let listing = Listing::refresh(listing, path);
+    let folder = listing.folder.clone();
+    let mut chosen = None;
+    let mut new_path = None;
+    let shown = std::fs::canonicalize(&folder).unwrap_or_else(|_| folder.clone());
+    ui.label(format!("In {}:", shown.display()));
+    egui::Frame::group(ui.style()).show(ui, |ui| {
+        egui::ScrollArea::vertical()
+            .max_height(180.0)
+            .auto_shrink([false, false])
+            .show(ui, |ui| {
+                let up = std::fs::canonicalize(&folder)
+                    .ok()
+                    .and_then(|f| f.parent().map(Path::to_path_buf));
+                if let Some(up) = up
+                    && ui.selectable_label(false, "../").clicked()
+                {
+                    let mut typed = up.display().to_string();
+                    if !typed.ends_with(std::path::MAIN_SEPARATOR) {
+                        typed.push(std::path::MAIN_SEPARATOR);
+                    }
+                    new_path = Some(typed);
+                }
+                match &listing.entries {
+                    Err(e) => {
+                        ui.colored_label(egui::Color32::from_rgb(255, 120, 100), e.as_str());
+                    }
+                    Ok(entries) if entries.is_empty() => {
+                        ui.weak("no OBJ, glTF or GLB files here");
+                    }
+                    Ok(entries) => {
+                        for e in entries {
+                            let typed = typed_path(&folder, &e.name, e.is_dir);
+                            let label = if e.is_dir {
+                                format!("{}/", e.name)
+                            } else {
+                                e.name.clone()
+                            };
+                            let row = ui.selectable_label(path.trim() == typed, label);
+                            if row.double_clicked() && !e.is_dir {
+                                chosen = Some(PathBuf::from(&typed));
+                            } else if row.clicked() {
+                                new_path = Some(typed);
+                            }
+                        }
+                    }
+                }
+            });
+    });
+    if let Some(p) = new_path {
+        *path = p;
+    }
+    chosen
+}
+
 /// Where an export of `doc` goes unless the user says otherwise: beside the source, named
 /// `NAME-sculpted`, as GLB (lossless for glTF sources, and what pipelines take).
 pub fn suggested_export(doc: &Document) -> PathBuf {
@@ -179,7 +339,7 @@ pub fn dialog_ui(
     let modal = egui::Modal::new(egui::Id::unique("kelvin file dialog")).show(ctx, |ui| {
         ui.set_width(460.0);
         match dialog {
-            Dialog::Open { path } => {
+            Dialog::Open { path, listing } => {
                 ui.heading("Open a mesh");
                 let label = ui.label("OBJ, glTF or GLB file:");
                 let edit = ui
@@ -192,10 +352,18 @@ pub fn dialog_ui(
                 if ui.memory(|m| m.focused().is_none()) {
                     edit.request_focus();
                 }
+                if let Some(file) = listing_ui(ui, path, listing) {
+                    request = Some(Request::Open(file));
+                    keep = false;
+                }
                 // a single-line field gives up focus on Enter; either way Enter submits
                 let enter = ui.input(|i| i.key_pressed(egui::Key::Enter));
+                let is_file = !path.trim().is_empty() && !Path::new(path.trim()).is_dir();
                 ui.horizontal(|ui| {
-                    if (ui.button("Open").clicked() || enter) && !path.trim().is_empty() {
+                    if (ui.add_enabled(is_file, egui::Button::new("Open")).clicked() || enter)
+                        && is_file
+                        && request.is_none()
+                    {
                         request = Some(Request::Open(PathBuf::from(path.trim())));
                         keep = false;
                     }
@@ -314,4 +482,67 @@ pub fn dialog_ui(
         keep = false;
     }
     (request, keep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_open_dialog_lists_folders_then_mesh_files() {
+        let dir = std::env::temp_dir().join(format!("ks-listing-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("scans")).expect("scratch folder");
+        std::fs::create_dir_all(dir.join(".cache")).expect("scratch folder");
+        for f in [
+            "b.GLB",
+            "a.obj",
+            "notes.txt",
+            ".hidden.obj",
+            "Car.gltf",
+            "car.bin",
+        ] {
+            std::fs::write(dir.join(f), b"").expect("scratch file");
+        }
+        let listing = Listing::read(&dir);
+        let rows: Vec<(String, bool)> = listing
+            .entries
+            .expect("the folder reads")
+            .into_iter()
+            .map(|e| (e.name, e.is_dir))
+            .collect();
+        let expected = [
+            ("scans", true),
+            ("a.obj", false),
+            ("b.GLB", false),
+            ("Car.gltf", false),
+        ];
+        assert_eq!(
+            rows,
+            expected.map(|(n, d)| (n.to_owned(), d)).to_vec(),
+            "folders first, then meshes by name whatever their case"
+        );
+        let missing = Listing::read(&dir.join("absent"));
+        let err = missing
+            .entries
+            .expect_err("a missing folder cannot be listed");
+        assert!(err.contains("absent"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_typed_path_lists_its_folder() {
+        let here = std::env::temp_dir();
+        let typed = here.display().to_string();
+        assert_eq!(folder_of_typed(&typed), here, "a folder lists itself");
+        assert_eq!(folder_of_typed(&format!("{typed}/mesh.obj")), here);
+        assert_eq!(folder_of_typed("models/"), Path::new("models/"));
+        assert_eq!(folder_of_typed("mesh.obj"), Path::new("."));
+        assert_eq!(folder_of_typed("  "), Path::new("."));
+        assert_eq!(typed_path(Path::new("."), "a.obj", false), "a.obj");
+        assert_eq!(
+            typed_path(Path::new("models"), "scans", true),
+            format!("models{0}scans{0}", std::path::MAIN_SEPARATOR)
+        );
+    }
 }
