@@ -7,6 +7,7 @@
 
 use egui::Color32;
 use egui_wgpu::wgpu;
+use std::sync::Mutex;
 
 /// Distinct colours the backdrops of one frame may use.
 const SLOTS: usize = 16;
@@ -130,14 +131,35 @@ pub struct Backdrop {
     color: Color32,
 }
 
+/// How many recent backdrops [`Backdrop::shape`] hands out again.
+const RECENT: usize = 32;
+
 impl Backdrop {
-    /// A shape filling `rect` with `color` (alpha is ignored: backdrops are opaque).
+    /// A shape filling `rect` with `color` (alpha is ignored: backdrops are opaque). The same
+    /// rectangle and colour give the same callback as last time, so a frame that draws the
+    /// same things compares equal to the one before (egui compares paint callbacks by
+    /// identity), which the retained side panel relies on.
     pub fn shape(rect: egui::Rect, color: Color32) -> egui::Shape {
+        static MADE: Mutex<Vec<(egui::Rect, Color32, egui::Shape)>> = Mutex::new(Vec::new());
         let color = Color32::from_rgb(color.r(), color.g(), color.b());
-        egui::Shape::Callback(egui_wgpu::Callback::new_paint_callback(
-            rect,
-            Backdrop { color },
-        ))
+        let make = || {
+            egui::Shape::Callback(egui_wgpu::Callback::new_paint_callback(
+                rect,
+                Backdrop { color },
+            ))
+        };
+        let Ok(mut made) = MADE.lock() else {
+            return make();
+        };
+        if let Some((_, _, shape)) = made.iter().find(|(r, c, _)| *r == rect && *c == color) {
+            return shape.clone();
+        }
+        let shape = make();
+        if made.len() == RECENT {
+            drop(made.remove(0));
+        }
+        made.push((rect, color, shape.clone()));
+        shape
     }
 }
 

@@ -29,3 +29,10 @@ fn vs_blit(@builtin(vertex_index) i: u32) -> VsOut {
 fn fs_blit(in: VsOut) -> @location(0) vec4<f32> {
     return textureSample(image, nearest, in.uv);
 }
+
+// The texel under the fragment, for a source as large as the whole target (the retained side
+// panel): the viewport only limits where it is copied.
+@fragment
+fn fs_at_position(in: VsOut) -> @location(0) vec4<f32> {
+    return textureLoad(image, vec2<u32>(in.clip.xy), 0);
+}

@@ -7,10 +7,12 @@
 //! of vertices it rewrote ([`MeshUpload::Runs`]).
 
 pub mod backdrop;
+pub mod blit;
 pub mod facing;
 pub mod mesh;
 pub mod offscreen;
 pub mod order;
+pub mod panel_cache;
 
 use crate::document::Geometry;
 use egui_wgpu::wgpu;

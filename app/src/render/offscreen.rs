@@ -9,18 +9,16 @@
 //! egui's target as they are.
 
 use super::DEPTH_FORMAT;
+use super::blit::{self, Blit};
 use egui_wgpu::wgpu;
 
-/// Offscreen targets of one size, and the blit pipeline.
+/// Offscreen targets of one size, and the blit that copies them out.
 pub struct Offscreen {
     /// egui's target format, which the blit writes and reads its source as.
     format: wgpu::TextureFormat,
     /// The format the mesh is drawn in: `format` with an sRGB encoding where it has one.
     render_format: wgpu::TextureFormat,
-    blit: wgpu::RenderPipeline,
-    layout: wgpu::BindGroupLayout,
-    /// Nearest, clamped: the blit reads texel for texel.
-    nearest: wgpu::Sampler,
+    blit: Blit,
     targets: Option<Targets>,
 }
 
@@ -33,61 +31,10 @@ struct Targets {
 }
 
 impl Offscreen {
-    /// The blit pipeline for a `format` target; textures come with the first [`Self::ensure`].
+    /// For a `format` target; textures come with the first [`Self::ensure`].
     /// `srgb_view`: the device can view a texture in another format (a downlevel backend such
     /// as GL may not: there the mesh is drawn in `format` and the shader encodes).
     pub fn new(device: &wgpu::Device, format: wgpu::TextureFormat, srgb_view: bool) -> Self {
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("kelvin blit shader"),
-            source: wgpu::ShaderSource::Wgsl(super::BLIT_SHADER.into()),
-        });
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("kelvin blit bindings"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::NonFiltering),
-                    count: None,
-                },
-            ],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("kelvin blit layout"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let blit = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("kelvin blit"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_blit"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_blit"),
-                compilation_options: Default::default(),
-                targets: &[Some(format.into())],
-            }),
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            multiview_mask: None,
-            cache: None,
-        });
         Self {
             format,
             render_format: if srgb_view {
@@ -95,12 +42,7 @@ impl Offscreen {
             } else {
                 format
             },
-            blit,
-            layout,
-            nearest: device.create_sampler(&wgpu::SamplerDescriptor {
-                label: Some("kelvin blit sampler"),
-                ..Default::default()
-            }),
+            blit: Blit::new(device, format, blit::Source::Viewport),
             targets: None,
         }
     }
@@ -161,20 +103,7 @@ impl Offscreen {
             &[],
         )
         .create_view(&wgpu::TextureViewDescriptor::default());
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("kelvin blit source"),
-            layout: &self.layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: wgpu::BindingResource::TextureView(&source),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::Sampler(&self.nearest),
-                },
-            ],
-        });
+        let bind_group = self.blit.bind(device, &source);
         self.targets = Some(Targets {
             size,
             color,
@@ -218,9 +147,7 @@ impl Offscreen {
     /// Copies the colour target into `pass` (egui's, with the callback's viewport set).
     pub fn blit(&self, pass: &mut wgpu::RenderPass<'static>) {
         if let Some(t) = &self.targets {
-            pass.set_pipeline(&self.blit);
-            pass.set_bind_group(0, &t.bind_group, &[]);
-            pass.draw(0..6, 0..1);
+            self.blit.draw(pass, &t.bind_group);
         }
     }
 }

@@ -3,11 +3,13 @@
 
 use super::brush_panel::{BrushSettings, brush_panel_ui};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
+use super::retained_panel::RetainedPanel;
 use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
 use crate::document::builtin;
 use crate::document::session::Session;
 use crate::render::ViewportResources;
 use crate::render::backdrop::{Backdrop, BackdropResources};
+use crate::render::panel_cache::PanelCacheResources;
 use egui::{Color32, Key, Modifiers};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -65,6 +67,8 @@ pub struct SculptApp {
     /// A grab update running on another thread while the frame is drawn; it holds the
     /// session until [`Self::settle_drag`] takes it back, at the start of the next frame.
     drag_job: Option<DragJob>,
+    /// The side panel's pixels, kept while it does not change.
+    pub retained_panel: RetainedPanel,
 }
 
 /// A drag update on its thread: the session it holds, and the brush's verdict with the seconds
@@ -81,6 +85,7 @@ impl SculptApp {
         if let Some(rs) = &cc.wgpu_render_state {
             ViewportResources::install(rs);
             BackdropResources::install(rs);
+            PanelCacheResources::install(rs);
         }
         let settings = cc
             .storage
@@ -120,6 +125,7 @@ impl SculptApp {
             title: String::new(),
             diagonal: 1.0,
             drag_job: None,
+            retained_panel: RetainedPanel::default(),
         }
     }
 
@@ -575,6 +581,7 @@ impl eframe::App for SculptApp {
         }
         self.last_frame = Some(now);
         let ctx = ui.ctx().clone();
+        let render_state = frame.wgpu_render_state().cloned();
         self.settle_drag();
         if let (Some(rs), Some(s)) = (frame.wgpu_render_state(), &self.session) {
             self.viewport.render_early(rs, s);
@@ -596,6 +603,14 @@ impl eframe::App for SculptApp {
             .show(ui, |ui| self.side_panel_ui(ui));
         ui.painter()
             .set(under_side, Backdrop::shape(side.response.rect, fill));
+        let side_end = ui.painter().add(egui::Shape::Noop);
+        self.retained_panel.finish(
+            &ctx,
+            render_state.as_ref(),
+            ui.layer_id(),
+            under_side.0..side_end.0,
+            side.response.rect,
+        );
         let under_status = ui.painter().add(egui::Shape::Noop);
         let status = egui::Panel::bottom("status")
             .frame(frame)

@@ -5,4 +5,5 @@ pub mod app;
 pub mod brush_panel;
 pub mod camera;
 pub mod files;
+pub mod retained_panel;
 pub mod viewport;

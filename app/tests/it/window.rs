@@ -310,3 +310,40 @@ fn closing_with_unexported_edits_asks_first() {
         "then it closes"
     );
 }
+
+/// While the side panel holds still (here: the pointer rests over the mesh) it is copied
+/// from the texture it was drawn into, and the window looks exactly as when egui paints it.
+#[test]
+fn the_retained_side_panel_looks_exactly_like_the_painted_one() {
+    use kelvin_sculpt::ui::retained_panel::Step;
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(900.0, 600.0);
+    let at = over_the_mesh(harness.state());
+    harness.hover_at(at);
+    harness.run_steps(4);
+    assert_eq!(harness.state().retained_panel.last_step(), Step::Reuse);
+    let retained = harness.render().expect("renders");
+    harness.state_mut().retained_panel.enabled = false;
+    harness.run_steps(2);
+    assert_eq!(harness.state().retained_panel.last_step(), Step::Paint);
+    let painted = harness.render().expect("renders");
+    assert_eq!(retained.dimensions(), painted.dimensions());
+    let differing = retained
+        .pixels()
+        .zip(painted.pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(
+        differing, 0,
+        "pixels differ between the retained and the painted panel"
+    );
+    // and a changed panel is painted again: a preset changes the sliders and the plot
+    harness.state_mut().retained_panel.enabled = true;
+    harness.run_steps(3);
+    assert_eq!(harness.state().retained_panel.last_step(), Step::Reuse);
+    harness.state_mut().settings.apply_preset(1);
+    harness.step();
+    assert_eq!(harness.state().retained_panel.last_step(), Step::Paint);
+}
