@@ -2,8 +2,9 @@
 //!
 //! The GPU culls the back faces of the culled draws anyway, but a software rasteriser
 //! (llvmpipe) has shaded their vertices and set up each triangle on one thread by the time it
-//! finds out. Testing 200k triangles against the eye here costs well under a millisecond and
-//! spares it that work for about half of them.
+//! finds out. Testing the built-in mesh's 210k triangles against the eye here costs 2–4 ms on
+//! one core (`bench --mesh builtin`, "drop back faces") and spares the rasteriser's single
+//! queue thread that work for about half of them, about 7 ms a frame.
 //!
 //! Only triangles that are clearly back-facing go; one within [`EDGE_ON`] of edge-on stays, so
 //! rounding can never drop a triangle the GPU would have drawn. The GPU still culls what is
