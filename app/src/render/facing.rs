@@ -73,7 +73,12 @@ pub fn drop_back_faces(
                 let parts: Vec<Vec<[u32; 3]>> = source.par_chunks(CHUNK).map(front).collect();
                 parts.iter().for_each(|part| out.extend_from_slice(part));
             } else {
-                out.extend(front(source));
+                out.extend(
+                    source
+                        .iter()
+                        .copied()
+                        .filter(|&t| !is_back_facing(positions, t, eye)),
+                );
             }
         } else {
             out.extend_from_slice(source);
