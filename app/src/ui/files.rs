@@ -159,6 +159,10 @@ pub struct Listing {
     pub folder: PathBuf,
     /// Its subfolders and mesh files, or why it could not be read.
     pub entries: Result<Vec<Entry>, String>,
+    /// A click on a row of the previous listing opened this one: the second click of a
+    /// double click on that row lands here on whatever row is now under the pointer, and is
+    /// ignored.
+    entered_by_click: bool,
 }
 
 /// One row of a [`Listing`].
@@ -219,11 +223,12 @@ impl Listing {
         Self {
             folder: folder.to_path_buf(),
             entries,
+            entered_by_click: false,
         }
     }
 
     /// `listing`, read again if the typed path now points into another folder.
-    fn refresh<'a>(listing: &'a mut Option<Listing>, typed: &str) -> &'a Listing {
+    fn refresh<'a>(listing: &'a mut Option<Listing>, typed: &str) -> &'a mut Listing {
         let folder = folder_of_typed(typed);
         if listing.as_ref().is_none_or(|l| l.folder != folder) {
             *listing = None;
@@ -232,10 +237,36 @@ impl Listing {
     }
 }
 
+/// The typed form of the folder above `folder`: its parent as typed where it has one (so a
+/// relative path stays relative, and a folder that does not exist can still be left), else
+/// the resolved parent of where it points.
+fn parent_typed(folder: &Path) -> Option<String> {
+    use std::path::Component;
+    let mut typed = match folder.components().next_back() {
+        Some(Component::Normal(_)) => {
+            let parent = folder.parent()?;
+            if parent.as_os_str().is_empty() {
+                ".".into()
+            } else {
+                parent.display().to_string()
+            }
+        }
+        _ => std::fs::canonicalize(folder)
+            .ok()?
+            .parent()?
+            .display()
+            .to_string(),
+    };
+    if !typed.ends_with(std::path::MAIN_SEPARATOR) {
+        typed.push(std::path::MAIN_SEPARATOR);
+    }
+    Some(typed)
+}
+
 /// The typed form of `folder` joined with `name` (a folder keeps a trailing separator, so the
 /// dialog lists it).
 fn typed_path(folder: &Path, name: &str, is_dir: bool) -> String {
-    let joined = if folder == Path::new(".") {
+    let joined = if folder == Path::new(".") || folder.as_os_str().is_empty() {
         PathBuf::from(name)
     } else {
         folder.join(name)
@@ -247,37 +278,48 @@ fn typed_path(folder: &Path, name: &str, is_dir: bool) -> String {
     typed
 }
 
-/// The folder list under the open dialog's path field; a click picks a file or goes into a
-/// folder (or up, with ".."), a double click on a file opens it.
+/// The folder list under the open dialog's path field (`field`: its id); a click picks a file
+/// or goes into a folder (or up, with ".."), a double click on a file opens it. A click moves
+/// the field's cursor to the end of the new path and gives it the focus, so typing goes on
+/// from there.
 fn listing_ui(
     ui: &mut egui::Ui,
+    field: egui::Id,
     path: &mut String,
     listing: &mut Option<Listing>,
 ) -> Option<PathBuf> {
-    let listing = Listing::refresh(listing, path);
-    let folder = listing.folder.clone();
+    let current = Listing::refresh(listing, path);
+    let folder = current.folder.clone();
+    let entries = current.entries.clone();
+    let mut entered_by_click = current.entered_by_click;
     let mut chosen = None;
     let mut new_path = None;
     let shown = std::fs::canonicalize(&folder).unwrap_or_else(|_| folder.clone());
-    ui.label(format!("In {}:", shown.display()));
+    // one line whatever the path's length, so the dialog keeps its size and place
+    ui.add(egui::Label::new(format!("In {}:", shown.display())).truncate());
+    let mut clicked = |row: egui::Response, typed: String, is_dir: bool| {
+        let second_half = entered_by_click && row.double_clicked();
+        if row.clicked() {
+            entered_by_click = false;
+        }
+        if second_half {
+            return;
+        }
+        if row.double_clicked() && !is_dir {
+            chosen = Some(PathBuf::from(&typed));
+        } else if row.clicked() {
+            new_path = Some((typed, is_dir));
+        }
+    };
     egui::Frame::group(ui.style()).show(ui, |ui| {
         egui::ScrollArea::vertical()
             .max_height(180.0)
             .auto_shrink([false, false])
             .show(ui, |ui| {
-                let up = std::fs::canonicalize(&folder)
-                    .ok()
-                    .and_then(|f| f.parent().map(Path::to_path_buf));
-                if let Some(up) = up
-                    && ui.selectable_label(false, "../").clicked()
-                {
-                    let mut typed = up.display().to_string();
-                    if !typed.ends_with(std::path::MAIN_SEPARATOR) {
-                        typed.push(std::path::MAIN_SEPARATOR);
-                    }
-                    new_path = Some(typed);
+                if let Some(up) = parent_typed(&folder) {
+                    clicked(ui.selectable_label(false, "../"), up, true);
                 }
-                match &listing.entries {
+                match &entries {
                     Err(e) => {
                         ui.colored_label(egui::Color32::from_rgb(255, 120, 100), e.as_str());
                     }
@@ -293,18 +335,30 @@ fn listing_ui(
                                 e.name.clone()
                             };
                             let row = ui.selectable_label(path.trim() == typed, label);
-                            if row.double_clicked() && !e.is_dir {
-                                chosen = Some(PathBuf::from(&typed));
-                            } else if row.clicked() {
-                                new_path = Some(typed);
-                            }
+                            clicked(row, typed, e.is_dir);
                         }
                     }
                 }
             });
     });
-    if let Some(p) = new_path {
-        *path = p;
+    if let Some(l) = listing.as_mut() {
+        l.entered_by_click = entered_by_click;
+    }
+    if let Some((typed, is_dir)) = new_path {
+        if is_dir {
+            let mut next = Listing::read(&folder_of_typed(&typed));
+            next.entered_by_click = true;
+            *listing = Some(next);
+        }
+        let end = typed.chars().count();
+        *path = typed;
+        let mut state = egui::TextEdit::load_state(ui.ctx(), field).unwrap_or_default();
+        let cursor = egui::text::CCursor::new(end);
+        state
+            .cursor
+            .set_char_range(Some(egui::text::CCursorRange::one(cursor)));
+        state.store(ui.ctx(), field);
+        ui.memory_mut(|m| m.request_focus(field));
     }
     chosen
 }
@@ -325,6 +379,14 @@ pub fn suggested_export(doc: &Document) -> PathBuf {
         Some(dir) => dir.join(name),
         None => PathBuf::from(name),
     }
+}
+
+/// Whether Enter submits the dialog whose path field is `field`: pressed in the field (a
+/// single-line field gives up its focus on Enter) or with nothing focused, not on a button,
+/// which Enter presses instead.
+fn enter_submits(ui: &egui::Ui, field: &egui::Response) -> bool {
+    ui.input(|i| i.key_pressed(egui::Key::Enter))
+        && (field.lost_focus() || field.has_focus() || ui.memory(|m| m.focused().is_none()))
 }
 
 /// Draws `dialog`; returns what it asks for and whether it stays open.
@@ -352,12 +414,12 @@ pub fn dialog_ui(
                 if ui.memory(|m| m.focused().is_none()) {
                     edit.request_focus();
                 }
-                if let Some(file) = listing_ui(ui, path, listing) {
+                if let Some(file) = listing_ui(ui, edit.id, path, listing) {
                     request = Some(Request::Open(file));
                     keep = false;
                 }
                 // a single-line field gives up focus on Enter; either way Enter submits
-                let enter = ui.input(|i| i.key_pressed(egui::Key::Enter));
+                let enter = enter_submits(ui, &edit);
                 let is_file = !path.trim().is_empty() && !Path::new(path.trim()).is_dir();
                 ui.horizontal(|ui| {
                     if (ui.add_enabled(is_file, egui::Button::new("Open")).clicked() || enter)
@@ -397,14 +459,14 @@ pub fn dialog_ui(
                     *confirm_replace = false;
                     *error = None;
                 }
-                let enter = ui.input(|i| i.key_pressed(egui::Key::Enter));
+                let enter = enter_submits(ui, &edit);
                 if let Some(e) = error {
                     ui.colored_label(egui::Color32::from_rgb(255, 120, 100), e.as_str());
                 }
                 if *confirm_replace {
                     ui.colored_label(
                         egui::Color32::from_rgb(255, 200, 120),
-                        "That file exists. Export again to replace it.",
+                        "That file exists: Replace overwrites it.",
                     );
                 }
                 ui.horizontal(|ui| {
@@ -540,6 +602,24 @@ mod tests {
         assert_eq!(folder_of_typed("mesh.obj"), Path::new("."));
         assert_eq!(folder_of_typed("  "), Path::new("."));
         assert_eq!(typed_path(Path::new("."), "a.obj", false), "a.obj");
+        let sep = std::path::MAIN_SEPARATOR;
+        let up = |p: &str| parent_typed(Path::new(p));
+        assert_eq!(
+            up("models/scans"),
+            Some(format!("models{sep}")),
+            "relative stays relative"
+        );
+        assert_eq!(up("models/"), Some(format!(".{sep}")));
+        assert_eq!(
+            up("/no/such/folder"),
+            Some(format!("/no/such{sep}")),
+            "a folder that does not exist can be left"
+        );
+        let cwd_parent = std::env::current_dir()
+            .expect("a working folder")
+            .parent()
+            .map(|p| format!("{}{sep}", p.display()));
+        assert_eq!(up("."), cwd_parent, "'.' goes to the resolved parent");
         assert_eq!(
             typed_path(Path::new("models"), "scans", true),
             format!("models{0}scans{0}", std::path::MAIN_SEPARATOR)

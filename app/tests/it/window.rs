@@ -347,3 +347,97 @@ fn the_retained_side_panel_looks_exactly_like_the_painted_one() {
     harness.step();
     assert_eq!(harness.state().retained_panel.last_step(), Step::Paint);
 }
+
+/// The Open dialog's folder list: a double click on a folder goes in once (its second click
+/// must not act on the row that moved under the pointer), typing goes on at the end of the
+/// picked path, and Enter on Cancel cancels.
+#[test]
+fn the_open_dialog_lists_folders_and_keeps_the_keyboard_sane() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("kelvin-open-list-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("a/b")).unwrap();
+    std::fs::write(
+        dir.join("a/mesh.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("a/b/inner.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    // frames 1/60 s apart, so that two clicks a frame or two apart make a double click
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(900.0, 600.0))
+        .with_step_dt(1.0 / 60.0)
+        .wgpu()
+        .build_eframe(|cc| SculptApp::new(cc, None));
+    harness.run_steps(2);
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::O);
+    harness.run();
+    let field = || egui::accesskit::Role::TextInput;
+    harness.get_by_role(field()).focus();
+    harness.run();
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    harness.run();
+    let typed = format!("{}{}", dir.display(), std::path::MAIN_SEPARATOR);
+    harness.get_by_role(field()).type_text(&typed);
+    harness.run();
+    // a real double click on "a/": two clicks at one spot, a frame apart
+    let at = harness.get_by_label("a/").rect().center();
+    harness.hover_at(at);
+    harness.run();
+    for _ in 0..2 {
+        for pressed in [true, false] {
+            harness.event(egui::Event::PointerButton {
+                pos: at,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers: Modifiers::NONE,
+            });
+        }
+        harness.step();
+    }
+    harness.run();
+    let sep = std::path::MAIN_SEPARATOR;
+    let into_a = format!("{typed}a{sep}");
+    assert_eq!(
+        harness.get_by_role(field()).value().as_deref(),
+        Some(into_a.as_str())
+    );
+    assert!(!harness.state().is_loading(), "nothing was opened");
+    // the list now shows a/ and typing goes on at the end of the path
+    harness.get_by_label("mesh.obj");
+    harness.get_by_role(field()).type_text("mesh.obj");
+    harness.run();
+    let file = format!("{into_a}mesh.obj");
+    assert_eq!(
+        harness.get_by_role(field()).value().as_deref(),
+        Some(file.as_str())
+    );
+    // Enter with the focus on Cancel cancels instead of opening
+    harness.get_by_label("Cancel").focus();
+    harness.run();
+    harness.key_press(Key::Enter);
+    harness.run();
+    for _ in 0..200 {
+        if !harness.state().is_loading() {
+            break;
+        }
+        harness.step();
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let open = &harness.state().session().expect("a mesh").document.path;
+    assert!(
+        !open.ends_with("mesh.obj"),
+        "Enter on Cancel opened {open:?}"
+    );
+    assert!(
+        harness.query_by_label("Open a mesh").is_none(),
+        "the dialog closed"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
