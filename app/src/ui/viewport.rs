@@ -580,13 +580,24 @@ impl Viewport {
             (shape.eps() as f32, Color32::from_rgb(255, 170, 60)),
             (reach, Color32::from_rgba_unmultiplied(255, 170, 60, 90)),
         ] {
-            let points: Vec<Pos2> = (0..=64)
-                .filter_map(|k| {
-                    let a = k as f32 / 64.0 * std::f32::consts::TAU;
-                    self.to_screen(center + (u * a.cos() + v * a.sin()) * radius, aspect, rect)
-                })
-                .collect();
-            painter.add(egui::Shape::line(points, LineStroke::new(1.5, color)));
+            // a ring larger than the view can pass behind the eye: draw each run of points in
+            // front of it on its own, rather than a chord across the view between the runs
+            let mut run: Vec<Pos2> = Vec::new();
+            for k in 0..=64 {
+                let a = k as f32 / 64.0 * std::f32::consts::TAU;
+                let p = center + (u * a.cos() + v * a.sin()) * radius;
+                match self.to_screen(p, aspect, rect) {
+                    Some(q) => run.push(q),
+                    None if run.len() > 1 => {
+                        let line = std::mem::take(&mut run);
+                        painter.add(egui::Shape::line(line, LineStroke::new(1.5, color)));
+                    }
+                    None => run.clear(),
+                }
+            }
+            if run.len() > 1 {
+                painter.add(egui::Shape::line(run, LineStroke::new(1.5, color)));
+            }
         }
         if self.resize.is_some()
             && let Some(p) = ui.input(|i| i.pointer.latest_pos())
