@@ -600,7 +600,12 @@ impl eframe::App for SculptApp {
         let side = egui::Panel::left("brush")
             .exact_size(300.0)
             .frame(frame)
-            .show(ui, |ui| self.side_panel_ui(ui));
+            .show(ui, |ui| {
+                // a short window scrolls the panel rather than cutting its last rows off
+                egui::ScrollArea::vertical()
+                    .auto_shrink([false, false])
+                    .show(ui, |ui| self.side_panel_ui(ui));
+            });
         ui.painter()
             .set(under_side, Backdrop::shape(side.response.rect, fill));
         let side_end = ui.painter().add(egui::Shape::Noop);
