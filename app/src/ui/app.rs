@@ -163,6 +163,7 @@ impl SculptApp {
         self.viewport.new_mesh(&session);
         self.session = Some(session);
         self.last_export = None;
+        self.frame_times.clear();
     }
 
     /// Starts loading `path` on a worker thread; the current mesh stays until it succeeds.

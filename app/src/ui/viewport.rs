@@ -228,6 +228,8 @@ impl Viewport {
         self.resize = None;
         self.pending = Pending::Mesh;
         self.precomputed = None;
+        // the last mesh's timings say nothing about this one
+        self.deform_ms = 0.0;
     }
 
     /// Every vertex may have moved (undo, redo).

@@ -441,3 +441,27 @@ fn the_open_dialog_lists_folders_and_keeps_the_keyboard_sane() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The status bar's timings belong to the mesh they were measured on: a new mesh starts
+/// without the last one's deform and frame times.
+#[test]
+fn a_new_mesh_clears_the_last_meshs_timings() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(800.0, 500.0);
+    let at = over_the_mesh(harness.state());
+    drag(&mut harness, at, at + egui::vec2(30.0, -20.0));
+    assert!(
+        harness.state().frame_ms() > 0.0,
+        "a grab measures its frames"
+    );
+    assert!(harness.state().viewport.deform_ms > 0.0);
+    let doc = kelvin_sculpt::document::builtin::spot().expect("the built-in mesh");
+    harness
+        .state_mut()
+        .set_session(kelvin_sculpt::document::session::Session::new(doc));
+    harness.run();
+    assert_eq!(harness.state().frame_ms(), 0.0);
+    assert_eq!(harness.state().viewport.deform_ms, 0.0);
+}
