@@ -9,6 +9,7 @@ use crate::render::facing::{drop_back_faces, edges_on};
 use crate::render::order::TriangleOrder;
 use crate::render::{
     MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback, ViewportResources, render_into,
+    texture_2d,
 };
 use crate::ui::camera::OrbitCamera;
 use anyhow::{Context, Result, bail};
@@ -83,23 +84,15 @@ pub fn run(frames: usize, out: &mut impl Write) -> Result<()> {
     camera.frame(lo, hi);
     let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
     let data = MeshData::new(g, &order);
-    let target = render_state
-        .device
-        .create_texture(&wgpu::TextureDescriptor {
-            label: Some("kelvin bench target"),
-            size: wgpu::Extent3d {
-                width: SIZE[0],
-                height: SIZE[1],
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: render_state.target_format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        })
-        .create_view(&wgpu::TextureViewDescriptor::default());
+    let target = texture_2d(
+        &render_state.device,
+        "kelvin bench target",
+        SIZE,
+        render_state.target_format,
+        wgpu::TextureUsages::RENDER_ATTACHMENT,
+        &[],
+    )
+    .create_view(&wgpu::TextureViewDescriptor::default());
     let info = render_state.adapter.get_info();
     writeln!(
         out,

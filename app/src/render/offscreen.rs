@@ -66,20 +66,7 @@ impl Offscreen {
             return;
         }
         let texture = |label, format, usage, view_formats: &[wgpu::TextureFormat]| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d {
-                    width: size[0],
-                    height: size[1],
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats,
-            })
+            super::texture_2d(device, label, size, format, usage, view_formats)
         };
         let color_texture = texture(
             "kelvin viewport colour",

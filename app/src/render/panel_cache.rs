@@ -40,23 +40,15 @@ impl PanelCacheResources {
         if let Some(t) = self.target.as_ref().filter(|t| t.size == size) {
             return t.view.clone();
         }
-        let view = device
-            .create_texture(&wgpu::TextureDescriptor {
-                label: Some("kelvin retained panel"),
-                size: wgpu::Extent3d {
-                    width: size[0],
-                    height: size[1],
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: self.format,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
-                    | wgpu::TextureUsages::TEXTURE_BINDING,
-                view_formats: &[],
-            })
-            .create_view(&wgpu::TextureViewDescriptor::default());
+        let view = super::texture_2d(
+            device,
+            "kelvin retained panel",
+            size,
+            self.format,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            &[],
+        )
+        .create_view(&wgpu::TextureViewDescriptor::default());
         let bindings = self.blit.bind(device, &view);
         self.target = Some(Target {
             size,
@@ -98,24 +90,12 @@ pub fn render(
     });
     let mut commands = renderer.update_buffers(device, queue, &mut encoder, primitives, &screen);
     {
-        let mut pass = encoder
-            .begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("kelvin retained panel"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &view,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                        store: wgpu::StoreOp::Store,
-                    },
-                    depth_slice: None,
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            })
-            .forget_lifetime();
+        let mut pass = super::colour_pass(
+            &mut encoder,
+            "kelvin retained panel",
+            &view,
+            wgpu::Color::TRANSPARENT,
+        );
         renderer.render(&mut pass, primitives, &screen);
     }
     commands.push(encoder.finish());
