@@ -13,6 +13,7 @@ pub mod history;
 pub mod morton;
 pub mod obj;
 pub mod obj_fresh;
+pub mod read;
 pub mod save;
 pub mod session;
 pub mod stroke;
@@ -86,7 +87,7 @@ impl Document {
             .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
         let format = Format::from_path(path)
             .ok_or_else(|| LoadError::new(path, LoadErrorKind::UnknownFormat(ext)))?;
-        let bytes = std::fs::read(path).map_err(|source| {
+        let bytes = read::read_file(path).map_err(|source| {
             LoadError::new(
                 path,
                 LoadErrorKind::Io {

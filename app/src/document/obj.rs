@@ -216,7 +216,7 @@ pub fn apply_material_libraries(
 ) -> Vec<String> {
     let mut missing = Vec::new();
     for lib in &source.material_libraries {
-        let Ok(text) = std::fs::read_to_string(folder.join(lib)) else {
+        let Ok(text) = super::read::read_text(&folder.join(lib)) else {
             missing.push(lib.clone());
             continue;
         };

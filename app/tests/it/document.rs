@@ -358,3 +358,37 @@ fn obj_as_glb_keeps_positions_triangles_and_colours() {
     assert!(b.world_positions.contains(&edited), "the edit is exported");
     assert!(b.world_positions.len() >= a.world_positions.len());
 }
+
+/// A named pipe with no writer would block the read forever, and a buffer URI naming a device
+/// (`/dev/zero`) would never finish reading: both are refused with an error that names them.
+#[cfg(unix)]
+#[test]
+fn pipes_and_devices_are_refused_not_read() {
+    let dir = scratch("not-a-file");
+    let fifo = dir.join("pipe.obj");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo (coreutils) runs");
+    assert!(made.success());
+    let err = Document::open(&fifo, &mut |_| {}).unwrap_err();
+    assert!(matches!(err.kind, LoadErrorKind::Io { .. }), "{err}");
+    let text = err.to_string();
+    assert!(
+        text.contains("pipe.obj") && text.contains("a named pipe, not a file"),
+        "{text}"
+    );
+
+    let gltf = dir.join("zero.gltf");
+    std::fs::write(
+        &gltf,
+        r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"/dev/zero","byteLength":36}]}"#,
+    )
+    .unwrap();
+    let err = Document::open(&gltf, &mut |_| {}).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("buffer 0 (/dev/zero)") && text.contains("a device, not a file"),
+        "{text}"
+    );
+}

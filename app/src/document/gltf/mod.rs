@@ -182,7 +182,7 @@ pub fn load(
             ),
             Some(uri) => {
                 let file = base_dir.join(container::percent_decode(uri));
-                let data = std::fs::read(&file).map_err(|source| {
+                let data = super::read::read_file(&file).map_err(|source| {
                     LoadError::new(
                         path,
                         LoadErrorKind::Io {
