@@ -179,11 +179,32 @@ fn is_mesh_file(name: &str) -> bool {
     Format::from_path(Path::new(name)).is_some()
 }
 
+/// The path a typed string names: trimmed, with a leading `~` (alone or before a separator)
+/// standing for the home folder, as in a shell (`~user` stays as typed).
+pub fn typed_to_path(typed: &str) -> PathBuf {
+    let home = std::env::var_os("HOME").or_else(|| std::env::var_os("USERPROFILE"));
+    expand_home(typed.trim(), home.as_deref().map(Path::new))
+}
+
+fn expand_home(typed: &str, home: Option<&Path>) -> PathBuf {
+    match (typed.strip_prefix('~'), home) {
+        (Some(""), Some(home)) => home.to_path_buf(),
+        // the rest is appended as typed, so a trailing separator ("list this folder") stays
+        (Some(rest), Some(home)) if rest.starts_with(['/', std::path::MAIN_SEPARATOR]) => {
+            let mut joined = home.as_os_str().to_owned();
+            joined.push(rest);
+            PathBuf::from(joined)
+        }
+        _ => PathBuf::from(typed),
+    }
+}
+
 /// The folder a typed path points into: the path itself when it is a folder (or ends in a
 /// separator), else its parent; the working folder when empty.
 pub fn folder_of_typed(typed: &str) -> PathBuf {
     let typed = typed.trim();
-    let path = Path::new(typed);
+    let expanded = typed_to_path(typed);
+    let path = expanded.as_path();
     if typed.is_empty() {
         PathBuf::from(".")
     } else if typed.ends_with(std::path::MAIN_SEPARATOR) || typed.ends_with('/') || path.is_dir() {
@@ -306,7 +327,7 @@ fn listing_ui(
             return;
         }
         if row.double_clicked() && !is_dir {
-            chosen = Some(PathBuf::from(&typed));
+            chosen = Some(typed_to_path(&typed));
         } else if row.clicked() {
             new_path = Some((typed, is_dir));
         }
@@ -420,13 +441,13 @@ pub fn dialog_ui(
                 }
                 // a single-line field gives up focus on Enter; either way Enter submits
                 let enter = enter_submits(ui, &edit);
-                let is_file = !path.trim().is_empty() && !Path::new(path.trim()).is_dir();
+                let is_file = !path.trim().is_empty() && !typed_to_path(path).is_dir();
                 ui.horizontal(|ui| {
                     if (ui.add_enabled(is_file, egui::Button::new("Open")).clicked() || enter)
                         && is_file
                         && request.is_none()
                     {
-                        request = Some(Request::Open(PathBuf::from(path.trim())));
+                        request = Some(Request::Open(typed_to_path(path)));
                         keep = false;
                     }
                     if ui.button("Browse…").clicked() {
@@ -476,7 +497,7 @@ pub fn dialog_ui(
                         "Export"
                     };
                     if (ui.button(label).clicked() || enter) && !path.trim().is_empty() {
-                        let target = PathBuf::from(path.trim());
+                        let target = typed_to_path(path);
                         if target.exists() && !*confirm_replace {
                             *confirm_replace = true;
                         } else {
@@ -488,7 +509,7 @@ pub fn dialog_ui(
                         }
                     }
                     if ui.button("Browse…").clicked() {
-                        *browse = Some(Browse::export(Path::new(path.trim())));
+                        *browse = Some(Browse::export(&typed_to_path(path)));
                     }
                     if ui.button("Cancel").clicked() {
                         keep = false;
@@ -602,6 +623,20 @@ mod tests {
         assert_eq!(folder_of_typed("mesh.obj"), Path::new("."));
         assert_eq!(folder_of_typed("  "), Path::new("."));
         assert_eq!(typed_path(Path::new("."), "a.obj", false), "a.obj");
+        let home = Some(Path::new("/home/ada"));
+        assert_eq!(expand_home("~", home), Path::new("/home/ada"));
+        assert_eq!(
+            expand_home("~/m/a.obj", home),
+            Path::new("/home/ada/m/a.obj")
+        );
+        assert_eq!(
+            expand_home("~/m/", home).as_os_str(),
+            "/home/ada/m/",
+            "a trailing separator stays"
+        );
+        assert_eq!(expand_home("~bob/a.obj", home), Path::new("~bob/a.obj"));
+        assert_eq!(expand_home("m/~/a.obj", home), Path::new("m/~/a.obj"));
+        assert_eq!(expand_home("~/a.obj", None), Path::new("~/a.obj"));
         let sep = std::path::MAIN_SEPARATOR;
         let up = |p: &str| parent_typed(Path::new(p));
         assert_eq!(
