@@ -509,12 +509,15 @@ impl SculptApp {
                     g.world_triangles.len()
                 ));
             }
-            ui.label(format!(
-                "deform {:.2} ms · upload {:.2} ms · frame {:.1} ms (median while dragging)",
-                self.viewport.deform_ms,
-                self.viewport.upload_ms,
-                self.frame_ms()
-            ));
+            // timings of a drag on this mesh; before the first one there is nothing to show
+            if self.viewport.deform_ms > 0.0 {
+                ui.label(format!(
+                    "last drag: deform {:.2} ms · upload {:.2} ms · frame {:.1} ms (median)",
+                    self.viewport.deform_ms,
+                    self.viewport.upload_ms,
+                    self.frame_ms()
+                ));
+            }
         });
     }
 

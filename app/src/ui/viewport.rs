@@ -95,9 +95,10 @@ pub struct Viewport {
     rest: Arc<Vec<Vec3>>,
     max_displacement: f32,
     rect: Rect,
-    /// Milliseconds of the last drag update (deform + normals) and of building its upload.
+    /// Milliseconds of the last drag update (deform + normals) and of building its upload;
+    /// 0 until the mesh has been dragged.
     pub deform_ms: f64,
-    /// See [`Self::deform_ms`].
+    /// See [`Self::deform_ms`] (a load's, an undo's or an orbit's upload does not count).
     pub upload_ms: f64,
     /// This frame's grab displacement, applied off the UI thread while the frame is drawn
     /// (see [`Self::take_deferred_drag`]).
@@ -230,6 +231,7 @@ impl Viewport {
         self.precomputed = None;
         // the last mesh's timings say nothing about this one
         self.deform_ms = 0.0;
+        self.upload_ms = 0.0;
     }
 
     /// Every vertex may have moved (undo, redo).
@@ -629,6 +631,7 @@ impl Viewport {
             return;
         }
         let start = Instant::now();
+        let from_drag = matches!(self.pending, Pending::Runs(_));
         let g = &session.document.geometry;
         if self.pending != Pending::Nothing {
             self.facing_for = None;
@@ -687,7 +690,9 @@ impl Viewport {
             }
             self.facing_for = Some(key);
         }
-        self.upload_ms = start.elapsed().as_secs_f64() * 1e3;
+        if from_drag {
+            self.upload_ms = start.elapsed().as_secs_f64() * 1e3;
+        }
     }
 
     /// Per world vertex: whether it may sit in a fold. That is, the stroke in progress may

@@ -443,13 +443,17 @@ fn the_open_dialog_lists_folders_and_keeps_the_keyboard_sane() {
 }
 
 /// The status bar's timings belong to the mesh they were measured on: a new mesh starts
-/// without the last one's deform and frame times.
+/// without the last one's deform and frame times, and shows none until it is dragged.
 #[test]
 fn a_new_mesh_clears_the_last_meshs_timings() {
     if !gpu_available() {
         return;
     }
     let mut harness = app_harness_sized(800.0, 500.0);
+    assert!(
+        harness.query_by_label_contains("last drag").is_none(),
+        "no timings before a drag"
+    );
     let at = over_the_mesh(harness.state());
     drag(&mut harness, at, at + egui::vec2(30.0, -20.0));
     assert!(
@@ -457,6 +461,11 @@ fn a_new_mesh_clears_the_last_meshs_timings() {
         "a grab measures its frames"
     );
     assert!(harness.state().viewport.deform_ms > 0.0);
+    assert!(
+        harness
+            .query_by_label_contains("last drag: deform")
+            .is_some()
+    );
     let doc = kelvin_sculpt::document::builtin::spot().expect("the built-in mesh");
     harness
         .state_mut()
@@ -464,4 +473,6 @@ fn a_new_mesh_clears_the_last_meshs_timings() {
     harness.run();
     assert_eq!(harness.state().frame_ms(), 0.0);
     assert_eq!(harness.state().viewport.deform_ms, 0.0);
+    assert_eq!(harness.state().viewport.upload_ms, 0.0);
+    assert!(harness.query_by_label_contains("last drag").is_none());
 }
