@@ -96,6 +96,21 @@ impl BrushSettings {
     }
 }
 
+/// `v` with four significant digits, in plain notation from 0.001 to 99 999 (ε is in world
+/// units, so its magnitude is the mesh's). A logarithmic slider's own formatting changes the
+/// number of decimals as it moves, so the field's width, and the label after it, jumped.
+fn four_significant_digits(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let magnitude = v.abs().log10().floor();
+    if (-3.0..5.0).contains(&magnitude) {
+        format!("{v:.*}", (3.0 - magnitude).max(0.0) as usize)
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
 /// The panel; returns true when a setting changed.
 pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) -> bool {
     let before = *settings;
@@ -106,6 +121,7 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
     ui.add(
         egui::Slider::new(&mut eps_world, lo..=hi)
             .logarithmic(true)
+            .custom_formatter(|v, _| four_significant_digits(v))
             .text("scale ε"),
     );
     settings.eps_fraction = eps_world / diagonal.max(1e-9);
@@ -216,6 +232,18 @@ mod tests {
                 locality: 2.0
             }
         );
+    }
+
+    #[test]
+    fn eps_shows_four_significant_digits() {
+        assert_eq!(four_significant_digits(0.128_78), "0.1288");
+        assert_eq!(four_significant_digits(1.0), "1.000");
+        assert_eq!(four_significant_digits(12.878), "12.88");
+        assert_eq!(four_significant_digits(4321.7), "4322");
+        assert_eq!(four_significant_digits(0.001_234_1), "0.001234");
+        assert_eq!(four_significant_digits(54_321.2), "54321");
+        assert_eq!(four_significant_digits(0.000_123_41), "1.234e-4");
+        assert_eq!(four_significant_digits(123_456.0), "1.235e5");
     }
 
     #[test]
