@@ -13,6 +13,7 @@ pub mod history;
 pub mod morton;
 pub mod obj;
 pub mod obj_fresh;
+pub mod paths;
 pub mod read;
 pub mod save;
 pub mod session;
@@ -152,7 +153,8 @@ impl Document {
             .ok_or_else(|| SaveError::new(out, SaveErrorKind::UnknownFormat(ext)))?;
         match (&self.source, format) {
             (Source::Obj(src), Format::Obj) => {
-                let text = src.export(&self.geometry.sets[0]);
+                let folder = |p: &Path| p.parent().unwrap_or(Path::new(".")).to_path_buf();
+                let text = src.export(&self.geometry.sets[0], &folder(&self.path), &folder(out));
                 save::write_atomic(out, text.as_bytes(), overwrite)
             }
             (Source::Gltf(src), Format::Gltf | Format::Glb) => {

@@ -1,13 +1,15 @@
 //! Wavefront OBJ, read and written back line for line.
 //!
 //! The brush edits one position per `v` line, so UV seams (`vt` indices) never tear. Export
-//! rewrites only the `v` lines of edited vertices and the `vn` lines whose faces moved; every
-//! other byte (comments, groups, `usemtl`, `mtllib`, `vt`, faces, line endings) is copied. A
+//! rewrites only the `v` lines of edited vertices and the `vn` lines whose faces moved (and,
+//! written to another folder, the `mtllib` names, so they still reach the libraries); every
+//! other byte (comments, groups, `usemtl`, `vt`, faces, line endings) is copied. A
 //! hand-written parser, not tobj: tobj re-indexes vertices per model and drops unused ones,
 //! which makes line-exact write-back impossible.
 
 use super::error::{LoadError, LoadErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
+use super::paths;
 use glam::{Mat4, Vec3};
 use std::path::Path;
 
@@ -23,6 +25,9 @@ pub struct ObjSource {
     corner_normals: Vec<[Option<u32>; 3]>,
     /// `mtllib` names, for `info`.
     pub material_libraries: Vec<String>,
+    /// Line number of each `mtllib` statement, rewritten when the export goes to another
+    /// folder.
+    mtllib_lines: Vec<usize>,
     /// Number of `o`/`g` statements, for `info`.
     pub num_groups: usize,
     /// Number of faces (polygons) before triangulation.
@@ -85,6 +90,7 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
     let mut corner_normals = Vec::new();
     let mut corner_texcoords = Vec::new();
     let mut material_libraries = Vec::new();
+    let mut mtllib_lines = Vec::new();
     let (mut num_groups, mut num_faces) = (0, 0);
     // `usemtl` names in order of first use, and each triangle's index into them
     let mut material_names: Vec<String> = Vec::new();
@@ -155,7 +161,10 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
                     triangle_material.push(current_material);
                 }
             }
-            Some("mtllib") => material_libraries.extend(fields.map(str::to_owned)),
+            Some("mtllib") => {
+                mtllib_lines.push(line_no);
+                material_libraries.extend(fields.map(str::to_owned));
+            }
             Some("usemtl") => {
                 let name = fields.collect::<Vec<_>>().join(" ");
                 let index = match material_names.iter().position(|n| *n == name) {
@@ -192,6 +201,7 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
         vn_lines,
         corner_normals,
         material_libraries,
+        mtllib_lines,
         num_groups,
         num_faces,
         num_texcoords: texcoords.len(),
@@ -243,6 +253,26 @@ pub fn apply_material_libraries(
     missing
 }
 
+/// An `mtllib` line with each library name seen from `out_dir` instead of `source_dir`. OBJ
+/// separates names by whitespace, so a relocated path that holds any stays as it was.
+fn relocated_mtllib(line: &str, source_dir: &Path, out_dir: &Path) -> String {
+    let names = line.split_whitespace().skip(1).map(|name| {
+        let target = source_dir.join(name);
+        let moved = paths::relative(out_dir, &target)
+            .to_string_lossy()
+            .replace('\\', "/");
+        if moved.contains(char::is_whitespace) {
+            name.to_owned()
+        } else {
+            moved
+        }
+    });
+    std::iter::once("mtllib".to_owned())
+        .chain(names)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 impl ObjSource {
     /// The file's texture coordinates by corner, when it has any `vt`.
     pub fn corner_texcoords(&self) -> Option<CornerTexcoords<'_>> {
@@ -257,8 +287,12 @@ impl ObjSource {
         self.vn_lines.len()
     }
 
-    /// The file with edited `v` lines and the `vn` lines of moved faces rewritten.
-    pub fn export(&self, set: &VertexSet) -> String {
+    /// The file with edited `v` lines and the `vn` lines of moved faces rewritten, to be
+    /// written into `out_dir`: when that is not `source_dir` (the source file's folder), each
+    /// `mtllib` name is rewritten to reach the same library from there, so the export keeps
+    /// its materials (and their textures, which the library finds from its own folder)
+    /// without writing a second file.
+    pub fn export(&self, set: &VertexSet, source_dir: &Path, out_dir: &Path) -> String {
         let edited: Vec<bool> = (0..set.positions.len()).map(|v| set.is_edited(v)).collect();
         // vn indices used by a triangle with an edited vertex are recomputed from every
         // triangle that uses them.
@@ -293,6 +327,11 @@ impl ObjSource {
                     s.push_str(r);
                 }
                 new_lines[line] = Some(s);
+            }
+        }
+        if !paths::same_folder(source_dir, out_dir) {
+            for &line in &self.mtllib_lines {
+                new_lines[line] = Some(relocated_mtllib(lines[line], source_dir, out_dir));
             }
         }
         for (vn, &line) in self.vn_lines.iter().enumerate() {
@@ -337,16 +376,34 @@ mod tests {
     }
 
     #[test]
+    fn mtllib_names_are_seen_from_the_export_folder() {
+        let (src, dst) = (Path::new("/m/cars"), Path::new("/m/out/today"));
+        assert_eq!(
+            relocated_mtllib("mtllib a.mtl sub/b.mtl", src, dst),
+            "mtllib ../../cars/a.mtl ../../cars/sub/b.mtl"
+        );
+        let spaced = Path::new("/m/my cars");
+        assert_eq!(
+            relocated_mtllib("mtllib a.mtl", spaced, dst),
+            "mtllib a.mtl",
+            "a name OBJ could not hold stays"
+        );
+    }
+
+    #[test]
     fn export_without_edits_is_byte_identical() {
         let (g, src) = parse(Path::new("t.obj"), CUBE_FACE.into()).unwrap();
-        assert_eq!(src.export(&g.sets[0]), CUBE_FACE);
+        assert_eq!(
+            src.export(&g.sets[0], Path::new("."), Path::new(".")),
+            CUBE_FACE
+        );
     }
 
     #[test]
     fn export_rewrites_only_edited_v_and_their_vn_lines() {
         let (mut g, src) = parse(Path::new("t.obj"), CUBE_FACE.into()).unwrap();
         g.sets[0].positions[2] = Vec3::new(1.0, 1.0, 0.25);
-        let out = src.export(&g.sets[0]);
+        let out = src.export(&g.sets[0], Path::new("."), Path::new("."));
         let (a, b): (Vec<_>, Vec<_>) = (CUBE_FACE.lines().collect(), out.lines().collect());
         assert_eq!(a.len(), b.len());
         let changed: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();

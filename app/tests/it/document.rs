@@ -310,6 +310,45 @@ fn obj_materials_come_from_usemtl_and_the_mtl_library() {
     );
 }
 
+/// An OBJ exported into another folder still finds its material library (the `mtllib` line
+/// now climbs back to it), so it reopens with every triangle's colour; exported beside the
+/// source, the file is byte for byte the source.
+#[test]
+fn obj_exported_elsewhere_keeps_its_materials() {
+    let dir = scratch("obj-elsewhere");
+    let source = dir.join("cars").join("sedan.obj");
+    std::fs::create_dir_all(source.parent().unwrap()).unwrap();
+    for name in ["sedan.obj", "sedan.mtl"] {
+        let from = fixture(&format!("kenney-car-kit/{name}"));
+        std::fs::copy(from, source.with_file_name(name)).unwrap();
+    }
+    let doc = Document::open(&source, &mut |_| {}).unwrap();
+    let out = dir.join("out").join("today").join("sedan-out.obj");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    doc.save(&out, false).unwrap();
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mtllib = text.lines().find(|l| l.starts_with("mtllib")).unwrap();
+    assert_eq!(mtllib, "mtllib ../../cars/sedan.mtl");
+    let back = Document::open(&out, &mut |_| {}).unwrap();
+    let colours = |d: &Document| -> Vec<[f32; 4]> {
+        let g = &d.geometry;
+        g.triangle_surface
+            .iter()
+            .map(|&s| g.surfaces[s as usize].base_color)
+            .collect()
+    };
+    assert_eq!(colours(&back), colours(&doc));
+    assert!(colours(&back).iter().any(|c| c[1] < 0.3), "paintRed is red");
+
+    let beside = source.with_file_name("sedan-beside.obj");
+    doc.save(&beside, false).unwrap();
+    assert!(
+        std::fs::read(&beside).unwrap() == std::fs::read(&source).unwrap(),
+        "exported beside the source, nothing changes"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Box.gltf's one material, "Red", with its baseColorFactor.
 #[test]
 fn gltf_materials_carry_their_base_colour() {

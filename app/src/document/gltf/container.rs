@@ -2,9 +2,10 @@
 //! buffers into a GLB's BIN chunk.
 
 use super::BufferOrigin;
+use crate::document::paths::{relative, same_folder};
 use base64::Engine;
 use serde_json::Value;
-use std::path::{Component, Path, PathBuf};
+use std::path::Path;
 
 /// Which container to write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,34 +97,10 @@ pub fn percent_encode(path: &str) -> String {
     out
 }
 
-fn absolute(p: &Path) -> PathBuf {
-    std::fs::canonicalize(p)
-        .unwrap_or_else(|_| std::env::current_dir().map_or_else(|_| p.to_path_buf(), |d| d.join(p)))
-}
-
-/// `to` relative to the folder `from` (both made absolute).
-fn relative(from: &Path, to: &Path) -> PathBuf {
-    let (from, to) = (absolute(from), absolute(to));
-    let fc: Vec<Component> = from.components().collect();
-    let tc: Vec<Component> = to.components().collect();
-    let common = fc.iter().zip(&tc).take_while(|(a, b)| a == b).count();
-    if common == 0 {
-        return to;
-    }
-    let mut out = PathBuf::new();
-    for _ in common..fc.len() {
-        out.push("..");
-    }
-    for c in &tc[common..] {
-        out.push(c);
-    }
-    out
-}
-
 /// Rewrites relative buffer and image URIs so they still point at the source's files from the
 /// output's folder (data: URIs and absolute URIs are left alone).
 pub fn relocate_uris(json: &mut Value, source_dir: &Path, out_dir: &Path) {
-    if absolute(source_dir) == absolute(out_dir) {
+    if same_folder(source_dir, out_dir) {
         return;
     }
     for key in ["buffers", "images"] {
@@ -240,11 +217,5 @@ mod tests {
         let s = "my model/tex ture#1.png";
         assert_eq!(percent_decode(&percent_encode(s)), s);
         assert_eq!(percent_encode("a b.bin"), "a%20b.bin");
-    }
-
-    #[test]
-    fn relative_paths_climb_and_descend() {
-        let r = relative(Path::new("/a/b/out"), Path::new("/a/src/tex.png"));
-        assert_eq!(r, Path::new("../../src/tex.png"));
     }
 }
