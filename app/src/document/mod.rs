@@ -62,7 +62,7 @@ impl Format {
 #[derive(Debug, Clone)]
 pub enum Source {
     /// An OBJ's text and line map.
-    Obj(obj::ObjSource),
+    Obj(Box<obj::ObjSource>),
     /// A glTF's JSON and buffers.
     Gltf(Box<gltf::GltfSource>),
 }
@@ -122,7 +122,7 @@ impl Document {
                     )
                 })?;
                 let (g, s) = obj::parse(path, text)?;
-                (g, Source::Obj(s), Format::Obj)
+                (g, Source::Obj(Box::new(s)), Format::Obj)
             }
             Format::Gltf | Format::Glb => {
                 let (g, s) = gltf::load(path, &bytes, progress)?;
