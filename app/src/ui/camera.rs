@@ -125,16 +125,43 @@ impl OrbitCamera {
         self.target -= right * delta.x * half_h * aspect + up * delta.y * half_h;
     }
 
-    /// Zooms by `factor` (< 1 closer) towards the point under `ndc`.
-    pub fn zoom_towards(&mut self, factor: f32, ndc: Vec2, aspect: f32) {
-        let factor = factor.clamp(0.05, 20.0);
+    /// Zooms by `factor` (< 1 closer) towards the point under `ndc`: `surface`, the point of
+    /// the mesh there when the cursor is over it, else the point at the target's depth. That
+    /// point stays under the cursor and the eye's distance to it scales by `factor`, so zooming
+    /// in on the surface slows as it nears it and never passes through it. It stops
+    /// `closest` from that point (where `f32` eye positions would run out of digits).
+    pub fn zoom_towards(
+        &mut self,
+        factor: f32,
+        ndc: Vec2,
+        aspect: f32,
+        surface: Option<Vec3>,
+        closest: f32,
+    ) {
         let ray = self.ray(ndc, aspect);
-        // the point under the cursor at the target's depth stays under the cursor
-        let depth = (self.target - ray.origin).dot(-self.backward());
-        let cos = ray.direction.dot(-self.backward()).max(1e-3);
-        let focus = ray.origin + ray.direction * (depth / cos);
+        let focus = surface.unwrap_or_else(|| {
+            let depth = (self.target - ray.origin).dot(-self.backward());
+            let cos = ray.direction.dot(-self.backward()).max(1e-3);
+            ray.origin + ray.direction * (depth / cos)
+        });
+        let away = focus.distance(ray.origin);
+        let factor = factor.clamp(0.05, 20.0);
+        let factor = if factor < 1.0 && away > 0.0 {
+            factor.max((closest / away).min(1.0))
+        } else {
+            factor
+        };
+        // eye and target both move towards the focus by the same factor: the view direction
+        // is kept, and the eye–focus distance scales by `factor`
         self.target = focus + (self.target - focus) * factor;
         self.distance *= factor;
+    }
+
+    /// The default view direction, looking at the same target from the same distance.
+    pub fn reset_orientation(&mut self) {
+        let default = Self::default();
+        self.yaw = default.yaw;
+        self.pitch = default.pitch;
     }
 
     /// Frames a bounding box so all of it is in view.
@@ -175,9 +202,38 @@ mod tests {
         let depth = (cam.target - before.origin).dot(-cam.backward())
             / before.direction.dot(-cam.backward());
         let focus = before.origin + before.direction * depth;
-        cam.zoom_towards(0.5, ndc, 1.0);
+        cam.zoom_towards(0.5, ndc, 1.0, None, 0.0);
         let after = cam.project(focus, 1.0).unwrap();
         assert!((after.truncate() - ndc).length() < 1e-4, "{after}");
+    }
+
+    /// Zooming in on a surface point in front of the target: however many wheel steps, the
+    /// eye stays in front of it (zooming about the target's depth would pass through it).
+    #[test]
+    fn zoom_on_the_surface_never_passes_it() {
+        let mut cam = OrbitCamera::default();
+        let ndc = Vec2::new(0.2, 0.1);
+        let ray = cam.ray(ndc, 1.0);
+        let surface = ray.origin + ray.direction * 1.2; // nearer than the target (3.0)
+        let closest = 1e-3;
+        for _ in 0..200 {
+            cam.zoom_towards(0.8, ndc, 1.0, Some(surface), closest);
+            let ahead = (surface - cam.eye()).dot(-cam.backward());
+            assert!(ahead > 0.0, "the eye passed the surface");
+            let on_screen = cam.project(surface, 1.0).unwrap().truncate();
+            assert!((on_screen - ndc).length() < 1e-3, "{on_screen}");
+        }
+        let left = surface.distance(cam.eye());
+        assert!(
+            (left - closest).abs() < 1e-5,
+            "stops {closest} away, not {left}"
+        );
+        // in and out again: back where it was
+        let mut cam = OrbitCamera::default();
+        let before = cam;
+        cam.zoom_towards(0.5, ndc, 1.0, Some(surface), closest);
+        cam.zoom_towards(2.0, ndc, 1.0, Some(surface), closest);
+        assert!((cam.eye() - before.eye()).length() < 1e-5, "{}", cam.eye());
     }
 
     #[test]

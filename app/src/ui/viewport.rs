@@ -220,8 +220,9 @@ fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
 }
 
 impl Viewport {
-    /// A new mesh: frame it and upload everything.
+    /// A new mesh: frame it from the default direction and upload everything.
     pub fn new_mesh(&mut self, session: &Session) {
+        self.camera.reset_orientation();
         if let Some((lo, hi)) = session.document.geometry.bounds() {
             self.camera.frame(lo, hi);
         }
@@ -387,8 +388,15 @@ impl Viewport {
             && scroll != 0.0
             && let Some(p) = response.hover_pos()
         {
+            let ray = self.camera.ray(ndc(p), aspect);
+            let surface = session
+                .as_deref()
+                .and_then(|s| s.pick(ray.origin, ray.direction))
+                .map(|pick| pick.hit.point);
+            // a ten-thousandth of the mesh's size: far closer than anyone sculpts
+            let closest = (diagonal * 1e-4) as f32;
             self.camera
-                .zoom_towards((-scroll * 0.002).exp(), ndc(p), aspect);
+                .zoom_towards((-scroll * 0.002).exp(), ndc(p), aspect, surface, closest);
         }
         // hover pick for the brush cursor
         if self.resize.is_none() {
