@@ -17,6 +17,13 @@ pub struct Pick {
     pub instance: usize,
 }
 
+/// What a finished stroke did, for feedback.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StrokeEnd {
+    /// See [`Stroke::largest_move_fraction`].
+    pub largest_move_fraction: Option<f32>,
+}
+
 /// See the module docs.
 #[derive(Debug)]
 pub struct Session {
@@ -93,13 +100,17 @@ impl Session {
         self.stroke.is_some()
     }
 
-    /// Ends the stroke in progress: refits the BVH and records one undo step.
-    pub fn end_stroke(&mut self) {
-        if let Some(stroke) = self.stroke.take() {
-            let g = &self.document.geometry;
-            self.bvh.refit(&g.world_positions, &g.world_triangles);
-            self.history.push(stroke.end(g));
-        }
+    /// Ends the stroke in progress: refits the BVH and records one undo step. `None` when no
+    /// stroke was in progress.
+    pub fn end_stroke(&mut self) -> Option<StrokeEnd> {
+        let stroke = self.stroke.take()?;
+        let end = StrokeEnd {
+            largest_move_fraction: stroke.largest_move_fraction(),
+        };
+        let g = &self.document.geometry;
+        self.bvh.refit(&g.world_positions, &g.world_triangles);
+        self.history.push(stroke.end(g));
+        Some(end)
     }
 
     /// Undoes the last stroke; false when there is nothing to undo.

@@ -38,6 +38,8 @@ pub struct Stroke {
     sets: Vec<SetStroke>,
     world_runs: Vec<Range<u32>>,
     fold_runs: Vec<Range<u32>>,
+    /// The last update's displacement.
+    drag: Vec3,
 }
 
 /// World vertices closer than this are uploaded as one run (fewer, larger GPU writes).
@@ -131,6 +133,7 @@ impl Stroke {
             sets,
             world_runs,
             fold_runs,
+            drag: Vec3::ZERO,
         })
     }
 
@@ -159,6 +162,7 @@ impl Stroke {
         displacement: Vec3,
     ) -> Result<(), ParamError> {
         let brush = GrabBrush::new(self.shape.clone(), self.center, displacement)?;
+        self.drag = displacement;
         for s in &mut self.sets {
             brush.deform_par(&s.start_world, &mut s.moved_world)?;
             let set = &mut geometry.sets[s.set];
@@ -174,6 +178,23 @@ impl Stroke {
             geometry.refresh_set(s.set, &s.normals.vertices);
         }
         Ok(())
+    }
+
+    /// How far the vertex that moved most went, as a fraction of the drag (world space);
+    /// `None` before the stroke has moved. The grabbed point itself moves by exactly the drag,
+    /// but it is a point on a face: when the brush is small for the faces around it, every
+    /// vertex moves much less, and the surface seems not to follow the cursor.
+    pub fn largest_move_fraction(&self) -> Option<f32> {
+        let drag = self.drag.length();
+        (drag > 0.0).then(|| {
+            let largest = self
+                .sets
+                .iter()
+                .flat_map(|s| s.start_world.iter().zip(&s.moved_world))
+                .map(|(a, b)| a.distance(*b))
+                .fold(0.0, f32::max);
+            largest / drag
+        })
     }
 
     /// Finishes the stroke and returns its undo step (the vertices that moved, before and

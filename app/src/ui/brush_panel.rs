@@ -99,7 +99,7 @@ impl BrushSettings {
 /// `v` with four significant digits, in plain notation from 0.001 to 99 999 (ε is in world
 /// units, so its magnitude is the mesh's). A logarithmic slider's own formatting changes the
 /// number of decimals as it moves, so the field's width, and the label after it, jumped.
-fn four_significant_digits(v: f64) -> String {
+pub fn four_significant_digits(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
         return format!("{v}");
     }

@@ -3,7 +3,7 @@
 
 use super::brush_panel::BrushSettings;
 use super::camera::OrbitCamera;
-use crate::document::session::{Pick, Session};
+use crate::document::session::{Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
@@ -100,6 +100,8 @@ pub struct Viewport {
     pub deform_ms: f64,
     /// See [`Self::deform_ms`] (a load's, an undo's or an orbit's upload does not count).
     pub upload_ms: f64,
+    /// The stroke that the last release ended, until the app has looked at it.
+    pub finished_stroke: Option<StrokeEnd>,
     /// This frame's grab displacement, applied off the UI thread while the frame is drawn
     /// (see [`Self::take_deferred_drag`]).
     deferred_drag: Option<Vec3>,
@@ -131,6 +133,7 @@ impl Default for Viewport {
             rect: Rect::NOTHING,
             deform_ms: 0.0,
             upload_ms: 0.0,
+            finished_stroke: None,
             deferred_drag: None,
             rendered_early: false,
             pixels_per_point: 1.0,
@@ -495,7 +498,7 @@ impl Viewport {
                 if let Some(d) = self.deferred_drag.take() {
                     self.apply_drag(session, d);
                 }
-                session.end_stroke();
+                self.finished_stroke = session.end_stroke();
             }
             self.gesture = Gesture::None;
         }

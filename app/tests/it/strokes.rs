@@ -55,6 +55,38 @@ fn the_grabbed_vertex_follows_the_drag_and_far_vertices_stay() {
     );
 }
 
+/// Grabbing a vertex moves it by the whole drag; grabbing the middle of a face much larger than
+/// ε moves no vertex by much (the stroke says how little, for the window's hint).
+#[test]
+fn the_largest_move_says_whether_the_surface_followed() {
+    let mut doc = spot();
+    let g = &mut doc.geometry;
+    let center = g.world_positions[100];
+    let mut stroke = Stroke::begin(g, shape(0.05, 0.0, 1.0), center, Some(0)).unwrap();
+    assert_eq!(stroke.largest_move_fraction(), None, "not moved yet");
+    let d = Vec3::new(0.0, 0.03, 0.0);
+    stroke.update(g, d).unwrap();
+    let f = stroke.largest_move_fraction().unwrap();
+    assert!(
+        (f - 1.0).abs() < 1e-3,
+        "the grabbed vertex moved {f} of the drag"
+    );
+
+    // the middle of a face of the 1-unit box, with ε a tenth of its half-diagonal
+    let mut doc = Document::open(&fixture("Box/glTF/Box.gltf"), &mut |_| {}).unwrap();
+    let g = &mut doc.geometry;
+    let t = g.world_triangles[0].map(|v| g.world_positions[v as usize]);
+    let center = (t[0] + t[1] + t[2]) / 3.0;
+    let eps = f64::from(t[0].distance(center)) * 0.1;
+    let mut stroke = Stroke::begin(g, shape(eps, 0.0, 1.0), center, Some(0)).unwrap();
+    stroke.update(g, Vec3::splat(0.1)).unwrap();
+    let f = stroke.largest_move_fraction().unwrap();
+    assert!(
+        f < 0.01,
+        "a small brush on a large face moved a vertex {f} of the drag"
+    );
+}
+
 #[test]
 fn linked_instances_follow_a_stroke_on_one_of_them() {
     let mut doc =
