@@ -84,10 +84,28 @@ pub fn write_sphere_glb(path: &Path, vertices: usize) -> Result<()> {
     Ok(())
 }
 
+/// A temporary folder, removed with what is in it when dropped: on every way out of the
+/// benchmark, a failed load included.
+struct ScratchDir(PathBuf);
+
+impl ScratchDir {
+    fn new() -> Result<Self> {
+        let dir = std::env::temp_dir().join(format!("kelvin-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// Runs the pipeline benchmark and prints a table.
 pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result<()> {
-    let scratch = std::env::temp_dir().join(format!("kelvin-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch)?;
+    let scratch_dir = ScratchDir::new()?;
+    let scratch = &scratch_dir.0;
     let path: PathBuf = match mesh {
         Some(p) if p.as_os_str() == "builtin" => {
             let p = scratch.join("spot.obj");
@@ -224,6 +242,5 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
     ] {
         writeln!(out, "{name:<32} {v:>10.3}")?;
     }
-    let _ = std::fs::remove_dir_all(&scratch);
     Ok(())
 }
