@@ -127,6 +127,8 @@ fn apply_writes_valid_gltf_with_no_new_warnings() {
     }
 }
 
+/// Without grabs, `apply` writes the OBJ back byte for byte, except that written into another
+/// folder its `mtllib` names are re-pointed at the source's libraries.
 #[test]
 fn apply_round_trip_without_grabs_keeps_obj_bytes() {
     let dir = scratch("obj-roundtrip");
@@ -140,10 +142,25 @@ fn apply_round_trip_without_grabs_keeps_obj_bytes() {
             "--force",
         ]);
         assert!(res.status.success(), "{}", stderr(&res));
-        assert_eq!(
-            std::fs::read(&out).expect("written"),
-            std::fs::read(fixture(rel)).expect("fixture")
-        );
+        let written = std::fs::read_to_string(&out).expect("written");
+        let source = std::fs::read_to_string(fixture(rel)).expect("fixture");
+        let (mut w, mut s) = (written.split_inclusive('\n'), source.split_inclusive('\n'));
+        loop {
+            match (w.next(), s.next()) {
+                (None, None) => break,
+                (Some(a), Some(b)) if b.starts_with("mtllib ") => {
+                    let named = a
+                        .trim_end()
+                        .strip_prefix("mtllib ")
+                        .expect("an mtllib line");
+                    let was = b.trim_end().strip_prefix("mtllib ").expect("mtllib");
+                    let found = std::fs::canonicalize(dir.join(named)).expect("the library");
+                    let source_lib = fixture(rel).with_file_name(was);
+                    assert_eq!(found, std::fs::canonicalize(source_lib).unwrap());
+                }
+                (a, b) => assert_eq!(a, b, "{rel}"),
+            }
+        }
     }
 }
 

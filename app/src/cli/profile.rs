@@ -76,6 +76,29 @@ pub fn run(args: &ProfileArgs, out: &mut impl Write) -> Result<()> {
         ))
         .into());
     }
+    // A(0) and, just off the origin, B (which grows like 1/ε² faster) must be numbers: an ε
+    // far from 1 overflows them, or underflows everything to 0
+    let near = r_max / (args.samples - 1) as f64;
+    let (a0, b_near, range) = match args.precision {
+        Precision::F64 => (kernel.eval(0.0f64).a, kernel.eval(near).b, "f64"),
+        Precision::F32 => (
+            f64::from(kernel.eval(0.0f32).a),
+            f64::from(kernel.eval(near as f32).b),
+            "f32",
+        ),
+    };
+    if !a0.is_finite() || !b_near.is_finite() || a0 == 0.0 {
+        let (what, way) = if a0 == 0.0 {
+            ("large", "underflow to 0")
+        } else {
+            ("small", "overflow")
+        };
+        return Err(BadArguments(format!(
+            "--eps {} is too {what}: the kernel's values {way} in {range}",
+            args.eps
+        ))
+        .into());
+    }
     let mut out = std::io::BufWriter::new(out);
     writeln!(out, "r,A,B,P")?;
     for i in 0..args.samples {
@@ -94,13 +117,25 @@ pub fn run(args: &ProfileArgs, out: &mut impl Write) -> Result<()> {
     Ok(())
 }
 
-fn write_row<F: Real + std::fmt::Display>(
+fn write_row<F: Real + std::fmt::Display + std::fmt::LowerExp>(
     out: &mut impl Write,
     kernel: &RadialKernel,
     r: F,
 ) -> std::io::Result<()> {
     let v = kernel.eval(r);
-    writeln!(out, "{r},{},{},{}", v.a, v.b, v.profile())
+    let [r, a, b, p] = [r, v.a, v.b, v.profile()].map(number);
+    writeln!(out, "{r},{a},{b},{p}")
+}
+
+/// The shortest text that reads back as `x`: plain where that is short, else with an
+/// exponent (plain 1e300 is 301 digits long, plain 1e-300 as many zeros).
+fn number<F: Real + std::fmt::Display + std::fmt::LowerExp>(x: F) -> String {
+    let magnitude = x.to_f64().abs();
+    if magnitude == 0.0 || !magnitude.is_finite() || (1e-5..1e16).contains(&magnitude) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
 }
 
 #[cfg(test)]
@@ -120,6 +155,44 @@ mod tests {
         let mut buf = Vec::new();
         run(&p, &mut buf)?;
         Ok(String::from_utf8(buf)?)
+    }
+
+    #[test]
+    fn numbers_stay_short_and_read_back() {
+        for x in [0.0, 0.25, 1.0e-5, 123.5, 1e300, 1e-300, -2.5e-9, 4.0e17] {
+            let text = number(x);
+            assert!(text.len() < 24, "{text}");
+            assert_eq!(text.parse::<f64>().unwrap(), x);
+        }
+        assert_eq!(number(0.25), "0.25");
+        assert_eq!(number(1e300), "1e300");
+        assert_eq!(number(f64::INFINITY), "inf");
+        assert_eq!(number(2.5e-9f32), "2.5e-9");
+    }
+
+    #[test]
+    fn an_eps_whose_kernel_overflows_is_refused() {
+        for (eps, precision, needle) in [
+            ("1e-300", "f64", "too small"),
+            ("1e-12", "f32", "too small"),
+            ("1e300", "f64", "too large"),
+            ("1e-70", "f64", "too small"),
+        ] {
+            let err = run_args(&[
+                "--kernel",
+                "bilaplacian",
+                "--eps",
+                eps,
+                "--nu",
+                "0.3",
+                "--precision",
+                precision,
+            ])
+            .unwrap_err();
+            assert!(err.is::<BadArguments>(), "{err}");
+            assert!(err.to_string().contains(needle), "{eps}: {err}");
+        }
+        assert!(run_args(&["--kernel", "cusp", "--eps", "1e-20", "--nu", "0.3"]).is_ok());
     }
 
     #[test]

@@ -26,7 +26,7 @@ pub enum LoadErrorKind {
         source: std::io::Error,
     },
     /// The extension names no format we read.
-    #[error("unknown file type '{0}' (expected .obj, .gltf or .glb)")]
+    #[error("{}", unknown_format(.0))]
     UnknownFormat(String),
     /// Malformed content, with where and why.
     #[error("{0}")]
@@ -77,7 +77,7 @@ pub enum SaveErrorKind {
     #[error("the file already exists (pass --force to overwrite it)")]
     Exists,
     /// The extension names no format we write.
-    #[error("unknown file type '{0}' (expected .obj, .gltf or .glb)")]
+    #[error("{}", unknown_format(.0))]
     UnknownFormat(String),
     /// The document cannot be written in that format.
     #[error("{0}")]
@@ -94,5 +94,14 @@ impl SaveError {
             path: path.to_path_buf(),
             kind,
         }
+    }
+}
+
+/// What an extension that names no mesh format (`ext`, without the dot) gets told.
+fn unknown_format(ext: &str) -> String {
+    if ext.is_empty() {
+        "no file extension (expected .obj, .gltf or .glb)".into()
+    } else {
+        format!("unknown file type '.{ext}' (expected .obj, .gltf or .glb)")
     }
 }

@@ -83,12 +83,7 @@ pub struct Document {
 impl Document {
     /// Reads `path`; `progress` receives fractions in [0, 1] as loading proceeds.
     pub fn open(path: &Path, progress: &mut dyn FnMut(f32)) -> Result<Document, LoadError> {
-        let ext = path
-            .extension()
-            .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
-        let format = Format::from_path(path)
-            .ok_or_else(|| LoadError::new(path, LoadErrorKind::UnknownFormat(ext)))?;
-        let bytes = read::read_file(path).map_err(|source| {
+        let io_error = |source| {
             LoadError::new(
                 path,
                 LoadErrorKind::Io {
@@ -96,7 +91,17 @@ impl Document {
                     source,
                 },
             )
-        })?;
+        };
+        if path.exists() {
+            // a folder (or a pipe) is one whatever its name: say so, not "unknown file type"
+            read::check_plain_file(path).map_err(io_error)?;
+        }
+        let ext = path
+            .extension()
+            .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
+        let format = Format::from_path(path)
+            .ok_or_else(|| LoadError::new(path, LoadErrorKind::UnknownFormat(ext)))?;
+        let bytes = read::read_file(path).map_err(io_error)?;
         progress(0.05);
         let mut doc = Self::from_bytes(path, format, bytes, progress)?;
         if let Source::Obj(src) = &doc.source {

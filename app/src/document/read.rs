@@ -20,7 +20,9 @@ pub fn read_text(path: &Path) -> io::Result<String> {
     std::fs::read_to_string(path)
 }
 
-fn check_plain_file(path: &Path) -> io::Result<()> {
+/// Whether `path` names a plain file (symbolic links followed); the error says what it is
+/// instead.
+pub fn check_plain_file(path: &Path) -> io::Result<()> {
     let file_type = std::fs::metadata(path)?.file_type();
     if file_type.is_file() {
         return Ok(());

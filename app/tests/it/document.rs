@@ -400,6 +400,7 @@ fn obj_as_glb_keeps_positions_triangles_and_colours() {
 
 /// A named pipe with no writer would block the read forever, and a buffer URI naming a device
 /// (`/dev/zero`) would never finish reading: both are refused with an error that names them.
+/// A folder, or an export name without an extension, is told so too.
 #[cfg(unix)]
 #[test]
 fn pipes_and_devices_are_refused_not_read() {
@@ -417,6 +418,12 @@ fn pipes_and_devices_are_refused_not_read() {
         text.contains("pipe.obj") && text.contains("a named pipe, not a file"),
         "{text}"
     );
+
+    let err = Document::open(&dir, &mut |_| {}).unwrap_err();
+    assert!(err.to_string().contains("a folder, not a file"), "{err}");
+    let doc = open("Box/glTF/Box.gltf");
+    let err = doc.save(&dir.join("no-extension"), false).unwrap_err();
+    assert!(err.to_string().contains("no file extension"), "{err}");
 
     let gltf = dir.join("zero.gltf");
     std::fs::write(
