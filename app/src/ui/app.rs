@@ -662,6 +662,9 @@ impl eframe::App for SculptApp {
             // a finished stroke: last action's message (an old error, "exported") is stale
             self.message = None;
         }
+        if let Some(notice) = self.viewport.notice.take() {
+            self.info(notice);
+        }
         if let Some(end) = self.viewport.finished_stroke.take()
             && let Some(hint) = small_brush_hint(end, self.settings.eps(self.diagonal))
         {

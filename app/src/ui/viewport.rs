@@ -102,6 +102,8 @@ pub struct Viewport {
     pub upload_ms: f64,
     /// The stroke that the last release ended, until the app has looked at it.
     pub finished_stroke: Option<StrokeEnd>,
+    /// Something to tell the user in the status bar, until the app has shown it.
+    pub notice: Option<String>,
     /// This frame's grab displacement, applied off the UI thread while the frame is drawn
     /// (see [`Self::take_deferred_drag`]).
     deferred_drag: Option<Vec3>,
@@ -134,6 +136,7 @@ impl Default for Viewport {
             deform_ms: 0.0,
             upload_ms: 0.0,
             finished_stroke: None,
+            notice: None,
             deferred_drag: None,
             rendered_early: false,
             pixels_per_point: 1.0,
@@ -517,7 +520,12 @@ impl Viewport {
             && !self.is_grabbing()
             && !ui.ctx().egui_wants_keyboard_input()
             && ui.input_mut(|i| i.consume_key(egui::Modifiers::NONE, egui::Key::F));
-        let (Some(pick), Some(pointer), true) = (self.hover, response.hover_pos(), pressed) else {
+        if !pressed {
+            return;
+        }
+        let (Some(pick), Some(pointer)) = (self.hover, response.hover_pos()) else {
+            // the rings lie on the surface: resizing needs a point of it to draw them at
+            self.notice = Some("F resizes the brush where the pointer is on the mesh".into());
             return;
         };
         let eps = settings.eps(diagonal) as f32;

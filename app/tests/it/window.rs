@@ -240,6 +240,18 @@ fn f_then_moving_the_mouse_resizes_the_brush_and_escape_cancels() {
         "ε shrank to {:.3}×",
         halved / start
     );
+    // off the mesh (the viewport's top right corner) F cannot place the rings: it says so
+    harness.hover_at(egui::pos2(1270.0, 40.0));
+    harness.run();
+    assert!(harness.state().viewport.hover().is_none(), "off the mesh");
+    harness.key_press(Key::F);
+    harness.run();
+    assert!(!harness.state().viewport.is_resizing());
+    assert!(
+        harness
+            .query_by_label_contains("F resizes the brush where the pointer is on the mesh")
+            .is_some()
+    );
 }
 
 fn harness_diagonal(harness: &Harness<'_, SculptApp>) -> f64 {
