@@ -25,6 +25,25 @@ fn file_json(path: &Path) -> Value {
     }
 }
 
+/// Whether `written`, an `mtllib` line of the export `out`, names the libraries that `source`,
+/// the same line of the OBJ at `from`, names (each from its own file's folder).
+fn same_library(source: &str, written: &str, from: &Path, out: &Path) -> bool {
+    let names = |line: &str| -> Option<Vec<String>> {
+        let rest = line.trim_end().strip_prefix("mtllib ")?;
+        Some(rest.split_whitespace().map(str::to_owned).collect())
+    };
+    let (Some(a), Some(b)) = (names(source), names(written)) else {
+        return false;
+    };
+    let resolve =
+        |file: &Path, name: &str| std::fs::canonicalize(file.parent().unwrap().join(name)).ok();
+    a.len() == b.len()
+        && a.iter().zip(&b).all(|(x, y)| {
+            let (x, y) = (resolve(from, x), resolve(out, y));
+            x.is_some() && x == y
+        })
+}
+
 fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
     v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
 }
@@ -146,11 +165,19 @@ fn round_trip_without_edits_is_bit_identical() {
                 assert_eq!(a.triangles, b.triangles, "{rel} → {ext}");
             }
             if rel.ends_with(".obj") {
-                assert_eq!(
-                    std::fs::read(&out).unwrap(),
-                    std::fs::read(fixture(rel)).unwrap(),
-                    "{rel}: bytes"
+                // byte for byte, but for mtllib names re-pointed from the export's folder
+                let source = std::fs::read_to_string(fixture(rel)).unwrap();
+                let written = std::fs::read_to_string(&out).unwrap();
+                let (a, b): (Vec<_>, Vec<_>) = (
+                    source.split_inclusive('\n').collect(),
+                    written.split_inclusive('\n').collect(),
                 );
+                assert_eq!(a.len(), b.len(), "{rel}: lines");
+                for (x, y) in a.iter().zip(&b) {
+                    if x != y {
+                        assert!(same_library(x, y, &fixture(rel), &out), "{rel}: {x} → {y}");
+                    }
+                }
             }
         }
     }
@@ -200,7 +227,9 @@ fn edits_survive_export_and_nothing_else_changes() {
                 for (x, y) in a.iter().zip(&b) {
                     if x != y {
                         assert!(
-                            x.starts_with("v ") || x.starts_with("vn "),
+                            x.starts_with("v ")
+                                || x.starts_with("vn ")
+                                || same_library(x, y, &fixture(rel), &out),
                             "{rel}: {x} → {y}"
                         );
                     }
