@@ -7,8 +7,12 @@
 //! queue thread that work for about half of them, about 7 ms a frame.
 //!
 //! Only triangles that are clearly back-facing go; one within [`EDGE_ON`] of edge-on stays, so
-//! rounding can never drop a triangle the GPU would have drawn. The GPU still culls what is
-//! left, so the picture is the same as without this pass.
+//! rounding can never drop a triangle the GPU would have drawn. What is left is drawn
+//! two-sided: the GPU's own culling would test each triangle's winding after snapping its
+//! corners to the sub-pixel grid, and a front-facing sliver along a contour (Spot's horn base)
+//! can flip there and leave a one-pixel hole that shows the surface behind. The back faces
+//! left are within [`EDGE_ON`] of edge-on and, on the closed surfaces whose draws are culled,
+//! lie behind front faces, so the picture is otherwise the same.
 
 use super::order::Draw;
 use glam::Vec3;
@@ -42,7 +46,8 @@ pub fn is_back_facing(positions: &[Vec3], [a, b, c]: [u32; 3], eye: Vec3) -> boo
 }
 
 /// `triangles` and their `draws` with the back faces seen from `eye` dropped from every culled
-/// draw; two-sided draws are kept whole. Draws that lose every triangle are left out.
+/// draw, which comes out two-sided (see the module docs); two-sided draws are kept whole.
+/// Draws that lose every triangle are left out.
 /// `parallel` spreads the work over rayon's threads, for a caller that waits on it; one
 /// that runs beside the rasteriser's threads does better to leave them the other cores.
 pub fn drop_back_faces(
@@ -87,7 +92,7 @@ pub fn drop_back_faces(
             kept.push(Draw {
                 surface: draw.surface,
                 indices: (start * 3) as u32..(out.len() * 3) as u32,
-                culled: draw.culled,
+                culled: false,
             });
         }
     }
@@ -257,11 +262,12 @@ mod tests {
             n0 < n as u32 && n2 < n as u32,
             "some back faces in each culled draw"
         );
+        // the culled draws come out two-sided: the CPU did their culling
         let expected_draws = [
             Draw {
                 surface: 0,
                 indices: 0..3 * n0,
-                culled: true,
+                culled: false,
             },
             Draw {
                 surface: 0,
@@ -271,7 +277,7 @@ mod tests {
             Draw {
                 surface: 2,
                 indices: 3 * n0 + at(1)..3 * (n0 + n2) + at(1),
-                culled: true,
+                culled: false,
             },
         ];
         for parallel in [false, true] {
@@ -294,7 +300,11 @@ mod tests {
         let (out, kept) = drop_back_faces(&positions, &triangles, &draws, -5.0 * Vec3::Z, true);
         assert!(out.is_empty() && kept.is_empty());
         let (out, kept) = drop_back_faces(&positions, &triangles, &draws, 5.0 * Vec3::Z, false);
-        assert_eq!((out, kept), (triangles.to_vec(), draws.to_vec()));
+        let two_sided = Draw {
+            culled: false,
+            ..draws[0].clone()
+        };
+        assert_eq!((out, kept), (triangles.to_vec(), vec![two_sided]));
     }
 
     #[test]
