@@ -39,6 +39,8 @@ pub fn run(file: Option<PathBuf>) -> anyhow::Result<()> {
 struct Message {
     text: String,
     error: bool,
+    /// Shown on hover, where it says more than `text`.
+    detail: Option<String>,
 }
 
 /// The application state.
@@ -146,11 +148,19 @@ impl SculptApp {
     }
 
     fn error(&mut self, text: String) {
-        self.message = Some(Message { text, error: true });
+        self.message = Some(Message {
+            text,
+            error: true,
+            detail: None,
+        });
     }
 
     fn info(&mut self, text: String) {
-        self.message = Some(Message { text, error: false });
+        self.message = Some(Message {
+            text,
+            error: false,
+            detail: None,
+        });
     }
 
     /// Replaces the open document and frames it.
@@ -187,7 +197,13 @@ impl SculptApp {
                     self.info(format!("opened {name}"));
                 }
             }
-            Err(e) => self.error(e),
+            Err(failure) => {
+                self.message = Some(Message {
+                    text: failure.short,
+                    error: true,
+                    detail: Some(failure.full),
+                });
+            }
         }
     }
 
@@ -499,7 +515,7 @@ impl SculptApp {
                     ui.visuals().weak_text_color()
                 };
                 ui.add(egui::Label::new(egui::RichText::new(&m.text).color(color)).truncate())
-                    .on_hover_text(&m.text);
+                    .on_hover_text(m.detail.as_ref().unwrap_or(&m.text));
             }
             if let Some(s) = &self.session {
                 let g = &s.document.geometry;

@@ -40,13 +40,37 @@ impl Loading {
     }
 
     /// The result, once there is one.
-    pub fn poll(&self) -> Option<Result<Session, String>> {
+    pub fn poll(&self) -> Option<Result<Session, LoadFailure>> {
         match self.result.try_recv() {
-            Ok(r) => Some(r.map_err(|e| e.to_string())),
+            Ok(r) => Some(r.map_err(|e| LoadFailure::new(&e.path, &e.kind, &e))),
             Err(TryRecvError::Empty) => None,
             Err(TryRecvError::Disconnected) => {
-                Some(Err(format!("loading {} failed", self.path.display())))
+                let full = format!("loading {} failed", self.path.display());
+                Some(Err(LoadFailure::new(&self.path, &"loading failed", &full)))
             }
+        }
+    }
+}
+
+/// A failed load, said twice: for the status bar, the file's name first (a long path at the
+/// end of the line would be cut off, and the name with it), and in full.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LoadFailure {
+    /// "NAME: what went wrong".
+    pub short: String,
+    /// The whole error, with the whole path.
+    pub full: String,
+}
+
+impl LoadFailure {
+    fn new(path: &Path, why: &dyn std::fmt::Display, full: &dyn std::fmt::Display) -> Self {
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into(),
+        );
+        Self {
+            short: format!("{name}: {why}"),
+            full: full.to_string(),
         }
     }
 }

@@ -134,7 +134,10 @@ fn a_failed_open_keeps_the_mesh_and_says_why() {
     let app = harness.state();
     assert_eq!(positions(app), before, "the open mesh stays");
     let message = app.message().expect("an error is shown");
-    assert!(message.contains("missing.glb"), "{message}");
+    assert!(
+        message.starts_with("missing.glb: cannot read the file"),
+        "the name first: {message}"
+    );
 }
 
 #[test]
