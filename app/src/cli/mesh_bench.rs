@@ -169,7 +169,9 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         .collect();
     let tenth = dists.len() / 10;
     dists.select_nth_unstable_by(tenth, f32::total_cmp);
-    let eps = dists[tenth] as f64 / reach_per_eps;
+    // a little beyond that vertex, so that it and any at the same distance (a box's corners
+    // around a picked face centre) are inside, even on a mesh of a few dozen vertices
+    let eps = dists[tenth] as f64 * 1.01 / reach_per_eps;
     let shape = BrushShape::new(eps, Material::default(), Falloff::default())?;
     let (mut updates, mut uploads, mut facings, mut frames, mut ends) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
