@@ -1,12 +1,12 @@
 //! The `eframe::App`: side panel, status bar, viewport, shortcuts and the file dialogs, over a
 //! [`Session`] that does the work.
 
-use super::brush_panel::{BrushSettings, brush_panel_ui, four_significant_digits};
+use super::brush_panel::{BrushSettings, brush_panel_ui};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
 use super::retained_panel::RetainedPanel;
 use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
 use crate::document::builtin;
-use crate::document::session::{Session, StrokeEnd};
+use crate::document::session::Session;
 use crate::render::ViewportResources;
 use crate::render::backdrop::{Backdrop, BackdropResources};
 use crate::render::panel_cache::PanelCacheResources;
@@ -587,23 +587,6 @@ impl SculptApp {
     }
 }
 
-/// Below this fraction of the drag for the vertex that moved most, a stroke gets a hint.
-const FOLLOWS_TOO_LITTLE: f32 = 0.25;
-
-/// What to tell the user after a stroke whose vertices all lagged far behind the cursor: the
-/// brush is small for the faces it grabbed (a low-poly mesh, or a tiny ε).
-fn small_brush_hint(end: StrokeEnd, eps: f64) -> Option<String> {
-    let fraction = end.largest_move_fraction?;
-    (fraction < FOLLOWS_TOO_LITTLE).then(|| {
-        format!(
-            "no vertex moved more than {:.0}% of the drag: the brush (ε = {}) is small for \
-             the faces here; enlarge it with F or the ε slider",
-            (fraction * 100.0).floor(),
-            four_significant_digits(eps)
-        )
-    })
-}
-
 impl eframe::App for SculptApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let now = Instant::now();
@@ -681,11 +664,6 @@ impl eframe::App for SculptApp {
         if let Some(notice) = self.viewport.notice.take() {
             self.info(notice);
         }
-        if let Some(end) = self.viewport.finished_stroke.take()
-            && let Some(hint) = small_brush_hint(end, self.settings.eps(self.diagonal))
-        {
-            self.info(hint);
-        }
         self.continuous = self.viewport.is_grabbing();
         self.start_drag();
         if self.loading.is_some()
@@ -700,24 +678,5 @@ impl eframe::App for SculptApp {
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, "brush", &self.settings);
         eframe::set_value(storage, "view", &self.viewport.options);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_stroke_that_left_every_vertex_behind_gets_a_hint() {
-        let end = |f| StrokeEnd {
-            largest_move_fraction: f,
-        };
-        let hint = small_brush_hint(end(Some(0.031)), 0.158_2).expect("a hint");
-        assert!(
-            hint.contains("3% of the drag") && hint.contains("ε = 0.1582"),
-            "{hint}"
-        );
-        assert_eq!(small_brush_hint(end(Some(0.6)), 0.1), None, "it followed");
-        assert_eq!(small_brush_hint(end(None), 0.1), None, "it never moved");
     }
 }

@@ -1,7 +1,7 @@
 //! The 3D view: camera gestures, the brush (hover ring, grab, F-key resize), and handing the
 //! changed mesh data to the renderer.
 
-use super::brush_panel::BrushSettings;
+use super::brush_panel::{BrushSettings, four_significant_digits};
 use super::camera::OrbitCamera;
 use crate::document::session::{Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
@@ -100,8 +100,6 @@ pub struct Viewport {
     pub deform_ms: f64,
     /// See [`Self::deform_ms`] (a load's, an undo's or an orbit's upload does not count).
     pub upload_ms: f64,
-    /// The stroke that the last release ended, until the app has looked at it.
-    pub finished_stroke: Option<StrokeEnd>,
     /// Something to tell the user in the status bar, until the app has shown it.
     pub notice: Option<String>,
     /// This frame's grab displacement, applied off the UI thread while the frame is drawn
@@ -135,7 +133,6 @@ impl Default for Viewport {
             rect: Rect::NOTHING,
             deform_ms: 0.0,
             upload_ms: 0.0,
-            finished_stroke: None,
             notice: None,
             deferred_drag: None,
             rendered_early: false,
@@ -223,6 +220,23 @@ fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
         .zip(b)
         .map(|(p, q)| p.distance(*q))
         .reduce(|| 0.0, f32::max)
+}
+
+/// Below this fraction of the drag for the vertex that moved most, a stroke gets a hint.
+const FOLLOWS_TOO_LITTLE: f32 = 0.25;
+
+/// What to tell the user after a stroke whose vertices all lagged far behind the cursor: the
+/// brush is small for the faces it grabbed (a low-poly mesh, or a tiny ε).
+fn small_brush_hint(end: StrokeEnd, eps: f64) -> Option<String> {
+    let fraction = end.largest_move_fraction?;
+    (fraction < FOLLOWS_TOO_LITTLE).then(|| {
+        format!(
+            "no vertex moved more than {:.0}% of the drag: the brush (ε = {}) is small for \
+             the faces here; enlarge it with F or the ε slider",
+            (fraction * 100.0).floor(),
+            four_significant_digits(eps)
+        )
+    })
 }
 
 impl Viewport {
@@ -501,7 +515,9 @@ impl Viewport {
                 if let Some(d) = self.deferred_drag.take() {
                     self.apply_drag(session, d);
                 }
-                self.finished_stroke = session.end_stroke();
+                if let Some(end) = session.end_stroke() {
+                    self.notice = small_brush_hint(end, settings.eps(diagonal));
+                }
             }
             self.gesture = Gesture::None;
         }
@@ -846,5 +862,19 @@ mod tests {
         v.push_uploads(&session);
         let seen = uploaded_triangles(&v).expect("a new layout, new triangles");
         assert_eq!(sorted(seen), sorted(front_faces(&session, v.camera.eye())));
+    }
+
+    #[test]
+    fn a_stroke_that_left_every_vertex_behind_gets_a_hint() {
+        let end = |f| StrokeEnd {
+            largest_move_fraction: f,
+        };
+        let hint = small_brush_hint(end(Some(0.031)), 0.158_2).expect("a hint");
+        assert!(
+            hint.contains("3% of the drag") && hint.contains("ε = 0.1582"),
+            "{hint}"
+        );
+        assert_eq!(small_brush_hint(end(Some(0.6)), 0.1), None, "it followed");
+        assert_eq!(small_brush_hint(end(None), 0.1), None, "it never moved");
     }
 }
