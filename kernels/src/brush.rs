@@ -76,7 +76,7 @@ pub(crate) enum Plan<F> {
 /// - α = q·Σⱼ q²ʲ·Σᵢ `a[j][i]`·s²ⁱ + `a_s`·s,
 /// - β = q·Σⱼ q²ʲ·(`b[j]` + t·Σᵢ `bt[j][i]`·s²ⁱ) + q⁵·u·Σᵢ `bu[i]`·s²ⁱ (1/ε² folded in),
 ///
-/// so a blend of four kernels costs one evaluation of each polynomial (Estrin's scheme, with
+/// so a blend of four kernels costs one evaluation of each polynomial (Horner's rule, with
 /// fused multiply-adds), with the material constants, the normalisations and the blend weights
 /// pre-multiplied.
 #[derive(Debug, Clone, Default)]
@@ -267,33 +267,71 @@ impl Poly<f64> {
     }
 }
 
-/// Σᵢ `v[i]`·xⁱ over the set bits of `mask` (i < 6) by Estrin's scheme,
-/// (v₀ + v₁x) + x²·((v₂ + v₃x) + x²·(v₄ + v₅x)), given x² too: a dependency chain of three
-/// fused multiply-adds instead of Horner's five. `mask` is a compile-time constant in every
-/// caller (from the plan's [`Masks`]), so the absent terms cost nothing.
+/// Σᵢ `v[i]`·x^(i − low) over the set bits of `mask` (i < 6), where low is the lowest set
+/// bit, by Horner's rule: one fused multiply-add per term after the first. `mask` is a
+/// compile-time constant in every caller (from the plan's [`Masks`]), so the absent terms cost
+/// nothing.
+///
+/// Estrin's scheme would shorten the dependency chain, but its extra powers (x², x⁴) are
+/// operations too, and the brush loop is bound by the throughput of the vector floating-point
+/// unit, not by latency: on the Xeon this was tuned on, 16-lane FMAs issue one per cycle, and
+/// interleaving two loop iterations (LLVM's `-force-vector-interleave=2`) measured no faster,
+/// while Horner's rule took 9% off the blended brush.
 #[inline(always)]
-fn estrin<F: Real>(v: &[F; 6], mask: u8, x: F, x2: F) -> F {
+fn horner<F: Real>(v: &[F; 6], mask: u8, x: F) -> F {
+    // Fixed trip counts, so the loops unroll even where `mask` only becomes a constant after
+    // the caller's own loop has unrolled.
     let mut acc = F::ZERO;
     let mut started = false;
-    let mut k = 3;
-    while k > 0 {
-        k -= 1;
-        let (lo, hi) = (mask >> (2 * k) & 1 != 0, mask >> (2 * k + 1) & 1 != 0);
-        let pair = if lo && hi {
-            v[2 * k + 1].mul_add(x, v[2 * k])
-        } else if lo {
-            v[2 * k]
-        } else {
-            v[2 * k + 1] * x
-        };
-        if lo || hi {
-            acc = if started { acc.mul_add(x2, pair) } else { pair };
+    let mut i = 6;
+    while i > 0 {
+        i -= 1;
+        let on = mask >> i & 1 != 0;
+        let at_or_above_low = mask & ((2u8 << i) - 1) != 0;
+        if started && at_or_above_low {
+            acc = if on { acc.mul_add(x, v[i]) } else { acc * x };
+        } else if on {
+            acc = v[i];
             started = true;
-        } else if started {
-            acc = acc * x2;
         }
     }
     acc
+}
+
+/// Σᵢ `v[i]`·xⁱ over the set bits of `mask`.
+#[inline(always)]
+fn full_horner<F: Real>(v: &[F; 6], mask: u8, x: F) -> F {
+    times_power(horner(v, mask, x), x, mask.trailing_zeros())
+}
+
+/// `h`·xᵏ.
+#[inline(always)]
+fn times_power<F: Real>(h: F, x: F, k: u32) -> F {
+    let mut p = h;
+    let mut i = 0;
+    while i < 6 {
+        if i < k {
+            p = p * x;
+        }
+        i += 1;
+    }
+    p
+}
+
+/// q·(q²)ᵏ = q^(2k + 1), with (q²)ᵏ by squaring (k < 6), so that the high powers of the
+/// bi-Laplacian wait on two multiplications instead of five, and α's and β's share them.
+#[inline(always)]
+fn odd_power<F: Real>(q: F, q2: F, k: u32) -> F {
+    let q4 = q2 * q2;
+    let even = match k {
+        0 => return q,
+        1 => q2,
+        2 => q4,
+        3 => q4 * q2,
+        4 => q4 * q4,
+        _ => q4 * q4 * q2,
+    };
+    q * even
 }
 
 /// Everything about a brush except where it is and how far it pulls.
@@ -521,9 +559,10 @@ fn clamp_x<F: Real>(x: F) -> F {
 
 /// The per-point factors of a brush: u = α·d + β·(r·d)·r.
 pub(crate) trait Factors<F: Real>: Sync {
-    /// Cheap enough for the passes to evaluate it inside the gather/scatter loop; the costlier
-    /// evaluators run over blocks of squared distances instead, where they have all the vector
-    /// registers to themselves (measured: each choice is the faster one for its evaluators).
+    /// Evaluated inside the gather/scatter loop, where the de-interleaved coordinates stay in
+    /// registers; otherwise over blocks of squared distances (see `eval::BLOCK`). Measured:
+    /// fused is faster for every sharp blend, blocked for the multi-scale sums, whose loop
+    /// over scales the compiler vectorises poorly inside the fused loop (twice as slow).
     const FUSED: bool;
 
     fn factors(&self, r2: F) -> (F, F);
@@ -547,8 +586,7 @@ impl<'a, F: Real, const SMOOTH: u8, const CUSP: u8> Sharp<'a, F, SMOOTH, CUSP> {
 }
 
 impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOOTH, CUSP> {
-    /// All but the purely cusped blends of the Laplacian orders, which measured faster blocked.
-    const FUSED: bool = SMOOTH != 0 || CUSP == 1;
+    const FUSED: bool = true;
 
     #[inline(always)]
     fn factors(&self, r2: F) -> (F, F) {
@@ -574,13 +612,12 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
         };
         // Row j holds the coefficient of q²ʲ, a polynomial in s². Every mask is a compile-time
         // constant, so this loop unrolls to just the rows and terms the blend has.
-        let (q4, s4) = (q2 * q2, s2 * s2);
         let (mut rows_a, mut rows_b) = ([F::ZERO; 6], [F::ZERO; 6]);
         let (mut mask_a, mut mask_b) = (0u8, 0u8);
         let mut j = 0;
         while j < 6 {
             if m.a[j] != 0 {
-                rows_a[j] = estrin(&c.a[j], m.a[j], s2, s4);
+                rows_a[j] = full_horner(&c.a[j], m.a[j], s2);
                 mask_a |= 1 << j;
             }
             let has_b = m.b >> j & 1 != 0;
@@ -588,11 +625,11 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             let has_bu = j == 2 && m.bu != 0;
             let mut p = if has_b { c.b[j] } else { F::ZERO };
             if has_bt {
-                let h = estrin(&c.bt[j], m.bt[j], s2, s4);
+                let h = full_horner(&c.bt[j], m.bt[j], s2);
                 p = if has_b { t.mul_add(h, p) } else { t * h };
             }
             if has_bu {
-                let h = estrin(&c.bu, m.bu, s2, s4);
+                let h = full_horner(&c.bu, m.bu, s2);
                 p = if has_b || has_bt {
                     u.mul_add(h, p)
                 } else {
@@ -605,14 +642,17 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             }
             j += 1;
         }
-        let alpha = estrin(&rows_a, mask_a, q2, q4);
+        // α = q^(2a+1)·H_a(q²) (+ the cusp's odd term), β = q^(2b+1)·H_b(q²), with a and b the
+        // lowest rows present.
+        let alpha = horner(&rows_a, mask_a, q2);
+        let q_alpha = odd_power(q, q2, mask_a.trailing_zeros());
         let alpha = if m.a_s {
-            alpha.mul_add(q, c.a_s * s)
+            q_alpha.mul_add(alpha, c.a_s * s)
         } else {
-            alpha * q
+            q_alpha * alpha
         };
-        let beta = estrin(&rows_b, mask_b, q2, q4);
-        (alpha, beta * q)
+        let beta = horner(&rows_b, mask_b, q2) * odd_power(q, q2, mask_b.trailing_zeros());
+        (alpha, beta)
     }
 }
 

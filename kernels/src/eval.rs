@@ -9,11 +9,10 @@ use rayon::prelude::*;
 /// Points per rayon task: large enough to amortise scheduling, small enough to balance.
 pub const CHUNK: usize = 8192;
 
-/// Points per block of the inner loops of the costlier evaluators (see [`Factors::FUSED`]). Their
-/// factors are computed over a block of plain `f32` squared distances, a loop with no stride-3
-/// loads that the compiler vectorises and unrolls (four independent 16-lane iterations with
-/// AVX-512, which hides the latency of the long polynomial chains); the gather before and
-/// scatter after stay cheap.
+/// Points per block of the blocked evaluators (see [`Factors::FUSED`]) and of the indexed pass.
+/// Their factors are computed over a block of plain `f32` squared distances, a loop with no
+/// stride-3 loads that the compiler vectorises and unrolls; the gather before and scatter after
+/// stay cheap.
 const BLOCK: usize = 64;
 
 /// |r|², with fused multiply-adds.

@@ -24,9 +24,9 @@ pub(crate) struct SmoothVars<F> {
 }
 
 impl<F: Real> SmoothVars<F> {
-    /// From x = R². q² = 1/(1+x) is formed with the rounding error of 1 + x compensated
-    /// (TwoSum), since q⁹ amplifies every relative error of 1 + x four and a half times; this
-    /// keeps the `f32` kernels within 1e-6 of A(0).
+    /// From x = R². q² = 1/(1+x) is formed with the rounding errors of 1 + x and of the
+    /// division compensated, since q⁹ amplifies every relative error of q² four and a half
+    /// times; this keeps the `f32` kernels within 1e-6 of A(0).
     #[inline(always)]
     pub fn new(x: F) -> Self {
         let (_, q2) = Self::sum_and_q2(x);
@@ -34,13 +34,19 @@ impl<F: Real> SmoothVars<F> {
     }
 
     /// The rounded 1 + x and the compensated q² of [`SmoothVars::new`].
+    ///
+    /// One Newton step on the reciprocal of the *exact* 1 + x: with inv = fl(1/fl(1 + x)), the
+    /// residual e = 1 − (1 + x)·inv is formed as one fused multiply-add on 1 − inv, which is
+    /// exact for x ≤ 1 (Sterbenz), where 1 + x drops the low bits of x; beyond, its rounding is
+    /// below half an ulp of q². Then q² = inv·(1 + e). Three operations, where compensating the
+    /// sum alone (TwoSum) took seven, and the division's own rounding is corrected too (the `f32`
+    /// bi-Laplacian's worst error fell from 7.2e-7 to 5.4e-7 of A(0)).
     #[inline(always)]
     pub fn sum_and_q2(x: F) -> (F, F) {
         let sum = F::ONE + x;
-        let x_part = sum - F::ONE;
-        let lost = (F::ONE - (sum - x_part)) + (x - x_part);
         let inv = F::ONE / sum;
-        (sum, inv - inv * inv * lost)
+        let residual = (-x).mul_add(inv, F::ONE - inv);
+        (sum, inv.mul_add(residual, inv))
     }
 
     /// R₁ = √(1+R²) = (1 + x)·q.
