@@ -319,7 +319,7 @@ fn times_power<F: Real>(h: F, x: F, k: u32) -> F {
 }
 
 /// q·(q²)ᵏ = q^(2k + 1), with (q²)ᵏ by squaring (k < 6), so that the high powers of the
-/// bi-Laplacian wait on two multiplications instead of five, and α's and β's share them.
+/// bi-Laplacian wait on two multiplications instead of four.
 #[inline(always)]
 fn odd_power<F: Real>(q: F, q2: F, k: u32) -> F {
     let q4 = q2 * q2;
@@ -593,7 +593,8 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
         let m = Self::MASKS;
         let c = self.poly;
         let x = clamp_x(r2 * self.inv_eps2);
-        // t = s/R = 1/(R(R + R₁)) from one division gives s = R·t and u = t/s² = (R + R₁)²·t.
+        // t = s/R = 1/(R(R + R₁)) = 1/(R·R₁ + x) from one division gives s = R·t and
+        // u = t/s² = 1 + R₁/R, which is 2 + t since R₁² − R² = 1 (no cancellation: t ≥ 0).
         // The floor on R keeps them finite at the centre, where (r·d)·r = 0 anyway. R₁ is a
         // square root of its own, not (1 + x)·q, so that this division does not wait for q; q
         // is then R₁·q² instead of a third square root (its one factor of q carries the
@@ -602,10 +603,9 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             let (sum, q2) = SmoothVars::sum_and_q2(x);
             let r1 = sum.sqrt();
             let r = x.sqrt().max(F::c(1e-18));
-            let s_inv = r + r1;
-            let t = F::ONE / (r * s_inv);
+            let t = F::ONE / r.mul_add(r1, x);
             let s = r * t;
-            (r1 * q2, q2, s, s * s, t, s_inv * s_inv * t)
+            (r1 * q2, q2, s, s * s, t, t + F::c(2.0))
         } else {
             let v = SmoothVars::new(x);
             (v.q, v.q2, F::ZERO, F::ZERO, F::ZERO, F::ZERO)
@@ -645,13 +645,20 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
         // α = q^(2a+1)·H_a(q²) (+ the cusp's odd term), β = q^(2b+1)·H_b(q²), with a and b the
         // lowest rows present.
         let alpha = horner(&rows_a, mask_a, q2);
-        let q_alpha = odd_power(q, q2, mask_a.trailing_zeros());
+        let (low_a, low_b) = (mask_a.trailing_zeros(), mask_b.trailing_zeros());
+        let q_alpha = odd_power(q, q2, low_a);
         let alpha = if m.a_s {
             q_alpha.mul_add(alpha, c.a_s * s)
         } else {
             q_alpha * alpha
         };
-        let beta = horner(&rows_b, mask_b, q2) * odd_power(q, q2, mask_b.trailing_zeros());
+        // β's lowest power of q is usually α's times q² (all but the cusp's).
+        let q_beta = if low_b == low_a + 1 {
+            q_alpha * q2
+        } else {
+            odd_power(q, q2, low_b)
+        };
+        let beta = horner(&rows_b, mask_b, q2) * q_beta;
         (alpha, beta)
     }
 }
