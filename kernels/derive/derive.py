@@ -15,7 +15,8 @@ What it does, in order:
     and prints which ones differ and how.
  3. Prints the 3D kernels in the variables used by the Rust code (q = 1/R1, s = 1/(R + R1),
     R = r/eps, R1 = sqrt(1 + R^2)), where every form is a short polynomial with no
-    cancellation.
+    cancellation, and checks the compact A that the f32 brush uses for the cusped Laplacian
+    kernels against the definitions.
  4. Writes kernels/src/kernels/series_2d.rs: the Taylor coefficients in s of the 2D cusped
     kernels (their tails cancel catastrophically in closed form).
  5. Writes kernels/tests/data/reference.csv: the verified forms evaluated with mpmath at 80
@@ -176,6 +177,34 @@ def print_3d_forms():
               f"Br2 = {to_s(sp.diff(B, b) * r**2)}")
 
 
+# The f32 brush's compact A of the cusped Laplacian kernels (kernels/src/brush.rs, COMPACT_A):
+# polynomials in v = q^2 and w = s^2, times q. They follow from the stable forms by reducing
+# every q^(2j+1) s^(2i) with j >= 1, i >= 2 through q (1 + s^2) = 2 s, and need 7 operations
+# where the stable forms need 19; their terms cancel in the far field, so they keep absolute
+# (not relative) precision there, which is what a displacement needs.
+v_, w_ = sp.symbols("v w", positive=True)
+COMPACT_A = {
+    "cusp_laplacian": (-6 * v_**2 - 12 * v_ + 48 * w_, 4 * v_ - 24 * w_),
+    "cusp_bilaplacian": (-315 * v_**4 - 180 * v_**3 - 288 * v_**2 - 576 * v_ + 2304 * w_,
+                         90 * v_**3 + 144 * v_**2 + 288 * v_ - 1152 * w_),
+}
+
+
+def check_compact_forms():
+    print("== the f32 brush's compact A of the cusped Laplacian kernels ==")
+    q_of_s = 2 * s / (1 + s**2)
+    for name, (A, _) in zip(NAMES, DERIVED[3]):
+        if name not in COMPACT_A:
+            continue
+        for part, sym, compact in (("Aa", a, COMPACT_A[name][0]), ("Ab", b, COMPACT_A[name][1])):
+            stable = to_s(sp.diff(A, sym))
+            as_s = q_of_s * compact.subs({v_: q_of_s**2, w_: s**2})
+            ratio = sp.simplify(as_s / stable)
+            assert ratio.is_number, f"{name} {part}: the compact form is not the kernel ({ratio})"
+            print(f"  {name}: {part} = q*({compact}) equals the definition (scale {ratio})")
+            assert ratio == 1, f"{name} {part}: scale {ratio}"
+
+
 SERIES_TERMS = 20  # in powers of s^2; s <= 0.236 (R >= 2) makes the truncation < 1e-24
 
 
@@ -246,6 +275,7 @@ if __name__ == "__main__":
     check_pair_identity()
     compare_printed()
     print_3d_forms()
+    check_compact_forms()
     if "--no-write" not in sys.argv:
         series_2d()
         reference_table()

@@ -195,9 +195,73 @@ const TERMS: [&[Term]; 6] = {
     ]
 };
 
+/// The A of the cusped Laplacian and bi-Laplacian kernels (`TERMS[4]`, `TERMS[5]`) as the
+/// `f32` plans evaluate it, in a compact basis:
+///
+/// - cusped Laplacian: Aₐ = q(−6q⁴ − 12q² + 48s²), A_b = q(4q² − 24s²);
+/// - cusped bi-Laplacian: Aₐ = q(−315q⁸ − 180q⁶ − 288q⁴ − 576q² + 2304s²),
+///   A_b = q(90q⁶ + 144q⁴ + 288q² − 1152s²).
+///
+/// Since q(1 + s²) = 2s, every q²ʲ⁺¹s²ⁱ with j ≥ 1 and i ≥ 2 reduces to lower powers of s, and
+/// the stable forms' polynomials in s² collapse to one term: the blended brush's α costs 7
+/// operations instead of 19 (the brush loop is bound by vector FP throughput, so this is a
+/// fifth of its time). `kernels/derive/derive.py` checks these forms against the kernels'
+/// definitions. Their terms cancel in the far field (q² ≈ 4s² there), so they keep the
+/// *absolute* precision of the stable forms, relative to A(0) (measured: a little better), but
+/// not their relative precision deep in the tail, where the displacement is below 1e-7·|d|
+/// anyway. The `f64` plans, which draw the profile plot on a log scale and find the influence
+/// radius, keep the stable forms.
+const COMPACT_A: [&[Term]; 2] = {
+    use Slot::A;
+    const KA: bool = false;
+    const KB: bool = true;
+    [
+        &[
+            term(A, 2, 0, -6.0, KA),
+            term(A, 1, 0, -12.0, KA),
+            term(A, 0, 1, 48.0, KA),
+            term(A, 1, 0, 4.0, KB),
+            term(A, 0, 1, -24.0, KB),
+        ],
+        &[
+            term(A, 4, 0, -315.0, KA),
+            term(A, 3, 0, -180.0, KA),
+            term(A, 2, 0, -288.0, KA),
+            term(A, 1, 0, -576.0, KA),
+            term(A, 0, 1, 2304.0, KA),
+            term(A, 3, 0, 90.0, KB),
+            term(A, 2, 0, 144.0, KB),
+            term(A, 1, 0, 288.0, KB),
+            term(A, 0, 1, -1152.0, KB),
+        ],
+    ]
+};
+
+/// The `n`-th term of kernel `k` (index into [`TERMS`]), with the [`COMPACT_A`] forms if
+/// `compact`; `None` past the last.
+const fn kernel_term(k: usize, compact: bool, n: usize) -> Option<Term> {
+    let replaced = compact && k >= 4;
+    let mut kept = 0;
+    let mut idx = 0;
+    while idx < TERMS[k].len() {
+        let t = TERMS[k][idx];
+        if !(replaced && matches!(t.slot, Slot::A)) {
+            if kept == n {
+                return Some(t);
+            }
+            kept += 1;
+        }
+        idx += 1;
+    }
+    if replaced && n - kept < COMPACT_A[k - 4].len() {
+        return Some(COMPACT_A[k - 4][n - kept]);
+    }
+    None
+}
+
 /// Which coefficients of a [`Poly`] can be non-zero for a blend of the kernels in
 /// `smooth` and `cusp` (bit m = Laplacian order m): the evaluation skips the others at compile
-/// time. Built from [`TERMS`], as the coefficients are, so the two always agree.
+/// time. Built from [`kernel_term`], as the coefficients are, so the two always agree.
 #[derive(Clone, Copy)]
 struct Masks {
     a: [u8; 6],
@@ -207,7 +271,7 @@ struct Masks {
     bu: u8,
 }
 
-const fn masks(smooth: u8, cusp: u8) -> Masks {
+const fn masks(smooth: u8, cusp: u8, compact: bool) -> Masks {
     let mut m = Masks {
         a: [0; 6],
         a_s: false,
@@ -222,10 +286,8 @@ const fn masks(smooth: u8, cusp: u8) -> Masks {
         } else {
             cusp >> (k - 3) & 1 != 0
         };
-        let terms = TERMS[k];
         let mut n = 0;
-        while on && n < terms.len() {
-            let t = terms[n];
+        while on && let Some(t) = kernel_term(k, compact, n) {
             match t.slot {
                 Slot::A => m.a[t.j] |= 1 << t.i,
                 Slot::As => m.a_s = true,
@@ -241,9 +303,10 @@ const fn masks(smooth: u8, cusp: u8) -> Masks {
 }
 
 impl Poly<f64> {
-    /// Adds kernel `k` (index into [`TERMS`]) with weight (ka, kb).
-    fn add(&mut self, k: usize, w: Weight<f64>, inv_eps2: f64) {
-        for t in TERMS[k] {
+    /// Adds kernel `k` (index into [`TERMS`]) with weight (ka, kb), in the [`COMPACT_A`] forms
+    /// if `compact`.
+    fn add(&mut self, k: usize, compact: bool, w: Weight<f64>, inv_eps2: f64) {
+        for t in (0..).map_while(|n| kernel_term(k, compact, n)) {
             let c = t.coef * if t.b { w.kb } else { w.ka };
             match t.slot {
                 Slot::A => self.a[t.j][t.i] += c,
@@ -357,7 +420,7 @@ impl BrushShape {
             return Err(ParamError::Scale(eps));
         }
         let (a, b) = (material.a(), material.b());
-        let (plan64, decay) = match falloff {
+        let (plan64, plan32, decay) = match falloff {
             Falloff::Sharp {
                 sharpness,
                 locality,
@@ -371,7 +434,7 @@ impl BrushShape {
                 let k = (locality.floor() as usize).min(2);
                 let t = locality - k as f64;
                 let inv_eps2 = 1.0 / (eps * eps);
-                let mut poly = Poly::default();
+                let (mut poly, mut compact) = (Poly::default(), Poly::default());
                 let (mut smooth_mask, mut cusp_mask) = (0u8, 0u8);
                 let mut slowest = 2;
                 for (order, w_order) in [(k, 1.0 - t), (k + 1, t)] {
@@ -392,7 +455,9 @@ impl BrushShape {
                             kb: c * b,
                         };
                         slowest = slowest.min(order);
-                        poly.add(order + if cusped { 3 } else { 0 }, weight, inv_eps2);
+                        let index = order + if cusped { 3 } else { 0 };
+                        poly.add(index, f64::COMPACT_BRUSH, weight, inv_eps2);
+                        compact.add(index, f32::COMPACT_BRUSH, weight, inv_eps2);
                         if cusped {
                             cusp_mask |= 1 << order;
                         } else {
@@ -400,13 +465,19 @@ impl BrushShape {
                         }
                     }
                 }
-                let plan = Plan::Sharp {
+                let plan64 = Plan::Sharp {
                     poly: Box::new(poly),
                     smooth_mask,
                     cusp_mask,
                     inv_eps2,
                 };
-                (plan, [1, 3, 9][slowest])
+                let plan32 = Plan::Sharp {
+                    poly: Box::new(compact.to_f32()),
+                    smooth_mask,
+                    cusp_mask,
+                    inv_eps2: inv_eps2 as f32,
+                };
+                (plan64, plan32, [1, 3, 9][slowest])
             }
             Falloff::BiScale | Falloff::TriScale => {
                 let count = if falloff == Falloff::BiScale { 2 } else { 3 };
@@ -448,14 +519,15 @@ impl BrushShape {
                         k_b[i] = c * b / (scales[i] * e2[i]);
                     }
                 }
-                (plan, if count == 2 { 3 } else { 5 })
+                let plan32 = plan.to_f32();
+                (plan, plan32, if count == 2 { 3 } else { 5 })
             }
         };
         Ok(Self {
             eps,
             material,
             falloff,
-            plan32: plan64.to_f32(),
+            plan32,
             plan64,
             decay,
         })
@@ -576,7 +648,7 @@ pub(crate) struct Sharp<'a, F, const SMOOTH: u8, const CUSP: u8> {
 }
 
 impl<'a, F: Real, const SMOOTH: u8, const CUSP: u8> Sharp<'a, F, SMOOTH, CUSP> {
-    const MASKS: Masks = masks(SMOOTH, CUSP);
+    const MASKS: Masks = masks(SMOOTH, CUSP, F::COMPACT_BRUSH);
 
     /// The evaluator of a [`Plan::Sharp`]'s fields.
     #[inline(always)]

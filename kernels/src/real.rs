@@ -24,6 +24,10 @@ pub trait Real:
     /// A dimensionless radius R = r/ε past which every kernel is below this type's resolution
     /// of its value at the origin; radii are clamped to it so R² never overflows.
     const HUGE_RADIUS: Self;
+    /// Whether brushes evaluated in this type use the compact forms of the cusped Laplacian
+    /// kernels' A (`brush::COMPACT_A`): `f32`, the per-vertex passes, does; `f64`, the
+    /// reference that draws profiles and finds influence radii, keeps the tail-exact forms.
+    const COMPACT_BRUSH: bool;
     /// The nearest value to `x` (constants are written once, in `f64`).
     fn c(x: f64) -> Self;
     /// Widening to `f64` (exact for both types).
@@ -48,8 +52,9 @@ pub trait Real:
 }
 
 macro_rules! impl_real {
-    ($t:ty, $huge:expr) => {
+    ($t:ty, $huge:expr, $compact:expr) => {
         impl Real for $t {
+            const COMPACT_BRUSH: bool = $compact;
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             const HUGE_RADIUS: Self = $huge;
@@ -97,5 +102,5 @@ macro_rules! impl_real {
     };
 }
 
-impl_real!(f32, 1e15);
-impl_real!(f64, 1e100);
+impl_real!(f32, 1e15, true);
+impl_real!(f64, 1e100, false);

@@ -99,6 +99,63 @@ proptest! {
     }
 }
 
+/// The `f32` brush (with the compact cusped forms of `brush::COMPACT_A`) stays within
+/// 1.5e-6·|d| of the `f64` one (the tail-exact forms, which the mpmath table checks) along rays
+/// from the centre out to 1000ε, for the corners and blends of every kernel, three ε and three
+/// ν. Measured worst: 9.6e-7·|d|. A wrong coefficient in either form is off by far more.
+#[test]
+fn f32_brush_stays_within_1_5e_6_of_f64_along_rays() {
+    let center = Vec3::new(0.1, -0.2, 0.3);
+    let d = Vec3::new(0.1, 0.2, 0.05);
+    let dirs = [
+        Vec3::X,
+        Vec3::new(0.3, -0.5, 0.8).normalize(),
+        Vec3::new(-0.6, 0.7, 0.2).normalize(),
+    ];
+    let settings = [
+        (0.0, 0.0),
+        (0.0, 1.0),
+        (0.0, 2.0),
+        (1.0, 0.0),
+        (1.0, 1.0),
+        (1.0, 2.0),
+        (0.5, 1.5),
+        (0.3, 0.7),
+        (0.7, 1.2),
+    ];
+    let mut worst = (0.0f64, String::new());
+    for nu in [0.0, 0.25, 0.5] {
+        for eps in [1e-3, 0.1, 10.0] {
+            for (sharpness, locality) in settings {
+                let falloff = Falloff::Sharp {
+                    sharpness,
+                    locality,
+                };
+                let material = Material::with_poisson_ratio(nu).unwrap();
+                let shape = BrushShape::new(eps, material, falloff).unwrap();
+                let brush = GrabBrush::new(shape, center, d).unwrap();
+                for dir in dirs {
+                    for i in 0..=2000 {
+                        let radius = if i <= 1000 {
+                            i as f64 * 4e-3
+                        } else {
+                            4.0 * 250f64.powf((i - 1000) as f64 / 1000.0)
+                        };
+                        let p = center + dir * (radius * eps) as f32;
+                        let u32 = brush.displacement_at(p).as_dvec3();
+                        let u64 = brush.displacement_at_f64(p.as_dvec3());
+                        let err = (u32 - u64).length() / d.length() as f64;
+                        if err > worst.0 {
+                            worst = (err, format!("{falloff:?} nu {nu} eps {eps} R {radius}"));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(worst.0 < 1.5e-6, "{worst:?}");
+}
+
 fn cloud(n: usize) -> Vec<Vec3> {
     // a deterministic, irregular cloud (golden-ratio sequence)
     (0..n)
