@@ -177,32 +177,39 @@ def print_3d_forms():
               f"Br2 = {to_s(sp.diff(B, b) * r**2)}")
 
 
-# The f32 brush's compact A of the cusped Laplacian kernels (kernels/src/brush.rs, COMPACT_A):
-# polynomials in v = q^2 and w = s^2, times q. They follow from the stable forms by reducing
-# every q^(2j+1) s^(2i) with j >= 1, i >= 2 through q (1 + s^2) = 2 s, and need 7 operations
-# where the stable forms need 19; their terms cancel in the far field, so they keep absolute
-# (not relative) precision there, which is what a displacement needs.
-v_, w_ = sp.symbols("v w", positive=True)
-COMPACT_A = {
-    "cusp_laplacian": (-6 * v_**2 - 12 * v_ + 48 * w_, 4 * v_ - 24 * w_),
+# The f32 brush's compact forms of the cusped Laplacian kernels (kernels/src/brush.rs,
+# COMPACT_TERMS): polynomials in v = q^2, w = s^2 and t = s/R, times q. They follow from the
+# stable forms by reducing every q^(2j+1) s^(2i) with j >= 1, i >= 2 through q (1 + s^2) = 2 s
+# (and t s^2 through t (1 - s^2) = 2 s^2); their terms cancel in the far field, so they keep
+# absolute (not relative) precision there, which is what a displacement needs.
+v_, w_, t_ = sp.symbols("v w t", positive=True)
+COMPACT = {
+    # (Aa, Ab, B r^2 / (q R^2)) with B r^2 the b-part of the kernel's B times r^2
+    "cusp_laplacian": (-6 * v_**2 - 12 * v_ + 48 * w_, 4 * v_ - 24 * w_,
+                       48 * t_ - 24 * v_ - 12 * v_**2),
     "cusp_bilaplacian": (-315 * v_**4 - 180 * v_**3 - 288 * v_**2 - 576 * v_ + 2304 * w_,
-                         90 * v_**3 + 144 * v_**2 + 288 * v_ - 1152 * w_),
+                         90 * v_**3 + 144 * v_**2 + 288 * v_ - 1152 * w_, None),
 }
 
 
 def check_compact_forms():
-    print("== the f32 brush's compact A of the cusped Laplacian kernels ==")
+    print("== the f32 brush's compact forms of the cusped Laplacian kernels ==")
     q_of_s = 2 * s / (1 + s**2)
-    for name, (A, _) in zip(NAMES, DERIVED[3]):
-        if name not in COMPACT_A:
+    R_of_s = (1 - s**2) / (2 * s)
+    subs = {v_: q_of_s**2, w_: s**2, t_: s / R_of_s}
+    for name, (A, B) in zip(NAMES, DERIVED[3]):
+        if name not in COMPACT:
             continue
-        for part, sym, compact in (("Aa", a, COMPACT_A[name][0]), ("Ab", b, COMPACT_A[name][1])):
-            stable = to_s(sp.diff(A, sym))
-            as_s = q_of_s * compact.subs({v_: q_of_s**2, w_: s**2})
-            ratio = sp.simplify(as_s / stable)
-            assert ratio.is_number, f"{name} {part}: the compact form is not the kernel ({ratio})"
-            print(f"  {name}: {part} = q*({compact}) equals the definition (scale {ratio})")
-            assert ratio == 1, f"{name} {part}: scale {ratio}"
+        aa, ab, br2 = COMPACT[name]
+        for part, stable, compact in (("Aa", to_s(sp.diff(A, a)), q_of_s * aa),
+                                      ("Ab", to_s(sp.diff(A, b)), q_of_s * ab),
+                                      ("Br2", to_s(sp.diff(B, b) * r**2),
+                                       None if br2 is None else R_of_s**2 * q_of_s * br2)):
+            if compact is None:
+                continue
+            diff = sp.simplify(compact.subs(subs) - stable)
+            assert diff == 0, f"{name} {part}: the compact form differs by {diff}"
+            print(f"  {name}: {part} compact form equals the definition")
 
 
 SERIES_TERMS = 20  # in powers of s^2; s <= 0.236 (R >= 2) makes the truncation < 1e-24

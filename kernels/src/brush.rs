@@ -195,24 +195,25 @@ const TERMS: [&[Term]; 6] = {
     ]
 };
 
-/// The A of the cusped Laplacian and bi-Laplacian kernels (`TERMS[4]`, `TERMS[5]`) as the
-/// `f32` plans evaluate it, in a compact basis:
+/// The cusped Laplacian and bi-Laplacian kernels (`TERMS[4]`, `TERMS[5]`) as the `f32` plans
+/// write them, in a compact basis:
 ///
-/// - cusped Laplacian: Aₐ = q(−6q⁴ − 12q² + 48s²), A_b = q(4q² − 24s²);
+/// - cusped Laplacian: Aₐ = q(−6q⁴ − 12q² + 48s²), A_b = q(4q² − 24s²),
+///   β/R = q(48t − 24q² − 12q⁴) (with t = s/R as in [`Poly`]);
 /// - cusped bi-Laplacian: Aₐ = q(−315q⁸ − 180q⁶ − 288q⁴ − 576q² + 2304s²),
-///   A_b = q(90q⁶ + 144q⁴ + 288q² − 1152s²).
+///   A_b = q(90q⁶ + 144q⁴ + 288q² − 1152s²), and its stable β.
 ///
-/// Since q(1 + s²) = 2s, every q²ʲ⁺¹s²ⁱ with j ≥ 1 and i ≥ 2 reduces to lower powers of s, and
-/// the stable forms' polynomials in s² collapse to one term: the blended brush's α costs 7
-/// operations instead of 19 (the brush loop is bound by vector FP throughput, so this is a
-/// fifth of its time). `kernels/derive/derive.py` checks these forms against the kernels'
-/// definitions. Their terms cancel in the far field (q² ≈ 4s² there), so they keep the
-/// *absolute* precision of the stable forms, relative to A(0) (measured: a little better), but
-/// not their relative precision deep in the tail, where the displacement is below 1e-7·|d|
-/// anyway. The `f64` plans, which draw the profile plot on a log scale and find the influence
-/// radius, keep the stable forms.
-const COMPACT_A: [&[Term]; 2] = {
-    use Slot::A;
+/// Since q(1 + s²) = 2s and t(1 − s²) = 2s², every q²ʲ⁺¹s²ⁱ with j ≥ 1 and i ≥ 2 reduces to
+/// lower powers of s, and the stable forms' polynomials in s² collapse: the blended brush's α
+/// costs 7 operations instead of 19 and its β 11 instead of 14 (the brush loop is bound by
+/// vector FP throughput, so that is a fifth of its time). `kernels/derive/derive.py` checks
+/// these forms against the kernels' definitions. Their terms cancel in the far field (q² ≈ 4s²
+/// ≈ 2t there), so they keep the *absolute* precision of the stable forms, relative to A(0)
+/// (measured: about the same), but not their relative precision deep in the tail, where the
+/// displacement is below 1e-7·|d| anyway. The `f64` plans, which draw the profile plot on a
+/// log scale and find the influence radius, keep the stable forms.
+const COMPACT_TERMS: [&[Term]; 2] = {
+    use Slot::{A, B, Bt};
     const KA: bool = false;
     const KB: bool = true;
     [
@@ -222,6 +223,9 @@ const COMPACT_A: [&[Term]; 2] = {
             term(A, 0, 1, 48.0, KA),
             term(A, 1, 0, 4.0, KB),
             term(A, 0, 1, -24.0, KB),
+            term(Bt, 0, 0, 48.0, KB),
+            term(B, 1, 0, -24.0, KB),
+            term(B, 2, 0, -12.0, KB),
         ],
         &[
             term(A, 4, 0, -315.0, KA),
@@ -233,35 +237,27 @@ const COMPACT_A: [&[Term]; 2] = {
             term(A, 2, 0, 144.0, KB),
             term(A, 1, 0, 288.0, KB),
             term(A, 0, 1, -1152.0, KB),
+            term(Bt, 4, 0, 1134.0, KB),
+            term(Bt, 4, 1, 756.0, KB),
+            term(Bt, 4, 2, 324.0, KB),
+            term(Bt, 4, 3, 81.0, KB),
+            term(Bt, 4, 4, 9.0, KB),
         ],
     ]
 };
 
-/// The `n`-th term of kernel `k` (index into [`TERMS`]), with the [`COMPACT_A`] forms if
-/// `compact`; `None` past the last.
-const fn kernel_term(k: usize, compact: bool, n: usize) -> Option<Term> {
-    let replaced = compact && k >= 4;
-    let mut kept = 0;
-    let mut idx = 0;
-    while idx < TERMS[k].len() {
-        let t = TERMS[k][idx];
-        if !(replaced && matches!(t.slot, Slot::A)) {
-            if kept == n {
-                return Some(t);
-            }
-            kept += 1;
-        }
-        idx += 1;
+/// The terms of kernel `k` (index into [`TERMS`]), the [`COMPACT_TERMS`] if `compact`.
+const fn kernel_terms(k: usize, compact: bool) -> &'static [Term] {
+    if compact && k >= 4 {
+        COMPACT_TERMS[k - 4]
+    } else {
+        TERMS[k]
     }
-    if replaced && n - kept < COMPACT_A[k - 4].len() {
-        return Some(COMPACT_A[k - 4][n - kept]);
-    }
-    None
 }
 
 /// Which coefficients of a [`Poly`] can be non-zero for a blend of the kernels in
 /// `smooth` and `cusp` (bit m = Laplacian order m): the evaluation skips the others at compile
-/// time. Built from [`kernel_term`], as the coefficients are, so the two always agree.
+/// time. Built from [`kernel_terms`], as the coefficients are, so the two always agree.
 #[derive(Clone, Copy)]
 struct Masks {
     a: [u8; 6],
@@ -286,8 +282,10 @@ const fn masks(smooth: u8, cusp: u8, compact: bool) -> Masks {
         } else {
             cusp >> (k - 3) & 1 != 0
         };
+        let terms = kernel_terms(k, compact);
         let mut n = 0;
-        while on && let Some(t) = kernel_term(k, compact, n) {
+        while on && n < terms.len() {
+            let t = terms[n];
             match t.slot {
                 Slot::A => m.a[t.j] |= 1 << t.i,
                 Slot::As => m.a_s = true,
@@ -303,10 +301,10 @@ const fn masks(smooth: u8, cusp: u8, compact: bool) -> Masks {
 }
 
 impl Poly<f64> {
-    /// Adds kernel `k` (index into [`TERMS`]) with weight (ka, kb), in the [`COMPACT_A`] forms
-    /// if `compact`.
+    /// Adds kernel `k` (index into [`TERMS`]) with weight (ka, kb), in the [`COMPACT_TERMS`]
+    /// forms if `compact`.
     fn add(&mut self, k: usize, compact: bool, w: Weight<f64>, inv_eps2: f64) {
-        for t in (0..).map_while(|n| kernel_term(k, compact, n)) {
+        for t in kernel_terms(k, compact) {
             let c = t.coef * if t.b { w.kb } else { w.ka };
             match t.slot {
                 Slot::A => self.a[t.j][t.i] += c,

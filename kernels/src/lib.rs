@@ -65,9 +65,9 @@
 //! within 1e-12·|A(0)| and `f32` within 1e-6·|A(0)| of the 80-digit reference.
 //!
 //! The brush's `f32` passes, which run per vertex, evaluate the cusped Laplacian and
-//! bi-Laplacian kernels' A in a compact basis (q²ʲ and one s² term, from q(1 + s²) = 2s; checked
-//! against the definitions by `derive.py`) that costs 7 operations where the tail-exact forms
-//! cost 19. It is as accurate in absolute terms (the tests hold the `f32` brush within
+//! bi-Laplacian kernels in a compact basis (powers of q² and one s² or t term, from
+//! q(1 + s²) = 2s; checked against the definitions by `derive.py`) that costs the blended brush
+//! 18 operations where the tail-exact forms cost 33. It is as accurate in absolute terms (the tests hold the `f32` brush within
 //! 1.5e-6·|d| of the `f64` one out to r = 1000ε) but, deep in the tail where |u| < 1e-7·|d|, not
 //! relatively. The kernels themselves, `profile`, and the brush's `f64` evaluation (its profile
 //! plot, its influence radius) keep the tail-exact forms.

@@ -25,7 +25,7 @@ pub trait Real:
     /// of its value at the origin; radii are clamped to it so R² never overflows.
     const HUGE_RADIUS: Self;
     /// Whether brushes evaluated in this type use the compact forms of the cusped Laplacian
-    /// kernels' A (`brush::COMPACT_A`): `f32`, the per-vertex passes, does; `f64`, the
+    /// kernels' A (`brush::COMPACT_TERMS`): `f32`, the per-vertex passes, does; `f64`, the
     /// reference that draws profiles and finds influence radii, keeps the tail-exact forms.
     const COMPACT_BRUSH: bool;
     /// The nearest value to `x` (constants are written once, in `f64`).

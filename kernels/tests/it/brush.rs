@@ -99,7 +99,7 @@ proptest! {
     }
 }
 
-/// The `f32` brush (with the compact cusped forms of `brush::COMPACT_A`) stays within
+/// The `f32` brush (with the compact cusped forms of `brush::COMPACT_TERMS`) stays within
 /// 1.5e-6·|d| of the `f64` one (the tail-exact forms, which the mpmath table checks) along rays
 /// from the centre out to 1000ε, for the corners and blends of every kernel, three ε and three
 /// ν. Measured worst: 9.6e-7·|d|. A wrong coefficient in either form is off by far more.
