@@ -81,6 +81,32 @@ fn displace_indexed<E: Factors<f32>>(
     out: &mut [Vec3],
     offset: usize,
 ) {
+    if E::FUSED {
+        // The listed points are gathered into coordinate arrays, so that the whole evaluation,
+        // from r to the moved point, runs as one vector loop with no stride-3 shuffles; the
+        // scatter afterwards is three stores a point. The loop runs over the full block (its
+        // tail lanes hold earlier points, whose results are not stored), so it has no
+        // remainder.
+        let mut p = [[0.0f32; BLOCK]; 3];
+        let mut o = [[0.0f32; BLOCK]; 3];
+        for block in indices.chunks(BLOCK) {
+            for (k, &i) in block.iter().enumerate() {
+                let q = rest[i as usize];
+                (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
+            }
+            for k in 0..BLOCK {
+                let q = Vec3::new(p[0][k], p[1][k], p[2][k]);
+                let r = q - center;
+                let (alpha, beta) = e.factors(length2(r));
+                let m = moved(q, r, d, alpha, beta);
+                (o[0][k], o[1][k], o[2][k]) = (m.x, m.y, m.z);
+            }
+            for (k, &i) in block.iter().enumerate() {
+                out[i as usize - offset] = Vec3::new(o[0][k], o[1][k], o[2][k]);
+            }
+        }
+        return;
+    }
     let mut r2 = [0.0f32; BLOCK];
     let mut alpha = [0.0f32; BLOCK];
     let mut beta = [0.0f32; BLOCK];
