@@ -9,10 +9,10 @@ use rayon::prelude::*;
 /// Points per rayon task: large enough to amortise scheduling, small enough to balance.
 pub const CHUNK: usize = 8192;
 
-/// Points per block of the blocked evaluators (see [`Factors::FUSED`]) and of the indexed pass.
-/// Their factors are computed over a block of plain `f32` squared distances, a loop with no
-/// stride-3 loads that the compiler vectorises and unrolls; the gather before and scatter after
-/// stay cheap.
+/// Points per block of the blocked evaluators (see [`Factors::FUSED`]), whose factors are
+/// computed over a block of plain `f32` squared distances (a loop with no stride-3 loads that
+/// the compiler vectorises and unrolls), and of the indexed pass, which gathers a block of
+/// listed points before evaluating them.
 const BLOCK: usize = 64;
 
 /// |r|², with fused multiply-adds.
