@@ -1,8 +1,9 @@
 //! The twelve radial kernels K = A·I + B·r rᵀ of the paper, in 3D and 2D, `f32` and `f64`.
 //!
 //! Every kernel is evaluated in the dimensionless radius R = r/ε through forms chosen for
-//! floating point (see [`three_d`] and [`two_d`]): A = (a·Aₐ(R) + b·A_b(R))/εᵖ and
-//! B = b·B_b(R)/εᵖ⁺², with p = 1 + 2m in 3D and p = 2m in 2D for Laplacian order m.
+//! floating point (see `kernels/three_d.rs` and `kernels/two_d.rs`):
+//! A = (a·Aₐ(R) + b·A_b(R))/εᵖ and B = b·B_b(R)/εᵖ⁺², with p = 1 + 2m in 3D and p = 2m in 2D
+//! for Laplacian order m.
 
 mod series_2d;
 pub(crate) mod three_d;
