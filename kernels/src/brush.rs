@@ -123,6 +123,32 @@ const fn term(slot: Slot, j: usize, i: usize, coef: f64, b: bool) -> Term {
     }
 }
 
+/// `a` followed by `b` (`N` = `A` + `B`), so that [`TERMS`] and [`COMPACT_TERMS`] can share
+/// the cusped bi-Laplacian's β.
+const fn joined<const A: usize, const B: usize, const N: usize>(
+    a: [Term; A],
+    b: [Term; B],
+) -> [Term; N] {
+    assert!(A + B == N);
+    let mut out = [term(Slot::A, 0, 0, 0.0, false); N];
+    let mut i = 0;
+    while i < N {
+        out[i] = if i < A { a[i] } else { b[i - A] };
+        i += 1;
+    }
+    out
+}
+
+/// The cusped bi-Laplacian's β/R = 9q⁹(126 + 84s² + 36s⁴ + 9s⁶ + s⁸)·t, the same in the
+/// stable and the compact forms.
+const CUSP_BILAPLACIAN_BETA: [Term; 5] = [
+    term(Slot::Bt, 4, 0, 1134.0, true),
+    term(Slot::Bt, 4, 1, 756.0, true),
+    term(Slot::Bt, 4, 2, 324.0, true),
+    term(Slot::Bt, 4, 3, 81.0, true),
+    term(Slot::Bt, 4, 4, 9.0, true),
+];
+
 /// The six kernels of [`crate::kernels::three_d`] written as [`Term`]s (smooth orders 0–2, then
 /// cusped orders 0–2); A = ka·Aₐ + kb·A_b, B = kb·B_b (β/R for the cusped ones).
 const TERMS: [&[Term]; 6] = {
@@ -175,23 +201,21 @@ const TERMS: [&[Term]; 6] = {
         ],
         // Cusped bi-Laplacian: Aₐ = 9q⁹(−21 + 42s² + 48s⁴ + 27s⁶ + 8s⁸ + s¹⁰),
         // A_b = −18q⁷(14s² + 14s⁴ + 6s⁶ + s⁸), β/R = 9q⁹(126 + 84s² + 36s⁴ + 9s⁶ + s⁸)·t.
-        &[
-            term(A, 4, 0, -189.0, KA),
-            term(A, 4, 1, 378.0, KA),
-            term(A, 4, 2, 432.0, KA),
-            term(A, 4, 3, 243.0, KA),
-            term(A, 4, 4, 72.0, KA),
-            term(A, 4, 5, 9.0, KA),
-            term(A, 3, 1, -252.0, KB),
-            term(A, 3, 2, -252.0, KB),
-            term(A, 3, 3, -108.0, KB),
-            term(A, 3, 4, -18.0, KB),
-            term(Bt, 4, 0, 1134.0, KB),
-            term(Bt, 4, 1, 756.0, KB),
-            term(Bt, 4, 2, 324.0, KB),
-            term(Bt, 4, 3, 81.0, KB),
-            term(Bt, 4, 4, 9.0, KB),
-        ],
+        &joined::<10, 5, 15>(
+            [
+                term(A, 4, 0, -189.0, KA),
+                term(A, 4, 1, 378.0, KA),
+                term(A, 4, 2, 432.0, KA),
+                term(A, 4, 3, 243.0, KA),
+                term(A, 4, 4, 72.0, KA),
+                term(A, 4, 5, 9.0, KA),
+                term(A, 3, 1, -252.0, KB),
+                term(A, 3, 2, -252.0, KB),
+                term(A, 3, 3, -108.0, KB),
+                term(A, 3, 4, -18.0, KB),
+            ],
+            CUSP_BILAPLACIAN_BETA,
+        ),
     ]
 };
 
@@ -227,22 +251,20 @@ const COMPACT_TERMS: [&[Term]; 2] = {
             term(B, 1, 0, -24.0, KB),
             term(B, 2, 0, -12.0, KB),
         ],
-        &[
-            term(A, 4, 0, -315.0, KA),
-            term(A, 3, 0, -180.0, KA),
-            term(A, 2, 0, -288.0, KA),
-            term(A, 1, 0, -576.0, KA),
-            term(A, 0, 1, 2304.0, KA),
-            term(A, 3, 0, 90.0, KB),
-            term(A, 2, 0, 144.0, KB),
-            term(A, 1, 0, 288.0, KB),
-            term(A, 0, 1, -1152.0, KB),
-            term(Bt, 4, 0, 1134.0, KB),
-            term(Bt, 4, 1, 756.0, KB),
-            term(Bt, 4, 2, 324.0, KB),
-            term(Bt, 4, 3, 81.0, KB),
-            term(Bt, 4, 4, 9.0, KB),
-        ],
+        &joined::<9, 5, 14>(
+            [
+                term(A, 4, 0, -315.0, KA),
+                term(A, 3, 0, -180.0, KA),
+                term(A, 2, 0, -288.0, KA),
+                term(A, 1, 0, -576.0, KA),
+                term(A, 0, 1, 2304.0, KA),
+                term(A, 3, 0, 90.0, KB),
+                term(A, 2, 0, 144.0, KB),
+                term(A, 1, 0, 288.0, KB),
+                term(A, 0, 1, -1152.0, KB),
+            ],
+            CUSP_BILAPLACIAN_BETA,
+        ),
     ]
 };
 
