@@ -19,6 +19,10 @@ if ! ls /usr/share/vulkan/icd.d/lvp_icd.*.json >/dev/null 2>&1; then
   apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers
 fi
 
+# The build writes a few GB to target/; say how much room there was, so that a
+# "No space left on device" in the log is recognisable as the disk, not the code.
+df -h . | sed 's/^/disk: /'
+
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo test --workspace --locked
