@@ -6,6 +6,7 @@
 mod builtin;
 mod document;
 mod fixtures;
+mod json_exact;
 mod panel;
 mod snapshots;
 mod strokes;

@@ -16,14 +16,33 @@ pub enum OutputKind {
     Text,
 }
 
+/// A glTF file split into its parts.
+#[derive(Debug)]
+pub struct Parsed {
+    /// The JSON, numbers kept as their source text (serde_json's `arbitrary_precision`).
+    pub json: Value,
+    /// The JSON's bytes exactly as in the file (a GLB's JSON chunk with its padding), written
+    /// back when an export leaves the JSON unchanged.
+    pub json_text: Vec<u8>,
+    /// The BIN chunk, if the file is a GLB that has one.
+    pub bin: Option<Vec<u8>>,
+    /// Whether the file was a GLB.
+    pub was_binary: bool,
+}
+
 /// Splits a file into its JSON, its BIN chunk if it is a GLB, and whether it was one.
-pub fn parse(bytes: &[u8]) -> Result<(Value, Option<Vec<u8>>, bool), String> {
+pub fn parse(bytes: &[u8]) -> Result<Parsed, String> {
     if bytes.starts_with(b"glTF") {
         let glb =
             gltf::binary::Glb::from_slice(bytes).map_err(|e| format!("not a valid GLB: {e}"))?;
         let json = serde_json::from_slice(&glb.json)
             .map_err(|e| format!("the GLB's JSON chunk is invalid: {e}"))?;
-        Ok((json, glb.bin.map(|b| b.into_owned()), true))
+        Ok(Parsed {
+            json,
+            json_text: glb.json.into_owned(),
+            bin: glb.bin.map(|b| b.into_owned()),
+            was_binary: true,
+        })
     } else {
         // say which of the two it is not, rather than report a binary file's JSON syntax
         match bytes.iter().find(|b| !b.is_ascii_whitespace()) {
@@ -42,7 +61,12 @@ pub fn parse(bytes: &[u8]) -> Result<(Value, Option<Vec<u8>>, bool), String> {
         if !json.is_object() {
             return Err("not valid glTF JSON: the top level is not an object".into());
         }
-        Ok((json, None, false))
+        Ok(Parsed {
+            json,
+            json_text: bytes.to_vec(),
+            bin: None,
+            was_binary: false,
+        })
     }
 }
 
@@ -162,8 +186,18 @@ pub fn merge_buffers(
 
 /// A GLB file from JSON and BIN bytes (chunks padded as the spec requires).
 pub fn write_glb(json: &Value, bin: &[u8]) -> Result<Vec<u8>, String> {
-    let mut json_bytes = serde_json::to_vec(json).map_err(|e| e.to_string())?;
-    while json_bytes.len() % 4 != 0 {
+    let json_bytes = serde_json::to_vec(json).map_err(|e| e.to_string())?;
+    write_glb_chunks(json_bytes, json, bin)
+}
+
+/// A GLB file from JSON bytes already serialised (padded with spaces to 4 bytes here), the
+/// JSON they encode, and the BIN bytes.
+pub fn write_glb_chunks(
+    mut json_bytes: Vec<u8>,
+    json: &Value,
+    bin: &[u8],
+) -> Result<Vec<u8>, String> {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let mut bin_bytes = bin.to_vec();
@@ -209,7 +243,8 @@ mod tests {
         // text that starts like JSON still gets the JSON parser's own message
         let err = parse(b"{\"asset\": ").expect_err("cut short");
         assert!(err.starts_with("not valid glTF JSON: EOF"), "{err}");
-        assert!(parse(b"  {\"asset\": {\"version\": \"2.0\"}}").is_ok());
+        let text = b"  {\"asset\": {\"version\": \"2.0\"}}";
+        assert_eq!(parse(text).expect("minimal glTF").json_text, text);
     }
 
     #[test]

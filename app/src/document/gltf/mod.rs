@@ -49,6 +49,8 @@ enum BufferOrigin {
 #[derive(Debug, Clone)]
 pub struct GltfSource {
     json: Value,
+    /// The JSON's bytes as loaded: what export writes while the JSON is unchanged.
+    json_text: Vec<u8>,
     buffers: Vec<Vec<u8>>,
     origins: Vec<BufferOrigin>,
     base_dir: PathBuf,
@@ -143,7 +145,12 @@ pub fn load(
     progress: &mut dyn FnMut(f32),
 ) -> Result<(Geometry, GltfSource), LoadError> {
     let bad = |why: String| LoadError::malformed(path, why);
-    let (json, bin, was_binary) = container::parse(bytes).map_err(bad)?;
+    let container::Parsed {
+        json,
+        json_text,
+        bin,
+        was_binary,
+    } = container::parse(bytes).map_err(bad)?;
     progress(0.1);
     let required = string_list(&json, "extensionsRequired");
     for (ext, name) in COMPRESSION {
@@ -210,6 +217,7 @@ pub fn load(
         geometry,
         GltfSource {
             json,
+            json_text,
             buffers,
             origins,
             base_dir,
@@ -510,6 +518,24 @@ fn drop_extension(json: &mut Value, name: &str) {
 }
 
 impl GltfSource {
+    /// The bytes to write for `json`: the source's own text while nothing in the JSON changed
+    /// (whitespace, key order and number spelling included), else `json` serialised, pretty
+    /// for a `.gltf` whose source was laid out on several lines. Either way every number the
+    /// edit did not touch keeps its source text (serde_json's `arbitrary_precision`).
+    fn json_bytes(&self, json: &Value, text_file: bool) -> Result<Vec<u8>, String> {
+        // (a GLB's JSON chunk keeps its padding; a .gltf from a GLB source always changes)
+        if *json == self.json {
+            return Ok(self.json_text.clone());
+        }
+        let pretty = text_file && (self.was_binary || self.json_text.contains(&b'\n'));
+        if pretty {
+            serde_json::to_vec_pretty(json)
+        } else {
+            serde_json::to_vec(json)
+        }
+        .map_err(|e| e.to_string())
+    }
+
     /// Accessor index of each set's POSITION.
     pub fn position_accessors(&self) -> &[usize] {
         &self.set_accessors
@@ -670,7 +696,8 @@ impl GltfSource {
         match kind {
             OutputKind::Binary => {
                 let (json, bin) = container::merge_buffers(json, buffers, &self.origins);
-                let bytes = container::write_glb(&json, &bin).map_err(fail)?;
+                let json_bytes = self.json_bytes(&json, false).map_err(fail)?;
+                let bytes = container::write_glb_chunks(json_bytes, &json, &bin).map_err(fail)?;
                 write_atomic(out, &bytes, overwrite)
             }
             OutputKind::Text => {
@@ -709,7 +736,7 @@ impl GltfSource {
                 for (file, i) in &companions {
                     write_atomic(file, &buffers[*i], overwrite)?;
                 }
-                let text = serde_json::to_vec_pretty(&json).map_err(|e| fail(e.to_string()))?;
+                let text = self.json_bytes(&json, true).map_err(fail)?;
                 write_atomic(out, &text, overwrite)
             }
         }
