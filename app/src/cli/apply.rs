@@ -107,11 +107,13 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
     for grab in &args.grab {
         let mut stroke = Stroke::begin(&doc.geometry, shape.clone(), grab.center, None)?;
         stroke.update(&mut doc.geometry, grab.displacement)?;
-        let moved = stroke.num_affected();
-        history.push(stroke.end(&doc.geometry));
+        // a file is not an interactive frame: the field on every vertex, with no cut
+        let (step, _) = stroke.finish(&mut doc.geometry);
+        let moved: usize = step.deltas.iter().map(|d| d.indices.len()).sum();
+        history.push(step);
         writeln!(
             out,
-            "grab at {} by {}: {moved} vertices within reach",
+            "grab at {} by {}: {moved} vertices moved",
             grab.center, grab.displacement
         )?;
     }

@@ -207,8 +207,8 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
             frames.push(update + upload + facing);
         }
         ends.push(time_ms(|| {
+            history.push(stroke.finish(g).0);
             bvh.refit(&g.world_positions, &g.world_triangles);
-            history.push(stroke.end(g));
         }));
     }
     let ext = path

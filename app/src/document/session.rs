@@ -18,10 +18,13 @@ pub struct Pick {
 }
 
 /// What a finished stroke did, for feedback.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StrokeEnd {
     /// See [`Stroke::largest_move_fraction`].
     pub largest_move_fraction: Option<f32>,
+    /// World vertices the exact end rewrote beyond the preview's runs (see
+    /// [`Stroke::finish`]), as sorted runs: what the viewport must upload again.
+    pub changed_runs: Vec<std::ops::Range<u32>>,
 }
 
 /// See the module docs.
@@ -100,17 +103,19 @@ impl Session {
         self.stroke.is_some()
     }
 
-    /// Ends the stroke in progress: refits the BVH and records one undo step. `None` when no
-    /// stroke was in progress.
+    /// Ends the stroke in progress: evaluates it exactly on every vertex, refits the BVH and
+    /// records one undo step. `None` when no stroke was in progress.
     pub fn end_stroke(&mut self) -> Option<StrokeEnd> {
         let stroke = self.stroke.take()?;
-        let end = StrokeEnd {
-            largest_move_fraction: stroke.largest_move_fraction(),
-        };
+        let largest_move_fraction = stroke.largest_move_fraction();
+        let (step, changed_runs) = stroke.finish(&mut self.document.geometry);
         let g = &self.document.geometry;
         self.bvh.refit(&g.world_positions, &g.world_triangles);
-        self.history.push(stroke.end(g));
-        Some(end)
+        self.history.push(step);
+        Some(StrokeEnd {
+            largest_move_fraction,
+            changed_runs,
+        })
     }
 
     /// Undoes the last stroke; false when there is nothing to undo.

@@ -516,6 +516,9 @@ impl Viewport {
                     self.apply_drag(session, d);
                 }
                 if let Some(end) = session.end_stroke() {
+                    if !end.changed_runs.is_empty() {
+                        self.pending.add(Pending::Runs(end.changed_runs.clone()));
+                    }
                     self.notice = small_brush_hint(end, settings.eps(diagonal));
                 }
             }
@@ -868,6 +871,7 @@ mod tests {
     fn a_stroke_that_left_every_vertex_behind_gets_a_hint() {
         let end = |f| StrokeEnd {
             largest_move_fraction: f,
+            changed_runs: Vec::new(),
         };
         let hint = small_brush_hint(end(Some(0.031)), 0.158_2).expect("a hint");
         assert!(

@@ -3,7 +3,7 @@
 use crate::fixtures::fixture;
 use glam::Vec3;
 use kelvin_sculpt::document::history::History;
-use kelvin_sculpt::document::stroke::{FOLD_TOLERANCE, Stroke};
+use kelvin_sculpt::document::stroke::{CULL_TOLERANCE, FOLD_TOLERANCE, Stroke};
 use kelvin_sculpt::document::{Document, Geometry};
 use kelvinlets::{BrushShape, Falloff, Material};
 use proptest::prelude::*;
@@ -42,17 +42,25 @@ fn the_grabbed_vertex_follows_the_drag_and_far_vertices_stay() {
         let moved = g.world_positions[100] - center;
         assert!((moved - d).length() <= 1e-6, "u(c) = {moved}, d = {d}");
     }
-    let step = stroke.end(g);
+    let last = Vec3::new(0.01, 0.05, -0.02);
+    let (step, _) = stroke.finish(g);
     let changed: Vec<usize> = (0..before.len())
         .filter(|&i| before[i] != g.world_positions[i])
         .collect();
     assert_eq!(step.deltas[0].indices.len(), changed.len());
+    // the exact end moves every vertex its field reaches in f32, but a local brush moves few
+    // by more than the preview's tolerance
+    let visible = (0..before.len())
+        .filter(|&i| {
+            before[i].distance(g.world_positions[i]) > CULL_TOLERANCE as f32 * last.length()
+        })
+        .count();
     assert!(
-        changed.len() < before.len() / 2,
-        "a local brush moved {} of {}",
-        changed.len(),
+        visible < before.len() / 2,
+        "a local brush moved {visible} of {}",
         before.len()
     );
+    assert!((g.world_positions[100] - (center + last)).length() <= 1e-6);
 }
 
 /// Grabbing a vertex moves it by the whole drag; grabbing the middle of a face much larger than
@@ -97,7 +105,7 @@ fn linked_instances_follow_a_stroke_on_one_of_them() {
     let center = g.world_positions[off + 2];
     let mut stroke = Stroke::begin(g, shape(0.5, 0.0, 0.0), center, Some(1)).unwrap();
     stroke.update(g, Vec3::new(0.0, 0.0, 0.3)).unwrap();
-    let _ = stroke.end(g);
+    let _ = stroke.finish(g);
     assert!((g.world_positions[off + 2] - (center + Vec3::new(0.0, 0.0, 0.3))).length() < 1e-6);
     // the other instance shows the same local edit in its own frame
     for inst in &g.instances {
@@ -126,7 +134,7 @@ proptest! {
             let mut stroke = Stroke::begin(g, shape(eps, s, l), center, None).unwrap();
             stroke.update(g, Vec3::new(dx, dy, dz) * 0.5).unwrap();
             stroke.update(g, Vec3::new(dx, dy, dz)).unwrap();
-            history.push(stroke.end(g));
+            history.push(stroke.finish(g).0);
         }
         let end = snapshot(g);
         while history.undo(g) {}
@@ -145,7 +153,7 @@ fn the_memory_budget_drops_the_oldest_steps() {
         let center = g.world_positions[k * 97];
         let mut stroke = Stroke::begin(g, shape(0.3, 0.0, 0.0), center, None).unwrap();
         stroke.update(g, Vec3::Y * 0.01).unwrap();
-        history.push(stroke.end(g));
+        history.push(stroke.finish(g).0);
     }
     assert!(history.used_bytes() <= 200_000 || history.undo_len() == 1);
     assert!(history.undo_len() < 20);
@@ -259,4 +267,119 @@ fn fold_runs_hold_every_vertex_that_moves_much() {
         far > before.len() / 2,
         "only {far} vertices outside the fold runs"
     );
+}
+
+/// A grab at a vertex of any instance, with no pick to say which: the copy whose surface is
+/// there moves (and with it every linked copy), on every fixture with linked instances.
+#[test]
+fn a_grab_at_a_world_point_moves_the_instance_whose_surface_is_there() {
+    let mut checked = 0;
+    for rel in crate::fixtures::MESHES {
+        let doc = Document::open(&fixture(rel), &mut |_| {}).unwrap();
+        let g0 = &doc.geometry;
+        for (i, inst) in g0.instances.iter().enumerate() {
+            let linked = g0.instances.iter().filter(|o| o.set == inst.set).count();
+            if linked < 2 {
+                continue;
+            }
+            let n = g0.sets[inst.set].positions.len();
+            let off = inst.world_offset as usize;
+            let world = &g0.world_positions[off..off + n];
+            let (lo, hi) = world
+                .iter()
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &p| {
+                    (l.min(p), h.max(p))
+                });
+            let size = (hi - lo).length().max(1e-6);
+            // the vertex of this instance that is farthest from its box centre (a corner)
+            let mid = (lo + hi) * 0.5;
+            let v = (0..n)
+                .max_by(|&a, &b| world[a].distance(mid).total_cmp(&world[b].distance(mid)))
+                .unwrap();
+            let center = world[v];
+            let d = Vec3::new(0.3, 0.5, -0.2) * (0.05 * size);
+            let mut g = doc.geometry.clone();
+            let mut stroke =
+                Stroke::begin(&g, shape(0.2 * size as f64, 0.0, 1.0), center, None).unwrap();
+            stroke.update(&mut g, d).unwrap();
+            let _ = stroke.finish(&mut g);
+            let tol = 1e-4 * d.length() + 1e-6 * size;
+            let followed = (0..g.world_positions.len()).any(|w| {
+                g0.world_positions[w].distance(center) <= 1e-6 * size
+                    && (g.world_positions[w] - (center + d)).length() <= tol
+            });
+            assert!(
+                followed,
+                "{rel}: a grab at vertex {v} of instance {i} ({}) left it behind",
+                inst.label
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 12, "only {checked} linked instances checked");
+}
+
+/// `apply` and the stroke's end are exact: every vertex of a sphere matches a direct `f64`
+/// evaluation of the brush within `f32` rounding, including those past the preview's radius.
+#[test]
+fn a_finished_stroke_matches_the_f64_field_on_every_vertex() {
+    let n = 96;
+    let mut positions = Vec::new();
+    for i in 0..n {
+        let theta = std::f32::consts::PI * (i as f32 + 0.5) / n as f32;
+        for j in 0..n {
+            let phi = std::f32::consts::TAU * j as f32 / n as f32;
+            positions.push(Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            ));
+        }
+    }
+    let mut triangles = Vec::new();
+    for i in 0..n - 1 {
+        for j in 0..n {
+            let a = (i * n + j) as u32;
+            let b = (i * n + (j + 1) % n) as u32;
+            let (c, d) = (a + n as u32, b + n as u32);
+            triangles.extend([[a, c, b], [b, c, d]]);
+        }
+    }
+    let count = triangles.len();
+    let set = kelvin_sculpt::document::VertexSet::new(positions.clone(), triangles, None);
+    let instance = kelvin_sculpt::document::Instance {
+        set: 0,
+        world_from_local: glam::Mat4::IDENTITY,
+        local_from_world: glam::Mat4::IDENTITY,
+        triangles: 0..count,
+        world_offset: 0,
+        label: "sphere".into(),
+    };
+    for (sharpness, locality) in [(0.0, 2.0), (0.5, 1.5), (1.0, 2.0)] {
+        let mut g = Geometry::new(vec![set.clone()], vec![instance.clone()]);
+        let center = positions[n * n / 2 + 7];
+        let d = Vec3::new(0.1, 0.05, -0.08);
+        let brush_shape = shape(0.1, sharpness, locality);
+        let preview_radius = brush_shape.influence_radius(CULL_TOLERANCE).unwrap() as f32;
+        let mut stroke = Stroke::begin(&g, brush_shape.clone(), center, None).unwrap();
+        stroke.update(&mut g, d).unwrap();
+        let _ = stroke.finish(&mut g);
+        let brush = kelvinlets::GrabBrush::new(brush_shape, center, d).unwrap();
+        let mut beyond = 0;
+        for (p, got) in positions.iter().zip(&g.sets[0].positions) {
+            let want = p.as_dvec3() + brush.displacement_at_f64(p.as_dvec3());
+            // the f32 passes hold 1.5e-6·|d| of the f64 brush, plus rounding of the sum
+            let tol = 2e-6 * d.length() as f64 + 2.0 * f32::EPSILON as f64;
+            let err = (got.as_dvec3() - want).length();
+            assert!(err <= tol, "s={sharpness} l={locality}: {p} off by {err:e}");
+            if p.distance(center) > preview_radius && got != p {
+                beyond += 1;
+            }
+        }
+        // the preview's cut would have left these where they were
+        assert!(
+            beyond > 0,
+            "s={sharpness} l={locality}: nothing past the preview moved"
+        );
+    }
 }
