@@ -211,6 +211,14 @@ fn bench_table_and_bad_arguments() {
     assert_eq!(out.status.code(), Some(2));
     let out = run(&["bench", "--threads", "0"]);
     assert_eq!(out.status.code(), Some(2));
+    // more threads than cores would time the scheduler: refused, saying so
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let too_many = (cores + 1).to_string();
+    for t in ["1000", too_many.as_str()] {
+        let out = run(&["bench", "--vertices", "1000", "--threads", t]);
+        assert_eq!(out.status.code(), Some(2), "--threads {t}");
+        assert!(stderr(&out).contains("logical cores"), "{}", stderr(&out));
+    }
 }
 
 /// The pipeline benchmark runs on a small generated sphere and reports every step, the
@@ -271,7 +279,9 @@ fn render_bench_reports_every_case() {
     };
     let all = row("mesh, back faces culled by the GPU only").0;
     let front = row("mesh").0;
-    assert_eq!(all, 210_816, "the built-in mesh's triangles");
+    // Spot's 5,856 triangles, × 4 (Loop) × 3 × 3 (√3), and 4 more for each of the 2 × 288
+    // UV-seam edges the second √3 step splits in three
+    assert_eq!(all, 5_856 * 36 + 4 * 2 * 288, "the built-in mesh's triangles");
     assert!(
         front > all / 4 && front < all * 3 / 4,
         "{front} of {all} drawn"

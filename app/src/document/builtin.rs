@@ -2,8 +2,9 @@
 //! subdivided to about 100k vertices, dense enough that a small cusped brush shows its point.
 
 use super::morton;
-use super::subdivide::{loop_step, sqrt3_step};
-use super::{Document, Format, LoadError};
+use super::subdivide::{CornerUvs, Seams, loop_step_uv, sqrt3_step_uv};
+use super::{Document, Format, LoadError, Source};
+use std::collections::HashMap;
 use std::fmt::Write;
 use std::path::Path;
 
@@ -13,31 +14,78 @@ const SPOT: &[u8] = include_bytes!("../../../assets/fixtures/spot/spot_quadrangu
 /// The name the default document carries (its title, and the default export name).
 pub const NAME: &str = "spot.obj";
 
-/// Spot after one Loop and two √3 steps: 105,410 vertices and 210,816 triangles, as an OBJ
-/// document (so it exports like any opened OBJ).
+/// Spot after one Loop and two √3 steps (her texture coordinates carried along, seams kept):
+/// about 105k vertices and 211k triangles, as an OBJ document (so it exports like any opened
+/// OBJ, with its UVs).
 pub fn spot() -> Result<Document, LoadError> {
     let path = Path::new(NAME);
     let base = Document::from_bytes(path, Format::Obj, SPOT.to_vec(), &mut |_| {})?;
     let set = &base.geometry.sets[0];
-    let (p, t) = loop_step(&set.positions, &set.triangles);
-    let (p, t) = sqrt3_step(&p, &t);
-    let (p, t) = sqrt3_step(&p, &t);
+    let uvs = corner_uvs(&base, set.triangles.len());
+    let (p, t, uv) = loop_step_uv(&set.positions, &set.triangles, &uvs);
+    let (p, t, uv) = sqrt3_step_uv(&p, &t, &uv, Seams::Keep);
+    let (p, t, uv) = sqrt3_step_uv(&p, &t, &uv, Seams::Trisect);
     // subdivision appends new vertices at the end; laid out along a Morton curve, a brush's
     // neighbourhood is contiguous in memory (faster strokes, fewer upload runs)
-    let (p, t) = morton::reorder(&p, &t);
-    let mut text = String::with_capacity(p.len() * 40 + t.len() * 24);
+    let (p, t, uv) = morton::reorder_with(&p, &t, &uv);
+    // one vt line per distinct coordinate, in order of first use
+    let mut vt_index: HashMap<[u32; 2], usize> = HashMap::new();
+    let mut vts: Vec<[f32; 2]> = Vec::new();
+    let corners: Vec<[usize; 3]> = uv
+        .iter()
+        .map(|c| {
+            c.map(|x| {
+                *vt_index.entry(x.map(f32::to_bits)).or_insert_with(|| {
+                    vts.push(x);
+                    vts.len() - 1
+                })
+            })
+        })
+        .collect();
+    let mut text = String::with_capacity(p.len() * 40 + vts.len() * 24 + t.len() * 40);
     text.push_str(
         "# Spot by Keenan Crane (public domain), subdivided by Kelvin Sculpt:\n\
-         # one Loop and two sqrt(3) steps of spot_quadrangulated.obj, turned to face +z,\n\
-         # vertices in Morton order\n",
+         # one Loop and two sqrt(3) steps of spot_quadrangulated.obj (UV seams kept),\n\
+         # turned to face +z, vertices in Morton order\n",
     );
     // Spot looks down −z; turned half a turn about y she faces +z, glTF's "front", which is
     // where the camera starts
     for v in &p {
         let _ = writeln!(text, "v {} {} {}", -v.x, v.y, -v.z);
     }
-    for [a, b, c] in &t {
-        let _ = writeln!(text, "f {} {} {}", a + 1, b + 1, c + 1);
+    for [u, v] in &vts {
+        let _ = writeln!(text, "vt {u} {v}");
+    }
+    for ([a, b, c], [ta, tb, tc]) in t.iter().zip(&corners) {
+        let _ = writeln!(
+            text,
+            "f {}/{} {}/{} {}/{}",
+            a + 1,
+            ta + 1,
+            b + 1,
+            tb + 1,
+            c + 1,
+            tc + 1
+        );
     }
     Document::from_bytes(path, Format::Obj, text.into_bytes(), &mut |_| {})
+}
+
+/// Each triangle's corner texture coordinates (0, 0 where a corner has none).
+fn corner_uvs(doc: &Document, num_triangles: usize) -> CornerUvs {
+    let Source::Obj(src) = &doc.source else {
+        return vec![[[0.0; 2]; 3]; num_triangles];
+    };
+    let Some(tc) = src.corner_texcoords() else {
+        return vec![[[0.0; 2]; 3]; num_triangles];
+    };
+    tc.corners
+        .iter()
+        .map(|c| {
+            c.map(|i| {
+                i.and_then(|i| tc.texcoords.get(i as usize).copied())
+                    .unwrap_or([0.0; 2])
+            })
+        })
+        .collect()
 }

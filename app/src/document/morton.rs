@@ -34,6 +34,16 @@ pub fn codes(points: impl Iterator<Item = Vec3> + Clone) -> Vec<u32> {
 /// Renumbers a mesh's vertices along a Morton curve and orders its triangles by their
 /// vertices, so that neighbours in space are neighbours in memory (the same mesh).
 pub fn reorder(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let (p, t, _) = reorder_with(positions, triangles, &vec![(); triangles.len()]);
+    (p, t)
+}
+
+/// [`reorder`], carrying a value per triangle (its corners' texture coordinates) along.
+pub fn reorder_with<T: Copy>(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    per_triangle: &[T],
+) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<T>) {
     let code = codes(positions.iter().copied());
     let mut order: Vec<u32> = (0..positions.len() as u32).collect();
     order.sort_by_key(|&v| (code[v as usize], v));
@@ -42,15 +52,19 @@ pub fn reorder(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<Vec3>, Vec<[u
         new_index[old as usize] = new as u32;
     }
     let new_positions = order.iter().map(|&v| positions[v as usize]).collect();
-    let mut new_triangles: Vec<[u32; 3]> = triangles
+    let renumbered: Vec<[u32; 3]> = triangles
         .iter()
         .map(|t| t.map(|v| new_index[v as usize]))
         .collect();
-    new_triangles.sort_by_key(|t| {
+    let mut tri_order: Vec<usize> = (0..triangles.len()).collect();
+    tri_order.sort_by_key(|&i| {
+        let t = renumbered[i];
         let smallest = *t.iter().min().unwrap_or(&0);
-        (smallest, *t)
+        (smallest, t)
     });
-    (new_positions, new_triangles)
+    let new_triangles = tri_order.iter().map(|&i| renumbered[i]).collect();
+    let carried = tri_order.iter().map(|&i| per_triangle[i]).collect();
+    (new_positions, new_triangles, carried)
 }
 
 #[cfg(test)]

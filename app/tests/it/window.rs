@@ -48,6 +48,15 @@ fn positions(app: &SculptApp) -> Vec<[u32; 3]> {
         .collect()
 }
 
+/// Each triangle corner's world position, in triangle order: what a file that splits vertices
+/// along UV seams (an OBJ written as glTF) keeps of the mesh.
+fn corner_positions(g: &kelvin_sculpt::document::Geometry) -> Vec<[u32; 3]> {
+    g.world_triangles
+        .iter()
+        .flat_map(|t| t.map(|v| g.world_positions[v as usize].to_array().map(f32::to_bits)))
+        .collect()
+}
+
 /// The screen point over the middle of the mesh's front.
 pub fn over_the_mesh(app: &SculptApp) -> Pos2 {
     let g = &app.session().expect("a mesh is open").document.geometry;
@@ -148,7 +157,7 @@ fn export_from_the_window_writes_a_glb_that_reopens_with_the_edit() {
     let mut harness = app_harness();
     let at = over_the_mesh(harness.state());
     drag(&mut harness, at, at + egui::vec2(30.0, -40.0));
-    let edited = positions(harness.state());
+    let edited = corner_positions(&harness.state().session().unwrap().document.geometry);
     let dir = std::env::temp_dir().join(format!("kelvin-window-export-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -175,13 +184,11 @@ fn export_from_the_window_writes_a_glb_that_reopens_with_the_edit() {
     );
     assert!(!harness.state().title().ends_with('•'));
     let back = kelvin_sculpt::document::Document::open(&out, &mut |_| {}).unwrap();
-    let reread: Vec<[u32; 3]> = back
-        .geometry
-        .world_positions
-        .iter()
-        .map(|p| p.to_array().map(f32::to_bits))
-        .collect();
-    assert_eq!(reread, edited, "the GLB holds the edited mesh, bit for bit");
+    assert_eq!(
+        corner_positions(&back.geometry),
+        edited,
+        "the GLB holds the edited mesh, bit for bit"
+    );
     // Export again to the same file asks before replacing; Ctrl+S re-exports without asking
     harness.key_press_modifiers(Modifiers::COMMAND, Key::S);
     harness.run();
