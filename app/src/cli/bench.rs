@@ -129,10 +129,20 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         let mesh = (mesh.as_os_str() != "generated").then_some(mesh.as_path());
         return super::mesh_bench::run(mesh, args.vertices, out);
     }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = match args.threads {
         Some(0) => return Err(BadArguments("--threads must be at least 1".into()).into()),
+        // more workers than logical cores take turns on them: the table would time the
+        // scheduler's time slices, not the passes
+        Some(t) if t > cores => {
+            return Err(BadArguments(format!(
+                "--threads {t}: this machine has {cores} logical cores, and more threads than \
+                 cores measure the scheduler's time-slicing, not the passes (use 1 to {cores})"
+            ))
+            .into());
+        }
         Some(t) => t,
-        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        None => cores,
     };
     let results = measure(args.vertices, threads)?;
     if args.json {
