@@ -74,7 +74,9 @@ pub fn tool_available(tool: &str, probe: &[&str]) -> bool {
             std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
             "{tool} is required (KELVIN_REQUIRE_TOOLS=1) but was not found"
         );
-        println!("skipped: {tool} not found (install it, or set KELVIN_REQUIRE_TOOLS=1 to fail)");
+        say_uncaptured(&format!(
+            "skipped: {tool} not found (install it, or set KELVIN_REQUIRE_TOOLS=1 to fail)"
+        ));
     }
     found
 }
@@ -94,24 +96,23 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// The glTF-Validator's report (`issues` object) for `file`, or `None` when the validator is
-/// not installed (`npm ci --prefix tests/validator`), which [`tool_available`] reports.
+/// The glTF-Validator's report (`issues` object) for `file`, or `None` when it cannot be had
+/// here (no Node.js, or no npm to install it with), which is said on the test output.
 pub fn validate(file: &std::path::Path) -> Option<serde_json::Value> {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("validator");
-    let installed = dir.join("node_modules/gltf-validator").exists();
-    if !installed || !tool_available("node", &["--version"]) {
-        if installed {
-            return None;
-        }
+    if !validator_ready() {
         assert!(
             std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
-            "gltf-validator is required (KELVIN_REQUIRE_TOOLS=1): run npm ci --prefix tests/validator"
+            "gltf-validator is required (KELVIN_REQUIRE_TOOLS=1): install Node.js and npm, then \
+             npm ci --prefix tests/validator"
         );
-        println!("skipped: gltf-validator not installed (npm ci --prefix tests/validator)");
+        say_uncaptured(&format!(
+            "skipped the glTF-Validator check of {}: {VALIDATOR_MISSING}",
+            file.display()
+        ));
         return None;
     }
     let out = Command::new("node")
-        .arg(dir.join("validate.mjs"))
+        .arg(validator_dir().join("validate.mjs"))
         .arg(file)
         .output()
         .expect("node runs");
@@ -122,4 +123,70 @@ pub fn validate(file: &std::path::Path) -> Option<serde_json::Value> {
         stderr(&out)
     );
     Some(serde_json::from_slice(&out.stdout).expect("the validator prints JSON"))
+}
+
+/// What a skipped validator check tells the person running the tests.
+pub const VALIDATOR_MISSING: &str = "the Khronos glTF-Validator needs Node.js and npm \
+    (e.g. apt-get install nodejs npm); the tests install it from tests/validator's lock file";
+
+fn validator_dir() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("validator")
+}
+
+/// Whether the validator can run: installed, or installed now from the lock file
+/// (`npm ci --prefix tests/validator`) where npm is present. One install per machine at a
+/// time: test processes running side by side wait on a lock file.
+pub fn validator_ready() -> bool {
+    static READY: OnceLock<bool> = OnceLock::new();
+    *READY.get_or_init(|| {
+        let dir = validator_dir();
+        let installed = || {
+            dir.join("node_modules/gltf-validator/package.json")
+                .exists()
+        };
+        let node = Command::new("node")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !node {
+            return false;
+        }
+        if installed() {
+            return true;
+        }
+        let npm = Command::new("npm")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !npm {
+            return false;
+        }
+        let Ok(lock) = std::fs::File::create(dir.join(".install.lock")) else {
+            return false;
+        };
+        if lock.lock().is_err() {
+            return false;
+        }
+        if !installed() {
+            say_uncaptured("installing the glTF-Validator: npm ci --prefix tests/validator");
+            let out = Command::new("npm")
+                .args(["ci", "--no-audit", "--no-fund", "--prefix"])
+                .arg(&dir)
+                .output();
+            if let Ok(out) = &out
+                && !out.status.success()
+            {
+                say_uncaptured(&format!("npm ci failed: {}", stderr(out)));
+            }
+        }
+        let _ = lock.unlock();
+        installed()
+    })
+}
+
+/// Writes a line to stderr past the test harness's output capture (which takes only
+/// `print!`/`eprint!`), so that a skipped check shows in a plain `cargo test`.
+pub fn say_uncaptured(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "note: {line}");
 }

@@ -1,7 +1,10 @@
 //! `info` and `apply` on the real fixtures, with every glTF export checked by the Khronos
 //! glTF-Validator.
 
-use kelvin_e2e::{fixture, run, scratch, stderr, stdout, validate};
+use kelvin_e2e::{
+    VALIDATOR_MISSING, fixture, run, say_uncaptured, scratch, stderr, stdout, validate,
+    validator_ready,
+};
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -20,6 +23,41 @@ const GLTF: &[&str] = &[
     "TextureTransformTest/glTF/TextureTransformTest.gltf",
     "CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb",
 ];
+
+/// The validator checks of this file ran (the validator is installed from its lock file where
+/// npm is present), or the test output says, past the harness's capture, that they were
+/// skipped and how to get them. Where it runs, it tells a valid file from a broken one.
+#[test]
+fn the_validator_checks_run_or_the_output_says_why_not() {
+    if !validator_ready() {
+        assert!(
+            std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
+            "gltf-validator is required (KELVIN_REQUIRE_TOOLS=1): {VALIDATOR_MISSING}"
+        );
+        say_uncaptured(&format!(
+            "SKIPPED every glTF-Validator check of this run: {VALIDATOR_MISSING}"
+        ));
+        return;
+    }
+    let good = validate(&fixture("Box/glTF-Binary/Box.glb")).expect("validator ready");
+    assert_eq!(good["numErrors"], 0, "{good:#}");
+    let dir = scratch("validator-probe");
+    let broken = dir.join("broken.gltf");
+    // an accessor past the end of its buffer view
+    std::fs::write(
+        &broken,
+        r#"{"asset":{"version":"2.0"},"buffers":[{"byteLength":4,"uri":"data:application/octet-stream;base64,AAAAAA=="}],
+"bufferViews":[{"buffer":0,"byteLength":4}],
+"accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[0,0,0]}],
+"meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}],"scene":0}"#,
+    )
+    .expect("scratch is writable");
+    let bad = validate(&broken).expect("validator ready");
+    assert!(
+        bad["numErrors"].as_u64().is_some_and(|n| n > 0),
+        "the validator passed a broken file: {bad:#}"
+    );
+}
 
 fn info(path: &Path) -> Value {
     let out = run(&["info", "--json", path.to_str().expect("utf-8 path")]);
