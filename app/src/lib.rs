@@ -6,5 +6,6 @@
 
 pub mod cli;
 pub mod document;
+pub mod fuzzing;
 pub mod render;
 pub mod ui;

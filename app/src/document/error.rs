@@ -43,6 +43,10 @@ pub enum LoadErrorKind {
     /// Nothing in the file can be sculpted.
     #[error("the file has no triangles to sculpt")]
     NoTriangles,
+    /// The reader itself failed (a panic caught on the loader thread): a bug, not the file's
+    /// fault, reported instead of taking the window down.
+    #[error("Kelvin Sculpt failed while reading it (a bug, please report it): {0}")]
+    Internal(String),
 }
 
 impl LoadError {

@@ -3,7 +3,7 @@
 //! where no native dialog can open, as under Xvfb) and a Browse button for the native one.
 
 use crate::document::session::Session;
-use crate::document::{Document, Format, LoadError};
+use crate::document::{Document, Format, LoadError, LoadErrorKind};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -20,12 +20,25 @@ pub struct Loading {
 impl Loading {
     /// Starts reading `path` on a worker thread.
     pub fn start(path: PathBuf) -> Self {
+        Self::start_with(path, |p, progress| {
+            Document::open(p, progress).map(Session::new)
+        })
+    }
+
+    /// Starts `load` on a worker thread. A panic in it comes back as an error naming the file
+    /// (the window, its current mesh and its unsaved sculpt stay).
+    fn start_with(
+        path: PathBuf,
+        load: impl FnOnce(&Path, &mut dyn FnMut(f32)) -> Result<Session, LoadError> + Send + 'static,
+    ) -> Self {
         let progress = Arc::new(AtomicU32::new(0));
         let (tx, rx) = channel();
         let (p, prog) = (path.clone(), progress.clone());
         std::thread::spawn(move || {
-            let doc = Document::open(&p, &mut |f| prog.store(f.to_bits(), Ordering::Relaxed));
-            let _ = tx.send(doc.map(Session::new));
+            let result = guarded(&p, || {
+                load(&p, &mut |f| prog.store(f.to_bits(), Ordering::Relaxed))
+            });
+            let _ = tx.send(result);
         });
         Self {
             path,
@@ -50,6 +63,18 @@ impl Loading {
             }
         }
     }
+}
+
+/// Runs `load`, turning a panic in it into a [`LoadErrorKind::Internal`] error for `path`.
+fn guarded<T>(path: &Path, load: impl FnOnce() -> Result<T, LoadError>) -> Result<T, LoadError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(load)).unwrap_or_else(|payload| {
+        let why = payload
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_owned())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic without a message".into());
+        Err(LoadError::new(path, LoadErrorKind::Internal(why)))
+    })
 }
 
 /// A failed load, said twice: for the status bar, the file's name first (a long path at the
@@ -594,6 +619,60 @@ pub fn dialog_ui(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Waits (up to ten seconds) for a load started with [`Loading::start_with`] to finish.
+    fn finish(loading: &Loading) -> Result<Session, LoadFailure> {
+        for _ in 0..1000 {
+            if let Some(r) = loading.poll() {
+                return r;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        panic!("the load did not finish");
+    }
+
+    #[test]
+    fn a_panic_on_the_loader_thread_comes_back_as_an_error_naming_the_file() {
+        let path = PathBuf::from("/models/broken scan.glb");
+        let loading = Loading::start_with(path, |_, progress| {
+            progress(0.5);
+            panic!("index 7 out of range for slice of length 3");
+        });
+        let failure = finish(&loading).map(|_| ()).expect_err("the load panicked");
+        assert!(
+            failure
+                .short
+                .starts_with("broken scan.glb: Kelvin Sculpt failed while reading it"),
+            "{}",
+            failure.short
+        );
+        assert!(
+            failure
+                .full
+                .contains("index 7 out of range for slice of length 3")
+                && failure.full.contains("/models/broken scan.glb"),
+            "{}",
+            failure.full
+        );
+    }
+
+    #[test]
+    fn a_load_that_does_not_panic_is_passed_through() {
+        let dir = std::env::temp_dir().join(format!("ks-loader-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("scratch folder");
+        let path = dir.join("tri.obj");
+        std::fs::write(&path, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").expect("scratch file");
+        let session = finish(&Loading::start(path.clone())).expect("a triangle loads");
+        assert_eq!(session.document.geometry.world_triangles.len(), 1);
+        let missing = finish(&Loading::start(dir.join("missing.obj")))
+            .map(|_| ())
+            .expect_err("a missing file");
+        assert!(
+            missing.short.starts_with("missing.obj: cannot read"),
+            "{}",
+            missing.short
+        );
+    }
 
     #[test]
     fn the_open_dialog_lists_folders_then_mesh_files() {

@@ -6,6 +6,8 @@
 mod builtin;
 mod document;
 mod fixtures;
+mod fuzz_corpus;
+mod hostile;
 mod panel;
 mod snapshots;
 mod strokes;

@@ -73,12 +73,33 @@ fn decode_index(bytes: &[u8], component_type: u64) -> u32 {
     }
 }
 
+/// A file number as a `usize`, or an error naming it (a `u64` may not fit on 32-bit targets).
+fn size(value: u64, what: &str) -> Result<usize, AccessorError> {
+    usize::try_from(value).map_err(|_| format!("{what} {value} is too large"))
+}
+
+/// An optional non-negative integer field, as a `usize` (0 when absent).
+fn offset_field(v: &Value, key: &str) -> Result<usize, AccessorError> {
+    get_u64(v, key).map_or(Ok(0), |x| size(x, key))
+}
+
 /// Where an element array lives: the bytes of its buffer view, its stride and offset.
 struct View<'a> {
     bytes: &'a [u8],
     stride: usize,
 }
 
+impl View<'_> {
+    /// The bytes of element `i` onwards (in bounds for every `i < count` checked by [`view`]).
+    fn element(&self, i: usize) -> &[u8] {
+        &self.bytes[i * self.stride..]
+    }
+}
+
+/// The checked view of `count` elements of `element_size` bytes at `offset` in bufferView
+/// `view_index`: every number is checked against the bytes that really exist, with checked
+/// arithmetic, so a `count` of 2³¹ over a 24-vertex buffer is an error before anything is
+/// allocated from it.
 fn view<'a>(
     json: &Value,
     buffers: &'a [Vec<u8>],
@@ -89,15 +110,22 @@ fn view<'a>(
 ) -> Result<View<'a>, AccessorError> {
     let bv = json
         .get("bufferViews")
-        .and_then(|v| v.get(view_index as usize))
+        .and_then(|v| v.get(usize::try_from(view_index).ok()?))
         .ok_or_else(|| format!("bufferView {view_index} does not exist"))?;
     let buffer = get_u64(bv, "buffer").ok_or("bufferView without a buffer")?;
-    let data = buffers
-        .get(buffer as usize)
+    let data = usize::try_from(buffer)
+        .ok()
+        .and_then(|b| buffers.get(b))
         .ok_or_else(|| format!("bufferView {view_index} refers to missing buffer {buffer}"))?;
-    let start = get_u64(bv, "byteOffset").unwrap_or(0) as usize;
-    let len = get_u64(bv, "byteLength").ok_or("bufferView without byteLength")? as usize;
-    let stride = get_u64(bv, "byteStride").map_or(element_size, |s| s as usize);
+    let start = offset_field(bv, "byteOffset")?;
+    let len = size(
+        get_u64(bv, "byteLength").ok_or("bufferView without byteLength")?,
+        "byteLength",
+    )?;
+    let stride = match get_u64(bv, "byteStride") {
+        Some(s) => size(s, "byteStride")?,
+        None => element_size,
+    };
     if stride < element_size && count > 1 {
         return Err(format!(
             "bufferView {view_index} has byteStride {stride} < element size {element_size}"
@@ -112,19 +140,19 @@ fn view<'a>(
     })?;
     let bytes = &data[start..end];
     if count > 0 {
-        let needed = offset
-            .checked_add(
-                (count - 1)
-                    .checked_mul(stride)
-                    .ok_or("accessor too large")?,
-            )
-            .and_then(|n| n.checked_add(element_size))
-            .ok_or("accessor too large")?;
-        if needed > bytes.len() {
-            return Err(format!(
-                "accessor needs {needed} bytes of bufferView {view_index}, which has {}",
-                bytes.len()
-            ));
+        let needed = (count - 1)
+            .checked_mul(stride)
+            .and_then(|n| n.checked_add(offset))
+            .and_then(|n| n.checked_add(element_size));
+        match needed {
+            Some(needed) if needed <= bytes.len() => {}
+            _ => {
+                return Err(format!(
+                    "accessor of {count} elements of {element_size} bytes (stride {stride}, \
+                     offset {offset}) needs more than the {} bytes of bufferView {view_index}",
+                    bytes.len()
+                ));
+            }
         }
     }
     Ok(View {
@@ -140,103 +168,193 @@ pub fn accessor(json: &Value, index: usize) -> Result<&Value, AccessorError> {
         .ok_or_else(|| format!("accessor {index} does not exist"))
 }
 
+/// The parts of an accessor that say where its elements are.
+struct Layout<'a> {
+    acc: &'a Value,
+    kind: &'a str,
+    component_type: u64,
+    component_size: usize,
+    components: usize,
+    count: usize,
+}
+
+impl Layout<'_> {
+    fn element_size(&self) -> usize {
+        self.component_size * self.components
+    }
+}
+
+fn layout(acc: &Value) -> Result<Layout<'_>, AccessorError> {
+    let component_type = get_u64(acc, "componentType").ok_or("accessor without componentType")?;
+    let kind = acc
+        .get("type")
+        .and_then(Value::as_str)
+        .ok_or("accessor without type")?;
+    let count = size(
+        get_u64(acc, "count").ok_or("accessor without count")?,
+        "count",
+    )?;
+    Ok(Layout {
+        acc,
+        kind,
+        component_type,
+        component_size: component_size(component_type)?,
+        components: num_components(kind)?,
+        count,
+    })
+}
+
+/// The dense elements of an accessor (its bufferView), or `None` for one without a bufferView
+/// (all zeros, as the spec says). Such zeros are backed by no bytes at all, so their size is
+/// limited to what the file's buffers hold: a file cannot make us allocate more than it could
+/// have stored.
+fn dense<'a>(
+    json: &Value,
+    buffers: &'a [Vec<u8>],
+    index: usize,
+    l: &Layout<'_>,
+) -> Result<Option<View<'a>>, AccessorError> {
+    match get_u64(l.acc, "bufferView") {
+        Some(bv) => {
+            let offset = offset_field(l.acc, "byteOffset")?;
+            view(json, buffers, bv, offset, l.element_size(), l.count).map(Some)
+        }
+        None => {
+            let held: usize = buffers.iter().map(Vec::len).sum();
+            match l.count.checked_mul(l.element_size()) {
+                Some(bytes) if bytes <= held => Ok(None),
+                _ => Err(format!(
+                    "accessor {index} has no bufferView and {} elements, more than the file's \
+                     buffers ({held} bytes) could hold",
+                    l.count
+                )),
+            }
+        }
+    }
+}
+
+/// An accessor's sparse substitutions: `(element index, bytes of its new value)` for each,
+/// every one checked in range; empty when it is not sparse.
+fn sparse_entries<'a>(
+    json: &Value,
+    buffers: &'a [Vec<u8>],
+    l: &Layout<'_>,
+) -> Result<Vec<(usize, &'a [u8])>, AccessorError> {
+    let Some(sparse) = l.acc.get("sparse") else {
+        return Ok(Vec::new());
+    };
+    let n = size(
+        get_u64(sparse, "count").ok_or("sparse without count")?,
+        "sparse count",
+    )?;
+    if n > l.count {
+        return Err(format!(
+            "sparse count {n} is larger than the accessor's count {}",
+            l.count
+        ));
+    }
+    let idx = sparse.get("indices").ok_or("sparse without indices")?;
+    let vals = sparse.get("values").ok_or("sparse without values")?;
+    let ict = get_u64(idx, "componentType").ok_or("sparse indices without componentType")?;
+    if !matches!(ict, 5121 | 5123 | 5125) {
+        return Err(format!(
+            "sparse indices have componentType {ict}, not an unsigned integer"
+        ));
+    }
+    let ics = component_size(ict)?;
+    let iv = view(
+        json,
+        buffers,
+        get_u64(idx, "bufferView").ok_or("sparse indices without bufferView")?,
+        offset_field(idx, "byteOffset")?,
+        ics,
+        n,
+    )?;
+    let es = l.element_size();
+    let vv = view(
+        json,
+        buffers,
+        get_u64(vals, "bufferView").ok_or("sparse values without bufferView")?,
+        offset_field(vals, "byteOffset")?,
+        es,
+        n,
+    )?;
+    // sparse index and value arrays are tightly packed, whatever the views' byteStride
+    (0..n)
+        .map(|k| {
+            let target = decode_index(&iv.bytes[k * ics..], ict) as usize;
+            if target >= l.count {
+                return Err(format!(
+                    "sparse index {target} out of range (count {})",
+                    l.count
+                ));
+            }
+            Ok((target, &vv.bytes[k * es..(k + 1) * es]))
+        })
+        .collect()
+}
+
 /// Reads accessor `index` as `count × N` floats (dequantised, sparse applied).
 pub fn read_f32<const N: usize>(
     json: &Value,
     buffers: &[Vec<u8>],
     index: usize,
 ) -> Result<Vec<[f32; N]>, AccessorError> {
-    let acc = accessor(json, index)?;
-    let ct = get_u64(acc, "componentType").ok_or("accessor without componentType")?;
-    let kind = acc
-        .get("type")
-        .and_then(Value::as_str)
-        .ok_or("accessor without type")?;
-    if num_components(kind)? != N {
+    let l = layout(accessor(json, index)?)?;
+    if l.components != N {
         return Err(format!(
-            "accessor {index} is {kind}, expected {N} components"
+            "accessor {index} is {}, expected {N} components",
+            l.kind
         ));
     }
-    let count = get_u64(acc, "count").ok_or("accessor without count")? as usize;
-    let normalized = acc
+    let (ct, cs) = (l.component_type, l.component_size);
+    let normalized = l
+        .acc
         .get("normalized")
         .and_then(Value::as_bool)
         .unwrap_or(false);
-    let cs = component_size(ct)?;
-    let mut out = vec![[0.0f32; N]; count];
-    if let Some(bv) = get_u64(acc, "bufferView") {
-        let offset = get_u64(acc, "byteOffset").unwrap_or(0) as usize;
-        let v = view(json, buffers, bv, offset, cs * N, count)?;
-        for (i, el) in out.iter_mut().enumerate() {
-            let base = i * v.stride;
-            for (c, x) in el.iter_mut().enumerate() {
-                *x = decode(&v.bytes[base + c * cs..], ct, normalized);
-            }
-        }
-    }
-    if let Some(sparse) = acc.get("sparse") {
-        let n = get_u64(sparse, "count").ok_or("sparse without count")? as usize;
-        let idx = sparse.get("indices").ok_or("sparse without indices")?;
-        let vals = sparse.get("values").ok_or("sparse without values")?;
-        let ict = get_u64(idx, "componentType").ok_or("sparse indices without componentType")?;
-        let ics = component_size(ict)?;
-        let iv = view(
-            json,
-            buffers,
-            get_u64(idx, "bufferView").ok_or("sparse indices without bufferView")?,
-            get_u64(idx, "byteOffset").unwrap_or(0) as usize,
-            ics,
-            n,
-        )?;
-        let vv = view(
-            json,
-            buffers,
-            get_u64(vals, "bufferView").ok_or("sparse values without bufferView")?,
-            get_u64(vals, "byteOffset").unwrap_or(0) as usize,
-            cs * N,
-            n,
-        )?;
-        for k in 0..n {
-            // sparse index and value arrays are tightly packed
-            let target = decode_index(&iv.bytes[k * ics..], ict) as usize;
-            let el = out
-                .get_mut(target)
-                .ok_or_else(|| format!("sparse index {target} out of range (count {count})"))?;
-            for (c, x) in el.iter_mut().enumerate() {
-                *x = decode(&vv.bytes[k * cs * N + c * cs..], ct, normalized);
-            }
-        }
+    let element = |bytes: &[u8]| -> [f32; N] {
+        std::array::from_fn(|c| decode(&bytes[c * cs..], ct, normalized))
+    };
+    // every check, dense and sparse, before the first allocation sized by `count`
+    let dense = dense(json, buffers, index, &l)?;
+    let sparse = sparse_entries(json, buffers, &l)?;
+    let mut out: Vec<[f32; N]> = match dense {
+        Some(v) => (0..l.count).map(|i| element(v.element(i))).collect(),
+        None => vec![[0.0; N]; l.count],
+    };
+    for (target, bytes) in sparse {
+        out[target] = element(bytes);
     }
     Ok(out)
 }
 
-/// Reads an index accessor (u8, u16 or u32 scalars).
+/// Reads an index accessor (u8, u16 or u32 scalars), sparse substitutions applied.
 pub fn read_indices(
     json: &Value,
     buffers: &[Vec<u8>],
     index: usize,
 ) -> Result<Vec<u32>, AccessorError> {
-    let acc = accessor(json, index)?;
-    let ct = get_u64(acc, "componentType").ok_or("accessor without componentType")?;
-    if !matches!(ct, 5121 | 5123 | 5125) {
+    let l = layout(accessor(json, index)?)?;
+    let ct = l.component_type;
+    if !matches!(ct, 5121 | 5123 | 5125) || l.components != 1 {
         return Err(format!(
-            "index accessor {index} has componentType {ct}, not an unsigned integer"
+            "index accessor {index} is {} of componentType {ct}, not unsigned integer scalars",
+            l.kind
         ));
     }
-    if acc.get("sparse").is_some() {
-        // sparse indices are legal but unusual; decode through the float path is lossy for u32
-        return Err(format!(
-            "index accessor {index} is sparse, which is not supported"
-        ));
+    let dense = dense(json, buffers, index, &l)?;
+    let sparse = sparse_entries(json, buffers, &l)?;
+    let mut out: Vec<u32> = match dense {
+        Some(v) => (0..l.count)
+            .map(|i| decode_index(v.element(i), ct))
+            .collect(),
+        None => vec![0; l.count],
+    };
+    for (target, bytes) in sparse {
+        out[target] = decode_index(bytes, ct);
     }
-    let count = get_u64(acc, "count").ok_or("accessor without count")? as usize;
-    let cs = component_size(ct)?;
-    let bv = get_u64(acc, "bufferView").ok_or("index accessor without bufferView")?;
-    let offset = get_u64(acc, "byteOffset").unwrap_or(0) as usize;
-    let v = view(json, buffers, bv, offset, cs, count)?;
-    Ok((0..count)
-        .map(|i| decode_index(&v.bytes[i * v.stride..], ct))
-        .collect())
+    Ok(out)
 }
 
 /// Whether accessor `index` can be overwritten in place with float32 data of N components.

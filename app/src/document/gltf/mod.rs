@@ -10,12 +10,13 @@
 mod accessor;
 mod container;
 pub mod fresh;
+mod nodes;
 pub mod test_util;
 
 use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
 use super::save::{check_target, folder_of, output_stem, write_atomic};
-use glam::{Mat4, Quat, Vec3, Vec4};
+use glam::{Vec3, Vec4};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -80,34 +81,6 @@ fn string_list(json: &Value, key: &str) -> Vec<String> {
         .filter_map(Value::as_str)
         .map(str::to_owned)
         .collect()
-}
-
-/// Local transform of a node: its matrix, or T·R·S.
-fn node_transform(node: &Value) -> Result<Mat4, String> {
-    let floats = |key: &str, n: usize| -> Result<Option<Vec<f32>>, String> {
-        match node.get(key) {
-            None => Ok(None),
-            Some(v) => {
-                let xs: Option<Vec<f32>> = v.as_array().map(|a| {
-                    a.iter()
-                        .filter_map(Value::as_f64)
-                        .map(|x| x as f32)
-                        .collect()
-                });
-                match xs {
-                    Some(xs) if xs.len() == n && xs.iter().all(|x| x.is_finite()) => Ok(Some(xs)),
-                    _ => Err(format!("node {key} must be {n} finite numbers")),
-                }
-            }
-        }
-    };
-    if let Some(m) = floats("matrix", 16)? {
-        return Ok(Mat4::from_cols_slice(&m));
-    }
-    let t = floats("translation", 3)?.map_or(Vec3::ZERO, |v| Vec3::from_slice(&v));
-    let r = floats("rotation", 4)?.map_or(Quat::IDENTITY, |v| Quat::from_slice(&v).normalize());
-    let s = floats("scale", 3)?.map_or(Vec3::ONE, |v| Vec3::from_slice(&v));
-    Ok(Mat4::from_scale_rotation_translation(s, r, t))
 }
 
 /// Triangles of a primitive (strips and fans converted); `None` for points and lines.
@@ -241,37 +214,7 @@ fn build_geometry(
     let bad = |why: String| LoadError::malformed(path, why);
     let nodes = array(json, "nodes");
     let meshes = array(json, "meshes");
-    // the nodes to place: the default scene's (or every scene's), else every root node
-    let mut roots: Vec<usize> = Vec::new();
-    let scenes = array(json, "scenes");
-    if !scenes.is_empty() {
-        let chosen: Vec<&Value> = match get_u64(json, "scene") {
-            Some(s) => vec![
-                scenes
-                    .get(s as usize)
-                    .ok_or_else(|| bad(format!("scene {s} does not exist")))?,
-            ],
-            None => scenes.iter().collect(),
-        };
-        for scene in chosen {
-            roots.extend(
-                array(scene, "nodes")
-                    .iter()
-                    .filter_map(Value::as_u64)
-                    .map(|n| n as usize),
-            );
-        }
-    } else {
-        let mut is_child = vec![false; nodes.len()];
-        for n in nodes {
-            for c in array(n, "children").iter().filter_map(Value::as_u64) {
-                if let Some(flag) = is_child.get_mut(c as usize) {
-                    *flag = true;
-                }
-            }
-        }
-        roots = (0..nodes.len()).filter(|&i| !is_child[i]).collect();
-    }
+    let placed = nodes::placed(json).map_err(bad)?;
     let mut sets: Vec<PendingSet> = Vec::new();
     let mut set_of_accessor: HashMap<usize, usize> = HashMap::new();
     let mut tri_lists: HashMap<(usize, Option<u64>, u64), std::ops::Range<usize>> = HashMap::new();
@@ -280,27 +223,8 @@ fn build_geometry(
     let mut instances = Vec::new();
     let mut instance_material: Vec<Option<u32>> = Vec::new();
     let mut instance_texcoords: Vec<Option<usize>> = Vec::new();
-    // depth-first in file order: sets and instances are numbered as the scene lists them
-    let mut stack: Vec<(usize, Mat4, usize)> = roots
-        .into_iter()
-        .rev()
-        .map(|r| (r, Mat4::IDENTITY, 0))
-        .collect();
-    while let Some((n, parent, depth)) = stack.pop() {
-        if depth > 1000 {
-            return Err(bad("the node hierarchy has a cycle".into()));
-        }
-        let node = nodes
-            .get(n)
-            .ok_or_else(|| bad(format!("node {n} does not exist")))?;
-        let world = parent * node_transform(node).map_err(|e| bad(format!("node {n}: {e}")))?;
-        for c in array(node, "children")
-            .iter()
-            .rev()
-            .filter_map(Value::as_u64)
-        {
-            stack.push((c as usize, world, depth + 1));
-        }
+    for (n, world) in placed {
+        let node = &nodes[n];
         let Some(m) = get_u64(node, "mesh") else {
             continue;
         };

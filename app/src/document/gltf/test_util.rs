@@ -150,3 +150,22 @@ pub fn synthetic() -> Synthetic {
         fan: fan.to_vec(),
     }
 }
+
+/// A GLB of `json` with `bin` as its BIN chunk (buffer 0's `byteLength` is set here), for
+/// tests that build a file by hand.
+pub fn glb(mut json: serde_json::Value, bin: &[u8]) -> Vec<u8> {
+    let mut bin = bin.to_vec();
+    pad(&mut bin);
+    json["buffers"] = json!([{ "byteLength": bin.len() }]);
+    super::container::write_glb(&json, &bin).unwrap_or_default()
+}
+
+/// Little-endian bytes of `xs`.
+pub fn f32_bytes(xs: &[f32]) -> Vec<u8> {
+    xs.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Little-endian bytes of `xs`.
+pub fn u16_bytes(xs: &[u16]) -> Vec<u8> {
+    xs.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
