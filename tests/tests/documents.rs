@@ -386,3 +386,55 @@ fn textured_gltf_exports_as_obj_with_texture_coordinates() {
         assert_eq!(again["world_triangles"], meta["world_triangles"], "{rel}");
     }
 }
+
+/// An OBJ as old exporters write them: Latin-1 names and comments, and faces that name `vt`
+/// and `vn` lines the file does not have.
+const IMPERFECT_OBJ: &[u8] = b"# Mod\xe8le export\xe9\nmtllib mat\xe9riaux.mtl\no Stra\xdfe\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\ng gr\xfcn\nusemtl caf\xe9\nf 1/1/1 2/2/2 3/3/3\nf 2/1/1 4/2/2 3/3/3\n";
+
+#[test]
+fn an_imperfect_obj_loads_with_warnings_and_comes_back_byte_for_byte() {
+    let dir = scratch("imperfect-obj");
+    let input = dir.join("old.obj");
+    std::fs::write(&input, IMPERFECT_OBJ).expect("write");
+    let meta = info(&input);
+    assert_eq!(meta["world_triangles"], 2);
+    let warnings: Vec<&str> = meta["warnings"]
+        .as_array()
+        .expect("warnings")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    for what in ["texture coordinate 1", "normal 1"] {
+        assert!(
+            warnings
+                .iter()
+                .any(|w| w.starts_with("lines 10, 11: a face names ") && w.contains(what)),
+            "{what}: {warnings:?}"
+        );
+    }
+    // beside the source, so the mtllib line is not rewritten
+    let out = dir.join("again.obj");
+    let res = run(&[
+        "apply",
+        input.to_str().expect("path"),
+        "-o",
+        out.to_str().expect("path"),
+    ]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    assert_eq!(std::fs::read(&out).expect("written"), IMPERFECT_OBJ);
+}
+
+#[test]
+fn an_obj_face_naming_a_missing_vertex_is_refused_with_its_line() {
+    let dir = scratch("missing-vertex");
+    let input = dir.join("bad.obj");
+    std::fs::write(&input, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n").expect("write");
+    let res = run(&["info", input.to_str().expect("path")]);
+    assert!(!res.status.success(), "a face with a missing vertex loaded");
+    let err = stderr(&res);
+    assert!(
+        err.contains("line 5: the face names vertex 4, which does not exist")
+            && err.contains("bad.obj"),
+        "{err}"
+    );
+}

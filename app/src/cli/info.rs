@@ -103,6 +103,7 @@ pub fn describe(doc: &Document) -> Info {
                     "{unused} vertices are used by no face (kept, not drawn)"
                 ));
             }
+            info.warnings.extend(src.warnings.iter().cloned());
         }
         Source::Gltf(src) => {
             let json = src.json();

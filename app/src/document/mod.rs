@@ -13,6 +13,7 @@ pub mod history;
 pub mod morton;
 pub mod obj;
 pub mod obj_fresh;
+pub mod obj_lines;
 pub mod paths;
 pub mod read;
 pub mod save;
@@ -120,13 +121,7 @@ impl Document {
     ) -> Result<Document, LoadError> {
         let (geometry, source, format) = match format {
             Format::Obj => {
-                let text = String::from_utf8(bytes).map_err(|e| {
-                    LoadError::malformed(
-                        path,
-                        format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
-                    )
-                })?;
-                let (g, s) = obj::parse(path, text)?;
+                let (g, s) = obj::parse(path, bytes)?;
                 (g, Source::Obj(Box::new(s)), Format::Obj)
             }
             Format::Gltf | Format::Glb => {
@@ -159,8 +154,8 @@ impl Document {
         match (&self.source, format) {
             (Source::Obj(src), Format::Obj) => {
                 let folder = |p: &Path| p.parent().unwrap_or(Path::new(".")).to_path_buf();
-                let text = src.export(&self.geometry.sets[0], &folder(&self.path), &folder(out));
-                save::write_atomic(out, text.as_bytes(), overwrite)
+                let bytes = src.export(&self.geometry.sets[0], &folder(&self.path), &folder(out));
+                save::write_atomic(out, &bytes, overwrite)
             }
             (Source::Gltf(src), Format::Gltf | Format::Glb) => {
                 let kind = if format == Format::Glb {

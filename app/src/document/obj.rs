@@ -5,29 +5,40 @@
 //! written to another folder, the `mtllib` names, so they still reach the libraries); every
 //! other byte (comments, groups, `usemtl`, `vt`, faces, line endings) is copied. A
 //! hand-written parser, not tobj: tobj re-indexes vertices per model and drops unused ones,
-//! which makes line-exact write-back impossible.
+//! which makes line-exact write-back impossible. The file is kept and read as bytes
+//! ([`super::obj_lines`]), so names and comments in Latin-1 come back unchanged.
+//!
+//! Faces that name a `vt` or `vn` that does not exist (some exporters write `f 1/1/1` with no
+//! `vn` lines) load with a warning: those corners have no texture coordinate, and normals are
+//! recomputed anyway. A face that names a missing `v` is refused: there is no position to
+//! sculpt.
 
 use super::error::{LoadError, LoadErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
+use super::obj_lines::{self, fields, joined, number, shown};
 use super::paths;
 use glam::{Mat4, Vec3};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// What export needs to rewrite the file.
 #[derive(Debug, Clone)]
 pub struct ObjSource {
-    text: String,
+    bytes: Vec<u8>,
     /// Line number (0-based) of each `v`, in order.
     v_lines: Vec<usize>,
     /// Line number of each `vn`, in order.
     vn_lines: Vec<usize>,
-    /// The `vn` index of each triangle corner, if the face gave one.
+    /// The `vn` index of each triangle corner, if the face gave one that exists.
     corner_normals: Vec<[Option<u32>; 3]>,
-    /// `mtllib` names, for `info`.
+    /// `mtllib` names, for `info` (decoded for display; see [`Self::material_library_paths`]).
     pub material_libraries: Vec<String>,
+    /// `mtllib` names as the file has them.
+    library_names: Vec<Vec<u8>>,
     /// Line number of each `mtllib` statement, rewritten when the export goes to another
     /// folder.
     mtllib_lines: Vec<usize>,
+    /// `usemtl` names as the file has them, in order of first use: surface i is name i.
+    material_names: Vec<Vec<u8>>,
     /// Number of `o`/`g` statements, for `info`.
     pub num_groups: usize,
     /// Number of faces (polygons) before triangulation.
@@ -36,8 +47,10 @@ pub struct ObjSource {
     pub num_texcoords: usize,
     /// The `vt` coordinates (u, v), in order.
     texcoords: Vec<[f32; 2]>,
-    /// The `vt` index of each triangle corner, if the face gave one.
+    /// The `vt` index of each triangle corner, if the face gave one that exists.
     corner_texcoords: Vec<[Option<u32>; 3]>,
+    /// What was imperfect but readable (with line numbers), for `info` and the window.
+    pub warnings: Vec<String>,
 }
 
 /// Texture coordinates by triangle corner: what a format with one UV per vertex (glTF) needs
@@ -50,57 +63,94 @@ pub struct CornerTexcoords<'a> {
     pub corners: &'a [[Option<u32>; 3]],
 }
 
-fn parse_floats<const N: usize>(
-    fields: &mut std::str::SplitWhitespace<'_>,
+fn parse_floats<'a, const N: usize>(
+    fields: &mut impl Iterator<Item = &'a [u8]>,
 ) -> Result<[f32; N], String> {
     let mut out = [0.0; N];
     for (i, slot) in out.iter_mut().enumerate() {
-        let token = fields
+        let field = fields
             .next()
             .ok_or_else(|| format!("expected {N} numbers, found {i}"))?;
-        *slot = token
-            .parse()
-            .map_err(|_| format!("'{token}' is not a number"))?;
+        *slot = number(field)?;
     }
     Ok(out)
 }
 
-/// Resolves a 1-based (or negative, relative) OBJ index against `count` elements so far.
-fn resolve(token: &str, count: usize, what: &str) -> Result<u32, String> {
-    let i: i64 = token
-        .parse()
-        .map_err(|_| format!("bad {what} index '{token}'"))?;
-    let resolved = if i > 0 { i - 1 } else { count as i64 + i };
-    if i == 0 || resolved < 0 || resolved >= count as i64 {
-        return Err(format!(
-            "{what} index {i} out of range (there are {count} so far)"
-        ));
-    }
-    Ok(resolved as u32)
+/// A 1-based (or negative, relative) OBJ index against `count` elements so far: the 0-based
+/// index, or `None` where no such element exists.
+fn resolve(index: i64, count: usize) -> Option<u32> {
+    let resolved = if index > 0 {
+        index - 1
+    } else {
+        count as i64 + index
+    };
+    (index != 0 && (0..count as i64).contains(&resolved)).then_some(resolved as u32)
 }
 
-/// Parses OBJ text into its sculptable geometry and the data export needs.
-pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadError> {
+/// The lines on which a face named a missing `vt` or `vn`, and the first index it named.
+#[derive(Default)]
+struct Missing {
+    lines: Vec<usize>,
+    first_index: i64,
+}
+
+impl Missing {
+    fn note(&mut self, line_no: usize, index: i64) {
+        if self.lines.is_empty() {
+            self.first_index = index;
+        }
+        if self.lines.last() != Some(&(line_no + 1)) {
+            self.lines.push(line_no + 1);
+        }
+    }
+
+    /// "line 7" or "lines 7, 8, 12 and 40 more".
+    fn where_(&self) -> String {
+        const SHOWN: usize = 3;
+        let list: Vec<String> = self
+            .lines
+            .iter()
+            .take(SHOWN)
+            .map(usize::to_string)
+            .collect();
+        let more = self.lines.len().saturating_sub(SHOWN);
+        match (self.lines.len(), more) {
+            (1, _) => format!("line {}", list[0]),
+            (_, 0) => format!("lines {}", list.join(", ")),
+            _ => format!("lines {} and {more} more", list.join(", ")),
+        }
+    }
+}
+
+/// Parses an OBJ file's bytes into its sculptable geometry and the data export needs.
+pub fn parse(path: &Path, bytes: Vec<u8>) -> Result<(Geometry, ObjSource), LoadError> {
+    if bytes.starts_with(b"\xff\xfe") || bytes.starts_with(b"\xfe\xff") {
+        return Err(LoadError::malformed(
+            path,
+            "the file is UTF-16 text; OBJ is read as ASCII (or UTF-8): save it as UTF-8",
+        ));
+    }
     let mut positions = Vec::new();
-    let mut normals_loaded = Vec::new();
+    let mut normals_loaded = 0usize;
     let mut v_lines = Vec::new();
     let mut vn_lines = Vec::new();
     let mut texcoords: Vec<[f32; 2]> = Vec::new();
     let mut triangles = Vec::new();
     let mut corner_normals = Vec::new();
     let mut corner_texcoords = Vec::new();
-    let mut material_libraries = Vec::new();
+    let mut library_names = Vec::new();
     let mut mtllib_lines = Vec::new();
     let (mut num_groups, mut num_faces) = (0, 0);
+    let (mut missing_vt, mut missing_vn) = (Missing::default(), Missing::default());
     // `usemtl` names in order of first use, and each triangle's index into them
-    let mut material_names: Vec<String> = Vec::new();
+    let mut material_names: Vec<Vec<u8>> = Vec::new();
     let mut current_material: Option<u32> = None;
     let mut triangle_material: Vec<Option<u32>> = Vec::new();
-    for (line_no, line) in text.lines().enumerate() {
+    for (line_no, line) in obj_lines::lines(&bytes).enumerate() {
         let at = |why: String| LoadError::malformed(path, format!("line {}: {why}", line_no + 1));
-        let mut fields = line.split_whitespace();
+        let mut fields = fields(line.body);
         match fields.next() {
-            Some("v") => {
+            Some(b"v") => {
                 let p = parse_floats::<3>(&mut fields).map_err(at)?;
                 let p = Vec3::from_array(p);
                 if !p.is_finite() {
@@ -114,33 +164,55 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
                 positions.push(p);
                 v_lines.push(line_no);
             }
-            Some("vn") => {
-                let n = parse_floats::<3>(&mut fields).map_err(at)?;
-                normals_loaded.push(Vec3::from_array(n));
+            Some(b"vn") => {
+                parse_floats::<3>(&mut fields).map_err(at)?;
+                normals_loaded += 1;
                 vn_lines.push(line_no);
             }
-            Some("vt") => {
+            Some(b"vt") => {
                 // u, and v and w where given (w, for 3D textures, is not kept)
                 let mut uv = [0.0f32; 2];
-                for (k, token) in fields.take(2).enumerate() {
-                    uv[k] = token
-                        .parse()
-                        .map_err(|_| at(format!("'{token}' is not a number")))?;
+                for (k, field) in fields.take(2).enumerate() {
+                    uv[k] = number(field).map_err(at)?;
                 }
                 texcoords.push(uv);
             }
-            Some("f") => {
+            Some(b"f") => {
                 let mut corners = Vec::new();
-                for token in fields {
-                    let mut parts = token.split('/');
-                    let v = resolve(parts.next().unwrap_or(""), positions.len(), "vertex")
-                        .map_err(at)?;
+                for field in fields {
+                    let mut parts = field.split(|&b| b == b'/');
+                    let index = |part: &[u8], what: &str| {
+                        number::<i64>(part)
+                            .map_err(|_| at(format!("bad {what} index '{}'", shown(part))))
+                    };
+                    let vi = index(parts.next().unwrap_or_default(), "vertex")?;
+                    let v = resolve(vi, positions.len()).ok_or_else(|| {
+                        at(format!(
+                            "the face names vertex {vi}, which does not exist (the file has {} \
+                             `v` lines before this one)",
+                            positions.len()
+                        ))
+                    })?;
                     let vt = match parts.next().filter(|s| !s.is_empty()) {
-                        Some(vt) => Some(resolve(vt, texcoords.len(), "texture").map_err(at)?),
+                        Some(part) => {
+                            let i = index(part, "texture")?;
+                            let vt = resolve(i, texcoords.len());
+                            if vt.is_none() {
+                                missing_vt.note(line_no, i);
+                            }
+                            vt
+                        }
                         None => None,
                     };
                     let vn = match parts.next().filter(|s| !s.is_empty()) {
-                        Some(vn) => Some(resolve(vn, normals_loaded.len(), "normal").map_err(at)?),
+                        Some(part) => {
+                            let i = index(part, "normal")?;
+                            let vn = resolve(i, normals_loaded);
+                            if vn.is_none() {
+                                missing_vn.note(line_no, i);
+                            }
+                            vn
+                        }
                         None => None,
                     };
                     corners.push((v, vt, vn));
@@ -161,12 +233,12 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
                     triangle_material.push(current_material);
                 }
             }
-            Some("mtllib") => {
+            Some(b"mtllib") => {
                 mtllib_lines.push(line_no);
-                material_libraries.extend(fields.map(str::to_owned));
+                library_names.extend(fields.map(<[u8]>::to_vec));
             }
-            Some("usemtl") => {
-                let name = fields.collect::<Vec<_>>().join(" ");
+            Some(b"usemtl") => {
+                let name = joined(fields);
                 let index = match material_names.iter().position(|n| *n == name) {
                     Some(i) => i,
                     None => {
@@ -176,12 +248,31 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
                 };
                 current_material = Some(index as u32);
             }
-            Some("o" | "g") => num_groups += 1,
+            Some(b"o" | b"g") => num_groups += 1,
             _ => {}
         }
     }
     if triangles.is_empty() {
         return Err(LoadError::new(path, LoadErrorKind::NoTriangles));
+    }
+    let mut warnings = Vec::new();
+    if !missing_vt.lines.is_empty() {
+        warnings.push(format!(
+            "{}: a face names texture coordinate {}, which does not exist ({} `vt` lines); \
+             those corners have no texture coordinate, and the faces are written back unchanged",
+            missing_vt.where_(),
+            missing_vt.first_index,
+            texcoords.len()
+        ));
+    }
+    if !missing_vn.lines.is_empty() {
+        warnings.push(format!(
+            "{}: a face names normal {}, which does not exist ({} `vn` lines); normals are \
+             recomputed from the surface, and the faces are written back unchanged",
+            missing_vn.where_(),
+            missing_vn.first_index,
+            normals_loaded
+        ));
     }
     let set = VertexSet::new(positions, triangles, None);
     let num_triangles = set.triangles.len();
@@ -195,24 +286,31 @@ pub fn parse(path: &Path, text: String) -> Result<(Geometry, ObjSource), LoadErr
             .file_stem()
             .map_or_else(String::new, |s| s.to_string_lossy().into_owned()),
     };
+    let surfaces = material_names
+        .iter()
+        .map(|n| Surface::clay(shown(n)))
+        .collect();
     let source = ObjSource {
-        text,
+        bytes,
         v_lines,
         vn_lines,
         corner_normals,
-        material_libraries,
+        material_libraries: library_names
+            .iter()
+            .map(|n| shown(n).into_owned())
+            .collect(),
+        library_names,
         mtllib_lines,
+        material_names,
         num_groups,
         num_faces,
         num_texcoords: texcoords.len(),
         texcoords,
         corner_texcoords,
+        warnings,
     };
     let mut geometry = Geometry::new(vec![set], vec![instance]);
-    geometry.set_surfaces(
-        material_names.into_iter().map(Surface::clay).collect(),
-        |_, t| triangle_material[t],
-    );
+    geometry.set_surfaces(surfaces, |_, t| triangle_material[t]);
     Ok((geometry, source))
 }
 
@@ -225,20 +323,24 @@ pub fn apply_material_libraries(
     folder: &Path,
 ) -> Vec<String> {
     let mut missing = Vec::new();
-    for lib in &source.material_libraries {
-        let Ok(text) = super::read::read_text(&folder.join(lib)) else {
-            missing.push(lib.clone());
+    for (lib, shown_name) in source
+        .material_library_paths()
+        .zip(&source.material_libraries)
+    {
+        let Ok(bytes) = super::read::read_file(&folder.join(lib)) else {
+            missing.push(shown_name.clone());
             continue;
         };
         let mut current: Option<usize> = None;
-        for line in text.lines() {
-            let mut fields = line.split_whitespace();
+        for line in obj_lines::lines(&bytes) {
+            let mut fields = fields(line.body);
             match fields.next() {
-                Some("newmtl") => {
-                    let name = fields.collect::<Vec<_>>().join(" ");
-                    current = geometry.surfaces.iter().position(|s| s.name == name);
+                Some(b"newmtl") => {
+                    let name = joined(fields);
+                    // surface i is the i-th `usemtl` name, compared as bytes
+                    current = source.material_names.iter().position(|n| *n == name);
                 }
-                Some("Kd") => {
+                Some(b"Kd") => {
                     if let (Some(i), Ok(kd)) = (current, parse_floats::<3>(&mut fields))
                         && kd.iter().all(|c| c.is_finite())
                     {
@@ -255,22 +357,22 @@ pub fn apply_material_libraries(
 
 /// An `mtllib` line with each library name seen from `out_dir` instead of `source_dir`. OBJ
 /// separates names by whitespace, so a relocated path that holds any stays as it was.
-fn relocated_mtllib(line: &str, source_dir: &Path, out_dir: &Path) -> String {
-    let names = line.split_whitespace().skip(1).map(|name| {
-        let target = source_dir.join(name);
-        let moved = paths::relative(out_dir, &target)
-            .to_string_lossy()
-            .replace('\\', "/");
-        if moved.contains(char::is_whitespace) {
+fn relocated_mtllib(line: &[u8], source_dir: &Path, out_dir: &Path) -> Vec<u8> {
+    let names = fields(line).skip(1).map(|name| {
+        let target = source_dir.join(obj_lines::path_of(name));
+        let moved = obj_lines::bytes_of(&paths::relative(out_dir, &target));
+        if obj_lines::has_space(&moved) {
             name.to_owned()
         } else {
             moved
         }
     });
-    std::iter::once("mtllib".to_owned())
-        .chain(names)
-        .collect::<Vec<_>>()
-        .join(" ")
+    let mut out = b"mtllib".to_vec();
+    for name in names {
+        out.push(b' ');
+        out.extend_from_slice(&name);
+    }
+    out
 }
 
 impl ObjSource {
@@ -287,12 +389,24 @@ impl ObjSource {
         self.vn_lines.len()
     }
 
+    /// Number of distinct `usemtl` names: surfaces `0..n` are theirs, in order of first use;
+    /// a surface after them is the fallback of faces that have none.
+    pub fn num_materials(&self) -> usize {
+        self.material_names.len()
+    }
+
+    /// The `mtllib` names as paths relative to the file's folder (byte for byte on Unix,
+    /// whatever their encoding).
+    pub fn material_library_paths(&self) -> impl Iterator<Item = PathBuf> + '_ {
+        self.library_names.iter().map(|n| obj_lines::path_of(n))
+    }
+
     /// The file with edited `v` lines and the `vn` lines of moved faces rewritten, to be
     /// written into `out_dir`: when that is not `source_dir` (the source file's folder), each
     /// `mtllib` name is rewritten to reach the same library from there, so the export keeps
     /// its materials (and their textures, which the library finds from its own folder)
     /// without writing a second file.
-    pub fn export(&self, set: &VertexSet, source_dir: &Path, out_dir: &Path) -> String {
+    pub fn export(&self, set: &VertexSet, source_dir: &Path, out_dir: &Path) -> Vec<u8> {
         let edited: Vec<bool> = (0..set.positions.len()).map(|v| set.is_edited(v)).collect();
         // vn indices used by a triangle with an edited vertex are recomputed from every
         // triangle that uses them.
@@ -314,43 +428,36 @@ impl ObjSource {
                 }
             }
         }
-        let lines: Vec<&str> = self.text.lines().collect();
-        let mut new_lines: Vec<Option<String>> = vec![None; lines.len()];
+        let lines: Vec<obj_lines::Line<'_>> = obj_lines::lines(&self.bytes).collect();
+        let mut new_lines: Vec<Option<Vec<u8>>> = vec![None; lines.len()];
         for (v, &line) in self.v_lines.iter().enumerate() {
             if edited[v] {
                 let p = set.positions[v];
                 // keep anything after x y z (w, or vertex colours)
-                let rest: Vec<&str> = lines[line].split_whitespace().skip(4).collect();
-                let mut s = format!("v {} {} {}", p.x, p.y, p.z);
-                for r in rest {
-                    s.push(' ');
-                    s.push_str(r);
+                let mut s = format!("v {} {} {}", p.x, p.y, p.z).into_bytes();
+                for r in fields(lines[line].body).skip(4) {
+                    s.push(b' ');
+                    s.extend_from_slice(r);
                 }
                 new_lines[line] = Some(s);
             }
         }
         if !paths::same_folder(source_dir, out_dir) {
             for &line in &self.mtllib_lines {
-                new_lines[line] = Some(relocated_mtllib(lines[line], source_dir, out_dir));
+                new_lines[line] = Some(relocated_mtllib(lines[line].body, source_dir, out_dir));
             }
         }
         for (vn, &line) in self.vn_lines.iter().enumerate() {
             if redo[vn]
                 && let Some(n) = sums[vn].try_normalize()
             {
-                new_lines[line] = Some(format!("vn {} {} {}", n.x, n.y, n.z));
+                new_lines[line] = Some(format!("vn {} {} {}", n.x, n.y, n.z).into_bytes());
             }
         }
-        let mut out = String::with_capacity(self.text.len() + 64);
-        for (i, raw) in self.text.split_inclusive('\n').enumerate() {
-            match new_lines.get(i).and_then(Option::as_ref) {
-                Some(line) => {
-                    out.push_str(line);
-                    let ending = raw.len() - raw.trim_end_matches(['\r', '\n']).len();
-                    out.push_str(&raw[raw.len() - ending..]);
-                }
-                None => out.push_str(raw),
-            }
+        let mut out = Vec::with_capacity(self.bytes.len() + 64);
+        for (line, new) in lines.iter().zip(&new_lines) {
+            out.extend_from_slice(new.as_deref().unwrap_or(line.body));
+            out.extend_from_slice(line.ending);
         }
         out
     }
@@ -362,9 +469,22 @@ mod tests {
 
     const CUBE_FACE: &str = "# a quad and a triangle\nmtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0 1.0\nv 0 1 0\nv 9 9 9\nvt 0 0\nvn 0 0 1\ng quad\nusemtl red\nf 1/1/1 2/1/1 3/1/1 4/1/1\r\nf -5 -4 -2\n";
 
+    /// A file as an old exporter writes it: Latin-1 (é = 0xE9, ü = 0xFC, ° = 0xB0) in a
+    /// comment, an object, a group, a material and a library name; CRLF and lone-CR breaks;
+    /// no line break at the end.
+    const LATIN1: &[u8] = b"# Mod\xe8le export\xe9 \xb0\r\nmtllib mat\xe9riaux.mtl\r\no Stra\xdfe\r\nv 0 0 0\r\nv 1 0 0\r\nv 0 1 0\rv 1 1 0\ng gr\xfcn\nusemtl caf\xe9 cr\xe8me\nf 1 2 3\nusemtl m\xfcll\nf 2 4 3\nusemtl caf\xe9 cr\xe8me\nf 1 3 4";
+
+    fn parse_ok(bytes: &[u8]) -> (Geometry, ObjSource) {
+        parse(Path::new("t.obj"), bytes.to_vec()).unwrap()
+    }
+
+    fn here() -> &'static Path {
+        Path::new(".")
+    }
+
     #[test]
     fn parses_ngons_negative_indices_and_unused_vertices() {
-        let (g, src) = parse(Path::new("t.obj"), CUBE_FACE.into()).unwrap();
+        let (g, src) = parse_ok(CUBE_FACE.as_bytes());
         let set = &g.sets[0];
         assert_eq!(set.positions.len(), 5, "the unused v line is kept");
         assert_eq!(set.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 3]]);
@@ -373,64 +493,193 @@ mod tests {
             (src.num_faces, src.num_groups, src.num_texcoords),
             (2, 1, 1)
         );
+        assert!(src.warnings.is_empty(), "{:?}", src.warnings);
+    }
+
+    #[test]
+    fn latin1_names_and_comments_load_and_keep_their_bytes() {
+        let (g, src) = parse_ok(LATIN1);
+        let set = &g.sets[0];
+        assert_eq!(set.positions.len(), 4, "the lone CR ends the third v line");
+        assert_eq!(set.triangles, vec![[0, 1, 2], [1, 3, 2], [0, 2, 3]]);
+        assert_eq!(src.num_groups, 2);
+        assert_eq!(
+            src.material_names,
+            [b"caf\xe9 cr\xe8me".to_vec(), b"m\xfcll".to_vec()]
+        );
+        let names: Vec<&str> = g.surfaces.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(names, ["caf\u{fffd} cr\u{fffd}me", "m\u{fffd}ll"]);
+        assert_eq!(g.triangle_surface, [0, 1, 0]);
+        assert_eq!(src.material_libraries, ["mat\u{fffd}riaux.mtl"]);
+        #[cfg(unix)]
+        {
+            let lib: Vec<PathBuf> = src.material_library_paths().collect();
+            assert_eq!(
+                obj_lines::bytes_of(&lib[0]),
+                b"mat\xe9riaux.mtl",
+                "the library is looked up by its own bytes"
+            );
+        }
+    }
+
+    #[test]
+    fn latin1_file_round_trips_byte_for_byte() {
+        let (g, src) = parse_ok(LATIN1);
+        assert_eq!(src.export(&g.sets[0], here(), here()), LATIN1);
+    }
+
+    #[test]
+    fn latin1_file_with_an_edit_changes_only_the_v_line() {
+        let (mut g, src) = parse_ok(LATIN1);
+        g.sets[0].positions[3] = Vec3::new(1.0, 1.0, 0.5);
+        let out = src.export(&g.sets[0], here(), here());
+        let old = b"\rv 1 1 0\n";
+        let at = LATIN1.windows(old.len()).position(|w| w == old).unwrap() + 1;
+        let expected = [&LATIN1[..at], b"v 1 1 0.5", &LATIN1[at + old.len() - 2..]].concat();
+        assert_eq!(out, expected);
+    }
+
+    #[test]
+    fn a_bom_does_not_hide_the_first_line() {
+        let mut bytes = b"\xef\xbb\xbfv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec();
+        let (g, src) = parse_ok(&bytes);
+        assert_eq!(g.sets[0].positions.len(), 3);
+        assert_eq!(src.export(&g.sets[0], here(), here()), bytes);
+        bytes.truncate(3);
+        bytes.extend_from_slice(b"f 1 2 3\n");
+        let err = parse(Path::new("t.obj"), bytes).unwrap_err().to_string();
+        assert!(err.contains("line 1: the face names vertex 1"), "{err}");
+    }
+
+    #[test]
+    fn a_missing_normal_or_texture_index_loads_with_a_warning() {
+        let text = "# exporter wrote vt/vn indices but no vt or vn lines\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1/1/1 2/2/2 3/3/3\nf 2/1/1 4/2/2 3/3/3\n";
+        let (g, src) = parse_ok(text.as_bytes());
+        assert_eq!(g.sets[0].triangles, vec![[0, 1, 2], [1, 3, 2]]);
+        assert!(src.corner_texcoords().is_none());
+        assert!(src.corner_normals.iter().flatten().all(Option::is_none));
+        assert_eq!(src.warnings.len(), 2, "{:?}", src.warnings);
+        let [vt, vn] = [&src.warnings[0], &src.warnings[1]];
+        assert!(
+            vt.starts_with("lines 6, 7: a face names texture coordinate 1, which does not exist"),
+            "{vt}"
+        );
+        assert!(
+            vn.starts_with("lines 6, 7: a face names normal 1, which does not exist"),
+            "{vn}"
+        );
+        assert!(vn.contains("recomputed"), "{vn}");
+        let n = g.sets[0].normals[0];
+        assert!((n - Vec3::Z).length() < 1e-6, "recomputed normal {n}");
+        assert_eq!(src.export(&g.sets[0], here(), here()), text.as_bytes());
+    }
+
+    #[test]
+    fn only_the_missing_corner_loses_its_texture_coordinate() {
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0.5 0.25\nf 1/1 2/1 3/7\n";
+        let (g, src) = parse_ok(text.as_bytes());
+        let uv = src.corner_texcoords().unwrap();
+        assert_eq!(uv.corners, [[Some(0), Some(0), None]]);
+        assert_eq!(src.warnings.len(), 1);
+        assert!(
+            src.warnings[0].starts_with("line 5: a face names texture coordinate 7"),
+            "{:?}",
+            src.warnings
+        );
+        assert_eq!(src.export(&g.sets[0], here(), here()), text.as_bytes());
+    }
+
+    #[test]
+    fn many_warned_lines_are_counted_not_listed() {
+        let mut text = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+        for _ in 0..10 {
+            text.push_str("f 1//1 2//1 3//1\n");
+        }
+        let (_, src) = parse_ok(text.as_bytes());
+        assert!(
+            src.warnings[0].starts_with("lines 4, 5, 6 and 7 more: a face names normal 1"),
+            "{:?}",
+            src.warnings
+        );
     }
 
     #[test]
     fn mtllib_names_are_seen_from_the_export_folder() {
         let (src, dst) = (Path::new("/m/cars"), Path::new("/m/out/today"));
         assert_eq!(
-            relocated_mtllib("mtllib a.mtl sub/b.mtl", src, dst),
-            "mtllib ../../cars/a.mtl ../../cars/sub/b.mtl"
+            relocated_mtllib(b"mtllib a.mtl sub/b.mtl", src, dst),
+            b"mtllib ../../cars/a.mtl ../../cars/sub/b.mtl"
         );
         let spaced = Path::new("/m/my cars");
         assert_eq!(
-            relocated_mtllib("mtllib a.mtl", spaced, dst),
-            "mtllib a.mtl",
+            relocated_mtllib(b"mtllib a.mtl", spaced, dst),
+            b"mtllib a.mtl",
             "a name OBJ could not hold stays"
+        );
+        #[cfg(unix)]
+        assert_eq!(
+            relocated_mtllib(b"mtllib mat\xe9.mtl", src, dst),
+            b"mtllib ../../cars/mat\xe9.mtl",
+            "a Latin-1 name is relocated byte for byte"
         );
     }
 
     #[test]
     fn export_without_edits_is_byte_identical() {
-        let (g, src) = parse(Path::new("t.obj"), CUBE_FACE.into()).unwrap();
-        assert_eq!(
-            src.export(&g.sets[0], Path::new("."), Path::new(".")),
-            CUBE_FACE
-        );
+        let (g, src) = parse_ok(CUBE_FACE.as_bytes());
+        assert_eq!(src.export(&g.sets[0], here(), here()), CUBE_FACE.as_bytes());
     }
 
     #[test]
     fn export_rewrites_only_edited_v_and_their_vn_lines() {
-        let (mut g, src) = parse(Path::new("t.obj"), CUBE_FACE.into()).unwrap();
+        let (mut g, src) = parse_ok(CUBE_FACE.as_bytes());
         g.sets[0].positions[2] = Vec3::new(1.0, 1.0, 0.25);
-        let out = src.export(&g.sets[0], Path::new("."), Path::new("."));
+        let out = String::from_utf8(src.export(&g.sets[0], here(), here())).unwrap();
         let (a, b): (Vec<_>, Vec<_>) = (CUBE_FACE.lines().collect(), out.lines().collect());
         assert_eq!(a.len(), b.len());
         let changed: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();
         assert_eq!(changed, vec![4, 8], "{out}");
         assert_eq!(b[4], "v 1 1 0.25 1.0");
         assert!(out.contains("\r\n"), "line endings are kept");
-        let (g2, _) = parse(Path::new("t.obj"), out).unwrap();
+        let (g2, _) = parse_ok(out.as_bytes());
         assert_eq!(g2.sets[0].positions, g.sets[0].positions);
     }
 
     #[test]
     fn refuses_bad_files_with_the_line_number() {
-        for (text, needle) in [
-            ("v 0 0 0\nf 1 2 3\n", "line 2: vertex index 2 out of range"),
-            ("v 0 0\n", "line 1: expected 3 numbers"),
-            ("v 0 0 x\n", "'x' is not a number"),
-            ("v 0 0 0\nv 1 0 0\nf 1 2\n", "needs 3 vertices"),
-            ("v 0 0 0\nf 0 1 1\n", "vertex index 0"),
-            ("v 1 2 3\n", "no triangles"),
-            ("v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "non-finite"),
-        ] {
-            let err = parse(Path::new("bad.obj"), text.into())
+        let cases: &[(&[u8], &str)] = &[
+            (
+                b"v 0 0 0\nf 1 2 3\n",
+                "line 2: the face names vertex 2, which does not exist (the file has 1 `v` lines",
+            ),
+            (b"v 0 0\n", "line 1: expected 3 numbers"),
+            (b"v 0 0 x\n", "'x' is not a number"),
+            (b"v 0 0 0\nv 1 0 0\nf 1 2\n", "needs 3 vertices"),
+            (b"v 0 0 0\nf 0 1 1\n", "line 2: the face names vertex 0"),
+            (b"v 0 0 0\nf 1 x 1\n", "line 2: bad vertex index 'x'"),
+            (b"v 0 0 0\nf 1/\xe9 1 1\n", "bad texture index '\u{fffd}'"),
+            (b"v 1 2 3\n", "no triangles"),
+            (b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "non-finite"),
+            (b"\xff\xfev\x000\x00", "UTF-16"),
+            // classic Mac OS line breaks: every face line is read, so the missing vertex is
+            // found (read as one line, this file had "no triangles to sculpt")
+            (
+                b"v 0 0 0\rv 1 0 0\rv 0 1 0\rf 1 2 3\rf 1 2 9\r",
+                "line 5: the face names vertex 9, which does not exist (the file has 3",
+            ),
+            (
+                b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf -4 1 2\n",
+                "line 5: the face names vertex -4",
+            ),
+        ];
+        for &(text, needle) in cases {
+            let err = parse(Path::new("bad.obj"), text.to_vec())
                 .unwrap_err()
                 .to_string();
             assert!(
                 err.contains(needle) && err.contains("bad.obj"),
-                "{text:?}: {err}"
+                "{}: {err}",
+                shown(text)
             );
         }
     }
