@@ -12,6 +12,8 @@ pub mod gltf;
 pub mod history;
 pub mod morton;
 pub mod obj;
+#[cfg(test)]
+mod obj_differential;
 pub mod obj_fresh;
 pub mod obj_lines;
 pub mod paths;

@@ -9,6 +9,8 @@
 
 mod accessor;
 mod container;
+#[cfg(test)]
+mod differential;
 pub mod fresh;
 pub mod test_util;
 
