@@ -9,6 +9,8 @@
 
 mod accessor;
 mod container;
+#[cfg(test)]
+mod differential;
 pub mod fresh;
 mod nodes;
 pub mod test_util;
