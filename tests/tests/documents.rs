@@ -127,39 +127,34 @@ fn apply_writes_valid_gltf_with_no_new_warnings() {
     }
 }
 
-/// Without grabs, `apply` writes the OBJ back byte for byte, except that written into another
-/// folder its `mtllib` names are re-pointed at the source's libraries.
+/// Without grabs, `apply` writes the OBJ back byte for byte, into another folder too, with a
+/// byte-for-byte copy of each material library it names beside it.
 #[test]
 fn apply_round_trip_without_grabs_keeps_obj_bytes() {
-    let dir = scratch("obj-roundtrip");
     for rel in ["spot/spot_quadrangulated.obj", "kenney-car-kit/sedan.obj"] {
+        let dir = scratch("obj-roundtrip");
         let out = dir.join("out.obj");
         let res = run(&[
             "apply",
             fixture(rel).to_str().expect("path"),
             "-o",
             out.to_str().expect("path"),
-            "--force",
         ]);
         assert!(res.status.success(), "{}", stderr(&res));
-        let written = std::fs::read_to_string(&out).expect("written");
+        assert!(stderr(&res).is_empty(), "no warnings: {}", stderr(&res));
         let source = std::fs::read_to_string(fixture(rel)).expect("fixture");
-        let (mut w, mut s) = (written.split_inclusive('\n'), source.split_inclusive('\n'));
-        loop {
-            match (w.next(), s.next()) {
-                (None, None) => break,
-                (Some(a), Some(b)) if b.starts_with("mtllib ") => {
-                    let named = a
-                        .trim_end()
-                        .strip_prefix("mtllib ")
-                        .expect("an mtllib line");
-                    let was = b.trim_end().strip_prefix("mtllib ").expect("mtllib");
-                    let found = std::fs::canonicalize(dir.join(named)).expect("the library");
-                    let source_lib = fixture(rel).with_file_name(was);
-                    assert_eq!(found, std::fs::canonicalize(source_lib).unwrap());
-                }
-                (a, b) => assert_eq!(a, b, "{rel}"),
-            }
+        assert_eq!(
+            std::fs::read_to_string(&out).expect("written"),
+            source,
+            "{rel}"
+        );
+        for line in source.lines().filter(|l| l.starts_with("mtllib ")) {
+            let lib = line.trim_end().strip_prefix("mtllib ").expect("mtllib");
+            assert_eq!(
+                std::fs::read(dir.join(lib)).expect("the library is copied"),
+                std::fs::read(fixture(rel).with_file_name(lib)).expect("fixture"),
+                "{rel}: {lib}"
+            );
         }
     }
 }

@@ -115,7 +115,10 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
             grab.center, grab.displacement
         )?;
     }
-    doc.save(&args.output, args.force)?;
+    let warnings = doc.save(&args.output, args.force)?;
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
     writeln!(out, "wrote {}", args.output.display())?;
     Ok(())
 }

@@ -218,7 +218,7 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
     for k in 0..3 {
         let target = scratch.join(format!("out{k}.{ext}"));
         let mut r = Ok(());
-        export.push(time_ms(|| r = doc.save(&target, true)));
+        export.push(time_ms(|| r = doc.save(&target, true).map(drop)));
         r?;
     }
     let g = &doc.geometry;

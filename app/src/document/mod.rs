@@ -6,11 +6,13 @@
 
 pub mod builtin;
 pub mod bvh;
+pub mod companions;
 pub mod error;
 pub mod geometry;
 pub mod gltf;
 pub mod history;
 pub mod morton;
+pub mod mtl;
 pub mod obj;
 pub mod obj_fresh;
 pub mod paths;
@@ -148,9 +150,11 @@ impl Document {
         })
     }
 
-    /// Writes the document to `out` in the format its extension names; refuses to replace an
-    /// existing file unless `overwrite`.
-    pub fn save(&self, out: &Path, overwrite: bool) -> Result<(), SaveError> {
+    /// Writes the document to `out` in the format its extension names, with copies of the
+    /// files it names (buffers, images, material libraries, textures) in `out`'s folder, all
+    /// or none; refuses to replace any existing file unless `overwrite`. Returns the warnings
+    /// (references left as they are: absolute, or to missing files).
+    pub fn save(&self, out: &Path, overwrite: bool) -> Result<Vec<String>, SaveError> {
         let ext = out
             .extension()
             .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
@@ -158,9 +162,7 @@ impl Document {
             .ok_or_else(|| SaveError::new(out, SaveErrorKind::UnknownFormat(ext)))?;
         match (&self.source, format) {
             (Source::Obj(src), Format::Obj) => {
-                let folder = |p: &Path| p.parent().unwrap_or(Path::new(".")).to_path_buf();
-                let text = src.export(&self.geometry.sets[0], &folder(&self.path), &folder(out));
-                save::write_atomic(out, text.as_bytes(), overwrite)
+                src.export_files(&self.geometry.sets[0], &self.path, out, overwrite)
             }
             (Source::Gltf(src), Format::Gltf | Format::Glb) => {
                 let kind = if format == Format::Glb {
@@ -177,7 +179,8 @@ impl Document {
                     by_instance: &by_instance,
                 };
                 let text = obj_fresh::export(&self.geometry, &uvs);
-                save::write_atomic(out, text.as_bytes(), overwrite)
+                save::write_atomic(out, text.as_bytes(), overwrite)?;
+                Ok(Vec::new())
             }
             (Source::Obj(src), Format::Gltf | Format::Glb) => {
                 let kind = if format == Format::Glb {
@@ -186,7 +189,8 @@ impl Document {
                     gltf::OutputKind::Text
                 };
                 let uvs = src.corner_texcoords();
-                gltf::fresh::export(&self.geometry, uvs, out, kind, overwrite)
+                gltf::fresh::export(&self.geometry, uvs, out, kind, overwrite)?;
+                Ok(Vec::new())
             }
         }
     }

@@ -1,16 +1,21 @@
 //! Wavefront OBJ, read and written back line for line.
 //!
 //! The brush edits one position per `v` line, so UV seams (`vt` indices) never tear. Export
-//! rewrites only the `v` lines of edited vertices and the `vn` lines whose faces moved (and,
-//! written to another folder, the `mtllib` names, so they still reach the libraries); every
-//! other byte (comments, groups, `usemtl`, `vt`, faces, line endings) is copied. A
+//! rewrites only the `v` lines of edited vertices and the `vn` lines whose faces moved (and
+//! an `mtllib` name whose library had to be renamed in the output folder, see
+//! [`ObjSource::export_files`]); every other byte (comments, groups, `usemtl`, `vt`, faces,
+//! line endings) is copied. A
 //! hand-written parser, not tobj: tobj re-indexes vertices per model and drops unused ones,
 //! which makes line-exact write-back impossible.
 
+use super::companions::{Companions, Referrer};
+use super::error::SaveError;
 use super::error::{LoadError, LoadErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
-use super::paths;
+use super::mtl;
+use super::save::{Transaction, folder_of};
 use glam::{Mat4, Vec3};
+use std::collections::HashMap;
 use std::path::Path;
 
 /// What export needs to rewrite the file.
@@ -253,24 +258,31 @@ pub fn apply_material_libraries(
     missing
 }
 
-/// An `mtllib` line with each library name seen from `out_dir` instead of `source_dir`. OBJ
-/// separates names by whitespace, so a relocated path that holds any stays as it was.
-fn relocated_mtllib(line: &str, source_dir: &Path, out_dir: &Path) -> String {
-    let names = line.split_whitespace().skip(1).map(|name| {
-        let target = source_dir.join(name);
-        let moved = paths::relative(out_dir, &target)
-            .to_string_lossy()
-            .replace('\\', "/");
-        if moved.contains(char::is_whitespace) {
-            name.to_owned()
-        } else {
-            moved
+/// An `mtllib` line with the library names in `renamed` replaced, the rest of the line
+/// (spacing included) as it was; `None` when it names none of them.
+fn renamed_mtllib(line: &str, renamed: &HashMap<String, String>) -> Option<String> {
+    let mut out = String::with_capacity(line.len());
+    let mut rest = line;
+    let mut changed = false;
+    let mut first = true;
+    while let Some(start) = rest.find(|c: char| !c.is_whitespace()) {
+        let end = rest[start..]
+            .find(char::is_whitespace)
+            .map_or(rest.len(), |e| start + e);
+        let word = &rest[start..end];
+        out.push_str(&rest[..start]);
+        match renamed.get(word).filter(|_| !first) {
+            Some(new) => {
+                out.push_str(new);
+                changed = true;
+            }
+            None => out.push_str(word),
         }
-    });
-    std::iter::once("mtllib".to_owned())
-        .chain(names)
-        .collect::<Vec<_>>()
-        .join(" ")
+        first = false;
+        rest = &rest[end..];
+    }
+    out.push_str(rest);
+    changed.then_some(out)
 }
 
 impl ObjSource {
@@ -287,12 +299,40 @@ impl ObjSource {
         self.vn_lines.len()
     }
 
-    /// The file with edited `v` lines and the `vn` lines of moved faces rewritten, to be
-    /// written into `out_dir`: when that is not `source_dir` (the source file's folder), each
-    /// `mtllib` name is rewritten to reach the same library from there, so the export keeps
-    /// its materials (and their textures, which the library finds from its own folder)
-    /// without writing a second file.
-    pub fn export(&self, set: &VertexSet, source_dir: &Path, out_dir: &Path) -> String {
+    /// Writes the OBJ to `out` with its material libraries and their textures, so that the
+    /// output folder holds everything it names (see [`super::companions`]), all files or
+    /// none; `source` is the file it was read from. Returns the warnings (absolute or missing
+    /// references, kept as they are).
+    pub fn export_files(
+        &self,
+        set: &VertexSet,
+        source: &Path,
+        out: &Path,
+        overwrite: bool,
+    ) -> Result<Vec<String>, SaveError> {
+        let source_dir = folder_of(source);
+        let obj = source.display().to_string();
+        let mut plan = Companions::new(out);
+        let mut tx = Transaction::new(plan.out_dir(), overwrite);
+        let here = Referrer {
+            source_dir,
+            target_dir: Path::new(""),
+        };
+        let mut renamed = HashMap::new();
+        for lib in &self.material_libraries {
+            if let Some(new) = mtl::place_library(&mut plan, &mut tx, here, lib, &obj) {
+                renamed.insert(lib.clone(), new);
+            }
+        }
+        let text = self.export(set, &renamed);
+        tx.write(out.to_path_buf(), text.into_bytes());
+        tx.commit()?;
+        Ok(plan.into_warnings())
+    }
+
+    /// The file with edited `v` lines and the `vn` lines of moved faces rewritten, and the
+    /// `mtllib` names in `renamed` replaced by their new names.
+    pub fn export(&self, set: &VertexSet, renamed: &HashMap<String, String>) -> String {
         let edited: Vec<bool> = (0..set.positions.len()).map(|v| set.is_edited(v)).collect();
         // vn indices used by a triangle with an edited vertex are recomputed from every
         // triangle that uses them.
@@ -329,9 +369,9 @@ impl ObjSource {
                 new_lines[line] = Some(s);
             }
         }
-        if !paths::same_folder(source_dir, out_dir) {
-            for &line in &self.mtllib_lines {
-                new_lines[line] = Some(relocated_mtllib(lines[line], source_dir, out_dir));
+        for &line in &self.mtllib_lines {
+            if let Some(l) = renamed_mtllib(lines[line], renamed) {
+                new_lines[line] = Some(l);
             }
         }
         for (vn, &line) in self.vn_lines.iter().enumerate() {
@@ -376,34 +416,32 @@ mod tests {
     }
 
     #[test]
-    fn mtllib_names_are_seen_from_the_export_folder() {
-        let (src, dst) = (Path::new("/m/cars"), Path::new("/m/out/today"));
+    fn mtllib_lines_change_only_the_renamed_names() {
+        let renamed: HashMap<String, String> =
+            [("../lib/b.mtl".to_owned(), "b.mtl".to_owned())].into();
         assert_eq!(
-            relocated_mtllib("mtllib a.mtl sub/b.mtl", src, dst),
-            "mtllib ../../cars/a.mtl ../../cars/sub/b.mtl"
+            renamed_mtllib("mtllib  a.mtl\t../lib/b.mtl ", &renamed).as_deref(),
+            Some("mtllib  a.mtl\tb.mtl ")
         );
-        let spaced = Path::new("/m/my cars");
+        assert_eq!(renamed_mtllib("mtllib a.mtl", &renamed), None);
+        let odd: HashMap<String, String> = [("mtllib".to_owned(), "x".to_owned())].into();
         assert_eq!(
-            relocated_mtllib("mtllib a.mtl", spaced, dst),
-            "mtllib a.mtl",
-            "a name OBJ could not hold stays"
+            renamed_mtllib("mtllib mtllib", &odd).as_deref(),
+            Some("mtllib x")
         );
     }
 
     #[test]
     fn export_without_edits_is_byte_identical() {
         let (g, src) = parse(Path::new("t.obj"), CUBE_FACE.into()).unwrap();
-        assert_eq!(
-            src.export(&g.sets[0], Path::new("."), Path::new(".")),
-            CUBE_FACE
-        );
+        assert_eq!(src.export(&g.sets[0], &HashMap::new()), CUBE_FACE);
     }
 
     #[test]
     fn export_rewrites_only_edited_v_and_their_vn_lines() {
         let (mut g, src) = parse(Path::new("t.obj"), CUBE_FACE.into()).unwrap();
         g.sets[0].positions[2] = Vec3::new(1.0, 1.0, 0.25);
-        let out = src.export(&g.sets[0], Path::new("."), Path::new("."));
+        let out = src.export(&g.sets[0], &HashMap::new());
         let (a, b): (Vec<_>, Vec<_>) = (CUBE_FACE.lines().collect(), out.lines().collect());
         assert_eq!(a.len(), b.len());
         let changed: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();

@@ -213,12 +213,20 @@ impl SculptApp {
             return Err("nothing to export".into());
         };
         session.end_stroke();
-        session
+        let warnings = session
             .document
             .save(&path, overwrite)
             .map_err(|e| e.to_string())?;
         session.mark_saved();
         self.info(format!("exported {}", path.display()));
+        if let (Some(first), Some(m)) = (warnings.first(), &mut self.message) {
+            // what the export left pointing outside its folder: the first, all on hover
+            m.text = format!("{}; warning: {first}", m.text);
+            if warnings.len() > 1 {
+                m.text += &format!(" (and {} more)", warnings.len() - 1);
+            }
+            m.detail = Some(warnings.join("\n"));
+        }
         self.last_export = Some(path);
         Ok(())
     }

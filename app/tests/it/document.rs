@@ -25,25 +25,6 @@ fn file_json(path: &Path) -> Value {
     }
 }
 
-/// Whether `written`, an `mtllib` line of the export `out`, names the libraries that `source`,
-/// the same line of the OBJ at `from`, names (each from its own file's folder).
-fn same_library(source: &str, written: &str, from: &Path, out: &Path) -> bool {
-    let names = |line: &str| -> Option<Vec<String>> {
-        let rest = line.trim_end().strip_prefix("mtllib ")?;
-        Some(rest.split_whitespace().map(str::to_owned).collect())
-    };
-    let (Some(a), Some(b)) = (names(source), names(written)) else {
-        return false;
-    };
-    let resolve =
-        |file: &Path, name: &str| std::fs::canonicalize(file.parent().unwrap().join(name)).ok();
-    a.len() == b.len()
-        && a.iter().zip(&b).all(|(x, y)| {
-            let (x, y) = (resolve(from, x), resolve(out, y));
-            x.is_some() && x == y
-        })
-}
-
 fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
     v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
 }
@@ -165,19 +146,9 @@ fn round_trip_without_edits_is_bit_identical() {
                 assert_eq!(a.triangles, b.triangles, "{rel} → {ext}");
             }
             if rel.ends_with(".obj") {
-                // byte for byte, but for mtllib names re-pointed from the export's folder
-                let source = std::fs::read_to_string(fixture(rel)).unwrap();
-                let written = std::fs::read_to_string(&out).unwrap();
-                let (a, b): (Vec<_>, Vec<_>) = (
-                    source.split_inclusive('\n').collect(),
-                    written.split_inclusive('\n').collect(),
-                );
-                assert_eq!(a.len(), b.len(), "{rel}: lines");
-                for (x, y) in a.iter().zip(&b) {
-                    if x != y {
-                        assert!(same_library(x, y, &fixture(rel), &out), "{rel}: {x} → {y}");
-                    }
-                }
+                // byte for byte (its libraries are copied beside it under the same names)
+                let source = std::fs::read(fixture(rel)).unwrap();
+                assert!(std::fs::read(&out).unwrap() == source, "{rel}");
             }
         }
     }
@@ -227,9 +198,7 @@ fn edits_survive_export_and_nothing_else_changes() {
                 for (x, y) in a.iter().zip(&b) {
                     if x != y {
                         assert!(
-                            x.starts_with("v ")
-                                || x.starts_with("vn ")
-                                || same_library(x, y, &fixture(rel), &out),
+                            x.starts_with("v ") || x.starts_with("vn "),
                             "{rel}: {x} → {y}"
                         );
                     }
@@ -339,9 +308,9 @@ fn obj_materials_come_from_usemtl_and_the_mtl_library() {
     );
 }
 
-/// An OBJ exported into another folder still finds its material library (the `mtllib` line
-/// now climbs back to it), so it reopens with every triangle's colour; exported beside the
-/// source, the file is byte for byte the source.
+/// An OBJ exported into another folder takes a byte-for-byte copy of its material library
+/// along (the `mtllib` line unchanged), so it reopens with every triangle's colour; exported
+/// beside the source, the file is byte for byte the source and nothing else is written.
 #[test]
 fn obj_exported_elsewhere_keeps_its_materials() {
     let dir = scratch("obj-elsewhere");
@@ -354,10 +323,15 @@ fn obj_exported_elsewhere_keeps_its_materials() {
     let doc = Document::open(&source, &mut |_| {}).unwrap();
     let out = dir.join("out").join("today").join("sedan-out.obj");
     std::fs::create_dir_all(out.parent().unwrap()).unwrap();
-    doc.save(&out, false).unwrap();
-    let text = std::fs::read_to_string(&out).unwrap();
-    let mtllib = text.lines().find(|l| l.starts_with("mtllib")).unwrap();
-    assert_eq!(mtllib, "mtllib ../../cars/sedan.mtl");
+    assert_eq!(doc.save(&out, false).unwrap(), Vec::<String>::new());
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        std::fs::read(&source).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(out.with_file_name("sedan.mtl")).unwrap(),
+        std::fs::read(source.with_file_name("sedan.mtl")).unwrap()
+    );
     let back = Document::open(&out, &mut |_| {}).unwrap();
     let colours = |d: &Document| -> Vec<[f32; 4]> {
         let g = &d.geometry;
@@ -370,7 +344,24 @@ fn obj_exported_elsewhere_keeps_its_materials() {
     assert!(colours(&back).iter().any(|c| c[1] < 0.3), "paintRed is red");
 
     let beside = source.with_file_name("sedan-beside.obj");
+    let listed = |d: &Path| {
+        let mut v: Vec<_> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        v.sort();
+        v
+    };
+    let before = listed(source.parent().unwrap());
     doc.save(&beside, false).unwrap();
+    let mut expected = before;
+    expected.push("sedan-beside.obj".into());
+    expected.sort();
+    assert_eq!(
+        listed(source.parent().unwrap()),
+        expected,
+        "only the OBJ is written"
+    );
     assert!(
         std::fs::read(&beside).unwrap() == std::fs::read(&source).unwrap(),
         "exported beside the source, nothing changes"

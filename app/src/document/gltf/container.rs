@@ -1,11 +1,12 @@
-//! The glTF containers: GLB chunks, `data:` URIs, percent-encoded relative URIs, and moving
-//! buffers into a GLB's BIN chunk.
+//! The glTF containers: GLB chunks, `data:` URIs, percent-encoded relative URIs (and the
+//! files they name, placed in the export), and moving buffers into a GLB's BIN chunk.
 
 use super::BufferOrigin;
-use crate::document::paths::{relative, same_folder};
+use crate::document::companions::{Companions, Referrer};
+use crate::document::paths::is_absolute_reference;
+use crate::document::save::Transaction;
 use base64::Engine;
 use serde_json::Value;
-use std::path::Path;
 
 /// Which container to write.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,27 +98,42 @@ pub fn percent_encode(path: &str) -> String {
     out
 }
 
-/// Rewrites relative buffer and image URIs so they still point at the source's files from the
-/// output's folder (data: URIs and absolute URIs are left alone).
-pub fn relocate_uris(json: &mut Value, source_dir: &Path, out_dir: &Path) {
-    if same_folder(source_dir, out_dir) {
+/// Places the file a buffer's or image's relative `uri` names into the export (see
+/// [`crate::document::companions`]), rewriting the URI where the name changes; `data:` URIs
+/// are left alone, and so are absolute ones (with a warning).
+pub fn place_uri(
+    item: &mut Value,
+    plan: &mut Companions,
+    tx: &mut Transaction,
+    here: Referrer<'_>,
+    what: &str,
+) {
+    let Some(uri) = item.get("uri").and_then(Value::as_str) else {
+        return;
+    };
+    if uri.starts_with("data:") {
         return;
     }
-    for key in ["buffers", "images"] {
-        let Some(list) = json.get_mut(key).and_then(Value::as_array_mut) else {
-            continue;
-        };
-        for item in list {
-            let Some(uri) = item.get("uri").and_then(Value::as_str) else {
-                continue;
-            };
-            if uri.starts_with("data:") || uri.contains("://") {
-                continue;
-            }
-            let target = source_dir.join(percent_decode(uri));
-            let rel = relative(out_dir, &target);
-            let rel = rel.to_string_lossy().replace('\\', "/");
-            item["uri"] = percent_encode(&rel).into();
+    let name = if is_absolute_reference(uri) {
+        uri.to_owned()
+    } else {
+        percent_decode(uri)
+    };
+    if let Some(new) = plan.copy(tx, here, &name, what) {
+        item["uri"] = percent_encode(&new).into();
+    }
+}
+
+/// [`place_uri`] for every image.
+pub fn place_images(
+    json: &mut Value,
+    plan: &mut Companions,
+    tx: &mut Transaction,
+    here: Referrer<'_>,
+) {
+    if let Some(images) = json.get_mut("images").and_then(Value::as_array_mut) {
+        for (i, image) in images.iter_mut().enumerate() {
+            place_uri(image, plan, tx, here, &format!("image {i}"));
         }
     }
 }

@@ -7,7 +7,7 @@ use super::container::{percent_encode, write_glb};
 use super::{OutputKind, SaveError, SaveErrorKind};
 use crate::document::geometry::Geometry;
 use crate::document::obj::CornerTexcoords;
-use crate::document::save::{check_target, folder_of, output_stem, write_atomic};
+use crate::document::save::{Transaction, folder_of, output_stem, write_atomic};
 use glam::Vec3;
 use serde_json::{Value, json};
 use std::collections::HashMap;
@@ -227,7 +227,7 @@ pub fn build(geometry: &Geometry, uvs: Option<CornerTexcoords<'_>>) -> (Value, V
 }
 
 /// Writes `geometry` (with `uvs`, see [`build`]) as a new glTF to `out` (GLB, or `.gltf`
-/// with `NAME.bin` beside it).
+/// with `NAME.bin` beside it, both or neither).
 pub fn export(
     geometry: &Geometry,
     uvs: Option<CornerTexcoords<'_>>,
@@ -241,13 +241,13 @@ pub fn export(
         OutputKind::Binary => write_atomic(out, &write_glb(&json, &bin).map_err(fail)?, overwrite),
         OutputKind::Text => {
             let name = format!("{}.bin", output_stem(out));
-            let bin_path = folder_of(out).join(&name);
+            let dir = folder_of(out);
             json["buffers"][0]["uri"] = percent_encode(&name).into();
-            check_target(out, overwrite)?;
-            check_target(&bin_path, overwrite)?;
-            write_atomic(&bin_path, &bin, overwrite)?;
             let text = serde_json::to_vec_pretty(&json).map_err(|e| fail(e.to_string()))?;
-            write_atomic(out, &text, overwrite)
+            let mut tx = Transaction::new(dir, overwrite);
+            tx.write(dir.join(&name), bin);
+            tx.write(out.to_path_buf(), text);
+            tx.commit()
         }
     }
 }

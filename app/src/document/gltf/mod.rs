@@ -12,9 +12,11 @@ mod container;
 pub mod fresh;
 pub mod test_util;
 
+use super::companions::{Companions, Referrer};
 use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
-use super::save::{check_target, folder_of, output_stem, write_atomic};
+use super::paths;
+use super::save::{Transaction, output_stem};
 use glam::{Mat4, Quat, Vec3, Vec4};
 use serde_json::Value;
 use std::collections::HashMap;
@@ -550,14 +552,16 @@ impl GltfSource {
         (arrays, per_instance)
     }
 
-    /// Writes the document to `out` as `kind`, changing only what the edits changed.
+    /// Writes the document to `out` as `kind`, changing only what the edits changed, with
+    /// the files it names placed in `out`'s folder (all files or none); returns the warnings
+    /// (absolute or missing references, kept as they are).
     pub fn export(
         &self,
         geometry: &Geometry,
         out: &Path,
         kind: OutputKind,
         overwrite: bool,
-    ) -> Result<(), SaveError> {
+    ) -> Result<Vec<String>, SaveError> {
         let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
         let mut json = self.json.clone();
         let mut buffers = self.buffers.clone();
@@ -665,17 +669,34 @@ impl GltfSource {
         if rewrote_quantized && !quantization_still_needed(&json) {
             drop_extension(&mut json, "KHR_mesh_quantization");
         }
-        let out_dir = folder_of(out);
-        container::relocate_uris(&mut json, &self.base_dir, out_dir);
-        match kind {
+        // the output's files: its images (and buffers) placed in its folder, then itself
+        let mut plan = Companions::new(out);
+        let mut tx = Transaction::new(plan.out_dir(), overwrite);
+        let here = Referrer {
+            source_dir: &self.base_dir,
+            target_dir: Path::new(""),
+        };
+        container::place_images(&mut json, &mut plan, &mut tx, here);
+        let bytes = match kind {
             OutputKind::Binary => {
                 let (json, bin) = container::merge_buffers(json, buffers, &self.origins);
-                let bytes = container::write_glb(&json, &bin).map_err(fail)?;
-                write_atomic(out, &bytes, overwrite)
+                container::write_glb(&json, &bin).map_err(fail)?
             }
             OutputKind::Text => {
+                // unedited external buffers first, so the new files' names avoid theirs
+                for (i, origin) in self.origins.iter().enumerate() {
+                    if matches!(origin, BufferOrigin::External(_)) && !changed[i] {
+                        let what = format!("buffer {i}");
+                        container::place_uri(
+                            &mut json["buffers"][i],
+                            &mut plan,
+                            &mut tx,
+                            here,
+                            &what,
+                        );
+                    }
+                }
                 let stem = output_stem(out);
-                let mut companions = Vec::new();
                 for (i, origin) in self.origins.iter().enumerate() {
                     let needs_file = match origin {
                         BufferOrigin::Binary => true,
@@ -685,33 +706,31 @@ impl GltfSource {
                     if *origin == BufferOrigin::DataUri && changed[i] {
                         json["buffers"][i]["uri"] = container::encode_data_uri(&buffers[i]).into();
                     }
+                    json["buffers"][i]["byteLength"] = buffers[i].len().into();
                     if needs_file {
                         let name = if i == 0 {
                             format!("{stem}.bin")
                         } else {
                             format!("{stem}_{i}.bin")
                         };
-                        json["buffers"][i]["uri"] = container::percent_encode(&name).into();
-                        companions.push((out_dir.join(&name), i));
+                        let file = plan.generated(Path::new(""), &name);
+                        let uri = paths::relative_name(Path::new(""), &file);
+                        json["buffers"][i]["uri"] = container::percent_encode(&uri).into();
+                        tx.write(plan.path(&file), std::mem::take(&mut buffers[i]));
                     }
-                    json["buffers"][i]["byteLength"] = buffers[i].len().into();
                 }
                 // buffers added by export (no source buffer existed) go to the main companion
                 if self.origins.is_empty() && !buffers.is_empty() {
-                    let name = format!("{stem}.bin");
-                    json["buffers"][0]["uri"] = container::percent_encode(&name).into();
-                    companions.push((out_dir.join(&name), 0));
+                    let file = plan.generated(Path::new(""), &format!("{stem}.bin"));
+                    let uri = paths::relative_name(Path::new(""), &file);
+                    json["buffers"][0]["uri"] = container::percent_encode(&uri).into();
+                    tx.write(plan.path(&file), std::mem::take(&mut buffers[0]));
                 }
-                check_target(out, overwrite)?;
-                for (file, _) in &companions {
-                    check_target(file, overwrite)?;
-                }
-                for (file, i) in &companions {
-                    write_atomic(file, &buffers[*i], overwrite)?;
-                }
-                let text = serde_json::to_vec_pretty(&json).map_err(|e| fail(e.to_string()))?;
-                write_atomic(out, &text, overwrite)
+                serde_json::to_vec_pretty(&json).map_err(|e| fail(e.to_string()))?
             }
-        }
+        };
+        tx.write(out.to_path_buf(), bytes);
+        tx.commit()?;
+        Ok(plan.into_warnings())
     }
 }
