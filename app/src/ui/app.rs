@@ -43,6 +43,23 @@ struct Message {
     detail: Option<String>,
 }
 
+/// The status line after an export: what the export left pointing outside its folder (the
+/// first warning, all of them on hover).
+fn exported_message(path: &std::path::Path, warnings: &[String]) -> Message {
+    let mut text = format!("exported {}", path.display());
+    if let Some(first) = warnings.first() {
+        text += &format!("; warning: {first}");
+        if warnings.len() > 1 {
+            text += &format!(" (and {} more)", warnings.len() - 1);
+        }
+    }
+    Message {
+        text,
+        error: false,
+        detail: (!warnings.is_empty()).then(|| warnings.join("\n")),
+    }
+}
+
 /// The application state.
 pub struct SculptApp {
     session: Option<Session>,
@@ -218,15 +235,7 @@ impl SculptApp {
             .save(&path, overwrite)
             .map_err(|e| e.to_string())?;
         session.mark_saved();
-        self.info(format!("exported {}", path.display()));
-        if let (Some(first), Some(m)) = (warnings.first(), &mut self.message) {
-            // what the export left pointing outside its folder: the first, all on hover
-            m.text = format!("{}; warning: {first}", m.text);
-            if warnings.len() > 1 {
-                m.text += &format!(" (and {} more)", warnings.len() - 1);
-            }
-            m.detail = Some(warnings.join("\n"));
-        }
+        self.message = Some(exported_message(&path, &warnings));
         self.last_export = Some(path);
         Ok(())
     }
@@ -686,5 +695,31 @@ impl eframe::App for SculptApp {
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, "brush", &self.settings);
         eframe::set_value(storage, "view", &self.viewport.options);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn export_warnings_reach_the_status_line() {
+        let path = std::path::Path::new("out/car.obj");
+        let plain = exported_message(path, &[]);
+        assert_eq!(plain.text, "exported out/car.obj");
+        assert!(plain.detail.is_none() && !plain.error);
+        let warnings = [
+            "image 0 is absolute".to_owned(),
+            "gone.png was not found".to_owned(),
+        ];
+        let m = exported_message(path, &warnings);
+        assert_eq!(
+            m.text,
+            "exported out/car.obj; warning: image 0 is absolute (and 1 more)"
+        );
+        assert_eq!(
+            m.detail.as_deref(),
+            Some("image 0 is absolute\ngone.png was not found")
+        );
     }
 }
