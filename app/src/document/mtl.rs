@@ -238,6 +238,7 @@ mod tests {
                 Some("env.png"),
             ),
             (" -imfchan r -texres 512 height.tga", Some("height.tga")),
+            // the last word is always the file, even where it could be an option's number
             (" -s 1 1 1", Some("1")),
             ("", None),
         ] {
@@ -285,5 +286,37 @@ mod tests {
         let want: Vec<u8> = want.chars().map(|c| c as u8).collect();
         assert_eq!(out, want);
         assert_eq!(rewrite(LIB, &HashMap::new()), LIB, "no renames, no change");
+    }
+
+    /// Beside its source, a library whose textures lie outside the folder gets a copy of its
+    /// own under a new name; the source library is not touched.
+    #[test]
+    fn a_library_rewritten_beside_its_source_gets_a_new_name() {
+        let dir = std::env::temp_dir().join(format!("ks-mtl-beside-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("m")).unwrap();
+        std::fs::create_dir_all(dir.join("tex")).unwrap();
+        let lib = b"newmtl a\nmap_Kd -s 2 2 ../tex/t.png\nmap_Ks s.png\n";
+        std::fs::write(dir.join("m/lib.mtl"), lib).unwrap();
+        std::fs::write(dir.join("m/s.png"), b"s").unwrap();
+        std::fs::write(dir.join("tex/t.png"), b"t").unwrap();
+        let from = dir.join("m");
+        let mut plan = Companions::new(&from.join("out.obj"));
+        let mut tx = Transaction::new(&from, false);
+        let here = Referrer {
+            source_dir: &from,
+            target_dir: Path::new(""),
+        };
+        let new = place_library(&mut plan, &mut tx, here, "lib.mtl", "car.obj");
+        assert_eq!(new.as_deref(), Some("lib_1.mtl"));
+        tx.commit().unwrap();
+        assert_eq!(std::fs::read(from.join("lib.mtl")).unwrap(), lib);
+        assert_eq!(
+            std::fs::read(from.join("lib_1.mtl")).unwrap(),
+            b"newmtl a\nmap_Kd -s 2 2 t.png\nmap_Ks s.png\n"
+        );
+        assert_eq!(std::fs::read(from.join("t.png")).unwrap(), b"t");
+        assert!(plan.into_warnings().is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
