@@ -150,6 +150,15 @@ impl Transaction {
     /// Refuses before writing anything: an existing target without `overwrite` (see
     /// [`Self::check_existing`]), a folder in a file's place, or one file named twice.
     fn check(&self) -> Result<(), SaveError> {
+        if !self.root.is_dir() {
+            return Err(SaveError::new(
+                &self.root,
+                SaveErrorKind::Io(std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "the folder does not exist",
+                )),
+            ));
+        }
         let mut seen = std::collections::HashSet::new();
         for (path, _) in &self.files {
             if path.is_dir() {
@@ -471,6 +480,15 @@ mod tests {
         tx.write(dir.join("a.txt"), b"a".to_vec());
         tx.write(dir.join("a.txt"), b"b".to_vec());
         assert!(tx.commit().unwrap_err().to_string().contains("twice"));
+        // the folder written into is not made: a mistyped one is named
+        let mut tx = Transaction::new(&dir.join("typo"), false);
+        tx.write(dir.join("typo/sub/a.txt"), b"a".to_vec());
+        let err = tx.commit().unwrap_err();
+        assert!(
+            err.to_string().contains("the folder does not exist"),
+            "{err}"
+        );
+        assert!(err.path.ends_with("typo"));
         assert_eq!(listing(&dir), before);
         std::fs::remove_dir_all(&dir).unwrap();
     }
