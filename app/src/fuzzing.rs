@@ -210,7 +210,7 @@ pub fn edit_round_trip(data: &[u8]) -> Outcome {
     let back = session
         .document
         .save(&out, false)
-        .map(|()| Document::open(&out, &mut |_| {}));
+        .map(|_warnings| Document::open(&out, &mut |_| {}));
     let _ = std::fs::remove_file(&out);
     match back {
         Err(e) => panic!("a loaded document could not be exported: {e}"),

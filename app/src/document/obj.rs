@@ -1,9 +1,10 @@
 //! Wavefront OBJ, read and written back line for line.
 //!
 //! The brush edits one position per `v` line, so UV seams (`vt` indices) never tear. Export
-//! rewrites only the `v` lines of edited vertices and the `vn` lines whose faces moved (and,
-//! written to another folder, the `mtllib` names, so they still reach the libraries); every
-//! other byte (comments, groups, `usemtl`, `vt`, faces, line endings) is copied. A
+//! rewrites only the `v` lines of edited vertices and the `vn` lines whose faces moved (and
+//! an `mtllib` name whose library had to be renamed in the output folder, see
+//! [`ObjSource::export_files`]); every other byte (comments, groups, `usemtl`, `vt`, faces,
+//! line endings) is copied. A
 //! hand-written parser, not tobj: tobj re-indexes vertices per model and drops unused ones,
 //! which makes line-exact write-back impossible. The file is kept and read as bytes
 //! ([`super::obj_lines`]), so names and comments in Latin-1 come back unchanged.
@@ -13,11 +14,15 @@
 //! recomputed anyway. A face that names a missing `v` is refused: there is no position to
 //! sculpt.
 
+use super::companions::{Companions, Referrer};
+use super::error::SaveError;
 use super::error::{LoadError, LoadErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
+use super::mtl;
 use super::obj_lines::{self, fields, joined, number, shown};
-use super::paths;
+use super::save::{Transaction, folder_of};
 use glam::{Mat4, Vec3};
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 /// What export needs to rewrite the file.
@@ -355,24 +360,33 @@ pub fn apply_material_libraries(
     missing
 }
 
-/// An `mtllib` line with each library name seen from `out_dir` instead of `source_dir`. OBJ
-/// separates names by whitespace, so a relocated path that holds any stays as it was.
-fn relocated_mtllib(line: &[u8], source_dir: &Path, out_dir: &Path) -> Vec<u8> {
-    let names = fields(line).skip(1).map(|name| {
-        let target = source_dir.join(obj_lines::path_of(name));
-        let moved = obj_lines::bytes_of(&paths::relative(out_dir, &target));
-        if obj_lines::has_space(&moved) {
-            name.to_owned()
-        } else {
-            moved
+/// An `mtllib` line with the library names in `renamed` replaced, the rest of the line
+/// (spacing included) as it was; `None` when it names none of them. Names are compared as
+/// the file's own bytes, whatever their encoding.
+fn renamed_mtllib(line: &[u8], renamed: &HashMap<Vec<u8>, Vec<u8>>) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(line.len());
+    let mut rest = line;
+    let mut changed = false;
+    let mut first = true;
+    while let Some(start) = rest.iter().position(|c| !c.is_ascii_whitespace()) {
+        let end = rest[start..]
+            .iter()
+            .position(u8::is_ascii_whitespace)
+            .map_or(rest.len(), |e| start + e);
+        let word = &rest[start..end];
+        out.extend_from_slice(&rest[..start]);
+        match renamed.get(word).filter(|_| !first) {
+            Some(new) => {
+                out.extend_from_slice(new);
+                changed = true;
+            }
+            None => out.extend_from_slice(word),
         }
-    });
-    let mut out = b"mtllib".to_vec();
-    for name in names {
-        out.push(b' ');
-        out.extend_from_slice(&name);
+        first = false;
+        rest = &rest[end..];
     }
-    out
+    out.extend_from_slice(rest);
+    changed.then_some(out)
 }
 
 impl ObjSource {
@@ -401,12 +415,42 @@ impl ObjSource {
         self.library_names.iter().map(|n| obj_lines::path_of(n))
     }
 
-    /// The file with edited `v` lines and the `vn` lines of moved faces rewritten, to be
-    /// written into `out_dir`: when that is not `source_dir` (the source file's folder), each
-    /// `mtllib` name is rewritten to reach the same library from there, so the export keeps
-    /// its materials (and their textures, which the library finds from its own folder)
-    /// without writing a second file.
-    pub fn export(&self, set: &VertexSet, source_dir: &Path, out_dir: &Path) -> Vec<u8> {
+    /// Writes the OBJ to `out` with its material libraries and their textures, so that the
+    /// output folder holds everything it names (see [`super::companions`]), all files or
+    /// none; `source` is the file it was read from. Returns the warnings (absolute or missing
+    /// references, kept as they are).
+    pub fn export_files(
+        &self,
+        set: &VertexSet,
+        source: &Path,
+        out: &Path,
+        overwrite: bool,
+    ) -> Result<Vec<String>, SaveError> {
+        let source_dir = folder_of(source);
+        let obj = source.display().to_string();
+        let mut plan = Companions::new(out);
+        let mut tx = Transaction::new(plan.out_dir(), overwrite);
+        let here = Referrer {
+            source_dir,
+            target_dir: Path::new(""),
+        };
+        let mut renamed = HashMap::new();
+        // (a library name that is not UTF-8 is looked for by its lossy spelling: not found,
+        // it is kept as it is, with a warning)
+        for (lib, raw) in self.material_libraries.iter().zip(&self.library_names) {
+            if let Some(new) = mtl::place_library(&mut plan, &mut tx, here, lib, &obj) {
+                renamed.insert(raw.clone(), new.into_bytes());
+            }
+        }
+        let bytes = self.export(set, &renamed);
+        tx.write(out.to_path_buf(), bytes);
+        tx.commit()?;
+        Ok(plan.into_warnings())
+    }
+
+    /// The file with edited `v` lines and the `vn` lines of moved faces rewritten, and the
+    /// `mtllib` names in `renamed` replaced by their new names.
+    pub fn export(&self, set: &VertexSet, renamed: &HashMap<Vec<u8>, Vec<u8>>) -> Vec<u8> {
         let edited: Vec<bool> = (0..set.positions.len()).map(|v| set.is_edited(v)).collect();
         // vn indices used by a triangle with an edited vertex are recomputed from every
         // triangle that uses them.
@@ -442,9 +486,9 @@ impl ObjSource {
                 new_lines[line] = Some(s);
             }
         }
-        if !paths::same_folder(source_dir, out_dir) {
-            for &line in &self.mtllib_lines {
-                new_lines[line] = Some(relocated_mtllib(lines[line].body, source_dir, out_dir));
+        for &line in &self.mtllib_lines {
+            if let Some(l) = renamed_mtllib(lines[line].body, renamed) {
+                new_lines[line] = Some(l);
             }
         }
         for (vn, &line) in self.vn_lines.iter().enumerate() {
@@ -476,10 +520,6 @@ mod tests {
 
     fn parse_ok(bytes: &[u8]) -> (Geometry, ObjSource) {
         parse(Path::new("t.obj"), bytes.to_vec()).unwrap()
-    }
-
-    fn here() -> &'static Path {
-        Path::new(".")
     }
 
     #[test]
@@ -525,14 +565,14 @@ mod tests {
     #[test]
     fn latin1_file_round_trips_byte_for_byte() {
         let (g, src) = parse_ok(LATIN1);
-        assert_eq!(src.export(&g.sets[0], here(), here()), LATIN1);
+        assert_eq!(src.export(&g.sets[0], &HashMap::new()), LATIN1);
     }
 
     #[test]
     fn latin1_file_with_an_edit_changes_only_the_v_line() {
         let (mut g, src) = parse_ok(LATIN1);
         g.sets[0].positions[3] = Vec3::new(1.0, 1.0, 0.5);
-        let out = src.export(&g.sets[0], here(), here());
+        let out = src.export(&g.sets[0], &HashMap::new());
         let old = b"\rv 1 1 0\n";
         let at = LATIN1.windows(old.len()).position(|w| w == old).unwrap() + 1;
         let expected = [&LATIN1[..at], b"v 1 1 0.5", &LATIN1[at + old.len() - 2..]].concat();
@@ -544,7 +584,7 @@ mod tests {
         let mut bytes = b"\xef\xbb\xbfv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec();
         let (g, src) = parse_ok(&bytes);
         assert_eq!(g.sets[0].positions.len(), 3);
-        assert_eq!(src.export(&g.sets[0], here(), here()), bytes);
+        assert_eq!(src.export(&g.sets[0], &HashMap::new()), bytes);
         bytes.truncate(3);
         bytes.extend_from_slice(b"f 1 2 3\n");
         let err = parse(Path::new("t.obj"), bytes).unwrap_err().to_string();
@@ -571,7 +611,7 @@ mod tests {
         assert!(vn.contains("recomputed"), "{vn}");
         let n = g.sets[0].normals[0];
         assert!((n - Vec3::Z).length() < 1e-6, "recomputed normal {n}");
-        assert_eq!(src.export(&g.sets[0], here(), here()), text.as_bytes());
+        assert_eq!(src.export(&g.sets[0], &HashMap::new()), text.as_bytes());
     }
 
     #[test]
@@ -586,7 +626,7 @@ mod tests {
             "{:?}",
             src.warnings
         );
-        assert_eq!(src.export(&g.sets[0], here(), here()), text.as_bytes());
+        assert_eq!(src.export(&g.sets[0], &HashMap::new()), text.as_bytes());
     }
 
     #[test]
@@ -604,37 +644,38 @@ mod tests {
     }
 
     #[test]
-    fn mtllib_names_are_seen_from_the_export_folder() {
-        let (src, dst) = (Path::new("/m/cars"), Path::new("/m/out/today"));
+    fn mtllib_lines_change_only_the_renamed_names() {
+        let b = |x: &str| x.as_bytes().to_vec();
+        let renamed: HashMap<Vec<u8>, Vec<u8>> = [(b("../lib/b.mtl"), b("b.mtl"))].into();
         assert_eq!(
-            relocated_mtllib(b"mtllib a.mtl sub/b.mtl", src, dst),
-            b"mtllib ../../cars/a.mtl ../../cars/sub/b.mtl"
+            renamed_mtllib(b"mtllib  a.mtl\t../lib/b.mtl ", &renamed).as_deref(),
+            Some(&b"mtllib  a.mtl\tb.mtl "[..])
         );
-        let spaced = Path::new("/m/my cars");
+        assert_eq!(renamed_mtllib(b"mtllib a.mtl", &renamed), None);
+        let odd: HashMap<Vec<u8>, Vec<u8>> = [(b("mtllib"), b("x"))].into();
         assert_eq!(
-            relocated_mtllib(b"mtllib a.mtl", spaced, dst),
-            b"mtllib a.mtl",
-            "a name OBJ could not hold stays"
+            renamed_mtllib(b"mtllib mtllib", &odd).as_deref(),
+            Some(&b"mtllib x"[..])
         );
-        #[cfg(unix)]
+        // a Latin-1 name is matched and kept byte for byte around the rename
+        let latin: HashMap<Vec<u8>, Vec<u8>> = [(b"mat\xe9.mtl".to_vec(), b("m_1.mtl"))].into();
         assert_eq!(
-            relocated_mtllib(b"mtllib mat\xe9.mtl", src, dst),
-            b"mtllib ../../cars/mat\xe9.mtl",
-            "a Latin-1 name is relocated byte for byte"
+            renamed_mtllib(b"mtllib a\xe9.mtl mat\xe9.mtl", &latin).as_deref(),
+            Some(&b"mtllib a\xe9.mtl m_1.mtl"[..])
         );
     }
 
     #[test]
     fn export_without_edits_is_byte_identical() {
         let (g, src) = parse_ok(CUBE_FACE.as_bytes());
-        assert_eq!(src.export(&g.sets[0], here(), here()), CUBE_FACE.as_bytes());
+        assert_eq!(src.export(&g.sets[0], &HashMap::new()), CUBE_FACE.as_bytes());
     }
 
     #[test]
     fn export_rewrites_only_edited_v_and_their_vn_lines() {
         let (mut g, src) = parse_ok(CUBE_FACE.as_bytes());
         g.sets[0].positions[2] = Vec3::new(1.0, 1.0, 0.25);
-        let out = String::from_utf8(src.export(&g.sets[0], here(), here())).unwrap();
+        let out = String::from_utf8(src.export(&g.sets[0], &HashMap::new())).unwrap();
         let (a, b): (Vec<_>, Vec<_>) = (CUBE_FACE.lines().collect(), out.lines().collect());
         assert_eq!(a.len(), b.len());
         let changed: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();
