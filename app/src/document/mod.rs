@@ -58,6 +58,29 @@ impl Format {
     }
 }
 
+/// How to write a document, beyond the file name.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ExportOptions {
+    /// Write the edits as a morph target (blend shape) of this name, leaving the base mesh as
+    /// loaded, instead of baking them in (glTF and GLB output only: OBJ has no morph targets).
+    pub morph_target: Option<String>,
+}
+
+impl ExportOptions {
+    /// Why these options cannot write `format`, if they cannot.
+    pub fn refusal(&self, format: Format) -> Option<String> {
+        let name = self.morph_target.as_deref()?;
+        if name.trim().is_empty() {
+            return Some("the morph target needs a name".into());
+        }
+        (format == Format::Obj).then(|| {
+            "OBJ has no morph targets: export as .glb or .gltf to keep the sculpt as a \
+             morph target, or export without that option to bake it into the mesh"
+                .into()
+        })
+    }
+}
+
 /// What the file was, for writing it back.
 #[derive(Debug, Clone)]
 pub enum Source {
@@ -151,11 +174,25 @@ impl Document {
     /// Writes the document to `out` in the format its extension names; refuses to replace an
     /// existing file unless `overwrite`.
     pub fn save(&self, out: &Path, overwrite: bool) -> Result<(), SaveError> {
+        self.export(out, overwrite, &ExportOptions::default())
+    }
+
+    /// [`Self::save`] with `options` (such as the sculpt as a morph target).
+    pub fn export(
+        &self,
+        out: &Path,
+        overwrite: bool,
+        options: &ExportOptions,
+    ) -> Result<(), SaveError> {
         let ext = out
             .extension()
             .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
         let format = Format::from_path(out)
             .ok_or_else(|| SaveError::new(out, SaveErrorKind::UnknownFormat(ext)))?;
+        if let Some(why) = options.refusal(format) {
+            return Err(SaveError::new(out, SaveErrorKind::Unsupported(why)));
+        }
+        let morph_target = options.morph_target.as_deref();
         match (&self.source, format) {
             (Source::Obj(src), Format::Obj) => {
                 let folder = |p: &Path| p.parent().unwrap_or(Path::new(".")).to_path_buf();
@@ -168,7 +205,7 @@ impl Document {
                 } else {
                     gltf::OutputKind::Text
                 };
-                src.export(&self.geometry, out, kind, overwrite)
+                src.export(&self.geometry, out, kind, overwrite, options)
             }
             (Source::Gltf(src), Format::Obj) => {
                 let (arrays, by_instance) = src.instance_texcoords(&self.geometry);
@@ -186,7 +223,7 @@ impl Document {
                     gltf::OutputKind::Text
                 };
                 let uvs = src.corner_texcoords();
-                gltf::fresh::export(&self.geometry, uvs, out, kind, overwrite)
+                gltf::fresh::export(&self.geometry, uvs, morph_target, out, kind, overwrite)
             }
         }
     }

@@ -1,9 +1,11 @@
 //! A new glTF 2.0 file from geometry that did not come from one (an OBJ): one node and mesh
 //! per instance, one primitive per material, float positions and normals, the OBJ's texture
 //! coordinates (vertices split where a UV seam needs it), u32 indices, and a PBR material per
-//! surface with its base colour. Written as GLB or as `.gltf` + `.bin`.
+//! surface with its base colour. Written as GLB or as `.gltf` + `.bin`. As a morph target,
+//! an edited set's mesh holds the positions as loaded and one target with the edit's deltas.
 
 use super::container::{percent_encode, write_glb};
+use super::morph;
 use super::{OutputKind, SaveError, SaveErrorKind};
 use crate::document::geometry::Geometry;
 use crate::document::obj::CornerTexcoords;
@@ -85,9 +87,38 @@ fn split_by_uv(
     }
 }
 
+/// Float VEC3 data as a new accessor (with min/max when `with_bounds`); returns its index.
+fn push_vec3(
+    bin: &mut Vec<u8>,
+    views: &mut Vec<Value>,
+    accessors: &mut Vec<Value>,
+    data: &[Vec3],
+    with_bounds: bool,
+) -> usize {
+    let view = push_view(bin, views, bytemuck::cast_slice(data), ARRAY_BUFFER);
+    let mut acc = json!({
+        "bufferView": view, "componentType": FLOAT, "count": data.len(), "type": "VEC3",
+    });
+    if with_bounds {
+        let (lo, hi) = data.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
+        acc["min"] = lo.to_array().to_vec().into();
+        acc["max"] = hi.to_array().to_vec().into();
+    }
+    accessors.push(acc);
+    accessors.len() - 1
+}
+
 /// The JSON and binary buffer of `geometry` as a new glTF asset; `uvs`, the texture
-/// coordinates of set 0's triangle corners (an OBJ's).
-pub fn build(geometry: &Geometry, uvs: Option<CornerTexcoords<'_>>) -> (Value, Vec<u8>) {
+/// coordinates of set 0's triangle corners (an OBJ's); `morph_target`, the name of the target
+/// that holds the edits (the base then keeps the positions as loaded).
+pub fn build(
+    geometry: &Geometry,
+    uvs: Option<CornerTexcoords<'_>>,
+    morph_target: Option<&str>,
+) -> (Value, Vec<u8>) {
     let mut bin = Vec::new();
     let mut views = Vec::new();
     let mut accessors = Vec::new();
@@ -104,36 +135,43 @@ pub fn build(geometry: &Geometry, uvs: Option<CornerTexcoords<'_>>) -> (Value, V
             uv,
             triangles,
         } = split_by_uv(set.positions.len(), &set.triangles, set_uvs);
-        let positions: Vec<Vec3> = source.iter().map(|&v| set.positions[v as usize]).collect();
-        let (lo, hi) = positions.iter().fold(
-            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-            |(lo, hi), &p| (lo.min(p), hi.max(p)),
-        );
-        let pv = push_view(
-            &mut bin,
-            &mut views,
-            bytemuck::cast_slice(&positions),
-            ARRAY_BUFFER,
-        );
-        accessors.push(json!({
-            "bufferView": pv, "componentType": FLOAT, "count": positions.len(),
-            "type": "VEC3", "min": lo.to_array(), "max": hi.to_array(),
-        }));
-        let position = accessors.len() - 1;
-        let normals: Vec<Vec3> = source
-            .iter()
-            .map(|&v| set.normals[v as usize].normalize_or(Vec3::Z))
-            .collect();
-        let nv = push_view(
-            &mut bin,
-            &mut views,
-            bytemuck::cast_slice(&normals),
-            ARRAY_BUFFER,
-        );
-        accessors.push(json!({
-            "bufferView": nv, "componentType": FLOAT, "count": normals.len(), "type": "VEC3",
-        }));
-        let normal = accessors.len() - 1;
+        // as a morph target the base is the set as loaded and the target its edit
+        let morph_target = morph_target.filter(|_| set.any_edited());
+        let (base_positions, base_normals, sculpted_normals) = match morph_target {
+            Some(_) => {
+                let (before, after) = morph::normals_before_after(set);
+                (&set.original, before, Some(after))
+            }
+            None => (&set.positions, set.normals.clone(), None),
+        };
+        let gather =
+            |of: &[Vec3]| -> Vec<Vec3> { source.iter().map(|&v| of[v as usize]).collect() };
+        let unit = |ns: &[Vec3]| -> Vec<Vec3> {
+            source
+                .iter()
+                .map(|&v| ns[v as usize].normalize_or(Vec3::Z))
+                .collect()
+        };
+        let positions = gather(base_positions);
+        let position = push_vec3(&mut bin, &mut views, &mut accessors, &positions, true);
+        let normals = unit(&base_normals);
+        let normal = push_vec3(&mut bin, &mut views, &mut accessors, &normals, false);
+        let target = sculpted_normals.map(|after| {
+            let moved: Vec<Vec3> = gather(&set.positions)
+                .iter()
+                .zip(&positions)
+                .map(|(p, o)| *p - *o)
+                .collect();
+            let turned: Vec<Vec3> = unit(&after)
+                .iter()
+                .zip(&normals)
+                .map(|(a, b)| *a - *b)
+                .collect();
+            json!({
+                "POSITION": push_vec3(&mut bin, &mut views, &mut accessors, &moved, true),
+                "NORMAL": push_vec3(&mut bin, &mut views, &mut accessors, &turned, false),
+            })
+        });
         let texcoord = uv.map(|uv| {
             let tv = push_view(
                 &mut bin,
@@ -177,14 +215,23 @@ pub fn build(geometry: &Geometry, uvs: Option<CornerTexcoords<'_>>) -> (Value, V
             if let Some(t) = texcoord {
                 attributes["TEXCOORD_0"] = t.into();
             }
-            primitives.push(json!({
+            let mut primitive = json!({
                 "attributes": attributes,
                 "indices": accessors.len() - 1,
                 "material": surface,
                 "mode": 4,
-            }));
+            });
+            if let Some(t) = &target {
+                primitive["targets"] = json!([t]);
+            }
+            primitives.push(primitive);
         }
-        meshes.push(json!({ "name": inst.label, "primitives": primitives }));
+        let mut mesh = json!({ "name": inst.label, "primitives": primitives });
+        if let (Some(name), Some(_)) = (morph_target, &target) {
+            mesh["weights"] = json!([0.0]);
+            mesh["extras"] = json!({ "targetNames": [name] });
+        }
+        meshes.push(mesh);
         let mut node = json!({ "name": inst.label, "mesh": meshes.len() - 1 });
         if inst.world_from_local != glam::Mat4::IDENTITY {
             node["matrix"] = inst.world_from_local.to_cols_array().to_vec().into();
@@ -226,17 +273,18 @@ pub fn build(geometry: &Geometry, uvs: Option<CornerTexcoords<'_>>) -> (Value, V
     (json, bin)
 }
 
-/// Writes `geometry` (with `uvs`, see [`build`]) as a new glTF to `out` (GLB, or `.gltf`
-/// with `NAME.bin` beside it).
+/// Writes `geometry` (with `uvs` and `morph_target`, see [`build`]) as a new glTF to `out`
+/// (GLB, or `.gltf` with `NAME.bin` beside it).
 pub fn export(
     geometry: &Geometry,
     uvs: Option<CornerTexcoords<'_>>,
+    morph_target: Option<&str>,
     out: &Path,
     kind: OutputKind,
     overwrite: bool,
 ) -> Result<(), SaveError> {
     let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
-    let (mut json, bin) = build(geometry, uvs);
+    let (mut json, bin) = build(geometry, uvs, morph_target);
     match kind {
         OutputKind::Binary => write_atomic(out, &write_glb(&json, &bin).map_err(fail)?, overwrite),
         OutputKind::Text => {
@@ -281,7 +329,7 @@ mod tests {
     #[test]
     fn uv_seams_split_vertices_and_v_points_down() {
         let (g, src) = obj::parse(Path::new("quad.obj"), SEAMED_QUAD.into()).unwrap();
-        let (json, bin) = build(&g, src.corner_texcoords());
+        let (json, bin) = build(&g, src.corner_texcoords(), None);
         // (v1, vt1) (v2, vt2) (v3, vt3) (v1, vt4) (v4, vt1)
         let positions = floats(&json, &bin, attribute(&json, "POSITION").unwrap(), 3);
         let uvs = floats(&json, &bin, attribute(&json, "TEXCOORD_0").unwrap(), 2);
@@ -307,11 +355,68 @@ mod tests {
     }
 
     #[test]
+    fn as_a_morph_target_the_base_is_the_obj_as_loaded_and_the_target_its_edit() {
+        let (mut g, src) = obj::parse(Path::new("quad.obj"), SEAMED_QUAD.into()).unwrap();
+        let (plain, plain_bin) = build(&g, src.corner_texcoords(), Some("bump"));
+        assert!(
+            plain["meshes"][0].get("extras").is_none(),
+            "no edit, no target"
+        );
+        g.sets[0].positions[2].z += 0.5;
+        g.sets[0].recompute_all_normals();
+        let (json, bin) = build(&g, src.corner_texcoords(), Some("bump"));
+        let pos = attribute(&json, "POSITION").unwrap();
+        let nrm = attribute(&json, "NORMAL").unwrap();
+        assert_eq!(
+            floats(&json, &bin, pos, 3),
+            floats(&plain, &plain_bin, pos, 3)
+        );
+        assert_eq!(
+            floats(&json, &bin, nrm, 3),
+            floats(&plain, &plain_bin, nrm, 3)
+        );
+        let mesh = &json["meshes"][0];
+        assert_eq!(mesh["weights"], json!([0.0]));
+        assert_eq!(mesh["extras"]["targetNames"], json!(["bump"]));
+        let target = &mesh["primitives"][0]["targets"][0];
+        let dp = floats(
+            &json,
+            &bin,
+            target["POSITION"].as_u64().unwrap() as usize,
+            3,
+        );
+        // split vertices (v1, vt1) (v2, vt2) (v3, vt3) (v1, vt4) (v4, vt1): only v3 moved
+        assert_eq!(
+            dp,
+            [
+                [0., 0., 0.],
+                [0., 0., 0.],
+                [0., 0., 0.5],
+                [0., 0., 0.],
+                [0., 0., 0.]
+            ]
+        );
+        let acc = &json["accessors"][target["POSITION"].as_u64().unwrap() as usize];
+        assert_eq!(
+            (&acc["min"], &acc["max"]),
+            (&json!([0., 0., 0.]), &json!([0., 0., 0.5]))
+        );
+        let dn = floats(&json, &bin, target["NORMAL"].as_u64().unwrap() as usize, 3);
+        let base = floats(&json, &bin, nrm, 3);
+        for (v, (d, b)) in dn.iter().zip(&base).enumerate() {
+            let now = g.sets[0].normals[[0, 1, 2, 0, 3][v]];
+            for c in 0..3 {
+                assert!((b[c] + d[c] - now[c]).abs() < 1e-6, "vertex {v}");
+            }
+        }
+    }
+
+    #[test]
     fn without_texcoords_the_vertices_stay_the_files() {
         let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 5 5 5\nf 1 2 3\n";
         let (g, src) = obj::parse(Path::new("tri.obj"), text.into()).unwrap();
         assert!(src.corner_texcoords().is_none());
-        let (json, bin) = build(&g, src.corner_texcoords());
+        let (json, bin) = build(&g, src.corner_texcoords(), None);
         assert!(attribute(&json, "TEXCOORD_0").is_none());
         let positions = floats(&json, &bin, attribute(&json, "POSITION").unwrap(), 3);
         assert_eq!(positions.len(), 4, "unused vertices kept, as before");

@@ -10,8 +10,10 @@
 mod accessor;
 mod container;
 pub mod fresh;
+pub mod morph;
 pub mod test_util;
 
+use super::ExportOptions;
 use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
 use super::save::{check_target, folder_of, output_stem, write_atomic};
@@ -550,13 +552,15 @@ impl GltfSource {
         (arrays, per_instance)
     }
 
-    /// Writes the document to `out` as `kind`, changing only what the edits changed.
+    /// Writes the document to `out` as `kind`, changing only what the edits changed (or, with
+    /// `options.morph_target`, adding them as a morph target: see [`morph`]).
     pub fn export(
         &self,
         geometry: &Geometry,
         out: &Path,
         kind: OutputKind,
         overwrite: bool,
+        options: &ExportOptions,
     ) -> Result<(), SaveError> {
         let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
         let mut json = self.json.clone();
@@ -582,8 +586,21 @@ impl GltfSource {
             }
             Ok(())
         }
+        // As a morph target (morph.rs), the edits become a new blend shape and the base
+        // attributes are not touched: the baking loop below skips every set.
+        if let Some(name) = &options.morph_target {
+            morph::add_target(
+                &mut json,
+                &mut buffers,
+                &mut changed,
+                geometry,
+                &self.set_accessors,
+                name,
+            )
+            .map_err(fail)?;
+        }
         for (s, set) in geometry.sets.iter().enumerate() {
-            if !set.any_edited() {
+            if !set.any_edited() || options.morph_target.is_some() {
                 continue;
             }
             let acc = self.set_accessors[s];
