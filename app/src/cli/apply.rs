@@ -2,9 +2,9 @@
 //! of the one before, in world space.
 
 use super::BadArguments;
-use crate::document::Document;
 use crate::document::history::History;
 use crate::document::stroke::Stroke;
+use crate::document::{Document, ExportOptions};
 use anyhow::{Context, Result};
 use clap::Args;
 use glam::Vec3;
@@ -74,6 +74,10 @@ pub struct ApplyArgs {
     /// Replace OUT if it exists.
     #[arg(long)]
     pub force: bool,
+    /// Write the grabs as a morph target (blend shape) named NAME, leaving the base mesh as
+    /// loaded (glTF/GLB output only).
+    #[arg(long, value_name = "NAME")]
+    pub as_morph_target: Option<String>,
 }
 
 /// Loads, applies the grabs, and saves.
@@ -86,12 +90,18 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
     // Validate the brush before reading anything.
     BrushShape::new(args.eps.unwrap_or(1.0), material, falloff)
         .map_err(|e| BadArguments(e.to_string()))?;
-    if crate::document::Format::from_path(&args.output).is_none() {
+    let Some(format) = crate::document::Format::from_path(&args.output) else {
         return Err(BadArguments(format!(
             "{}: the output must end in .obj, .gltf or .glb",
             args.output.display()
         ))
         .into());
+    };
+    let options = ExportOptions {
+        morph_target: args.as_morph_target.clone(),
+    };
+    if let Some(why) = options.refusal(format) {
+        return Err(BadArguments(format!("--as-morph-target: {why}")).into());
     }
     let mut doc = Document::open(&args.file, &mut |_| {})?;
     let eps = match args.eps {
@@ -115,7 +125,10 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
             grab.center, grab.displacement
         )?;
     }
-    doc.save(&args.output, args.force)?;
+    if options.morph_target.is_some() && !doc.geometry.any_edited() {
+        writeln!(out, "no vertex moved, so no morph target was added")?;
+    }
+    doc.export(&args.output, args.force, &options)?;
     writeln!(out, "wrote {}", args.output.display())?;
     Ok(())
 }
