@@ -5,8 +5,8 @@ use super::brush_panel::{BrushSettings, brush_panel_ui};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
 use super::retained_panel::RetainedPanel;
 use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
-use crate::document::builtin;
 use crate::document::session::Session;
+use crate::document::{ExportOptions, builtin};
 use crate::render::ViewportResources;
 use crate::render::backdrop::{Backdrop, BackdropResources};
 use crate::render::panel_cache::PanelCacheResources;
@@ -57,6 +57,8 @@ pub struct SculptApp {
     last_open: String,
     /// Where Ctrl+S exports (the last Export's target).
     last_export: Option<PathBuf>,
+    /// How the last Export wrote (Ctrl+S writes the same way; the dialog starts from it).
+    export_options: ExportOptions,
     message: Option<Message>,
     allow_close: bool,
     /// Recent frame intervals while the window repaints continuously (a grab), for a median
@@ -119,6 +121,7 @@ impl SculptApp {
             browse: None,
             last_open: String::new(),
             last_export: None,
+            export_options: ExportOptions::default(),
             message: None,
             allow_close: false,
             frame_times: std::collections::VecDeque::new(),
@@ -207,19 +210,30 @@ impl SculptApp {
         }
     }
 
-    /// Exports the open document to `path`; on success Ctrl+S exports there again.
-    pub fn export_to(&mut self, path: PathBuf, overwrite: bool) -> Result<(), String> {
+    /// Exports the open document to `path` with `options`; on success Ctrl+S exports there
+    /// again, the same way.
+    pub fn export_to(
+        &mut self,
+        path: PathBuf,
+        overwrite: bool,
+        options: ExportOptions,
+    ) -> Result<(), String> {
         let Some(session) = &mut self.session else {
             return Err("nothing to export".into());
         };
         session.end_stroke();
         session
             .document
-            .save(&path, overwrite)
+            .export(&path, overwrite, &options)
             .map_err(|e| e.to_string())?;
         session.mark_saved();
-        self.info(format!("exported {}", path.display()));
+        let how = match &options.morph_target {
+            Some(name) => format!(" (the sculpt as morph target '{name}')"),
+            None => String::new(),
+        };
+        self.info(format!("exported {}{how}", path.display()));
         self.last_export = Some(path);
+        self.export_options = options;
         Ok(())
     }
 
@@ -227,7 +241,7 @@ impl SculptApp {
     pub fn export(&mut self) {
         match self.last_export.clone() {
             Some(path) => {
-                if let Err(e) = self.export_to(path, true) {
+                if let Err(e) = self.export_to(path, true, self.export_options.clone()) {
                     self.error(e);
                 }
             }
@@ -247,6 +261,12 @@ impl SculptApp {
             error: None,
             confirm_replace: false,
             then_quit,
+            as_morph: self.export_options.morph_target.is_some(),
+            morph_name: self
+                .export_options
+                .morph_target
+                .clone()
+                .unwrap_or_else(|| "sculpt".into()),
         });
     }
 
@@ -370,7 +390,8 @@ impl SculptApp {
                 path,
                 overwrite,
                 then_quit,
-            }) => match self.export_to(path, overwrite) {
+                options,
+            }) => match self.export_to(path, overwrite, options) {
                 Ok(()) => {
                     self.dialog = None;
                     if then_quit {

@@ -3,7 +3,7 @@
 //! where no native dialog can open, as under Xvfb) and a Browse button for the native one.
 
 use crate::document::session::Session;
-use crate::document::{Document, Format, LoadError};
+use crate::document::{Document, ExportOptions, Format, LoadError};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -94,6 +94,10 @@ pub enum Dialog {
         confirm_replace: bool,
         /// Quit once the export succeeds.
         then_quit: bool,
+        /// Write the sculpt as a morph target rather than baking it in.
+        as_morph: bool,
+        /// The morph target's name.
+        morph_name: String,
     },
     /// A load finished but the open mesh has unexported edits.
     Replace(Box<Session>),
@@ -113,6 +117,8 @@ pub enum Request {
         overwrite: bool,
         /// Quit after a successful export.
         then_quit: bool,
+        /// How to write it.
+        options: ExportOptions,
     },
     /// Replace the open session with this one.
     Replace(Box<Session>),
@@ -487,6 +493,8 @@ pub fn dialog_ui(
                 error,
                 confirm_replace,
                 then_quit,
+                as_morph,
+                morph_name,
             } => {
                 ui.heading("Export");
                 let label = ui.label("File (.glb, .gltf or .obj):");
@@ -505,6 +513,30 @@ pub fn dialog_ui(
                     *error = None;
                 }
                 let enter = enter_submits(ui, &edit);
+                // glTF only: OBJ has no morph targets (the export says so if chosen anyway)
+                // the name field shows only while the option is on
+                ui.horizontal(|ui| {
+                    let check = ui
+                        .checkbox(as_morph, "as a morph target named")
+                        .on_hover_text(
+                            "Keep the mesh as loaded and add the sculpt as a blend shape \
+                             (weight 0) for animation; .glb or .gltf only",
+                        );
+                    if check.changed() {
+                        *error = None;
+                    }
+                    if *as_morph {
+                        ui.add(
+                            egui::TextEdit::singleline(morph_name)
+                                .desired_width(160.0)
+                                .id_salt("morph target name"),
+                        )
+                        .labelled_by(check.id);
+                    }
+                });
+                let options = ExportOptions {
+                    morph_target: as_morph.then(|| morph_name.trim().to_owned()),
+                };
                 if let Some(e) = error {
                     ui.colored_label(egui::Color32::from_rgb(255, 120, 100), e.as_str());
                 }
@@ -529,6 +561,7 @@ pub fn dialog_ui(
                                 path: target,
                                 overwrite: *confirm_replace,
                                 then_quit: *then_quit,
+                                options,
                             });
                         }
                     }

@@ -5,6 +5,7 @@
 
 mod builtin;
 mod document;
+mod export_dialog;
 mod fixtures;
 mod panel;
 mod snapshots;
