@@ -493,3 +493,74 @@ fn without_an_edit_no_target_is_added() {
     );
     assert_eq!(load(&out).json, load(&input).json);
 }
+
+/// The synthetic file: quantized positions and normals, a sparse POSITION, a strip, a fan and
+/// a line primitive that shares the fan's positions (and so its target). The `gltf` crate
+/// does not read `KHR_mesh_quantization`, so this one is checked by the validator and by
+/// reading it back here.
+#[test]
+fn quantized_and_sparse_sources_keep_their_storage_and_gain_float_targets() {
+    use kelvin_sculpt::document::Document;
+    let dir = scratch("morph-synthetic");
+    let input = dir.join("synthetic.glb");
+    std::fs::write(
+        &input,
+        kelvin_sculpt::document::gltf::test_util::synthetic().glb,
+    )
+    .expect("write");
+    let grabs = [
+        "--eps",
+        "0.5",
+        "--grab=1,1,0:0,0,0.2",
+        "--grab=1,1,1.5:0.1,0,0",
+    ];
+    let out = dir.join("morph.glb");
+    let res = apply(
+        &input,
+        &out,
+        &[&grabs[..], &["--as-morph-target", "sculpt"]].concat(),
+    );
+    assert!(res.status.success(), "{}", stderr(&res));
+    assert_valid(&out, validate(&input).as_ref());
+    let glb = |p: &Path| {
+        let bytes = std::fs::read(p).expect("written");
+        let glb = gltf::binary::Glb::from_slice(&bytes).expect("a GLB");
+        let json: Value = serde_json::from_slice(&glb.json).expect("JSON");
+        (json, glb.bin.expect("BIN").into_owned())
+    };
+    let ((js, bs), (jm, bm)) = (glb(&input), glb(&out));
+    // the source's accessors, views and bytes come first, unchanged
+    let n = js["accessors"].as_array().expect("accessors").len();
+    assert_eq!(
+        jm["accessors"].as_array().expect("accessors")[..n],
+        js["accessors"].as_array().expect("accessors")[..]
+    );
+    let v = js["bufferViews"].as_array().expect("views").len();
+    assert_eq!(
+        jm["bufferViews"].as_array().expect("views")[..v],
+        js["bufferViews"].as_array().expect("views")[..]
+    );
+    assert_eq!(bm[..bs.len()], bs[..]);
+    assert_eq!(jm["extensionsRequired"], json!(["KHR_mesh_quantization"]));
+    // both meshes were reached; the line primitive reads the fan's positions, so it carries
+    // the fan's target
+    for m in 0..2 {
+        assert_eq!(
+            jm["meshes"][m]["extras"]["targetNames"],
+            json!(["sculpt"]),
+            "mesh {m}"
+        );
+    }
+    let prims = &jm["meshes"][1]["primitives"];
+    assert_eq!(prims[2]["targets"][0], prims[1]["targets"][0]);
+    // and the base reads back as the source's positions, bit for bit
+    let bits = |p: &Path| -> Vec<[u32; 3]> {
+        let doc = Document::open(p, &mut |_| {}).expect("reads");
+        doc.geometry
+            .world_positions
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    };
+    assert_eq!(bits(&out), bits(&input));
+}
