@@ -831,6 +831,29 @@ mod tests {
     }
 
     #[test]
+    fn sparse_weight_outputs_are_decoded_and_written_as_float() {
+        let mut b = Bin::default();
+        let indices = b.add(&2u16.to_le_bytes(), json!({}));
+        let values = b.add(&0.7f32.to_le_bytes(), json!({}));
+        let view = |i: usize| b.accessors[i]["bufferView"].clone();
+        let json = json!({
+            "bufferViews": b.views,
+            "accessors": [{
+                "componentType": 5126, "count": 4, "type": "SCALAR",
+                "sparse": { "count": 1,
+                    "indices": { "bufferView": view(indices), "componentType": 5123 },
+                    "values": { "bufferView": view(values) } }
+            }],
+        });
+        let ext = extended_output(&json, &[b.bytes.clone()], 0, 2).expect("reads");
+        assert_eq!(ext.component_type, accessor::FLOAT);
+        let expect = [0.0, 0.0, 0.0, 0.7, 0.0, 0.0];
+        assert_eq!(ext.decoded.as_deref(), Some(&expect[..]));
+        let bytes: Vec<u8> = expect.iter().flat_map(|x: &f32| x.to_le_bytes()).collect();
+        assert_eq!(ext.bytes, bytes);
+    }
+
+    #[test]
     fn names_must_be_new_and_nothing_is_added_without_an_edit() {
         let (src, mut g) = morphed_file();
         let (json, buffers, n) = with_target(&src, &g, "x").expect("nothing to do");
