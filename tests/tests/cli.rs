@@ -281,7 +281,11 @@ fn render_bench_reports_every_case() {
     let front = row("mesh").0;
     // Spot's 5,856 triangles, × 4 (Loop) × 3 × 3 (√3), and 4 more for each of the 2 × 288
     // UV-seam edges the second √3 step splits in three
-    assert_eq!(all, 5_856 * 36 + 4 * 2 * 288, "the built-in mesh's triangles");
+    assert_eq!(
+        all,
+        5_856 * 36 + 4 * 2 * 288,
+        "the built-in mesh's triangles"
+    );
     assert!(
         front > all / 4 && front < all * 3 / 4,
         "{front} of {all} drawn"

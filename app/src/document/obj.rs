@@ -668,7 +668,10 @@ mod tests {
     #[test]
     fn export_without_edits_is_byte_identical() {
         let (g, src) = parse_ok(CUBE_FACE.as_bytes());
-        assert_eq!(src.export(&g.sets[0], &HashMap::new()), CUBE_FACE.as_bytes());
+        assert_eq!(
+            src.export(&g.sets[0], &HashMap::new()),
+            CUBE_FACE.as_bytes()
+        );
     }
 
     #[test]

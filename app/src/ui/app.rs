@@ -5,8 +5,8 @@ use super::brush_panel::{BrushSettings, brush_panel_ui};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
 use super::retained_panel::RetainedPanel;
 use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
-use crate::document::builtin;
 use crate::document::session::Session;
+use crate::document::{ExportOptions, builtin};
 use crate::render::ViewportResources;
 use crate::render::backdrop::{Backdrop, BackdropResources};
 use crate::render::panel_cache::PanelCacheResources;
@@ -45,8 +45,15 @@ struct Message {
 
 /// The status line after an export: what the export left pointing outside its folder (the
 /// first warning, all of them on hover).
-fn exported_message(path: &std::path::Path, warnings: &[String]) -> Message {
+fn exported_message(
+    path: &std::path::Path,
+    morph_target: Option<&str>,
+    warnings: &[String],
+) -> Message {
     let mut text = format!("exported {}", path.display());
+    if let Some(name) = morph_target {
+        text += &format!(" (the sculpt as morph target '{name}')");
+    }
     if let Some(first) = warnings.first() {
         text += &format!("; warning: {first}");
         if warnings.len() > 1 {
@@ -74,6 +81,8 @@ pub struct SculptApp {
     last_open: String,
     /// Where Ctrl+S exports (the last Export's target).
     last_export: Option<PathBuf>,
+    /// How the last Export wrote (Ctrl+S writes the same way; the dialog starts from it).
+    export_options: ExportOptions,
     message: Option<Message>,
     allow_close: bool,
     /// Recent frame intervals while the window repaints continuously (a grab), for a median
@@ -136,6 +145,7 @@ impl SculptApp {
             browse: None,
             last_open: String::new(),
             last_export: None,
+            export_options: ExportOptions::default(),
             message: None,
             allow_close: false,
             frame_times: std::collections::VecDeque::new(),
@@ -224,19 +234,30 @@ impl SculptApp {
         }
     }
 
-    /// Exports the open document to `path`; on success Ctrl+S exports there again.
-    pub fn export_to(&mut self, path: PathBuf, overwrite: bool) -> Result<(), String> {
+    /// Exports the open document to `path` with `options`; on success Ctrl+S exports there
+    /// again, the same way.
+    pub fn export_to(
+        &mut self,
+        path: PathBuf,
+        overwrite: bool,
+        options: ExportOptions,
+    ) -> Result<(), String> {
         let Some(session) = &mut self.session else {
             return Err("nothing to export".into());
         };
         session.end_stroke();
         let warnings = session
             .document
-            .save(&path, overwrite)
+            .export(&path, overwrite, &options)
             .map_err(|e| e.to_string())?;
         session.mark_saved();
-        self.message = Some(exported_message(&path, &warnings));
+        self.message = Some(exported_message(
+            &path,
+            options.morph_target.as_deref(),
+            &warnings,
+        ));
         self.last_export = Some(path);
+        self.export_options = options;
         Ok(())
     }
 
@@ -244,7 +265,7 @@ impl SculptApp {
     pub fn export(&mut self) {
         match self.last_export.clone() {
             Some(path) => {
-                if let Err(e) = self.export_to(path, true) {
+                if let Err(e) = self.export_to(path, true, self.export_options.clone()) {
                     self.error(e);
                 }
             }
@@ -264,6 +285,12 @@ impl SculptApp {
             error: None,
             confirm_replace: false,
             then_quit,
+            as_morph: self.export_options.morph_target.is_some(),
+            morph_name: self
+                .export_options
+                .morph_target
+                .clone()
+                .unwrap_or_else(|| "sculpt".into()),
         });
     }
 
@@ -387,7 +414,8 @@ impl SculptApp {
                 path,
                 overwrite,
                 then_quit,
-            }) => match self.export_to(path, overwrite) {
+                options,
+            }) => match self.export_to(path, overwrite, options) {
                 Ok(()) => {
                     self.dialog = None;
                     if then_quit {
@@ -705,14 +733,14 @@ mod tests {
     #[test]
     fn export_warnings_reach_the_status_line() {
         let path = std::path::Path::new("out/car.obj");
-        let plain = exported_message(path, &[]);
+        let plain = exported_message(path, None, &[]);
         assert_eq!(plain.text, "exported out/car.obj");
         assert!(plain.detail.is_none() && !plain.error);
         let warnings = [
             "image 0 is absolute".to_owned(),
             "gone.png was not found".to_owned(),
         ];
-        let m = exported_message(path, &warnings);
+        let m = exported_message(path, None, &warnings);
         assert_eq!(
             m.text,
             "exported out/car.obj; warning: image 0 is absolute (and 1 more)"
@@ -720,6 +748,11 @@ mod tests {
         assert_eq!(
             m.detail.as_deref(),
             Some("image 0 is absolute\ngone.png was not found")
+        );
+        let morph = exported_message(std::path::Path::new("a.glb"), Some("bulge"), &[]);
+        assert_eq!(
+            morph.text,
+            "exported a.glb (the sculpt as morph target 'bulge')"
         );
     }
 }

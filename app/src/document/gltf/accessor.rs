@@ -206,8 +206,13 @@ fn layout(acc: &Value) -> Result<Layout<'_>, AccessorError> {
 
 /// The dense elements of an accessor (its bufferView), or `None` for one without a bufferView
 /// (all zeros, as the spec says). Such zeros are backed by no bytes at all, so their size is
-/// limited to what the file's buffers hold: a file cannot make us allocate more than it could
-/// have stored.
+/// limited to what the file's buffers hold, or 1 MiB where they hold less (a small file with a
+/// sparse morph target over zeros is valid): a file cannot make us allocate much more than it
+/// could have stored.
+/// The most zero bytes an accessor without a bufferView may stand for in a file whose
+/// buffers are smaller (see [`dense`]).
+const ZEROS_FLOOR: usize = 1 << 20;
+
 fn dense<'a>(
     json: &Value,
     buffers: &'a [Vec<u8>],
@@ -220,7 +225,7 @@ fn dense<'a>(
             view(json, buffers, bv, offset, l.element_size(), l.count).map(Some)
         }
         None => {
-            let held: usize = buffers.iter().map(Vec::len).sum();
+            let held: usize = buffers.iter().map(Vec::len).sum::<usize>().max(ZEROS_FLOOR);
             match l.count.checked_mul(l.element_size()) {
                 Some(bytes) if bytes <= held => Ok(None),
                 _ => Err(format!(

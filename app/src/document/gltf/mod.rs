@@ -12,9 +12,11 @@ mod container;
 #[cfg(test)]
 mod differential;
 pub mod fresh;
+pub mod morph;
 mod nodes;
 pub mod test_util;
 
+use super::ExportOptions;
 use super::companions::{Companions, Referrer};
 use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
@@ -504,15 +506,17 @@ impl GltfSource {
         (arrays, per_instance)
     }
 
-    /// Writes the document to `out` as `kind`, changing only what the edits changed, with
-    /// the files it names placed in `out`'s folder (all files or none); returns the warnings
-    /// (absolute or missing references, kept as they are).
+    /// Writes the document to `out` as `kind`, changing only what the edits changed (or, with
+    /// `options.morph_target`, adding them as a morph target: see [`morph`]), with the files
+    /// it names placed in `out`'s folder (all files or none); returns the warnings (absolute
+    /// or missing references, kept as they are).
     pub fn export(
         &self,
         geometry: &Geometry,
         out: &Path,
         kind: OutputKind,
         overwrite: bool,
+        options: &ExportOptions,
     ) -> Result<Vec<String>, SaveError> {
         let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
         let mut json = self.json.clone();
@@ -538,8 +542,21 @@ impl GltfSource {
             }
             Ok(())
         }
+        // As a morph target (morph.rs), the edits become a new blend shape and the base
+        // attributes are not touched: the baking loop below skips every set.
+        if let Some(name) = &options.morph_target {
+            morph::add_target(
+                &mut json,
+                &mut buffers,
+                &mut changed,
+                geometry,
+                &self.set_accessors,
+                name,
+            )
+            .map_err(fail)?;
+        }
         for (s, set) in geometry.sets.iter().enumerate() {
-            if !set.any_edited() {
+            if !set.any_edited() || options.morph_target.is_some() {
                 continue;
             }
             let acc = self.set_accessors[s];
