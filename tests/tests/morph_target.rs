@@ -415,7 +415,10 @@ fn simple_skin_keeps_its_skin() {
 #[test]
 fn cesium_milk_truck_gains_a_target_where_the_grab_reached() {
     let seen = morph_export_of("CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb", 0);
-    assert!(seen.still_vertices > 0, "{seen:?}");
+    // a stroke ends exactly, on every vertex its field reaches in f32, so every vertex may
+    // have moved; any that did not has a delta of exactly 0 (checked in check_against, and
+    // with a mesh that keeps some in the morph module's tests)
+    assert!(seen.moved_vertices > 0, "{seen:?}");
 }
 
 /// An OBJ exported as a GLB with the sculpt as a target: the base is what a plain conversion
@@ -439,10 +442,7 @@ fn obj_source_as_glb_holds_the_unedited_mesh_and_the_target() {
     assert_valid(&morph, validate(&plain).as_ref());
     // the plain conversion plays the source: no targets of its own
     let seen = check_against(&load(&plain), &load(&baked), &load(&morph), "bump", false);
-    assert!(
-        seen.moved_vertices > 0 && seen.still_vertices > 0,
-        "{seen:?}"
-    );
+    assert!(seen.moved_vertices > 0, "{seen:?}");
     let json = load(&morph).json;
     for mesh in json["meshes"].as_array().expect("meshes") {
         assert_eq!(mesh["weights"], json!([0.0]));
