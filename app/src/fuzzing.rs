@@ -244,8 +244,8 @@ fn check_same(exported: &Geometry, back: &Geometry) {
     );
 }
 
-/// Every file of the fuzz corpus folders under `root` (`fuzz/corpus/*` and
-/// `fuzz/artifacts/*`), sorted, for the replay test.
+/// Every file under `root` (a folder of `fuzz/corpus` or `fuzz/regressions`), sorted, for
+/// the replay test.
 pub fn corpus_files(root: &Path) -> Vec<PathBuf> {
     let mut files = Vec::new();
     let mut dirs = vec![root.to_path_buf()];

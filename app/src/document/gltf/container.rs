@@ -19,6 +19,20 @@ pub enum OutputKind {
 /// Splits a file into its JSON, its BIN chunk if it is a GLB, and whether it was one.
 pub fn parse(bytes: &[u8]) -> Result<(Value, Option<Vec<u8>>, bool), String> {
     if bytes.starts_with(b"glTF") {
+        // the gltf crate subtracts the 12-byte header from the length it states unchecked
+        let stated = bytes
+            .get(8..12)
+            .map(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]));
+        match stated {
+            None => return Err("not a valid GLB: the file ends inside its 12-byte header".into()),
+            Some(n) if n < 12 => {
+                return Err(format!(
+                    "not a valid GLB: its header says the file is {n} bytes, less than the \
+                     header itself"
+                ));
+            }
+            Some(_) => {}
+        }
         let glb =
             gltf::binary::Glb::from_slice(bytes).map_err(|e| format!("not a valid GLB: {e}"))?;
         let json = serde_json::from_slice(&glb.json)
@@ -210,6 +224,18 @@ mod tests {
         let err = parse(b"{\"asset\": ").expect_err("cut short");
         assert!(err.starts_with("not valid glTF JSON: EOF"), "{err}");
         assert!(parse(b"  {\"asset\": {\"version\": \"2.0\"}}").is_ok());
+    }
+
+    /// Found by the import_gltf fuzzer: a stated length under 12 overflowed in the gltf
+    /// crate (a panic in debug builds).
+    #[test]
+    fn a_glb_header_that_states_less_than_itself_is_refused() {
+        let mut glb = b"glTF\x02\0\0\0\x0b\0\0\0".to_vec();
+        let err = parse(&glb).expect_err("length 11");
+        assert!(err.contains("says the file is 11 bytes"), "{err}");
+        glb.truncate(10);
+        let err = parse(&glb).expect_err("cut short");
+        assert!(err.contains("ends inside its 12-byte header"), "{err}");
     }
 
     #[test]
