@@ -163,8 +163,13 @@ fn grab(session: &mut Session) -> Result<(), String> {
     Ok(())
 }
 
-fn set_positions(g: &Geometry) -> Vec<Vec<Vec3>> {
-    g.sets.iter().map(|s| s.positions.clone()).collect()
+/// Every set's positions, bit for bit (so a NaN compares equal to itself).
+fn set_positions(g: &Geometry) -> Vec<Vec<[u32; 3]>> {
+    g.sets.iter().map(|s| bits(&s.positions)).collect()
+}
+
+fn bits(ps: &[Vec3]) -> Vec<[u32; 3]> {
+    ps.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
 }
 
 /// Import, a grab, undo and redo, export in the source's own format (GLB for glTF), and
@@ -196,16 +201,16 @@ pub fn edit_round_trip(data: &[u8]) -> Outcome {
         );
     }
     let g = &session.document.geometry;
-    check_geometry(g);
     if g.sets
         .iter()
         .flat_map(|s| &s.positions)
         .any(|p| !p.is_finite())
     {
-        // the brush's field overflowed f32 on a mesh at the edge of the range: not a file
-        // that can be written back, and not one that loaded any differently
+        // the brush's field overflowed f32 on a mesh at the edge of the range (coordinates
+        // near f32::MAX): the stroke's business, not the reader's; such a mesh is not written
         return Outcome::Refused("the edit left non-finite positions".into());
     }
+    check_geometry(g);
     let out = unique(if gltf { "glb" } else { "obj" });
     let back = session
         .document
@@ -228,9 +233,6 @@ fn check_same(exported: &Geometry, back: &Geometry) {
     assert_eq!(back.sets.len(), exported.sets.len(), "vertex sets");
     for (s, (a, b)) in exported.sets.iter().zip(&back.sets).enumerate() {
         assert_eq!(a.triangles, b.triangles, "set {s}'s triangles");
-        let bits = |ps: &[Vec3]| -> Vec<[u32; 3]> {
-            ps.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
-        };
         assert_eq!(
             bits(&a.positions),
             bits(&b.positions),

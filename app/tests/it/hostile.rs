@@ -388,3 +388,35 @@ fn cycles_and_nodes_with_two_parents_are_told_apart() {
     .unwrap();
     assert_eq!(doc.geometry.instances.len(), 1);
 }
+
+#[test]
+fn a_position_accessor_over_the_bytes_of_the_indices_is_not_written_in_place() {
+    // the index accessor reads the first 6 bytes of vertex 0 (its x and half of its y) as the
+    // u16 indices 0 1 2; writing the edited positions where they lie would change the indices
+    let x = f32::from_bits(0x0001_0000);
+    let y = f32::from_bits(0x0000_0002);
+    let positions = [x, y, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    let bytes = glb(
+        json!({
+            "asset": { "version": "2.0" },
+            "nodes": [{ "mesh": 0 }],
+            "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0 }, "indices": 1 }] }],
+            "bufferViews": [{ "buffer": 0, "byteLength": 36 }],
+            "accessors": [
+                { "bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3" },
+                { "bufferView": 0, "componentType": 5123, "count": 3, "type": "SCALAR" }
+            ],
+        }),
+        &f32_bytes(&positions),
+    );
+    assert_eq!(
+        load(bytes.clone()).unwrap().geometry.sets[0].triangles,
+        vec![[0, 1, 2]]
+    );
+    // the grab, export and re-import of the round-trip harness: indices and every position
+    // come back (it panics on any difference)
+    assert_eq!(
+        kelvin_sculpt::fuzzing::edit_round_trip(&bytes),
+        kelvin_sculpt::fuzzing::Outcome::Loaded
+    );
+}

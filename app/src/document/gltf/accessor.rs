@@ -357,7 +357,119 @@ pub fn read_indices(
     Ok(out)
 }
 
-/// Whether accessor `index` can be overwritten in place with float32 data of N components.
+/// The bytes of buffer `buffer` (of `len` bytes) that accessor `acc` reads, as runs
+/// `(start, stride, element size, count)`: its elements and its sparse indices and values.
+/// `None` when its numbers do not describe bytes inside the buffer.
+fn runs(json: &Value, acc: &Value, buffer: u64, len: usize) -> Option<Vec<[usize; 4]>> {
+    let l = layout(acc).ok()?;
+    let mut out = Vec::new();
+    let mut run = |view: u64, offset: usize, stride: Option<usize>, es: usize, n: usize| {
+        let bv = json.get("bufferViews")?.get(usize::try_from(view).ok()?)?;
+        if get_u64(bv, "buffer")? != buffer {
+            return Some(());
+        }
+        let stride = stride.unwrap_or_else(|| get_u64(bv, "byteStride").map_or(es, |s| s as usize));
+        let start = offset_field(bv, "byteOffset").ok()?.checked_add(offset)?;
+        let end = n.checked_sub(1).map_or(Some(start), |k| {
+            k.checked_mul(stride)?.checked_add(start)?.checked_add(es)
+        })?;
+        (end <= len).then(|| out.push([start, stride, es, n]))
+    };
+    if let Some(v) = get_u64(acc, "bufferView") {
+        run(
+            v,
+            offset_field(acc, "byteOffset").ok()?,
+            None,
+            l.element_size(),
+            l.count,
+        )?;
+    }
+    if let Some(sparse) = acc.get("sparse") {
+        let n = size(get_u64(sparse, "count")?, "").ok()?;
+        let idx = sparse.get("indices")?;
+        let ics = component_size(get_u64(idx, "componentType")?).ok()?;
+        run(
+            get_u64(idx, "bufferView")?,
+            offset_field(idx, "byteOffset").ok()?,
+            Some(ics),
+            ics,
+            n,
+        )?;
+        let vals = sparse.get("values")?;
+        let es = l.element_size();
+        run(
+            get_u64(vals, "bufferView")?,
+            offset_field(vals, "byteOffset").ok()?,
+            Some(es),
+            es,
+            n,
+        )?;
+    }
+    Some(out)
+}
+
+/// Whether accessor `index`'s elements share a byte with anything else the file reads from
+/// its buffer (another accessor, a sparse part, an image's bufferView): writing it in place
+/// would then change that too. Interleaved attributes share a bufferView but no bytes.
+fn aliases_other_data(json: &Value, index: usize, acc: &Value) -> bool {
+    let Some(buffer) = get_u64(acc, "bufferView")
+        .and_then(|v| json.get("bufferViews")?.get(usize::try_from(v).ok()?))
+        .and_then(|bv| get_u64(bv, "buffer"))
+    else {
+        return true;
+    };
+    let Some(len) = json
+        .get("buffers")
+        .and_then(|b| b.get(usize::try_from(buffer).ok()?))
+        .and_then(|b| get_u64(b, "byteLength"))
+        .and_then(|l| usize::try_from(l).ok())
+    else {
+        return true;
+    };
+    let mut used = vec![false; len];
+    let mut mark = |[start, stride, es, n]: [usize; 4]| {
+        for k in 0..n {
+            used[start + k * stride..start + k * stride + es].fill(true);
+        }
+    };
+    let accessors = json.get("accessors").and_then(Value::as_array);
+    for (i, other) in accessors.into_iter().flatten().enumerate() {
+        if i != index {
+            runs(json, other, buffer, len)
+                .into_iter()
+                .flatten()
+                .for_each(&mut mark);
+        }
+    }
+    let views = json.get("bufferViews").and_then(Value::as_array);
+    let image_views = json
+        .get("images")
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(|im| get_u64(im, "bufferView"));
+    for v in image_views {
+        let bv = views.and_then(|vs| vs.get(usize::try_from(v).ok()?));
+        if let Some(bv) = bv.filter(|bv| get_u64(bv, "buffer") == Some(buffer)) {
+            let start = offset_field(bv, "byteOffset").unwrap_or(usize::MAX);
+            let n = get_u64(bv, "byteLength").and_then(|l| usize::try_from(l).ok());
+            match n.and_then(|n| start.checked_add(n)).filter(|&e| e <= len) {
+                Some(_) => mark([start, 1, 1, n.unwrap_or(0)]),
+                None => return true,
+            }
+        }
+    }
+    match runs(json, acc, buffer, len) {
+        Some(own) => own.iter().any(|&[start, stride, es, n]| {
+            (0..n).any(|k| used[start + k * stride..start + k * stride + es].contains(&true))
+        }),
+        None => true,
+    }
+}
+
+/// Whether accessor `index` can be overwritten in place with float32 data of N components:
+/// plain float32, not sparse, and sharing no byte with other data (found by the round-trip
+/// fuzzer: a POSITION accessor over the bytes of an index accessor broke the indices).
 pub fn writable_in_place<const N: usize>(json: &Value, index: usize) -> bool {
     accessor(json, index).is_ok_and(|acc| {
         get_u64(acc, "componentType") == Some(FLOAT)
@@ -368,6 +480,7 @@ pub fn writable_in_place<const N: usize>(json: &Value, index: usize) -> bool {
                 .and_then(Value::as_str)
                 .and_then(|k| num_components(k).ok())
                 == Some(N)
+            && !aliases_other_data(json, index, acc)
     })
 }
 

@@ -332,7 +332,11 @@ fn build_geometry(
     if instances.is_empty() {
         return Err(LoadError::new(path, LoadErrorKind::NoTriangles));
     }
-    let set_accessors = sets.iter().map(|s| s.0).collect();
+    let set_accessors: Vec<usize> = sets.iter().map(|s| s.0).collect();
+    // a NORMAL or TANGENT accessor that is also some set's POSITION is not rewritten from
+    // normals (export would overwrite those positions; found by the round-trip fuzzer)
+    normal_links.retain(|l: &(usize, usize)| !set_accessors.contains(&l.1));
+    tangent_links.retain(|l: &(usize, usize)| !set_accessors.contains(&l.1));
     let vertex_sets = sets
         .into_iter()
         .map(|(_, p, t, n)| {
