@@ -1,12 +1,14 @@
-//! `kelvin-sculpt apply FILE -o OUT --grab c:d …`: headless sculpting, each grab on the result
-//! of the one before, in world space.
+//! `kelvin-sculpt apply FILE -o OUT --grab c:d …`: headless sculpting in world space, each
+//! brush on the result of the one before (or all at once with `--together`), integrated as a
+//! flow (RK4) or as the paper's single closed-form step (`--integrator linear`).
 
 use super::BadArguments;
+use crate::document::field::{BrushKind, Integrator, Load, Tool};
 use crate::document::history::History;
 use crate::document::stroke::Stroke;
 use crate::document::{Document, ExportOptions};
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{ArgMatches, Args, ValueEnum};
 use glam::Vec3;
 use kelvinlets::{BrushShape, Falloff, Material};
 use std::io::Write;
@@ -47,6 +49,32 @@ pub fn parse_grab(s: &str) -> Result<Grab, String> {
     })
 }
 
+/// `--integrator`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum IntegratorArg {
+    /// The flow: RK4 sub-steps along the drag (the centre moves ≤ ε/4 per sub-step).
+    Rk4,
+    /// The paper's closed form, one step.
+    Linear,
+}
+
+/// One brush of the command line, in order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Op {
+    /// Where it acts (world space).
+    pub center: Vec3,
+    /// What it applies.
+    pub load: Load,
+}
+
+impl Op {
+    fn describe(&self) -> String {
+        match self.load {
+            Load::Grab(d) => format!("grab at {} by {d}", self.center),
+        }
+    }
+}
+
 /// Arguments of `apply`.
 #[derive(Debug, Args)]
 pub struct ApplyArgs {
@@ -71,6 +99,18 @@ pub struct ApplyArgs {
     /// `--grab=-1,0.5,2:0,0.1,0`.
     #[arg(long, value_parser = parse_grab, allow_hyphen_values = true)]
     pub grab: Vec<Grab>,
+    /// `rk4` carries the mesh along the drag as a flow (large drags keep their shape and,
+    /// at ν = 0.5, their volume); `linear` is the paper's single closed-form step.
+    #[arg(long, value_enum, default_value_t = IntegratorArg::Rk4)]
+    pub integrator: IntegratorArg,
+    /// RK4 sub-steps per brush, instead of the automatic count (the centre moves at most ε/4
+    /// per sub-step).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Apply every brush as one superposed field, in one pass (the paper's Figure 1), instead
+    /// of one after another.
+    #[arg(long)]
+    pub together: bool,
     /// Replace OUT if it exists.
     #[arg(long)]
     pub force: bool,
@@ -78,6 +118,44 @@ pub struct ApplyArgs {
     /// loaded (glTF/GLB output only).
     #[arg(long, value_name = "NAME")]
     pub as_morph_target: Option<String>,
+    /// Where each brush flag stood on the command line, `(position, kind, i)` (set by
+    /// [`ApplyArgs::note_order`]; without it the brushes run grabs first).
+    #[arg(skip)]
+    pub order: Vec<(usize, BrushKind, usize)>,
+}
+
+impl ApplyArgs {
+    /// Records the command-line order of the brush flags from clap's matches.
+    pub fn note_order(&mut self, matches: &ArgMatches) {
+        let mut order = Vec::new();
+        for (id, kind) in [("grab", BrushKind::Grab)] {
+            if let Some(positions) = matches.indices_of(id) {
+                order.extend(positions.enumerate().map(|(i, at)| (at, kind, i)));
+            }
+        }
+        order.sort_unstable();
+        self.order = order;
+    }
+
+    /// The brushes in command-line order.
+    pub fn ops(&self) -> Vec<Op> {
+        let op = |kind: BrushKind, i: usize| match kind {
+            BrushKind::Grab => self.grab.get(i).map(|g| Op {
+                center: g.center,
+                load: Load::Grab(g.displacement),
+            }),
+        };
+        if self.order.is_empty() {
+            (0..self.grab.len())
+                .filter_map(|i| op(BrushKind::Grab, i))
+                .collect()
+        } else {
+            self.order
+                .iter()
+                .filter_map(|&(_, k, i)| op(k, i))
+                .collect()
+        }
+    }
 }
 
 /// Loads, applies the grabs, and saves.
@@ -87,9 +165,13 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
         sharpness: args.sharpness,
         locality: args.locality,
     };
-    // Validate the brush before reading anything.
+    // Validate the brushes before reading anything.
     BrushShape::new(args.eps.unwrap_or(1.0), material, falloff)
         .map_err(|e| BadArguments(e.to_string()))?;
+    if args.steps == Some(0) {
+        return Err(BadArguments("--steps must be at least 1".into()).into());
+    }
+    let ops = args.ops();
     let Some(format) = crate::document::Format::from_path(&args.output) else {
         return Err(BadArguments(format!(
             "{}: the output must end in .obj, .gltf or .glb",
@@ -113,19 +195,41 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
         }
     };
     let shape = BrushShape::new(eps, material, falloff).map_err(|e| BadArguments(e.to_string()))?;
+    let mut tool = Tool::grab(shape).with_steps(args.steps);
+    tool.integrator = match args.integrator {
+        IntegratorArg::Rk4 => Integrator::Rk4,
+        IntegratorArg::Linear => Integrator::Linear,
+    };
     let mut history = History::default();
-    for grab in &args.grab {
-        let mut stroke = Stroke::begin(&doc.geometry, shape.clone(), grab.center, None)?;
-        stroke.update(&mut doc.geometry, grab.displacement)?;
-        // a file is not an interactive frame: the field on every vertex, with no cut
+    // a file is not an interactive frame: each stroke ends with the field on every vertex,
+    // with no cut
+    let mut stroke_of = |ops: &[Op], doc: &mut Document| -> Result<usize> {
+        let Some(first) = ops.first() else {
+            return Ok(0);
+        };
+        let mut tool = tool.clone();
+        tool.kind = first.load.kind();
+        let centers = ops.iter().map(|o| o.center).collect();
+        let mut stroke = Stroke::start(&doc.geometry, tool, centers, None, Vec::new())?;
+        let loads: Vec<Load> = ops.iter().map(|o| o.load).collect();
+        stroke.update_loads(&mut doc.geometry, &loads)?;
         let (step, _) = stroke.finish(&mut doc.geometry);
-        let moved: usize = step.deltas.iter().map(|d| d.indices.len()).sum();
+        let moved = step.deltas.iter().map(|d| d.indices.len()).sum();
         history.push(step);
+        Ok(moved)
+    };
+    if args.together && ops.len() > 1 {
+        let moved = stroke_of(&ops, &mut doc)?;
         writeln!(
             out,
-            "grab at {} by {}: {moved} vertices moved",
-            grab.center, grab.displacement
+            "{} brushes together: {moved} vertices moved",
+            ops.len()
         )?;
+    } else {
+        for op in &ops {
+            let moved = stroke_of(std::slice::from_ref(op), &mut doc)?;
+            writeln!(out, "{}: {moved} vertices moved", op.describe())?;
+        }
     }
     if options.morph_target.is_some() && !doc.geometry.any_edited() {
         writeln!(out, "no vertex moved, so no morph target was added")?;

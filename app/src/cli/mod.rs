@@ -10,7 +10,7 @@ mod mesh_bench;
 mod profile;
 mod render_bench;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 /// Physically based sculpting with Sharp Kelvinlets (de Goes & James 2019).
@@ -47,7 +47,13 @@ pub struct BadArguments(pub String);
 
 /// Parses the process arguments and runs the command.
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let mut cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    if let (Some(Command::Apply(args)), Some(("apply", m))) =
+        (&mut cli.command, matches.subcommand())
+    {
+        args.note_order(m);
+    }
     let mut stdout = std::io::stdout().lock();
     let result = match cli.command {
         None => crate::ui::app::run(cli.file),

@@ -8,6 +8,7 @@ pub mod builtin;
 pub mod bvh;
 pub mod companions;
 pub mod error;
+pub mod field;
 pub mod geometry;
 pub mod gltf;
 pub mod history;

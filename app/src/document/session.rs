@@ -3,8 +3,9 @@
 
 use super::Document;
 use super::bvh::{Bvh, Hit};
+use super::field::{Load, Tool};
 use super::history::History;
-use super::stroke::Stroke;
+use super::stroke::{Finished, Stroke};
 use glam::Vec3;
 use kelvinlets::{BrushShape, ParamError};
 
@@ -25,6 +26,8 @@ pub struct StrokeEnd {
     /// World vertices the exact end rewrote beyond the preview's runs (see
     /// [`Stroke::finish`]), as sorted runs: what the viewport must upload again.
     pub changed_runs: Vec<std::ops::Range<u32>>,
+    /// The points the stroke carried (the pins), where it took them.
+    pub carried: Vec<Vec3>,
 }
 
 /// See the module docs.
@@ -68,7 +71,7 @@ impl Session {
         Some(Pick { hit, instance })
     }
 
-    /// Starts a stroke at a picked point (ends any stroke in progress first).
+    /// Starts a linear grab at a picked point (ends any stroke in progress first).
     pub fn begin_stroke(&mut self, at: Pick, shape: BrushShape) -> Result<(), ParamError> {
         self.end_stroke();
         self.stroke = Some(Stroke::begin(
@@ -80,12 +83,45 @@ impl Session {
         Ok(())
     }
 
+    /// Starts a stroke of `tool` at `at` (world space, on `instance` if known) and at `pins`
+    /// (world points that take the same load, superposed); the pins are carried along (see
+    /// [`StrokeEnd::carried`]).
+    pub fn begin_tool_stroke(
+        &mut self,
+        at: Vec3,
+        instance: Option<usize>,
+        tool: Tool,
+        pins: &[Vec3],
+    ) -> Result<(), ParamError> {
+        self.end_stroke();
+        let mut centers = vec![at];
+        centers.extend(pins.iter().filter(|&&p| p != at));
+        self.stroke = Some(Stroke::start(
+            &self.document.geometry,
+            tool,
+            centers,
+            instance,
+            pins.to_vec(),
+        )?);
+        Ok(())
+    }
+
     /// Moves the grabbed point to start + `displacement` (world space).
     pub fn drag(&mut self, displacement: Vec3) -> Result<(), ParamError> {
+        self.drag_load(Load::Grab(displacement))
+    }
+
+    /// Sets the stroke's load since its start (see [`Stroke::update_load`]).
+    pub fn drag_load(&mut self, load: Load) -> Result<(), ParamError> {
         match &mut self.stroke {
-            Some(stroke) => stroke.update(&mut self.document.geometry, displacement),
+            Some(stroke) => stroke.update_load(&mut self.document.geometry, load),
             None => Ok(()),
         }
+    }
+
+    /// The stroke in progress.
+    pub fn stroke(&self) -> Option<&Stroke> {
+        self.stroke.as_ref()
     }
 
     /// The world vertices the stroke in progress rewrites (see [`Stroke::world_runs`]).
@@ -108,13 +144,18 @@ impl Session {
     pub fn end_stroke(&mut self) -> Option<StrokeEnd> {
         let stroke = self.stroke.take()?;
         let largest_move_fraction = stroke.largest_move_fraction();
-        let (step, changed_runs) = stroke.finish(&mut self.document.geometry);
+        let Finished {
+            step,
+            runs: changed_runs,
+            carried,
+        } = stroke.finish_all(&mut self.document.geometry);
         let g = &self.document.geometry;
         self.bvh.refit(&g.world_positions, &g.world_triangles);
         self.history.push(step);
         Some(StrokeEnd {
             largest_move_fraction,
             changed_runs,
+            carried,
         })
     }
 

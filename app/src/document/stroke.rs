@@ -1,16 +1,21 @@
-//! The stroke API the GUI drives: begin at a picked point, update with the drag vector, end.
+//! The stroke API the GUI drives: begin at a picked point (and any pinned ones), update with the
+//! load since the start (the drag vector, or an affine brush's rotation, scale or strain), end.
 //!
-//! Every update deforms from the stroke-start pose (so the grabbed point stays exactly under the
-//! cursor: u(c) = d). An update is the interactive preview: it touches only the vertices inside
-//! the radius where the brush still moves [`CULL_TOLERANCE`] of the drag. [`Stroke::finish`],
-//! what goes into history and into a file, evaluates the field on every vertex with no cut.
+//! With the linear integrator every update deforms from the stroke-start pose (so the grabbed
+//! point stays exactly under the cursor: u(c) = d). With RK4 every update carries the current
+//! pose along the flow from the last update's load to this one, so the result follows the path
+//! (see [`super::field`]). An update is the interactive preview: it touches only the vertices
+//! inside the radius where the brush still moves [`CULL_TOLERANCE`] of its largest motion (for a
+//! flow, of every centre the path has passed). [`Stroke::finish`], what goes into history and
+//! into a file, evaluates the field on every vertex with no cut (a flow replays its path).
 //! A set used by several instances is deformed through one of them (the picked one, else the
 //! one whose surface is nearest the brush) and the others follow as linked duplicates.
 
+use super::field::{self, Integrator, Load, Placed, Segment, Tool};
 use super::geometry::{Geometry, NormalRegion};
 use super::history::{Delta, Step};
 use glam::{Mat4, Vec3};
-use kelvinlets::{BrushShape, GrabBrush, ParamError};
+use kelvinlets::ParamError;
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -37,16 +42,27 @@ struct SetStroke {
 /// A stroke in progress.
 #[derive(Debug, Clone)]
 pub struct Stroke {
-    shape: BrushShape,
-    center: Vec3,
+    tool: Tool,
+    /// The picked point, then any pinned ones: every brush of the stroke takes the same load.
+    centers: Vec<Vec3>,
     /// Each set the document has and the instance the brush is placed through.
     placements: Vec<(usize, usize)>,
     /// The sets the preview moves (those with vertices inside its radius).
     sets: Vec<SetStroke>,
     world_runs: Vec<Range<u32>>,
     fold_runs: Vec<Range<u32>>,
-    /// The last update's displacement.
-    drag: Vec3,
+    /// The preview's radius and the fold radius (world units).
+    radius: f32,
+    fold_radius: f32,
+    /// Where the preview's balls are centred (a flow's grab adds the centres it passes).
+    covered: Vec<Vec3>,
+    /// Every brush's load at every update so far, from zero: a flow's path, which the end
+    /// replays.
+    path: Vec<Vec<Load>>,
+    /// Points carried along with the surface (the pins), as they were at the start.
+    carried: Vec<Vec3>,
+    /// How many times the preview's vertex set has grown (the viewport lays out again).
+    generation: u32,
 }
 
 /// World vertices closer than this are uploaded as one run (fewer, larger GPU writes).
@@ -102,29 +118,64 @@ fn distance2_to_instance(geometry: &Geometry, i: usize, p: Vec3) -> f32 {
         .fold(f32::INFINITY, f32::min)
 }
 
+/// What [`Stroke::finish_all`] did.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    /// The undo step: the vertices that moved, before and after.
+    pub step: Step,
+    /// The world vertices the end rewrote beyond the preview's, as sorted runs.
+    pub runs: Vec<Range<u32>>,
+    /// The carried points (the pins) where the stroke took them.
+    pub carried: Vec<Vec3>,
+}
+
+/// The vertices among `world` within `radius` of any of `centers`, in order.
+fn near_any(world: &[Vec3], centers: &[Vec3], radius: f32) -> Vec<u32> {
+    let r2 = radius * radius;
+    (0..world.len() as u32)
+        .into_par_iter()
+        .filter(|&v| {
+            let p = world[v as usize];
+            centers.iter().any(|c| (p - *c).length_squared() <= r2)
+        })
+        .collect()
+}
+
 impl Stroke {
-    /// Starts a stroke grabbing `center` (world space) with `shape`; `picked_instance` is the
-    /// instance under the cursor, if known.
+    /// Starts a linear grab at `center` (world space) with `shape`, evaluated from the
+    /// stroke-start pose at every update: the paper's closed form (see [`Stroke::start`]).
     pub fn begin(
         geometry: &Geometry,
-        shape: BrushShape,
+        shape: kelvinlets::BrushShape,
         center: Vec3,
         picked_instance: Option<usize>,
     ) -> Result<Stroke, ParamError> {
-        let radius = shape.influence_radius(CULL_TOLERANCE)? as f32;
-        let fold_radius = shape.influence_radius(FOLD_TOLERANCE)? as f32;
-        let mut sets = Vec::new();
+        let mut tool = Tool::grab(shape);
+        tool.integrator = Integrator::Linear;
+        Stroke::start(geometry, tool, vec![center], picked_instance, Vec::new())
+    }
+
+    /// Starts a stroke of `tool` at `centers` (world space; the first is the picked point,
+    /// the others pinned ones, each taking the same load); `picked_instance` is the instance
+    /// under the cursor, if known. `carried` points (the pins' markers) move with the field.
+    pub fn start(
+        geometry: &Geometry,
+        tool: Tool,
+        centers: Vec<Vec3>,
+        picked_instance: Option<usize>,
+        carried: Vec<Vec3>,
+    ) -> Result<Stroke, ParamError> {
+        if centers.iter().any(|c| !c.is_finite()) {
+            return Err(ParamError::NonFiniteVector("centre"));
+        }
+        let radius = tool.influence_radius(CULL_TOLERANCE)? as f32;
+        let fold_radius = tool.influence_radius(FOLD_TOLERANCE)? as f32;
+        let anchor = centers.first().copied().unwrap_or(Vec3::ZERO);
         let mut placements = Vec::new();
-        let mut fold_runs = Vec::new();
         for s in 0..geometry.sets.len() {
             let candidates: Vec<usize> = (0..geometry.instances.len())
                 .filter(|&i| geometry.instances[i].set == s)
                 .collect();
-            let n = geometry.sets[s].positions.len();
-            let world_of = |i: usize| {
-                let off = geometry.instances[i].world_offset as usize;
-                &geometry.world_positions[off..off + n]
-            };
             let chosen = match picked_instance.filter(|p| candidates.contains(p)) {
                 Some(p) => p,
                 // the instance whose surface is there: a grab at a world point moves the copy
@@ -135,37 +186,81 @@ impl Stroke {
                     _ => candidates
                         .iter()
                         .copied()
-                        .map(|i| (i, distance2_to_instance(geometry, i, center)))
+                        .map(|i| (i, distance2_to_instance(geometry, i, anchor)))
                         .min_by(|a, b| a.1.total_cmp(&b.1))
                         .map_or(candidates[0], |(i, _)| i),
                 },
             };
             placements.push((s, chosen));
-            let world = world_of(chosen);
-            let r2 = radius * radius;
-            let indices: Vec<u32> = (0..n as u32)
-                .filter(|&v| (world[v as usize] - center).length_squared() <= r2)
-                .collect();
+        }
+        let path = vec![vec![Load::zero(tool.kind); centers.len()]];
+        let mut stroke = Stroke {
+            tool,
+            covered: centers.clone(),
+            centers,
+            placements,
+            sets: Vec::new(),
+            world_runs: Vec::new(),
+            fold_runs: Vec::new(),
+            radius,
+            fold_radius,
+            path,
+            carried,
+            generation: 0,
+        };
+        stroke.build_sets(geometry);
+        Ok(stroke)
+    }
+
+    /// (Re)builds the preview's vertex sets: every vertex within the preview's radius of a
+    /// covered centre, keeping the start and the preview's pose of those it already had.
+    fn build_sets(&mut self, geometry: &Geometry) {
+        let mut sets = Vec::new();
+        let mut fold_runs = Vec::new();
+        for &(s, chosen) in &self.placements {
+            let n = geometry.sets[s].positions.len();
+            let off = geometry.instances[chosen].world_offset as usize;
+            let world = &geometry.world_positions[off..off + n];
+            let old = self.sets.iter().find(|p| p.set == s);
+            let mut slot: Vec<Option<usize>> = Vec::new();
+            let mut indices = near_any(world, &self.covered, self.radius);
+            if let Some(old) = old {
+                slot = vec![None; n];
+                for (k, &v) in old.indices.iter().enumerate() {
+                    slot[v as usize] = Some(k);
+                }
+                indices.extend(&old.indices);
+                indices.sort_unstable();
+                indices.dedup();
+            }
             if indices.is_empty() {
                 continue;
             }
-            let start_world: Vec<Vec3> = indices.iter().map(|&v| world[v as usize]).collect();
+            let old_of = |v: u32| old.zip(slot.get(v as usize).copied().flatten());
+            let pick = |v: u32, of: fn(&SetStroke) -> &[Vec3], now: Vec3| {
+                old_of(v).map_or(now, |(o, k)| of(o)[k])
+            };
+            let positions = &geometry.sets[s].positions;
+            let start_world: Vec<Vec3> = indices
+                .iter()
+                .map(|&v| pick(v, |o| &o.start_world, world[v as usize]))
+                .collect();
             let start_local = indices
                 .iter()
-                .map(|&v| geometry.sets[s].positions[v as usize])
+                .map(|&v| pick(v, |o| &o.start_local, positions[v as usize]))
                 .collect();
-            let near: Vec<u32> = indices
+            let moved_world = indices
                 .iter()
-                .copied()
-                .filter(|&v| (world[v as usize] - center).length() <= fold_radius)
+                .map(|&v| pick(v, |o| &o.moved_world, world[v as usize]))
                 .collect();
+            let near = near_any(world, &self.covered, self.fold_radius);
             fold_runs.extend(geometry.world_runs(s, &near, 0));
             let normals = geometry.sets[s].normal_region(&indices);
             sets.push(SetStroke {
                 normals,
                 set: s,
                 local_from_world: geometry.instances[chosen].local_from_world,
-                moved_world: start_world.clone(),
+                moved_world,
                 indices,
                 start_world,
                 start_local,
@@ -177,15 +272,9 @@ impl Stroke {
             .collect();
         world_runs.sort_unstable_by_key(|r| r.start);
         fold_runs.sort_unstable_by_key(|r| r.start);
-        Ok(Stroke {
-            shape,
-            center,
-            placements,
-            sets,
-            world_runs,
-            fold_runs,
-            drag: Vec3::ZERO,
-        })
+        self.sets = sets;
+        self.world_runs = world_runs;
+        self.fold_runs = fold_runs;
     }
 
     /// The world vertices an update can rewrite (positions or normals), as sorted runs: what
@@ -200,22 +289,106 @@ impl Stroke {
         &self.fold_runs
     }
 
+    /// Counts the times the preview's vertex set grew (a flow's grab reaching new vertices):
+    /// when it changes, [`Self::world_runs`] and [`Self::fold_runs`] did.
+    pub fn generation(&self) -> u32 {
+        self.generation
+    }
+
     /// Number of vertices the stroke can move.
     pub fn num_affected(&self) -> usize {
         self.sets.iter().map(|s| s.indices.len()).sum()
     }
 
-    /// Deforms the stroke-start pose by a grab of `displacement` (world space) and writes the
-    /// result, with updated normals, into `geometry`.
+    /// The tool.
+    pub fn tool(&self) -> &Tool {
+        &self.tool
+    }
+
+    /// Every brush's load at the last update.
+    pub fn loads(&self) -> &[Load] {
+        self.path
+            .last()
+            .expect("the path starts with the zero loads")
+    }
+
+    fn placed(&self, loads: &[Load]) -> Vec<Placed> {
+        self.centers
+            .iter()
+            .zip(loads)
+            .map(|(&center, &load)| Placed { center, load })
+            .collect()
+    }
+
+    fn segments(&self, from: &[Load], to: &[Load]) -> Vec<Segment> {
+        self.centers
+            .iter()
+            .zip(from.iter().zip(to))
+            .map(|(&center, (&from, &to))| Segment { center, from, to })
+            .collect()
+    }
+
+    /// Deforms by a grab of `displacement` (world space) since the stroke's start: see
+    /// [`Self::update_load`].
     pub fn update(
         &mut self,
         geometry: &mut Geometry,
         displacement: Vec3,
     ) -> Result<(), ParamError> {
-        let brush = GrabBrush::new(self.shape.clone(), self.center, displacement)?;
-        self.drag = displacement;
+        self.update_load(geometry, Load::Grab(displacement))
+    }
+
+    /// Moves the preview to `load` (the whole load since the stroke's start): the linear
+    /// integrator evaluates it from the start pose, RK4 carries the preview's pose along the
+    /// flow from the last update's load. Writes the result, with updated normals, into
+    /// `geometry`.
+    pub fn update_load(&mut self, geometry: &mut Geometry, load: Load) -> Result<(), ParamError> {
+        let loads = vec![load; self.centers.len()];
+        self.update_loads(geometry, &loads)
+    }
+
+    /// [`Self::update_load`] with a load for each brush (in the order of the centres).
+    pub fn update_loads(
+        &mut self,
+        geometry: &mut Geometry,
+        loads: &[Load],
+    ) -> Result<(), ParamError> {
+        if loads.len() != self.centers.len() {
+            return Err(ParamError::LengthMismatch {
+                rest: self.centers.len(),
+                out: loads.len(),
+            });
+        }
+        if loads.iter().any(|l| !l.is_finite()) {
+            return Err(ParamError::NonFiniteVector("load"));
+        }
+        self.tool.check(loads)?;
+        let last = self.loads().to_vec();
+        match self.tool.integrator {
+            Integrator::Linear => {
+                let placed = self.placed(loads);
+                for s in &mut self.sets {
+                    field::displace_linear(
+                        &self.tool,
+                        &placed,
+                        &s.start_world,
+                        &mut s.moved_world,
+                    )?;
+                }
+            }
+            Integrator::Rk4 => {
+                if loads == last.as_slice() {
+                    return Ok(());
+                }
+                self.cover(geometry, &last, loads);
+                let segments = self.segments(&last, loads);
+                for s in &mut self.sets {
+                    field::flow(&self.tool, &segments, &mut s.moved_world)?;
+                }
+            }
+        }
+        self.path.push(loads.to_vec());
         for s in &mut self.sets {
-            brush.deform_par(&s.start_world, &mut s.moved_world)?;
             let set = &mut geometry.sets[s.set];
             let identity = s.local_from_world == Mat4::IDENTITY;
             for (&v, &w) in s.indices.iter().zip(&s.moved_world) {
@@ -231,12 +404,40 @@ impl Stroke {
         Ok(())
     }
 
+    /// Grows the preview around where a flow's grab centres go from `from` to `to`: centres
+    /// a quarter of the radius apart along the way, so the balls cover the path.
+    fn cover(&mut self, geometry: &Geometry, from: &[Load], to: &[Load]) {
+        let spacing = self.radius * 0.25;
+        let mut grew = false;
+        for (i, c) in self.centers.clone().into_iter().enumerate() {
+            let (Load::Grab(a), Load::Grab(b)) = (from[i], to[i]) else {
+                continue;
+            };
+            let pieces = ((b - a).length() / spacing).ceil().max(1.0) as usize;
+            for k in 1..=pieces {
+                let p = c + a + (b - a) * (k as f32 / pieces as f32);
+                if self.covered.iter().all(|q| q.distance(p) > spacing) {
+                    self.covered.push(p);
+                    grew = true;
+                }
+            }
+        }
+        if grew {
+            self.build_sets(geometry);
+            self.generation += 1;
+        }
+    }
+
     /// How far the vertex that moved most went, as a fraction of the drag (world space);
-    /// `None` before the stroke has moved. The grabbed point itself moves by exactly the drag,
-    /// but it is a point on a face: when the brush is small for the faces around it, every
-    /// vertex moves much less, and the surface seems not to follow the cursor.
+    /// `None` before the stroke has moved, and for the affine brushes. The grabbed point
+    /// itself moves by exactly the drag, but it is a point on a face: when the brush is small
+    /// for the faces around it, every vertex moves much less, and the surface seems not to
+    /// follow the cursor.
     pub fn largest_move_fraction(&self) -> Option<f32> {
-        let drag = self.drag.length();
+        let Some(&Load::Grab(d)) = self.loads().first() else {
+            return None;
+        };
+        let drag = d.length();
         (drag > 0.0).then(|| {
             let largest = self
                 .sets
@@ -248,15 +449,43 @@ impl Stroke {
         })
     }
 
-    /// Finishes the stroke: evaluates the last update's field on every vertex of every set,
-    /// with no cut (the preview's [`CULL_TOLERANCE`] is for interactive frames, not for the
-    /// state that history and export keep), and returns the undo step (the vertices that moved,
-    /// before and after) and the world vertices this rewrote beyond the preview's, as sorted
-    /// runs, for the viewport to upload.
+    /// The stroke's field applied to `points` (world space, at the stroke's start), with no
+    /// cut: the closed form of the last load, or the flow along the whole path.
+    fn carry(&self, points: &mut [Vec3]) -> Result<(), ParamError> {
+        match self.tool.integrator {
+            Integrator::Linear => {
+                let placed: Vec<Placed> = self
+                    .placed(self.loads())
+                    .into_iter()
+                    .filter(|p| !p.load.is_zero())
+                    .collect();
+                if placed.is_empty() {
+                    return Ok(());
+                }
+                let rest = points.to_vec();
+                field::displace_linear(&self.tool, &placed, &rest, points)
+            }
+            Integrator::Rk4 => {
+                for w in self.path.windows(2) {
+                    field::flow(&self.tool, &self.segments(&w[0], &w[1]), points)?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Finishes the stroke: see [`Self::finish_all`]; returns the undo step and the runs.
     pub fn finish(self, geometry: &mut Geometry) -> (Step, Vec<Range<u32>>) {
-        let brush = GrabBrush::new(self.shape.clone(), self.center, self.drag)
-            .ok()
-            .filter(|_| self.drag != Vec3::ZERO);
+        let f = self.finish_all(geometry);
+        (f.step, f.runs)
+    }
+
+    /// Finishes the stroke: evaluates the field on every vertex of every set, with no cut
+    /// (the preview's [`CULL_TOLERANCE`] is for interactive frames, not for the state that
+    /// history and export keep), and returns the undo step (the vertices that moved, before
+    /// and after), the world vertices this rewrote beyond the preview's, as sorted runs, for
+    /// the viewport to upload, and the carried points moved.
+    pub fn finish_all(self, geometry: &mut Geometry) -> Finished {
         let mut deltas = Vec::new();
         let mut runs = Vec::new();
         for &(s, instance) in &self.placements {
@@ -275,25 +504,23 @@ impl Stroke {
                 }
             }
             let mut after = before.clone();
-            if let Some(brush) = &brush {
-                let mut moved = vec![Vec3::ZERO; n];
-                if brush.deform_par(&start_world, &mut moved).is_ok() {
-                    let identity = local_from_world == Mat4::IDENTITY;
-                    after
-                        .par_iter_mut()
-                        .zip(moved.par_iter().zip(&start_world))
-                        .for_each(|(a, (m, w))| {
-                            // a vertex the field leaves where it was keeps its exact local
-                            // position (local → world → local need not round-trip)
-                            if bits(*m) != bits(*w) {
-                                *a = if identity {
-                                    *m
-                                } else {
-                                    local_from_world.transform_point3(*m)
-                                };
-                            }
-                        });
-                }
+            let mut moved = start_world.clone();
+            if self.carry(&mut moved).is_ok() {
+                let identity = local_from_world == Mat4::IDENTITY;
+                after
+                    .par_iter_mut()
+                    .zip(moved.par_iter().zip(&start_world))
+                    .for_each(|(a, (m, w))| {
+                        // a vertex the field leaves where it was keeps its exact local
+                        // position (local → world → local need not round-trip)
+                        if bits(*m) != bits(*w) {
+                            *a = if identity {
+                                *m
+                            } else {
+                                local_from_world.transform_point3(*m)
+                            };
+                        }
+                    });
             }
             let set = &mut geometry.sets[s];
             let mut beyond = Vec::new();
@@ -327,7 +554,15 @@ impl Stroke {
             }
         }
         runs.sort_unstable_by_key(|r| r.start);
-        (Step { deltas }, runs)
+        let mut carried = self.carried.clone();
+        if self.carry(&mut carried).is_err() {
+            carried.clone_from(&self.carried);
+        }
+        Finished {
+            step: Step { deltas },
+            runs,
+            carried,
+        }
     }
 }
 

@@ -624,10 +624,22 @@ impl SculptApp {
             ui.checkbox(&mut self.viewport.options.heat_map, "Heat map")
                 .on_hover_text("colour by distance moved from the loaded mesh");
         });
+        ui.horizontal(|ui| {
+            let pins = self.viewport.pins.len();
+            ui.label(match pins {
+                0 => "Pins: Shift+click the mesh to pin a point".to_string(),
+                1 => "1 pin".to_string(),
+                n => format!("{n} pins: a drag on one moves them all"),
+            });
+            if pins > 0 && ui.button("Clear pins").on_hover_text("Esc").clicked() {
+                self.viewport.pins.clear();
+            }
+        });
         ui.separator();
         ui.label(
-            "Left drag: grab · F: resize brush · Middle / Alt+left: orbit · \
-             Shift+middle: pan · Wheel: zoom · Home: frame",
+            "Left drag: brush · G T S P: grab, twist, scale, pinch · F: resize brush · \
+             Shift+click: pin · Middle / Alt+left: orbit · Shift+middle: pan · Wheel: zoom · \
+             Home: frame",
         );
     }
 }

@@ -1,6 +1,7 @@
 //! The brush panel: sliders for ε, ν, sharpness and locality, the presets, and a live plot of
 //! the brush's profile.
 
+use crate::document::field::{BrushKind, Integrator, Tool};
 use crate::render::backdrop::Backdrop;
 use egui_plot::{Line, Plot, PlotPoints};
 use kelvinlets::{BrushShape, Falloff, Material};
@@ -22,6 +23,10 @@ pub struct BrushSettings {
     pub triscale: bool,
     /// Show the log-log plot of |P| instead of the linear profile.
     pub log_plot: bool,
+    /// Which brush.
+    pub kind: BrushKind,
+    /// Integrate the drag as a flow (RK4) rather than one closed-form step.
+    pub integrated: bool,
 }
 
 impl Default for BrushSettings {
@@ -33,6 +38,8 @@ impl Default for BrushSettings {
             locality: 1.0,
             triscale: false,
             log_plot: false,
+            kind: BrushKind::Grab,
+            integrated: true,
         }
     }
 }
@@ -66,6 +73,18 @@ impl BrushSettings {
                 locality: self.locality.clamp(0.0, 2.0),
             }
         }
+    }
+
+    /// What a stroke with these settings applies.
+    pub fn tool(&self, diagonal: f64) -> Tool {
+        let mut tool = Tool::grab(self.shape(diagonal));
+        tool.kind = self.kind;
+        tool.integrator = if self.integrated {
+            Integrator::Rk4
+        } else {
+            Integrator::Linear
+        };
+        tool
     }
 
     /// The validated brush (sliders keep every value in range).
@@ -115,6 +134,18 @@ pub fn four_significant_digits(v: f64) -> String {
 pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) -> bool {
     let before = *settings;
     ui.heading("Brush");
+    ui.horizontal(|ui| {
+        for kind in BrushKind::ALL {
+            ui.selectable_value(&mut settings.kind, kind, kind.name())
+                .on_hover_text(kind.help());
+        }
+    });
+    ui.checkbox(&mut settings.integrated, "integrate the drag (RK4 flow)")
+        .on_hover_text(
+            "On: the surface flows along the drag, so long drags keep their shape (and, at \
+             ν = 0.5, their volume). Off: the paper's single closed-form step from the \
+             stroke's start.",
+        );
     let mut eps_world = settings.eps(diagonal);
     let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
     let (lo, hi) = (diagonal * lo, diagonal * hi);

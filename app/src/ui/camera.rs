@@ -47,6 +47,14 @@ impl OrbitCamera {
         Vec3::new(cp * sy, sp, cp * cy)
     }
 
+    /// The view's up direction on screen, in world space (unit, perpendicular to
+    /// [`Self::backward`]).
+    pub fn up(&self) -> Vec3 {
+        let forward = -self.backward();
+        let side = forward.cross(Vec3::Y).normalize_or_zero();
+        side.cross(forward).normalize_or(Vec3::Y)
+    }
+
     /// The eye position.
     pub fn eye(&self) -> Vec3 {
         self.target + self.backward() * self.distance

@@ -3,6 +3,7 @@
 
 use super::brush_panel::{BrushSettings, four_significant_digits};
 use super::camera::OrbitCamera;
+use crate::document::field::{BrushKind, Load};
 use crate::document::session::{Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
 use crate::render::facing;
@@ -28,10 +29,60 @@ pub struct ViewOptions {
 
 enum Gesture {
     None,
-    Grab { anchor: Vec3, plane_normal: Vec3 },
+    /// A brush stroke: the picked point, the view plane the pointer moves in, and the knob
+    /// of a twist.
+    Grab {
+        anchor: Vec3,
+        plane_normal: Vec3,
+        knob: Knob,
+    },
     Orbit,
     Pan,
 }
+
+/// A twist's angle, following the pointer around the brush centre on screen like a knob: it
+/// starts once the pointer is a few pixels from the centre, and accumulates whole turns.
+#[derive(Debug, Clone, Copy, Default)]
+struct Knob {
+    last: Option<f32>,
+    angle: f32,
+}
+
+impl Knob {
+    /// Pixels from the centre before the angle is measured (at the centre it has none).
+    const DEAD_ZONE: f32 = 8.0;
+
+    /// Turns the knob to the pointer at `offset` from the centre (screen pixels, y down);
+    /// returns the angle so far (counter-clockwise on screen is positive).
+    fn turn(&mut self, offset: egui::Vec2) -> f32 {
+        if offset.length() >= Self::DEAD_ZONE {
+            let now = (-offset.y).atan2(offset.x);
+            if let Some(last) = self.last {
+                let mut delta = now - last;
+                if delta > std::f32::consts::PI {
+                    delta -= std::f32::consts::TAU;
+                } else if delta < -std::f32::consts::PI {
+                    delta += std::f32::consts::TAU;
+                }
+                self.angle += delta;
+            }
+            self.last = Some(now);
+        }
+        self.angle
+    }
+}
+
+/// A point pinned on the surface (Shift+click): a drag on any pin moves every pin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pin {
+    /// Where it is (world space).
+    pub point: Vec3,
+    /// The instance it was picked on.
+    pub instance: usize,
+}
+
+/// Within this many pixels of a pin, a drag moves the pins.
+const PIN_PICK_PX: f32 = 10.0;
 
 /// F pressed: the ring's screen radius follows the pointer's distance from `anchor`, a point
 /// placed so that the radius starts where it was.
@@ -102,9 +153,14 @@ pub struct Viewport {
     pub upload_ms: f64,
     /// Something to tell the user in the status bar, until the app has shown it.
     pub notice: Option<String>,
-    /// This frame's grab displacement, applied off the UI thread while the frame is drawn
+    /// This frame's brush load, applied off the UI thread while the frame is drawn
     /// (see [`Self::take_deferred_drag`]).
-    deferred_drag: Option<Vec3>,
+    deferred_drag: Option<Load>,
+    /// The stroke's [`Stroke::generation`](crate::document::stroke::Stroke::generation) as of
+    /// the last layout.
+    stroke_generation: Option<u32>,
+    /// The pinned points.
+    pub pins: Vec<Pin>,
     /// [`Self::render_early`] drew this frame's mesh already.
     rendered_early: bool,
     /// The last frame's scale and brush-range diagonal, for [`Self::render_early`].
@@ -135,6 +191,8 @@ impl Default for Viewport {
             upload_ms: 0.0,
             notice: None,
             deferred_drag: None,
+            pins: Vec::new(),
+            stroke_generation: None,
             rendered_early: false,
             pixels_per_point: 1.0,
             diagonal: 1.0,
@@ -199,11 +257,11 @@ impl FacingRequest {
     }
 }
 
-/// Applies `displacement` to the session's stroke: whether the brush accepted it, and the
-/// seconds it took (the status bar's deform time).
-pub fn timed_drag(session: &mut Session, displacement: Vec3) -> (bool, f64) {
+/// Applies `load` to the session's stroke: whether the brush accepted it, and the seconds it
+/// took (the status bar's deform time).
+pub fn timed_drag(session: &mut Session, load: Load) -> (bool, f64) {
     let start = Instant::now();
-    let ok = session.drag(displacement).is_ok();
+    let ok = session.drag_load(load).is_ok();
     (ok, start.elapsed().as_secs_f64())
 }
 
@@ -220,6 +278,35 @@ fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
         .zip(b)
         .map(|(p, q)| p.distance(*q))
         .reduce(|| 0.0, f32::max)
+}
+
+/// The load of a stroke of `kind` for the pointer's state: `drag`, the grabbed point's motion
+/// in the view plane (world space); `angle`, the twist knob's; the view axis `toward_eye` and
+/// the view's `up`.
+///
+/// - Grab: the drag.
+/// - Twist: the knob's angle about the view axis.
+/// - Scale: the drag's vertical component over ε (up inflates, down deflates; kept above −1,
+///   where the linear step would turn the surface inside out).
+/// - Pinch: along the drag's direction, with strain the drag's length over ε.
+fn brush_load(
+    kind: BrushKind,
+    drag: Option<Vec3>,
+    angle: Option<f32>,
+    toward_eye: Vec3,
+    up: Vec3,
+    eps: f32,
+) -> Option<Load> {
+    match kind {
+        BrushKind::Grab => drag.map(Load::Grab),
+    }
+}
+
+/// The key that picks a brush in the window.
+fn kind_key(kind: BrushKind) -> egui::Key {
+    match kind {
+        BrushKind::Grab => egui::Key::G,
+    }
 }
 
 /// Below this fraction of the drag for the vertex that moved most, a stroke gets a hint.
@@ -273,6 +360,19 @@ impl Viewport {
         self.to_screen(p, rect.width() / rect.height().max(1.0), rect)
     }
 
+    /// The pin drawn within [`PIN_PICK_PX`] of the screen point `p`, if any (the nearest).
+    fn pin_near(&self, p: Pos2, aspect: f32, rect: Rect) -> Option<Pin> {
+        self.pins
+            .iter()
+            .filter_map(|pin| {
+                let q = self.to_screen(pin.point, aspect, rect)?;
+                let d = q.distance(p);
+                (d <= PIN_PICK_PX).then_some((d, *pin))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, pin)| pin)
+    }
+
     /// Whether a grab is in progress.
     pub fn is_grabbing(&self) -> bool {
         matches!(self.gesture, Gesture::Grab { .. })
@@ -282,13 +382,13 @@ impl Viewport {
     /// [`Session::drag`] on another thread while egui draws the frame (llvmpipe's present blocks
     /// the UI thread until the frame is rendered), then reports back through
     /// [`Self::drag_applied`] before the next frame: the view shows each drag one frame later.
-    pub fn take_deferred_drag(&mut self) -> Option<Vec3> {
+    pub fn take_deferred_drag(&mut self) -> Option<Load> {
         self.deferred_drag.take()
     }
 
     /// Applies a drag update here and now (see [`timed_drag`]).
-    pub fn apply_drag(&mut self, session: &mut Session, displacement: Vec3) {
-        let (ok, seconds) = timed_drag(session, displacement);
+    pub fn apply_drag(&mut self, session: &mut Session, load: Load) {
+        let (ok, seconds) = timed_drag(session, load);
         self.drag_applied(session, ok, seconds, None);
     }
 
@@ -310,11 +410,18 @@ impl Viewport {
         session: &Session,
         ok: bool,
         seconds: f64,
-        front: Option<FrontFaces>,
+        mut front: Option<FrontFaces>,
     ) {
         self.precomputed = None;
         if ok {
             self.deform_ms = seconds * 1e3;
+            // a flow that reached new vertices: their triangles may fold too
+            let generation = session.stroke().map(|s| s.generation());
+            if generation != self.stroke_generation {
+                self.stroke_generation = generation;
+                self.relayout = true;
+                front = None;
+            }
             if let Some(runs) = session.stroke_runs() {
                 self.pending.add(Pending::Runs(runs.to_vec()));
                 self.precomputed = front;
@@ -437,6 +544,51 @@ impl Viewport {
         ui.painter()
             .add(egui_wgpu::Callback::new_paint_callback(rect, callback));
         self.rings_ui(ui, settings, diagonal, aspect, rect);
+        self.pins_ui(ui, aspect, rect);
+        self.brush_keys(ui, &response, settings);
+    }
+
+    /// G, T, S, P pick the brush (Blender's letters for grab, and the initials of the
+    /// others); Esc clears the pins.
+    fn brush_keys(
+        &mut self,
+        ui: &egui::Ui,
+        response: &egui::Response,
+        settings: &mut BrushSettings,
+    ) {
+        if !response.hovered() || ui.ctx().egui_wants_keyboard_input() || self.resize.is_some() {
+            return;
+        }
+        ui.input_mut(|i| {
+            for kind in BrushKind::ALL {
+                if i.consume_key(egui::Modifiers::NONE, kind_key(kind)) {
+                    settings.kind = kind;
+                }
+            }
+            if !self.pins.is_empty() && i.consume_key(egui::Modifiers::NONE, egui::Key::Escape) {
+                self.pins.clear();
+            }
+        });
+    }
+
+    /// The pins: a dot with a ring, where a drag moves them all.
+    fn pins_ui(&self, ui: &egui::Ui, aspect: f32, rect: Rect) {
+        let painter = ui.painter().with_clip_rect(rect);
+        for pin in &self.pins {
+            if let Some(q) = self.to_screen(pin.point, aspect, rect) {
+                painter.circle(
+                    q,
+                    4.0,
+                    Color32::from_rgb(90, 200, 255),
+                    LineStroke::new(1.5, Color32::from_rgb(20, 40, 60)),
+                );
+                painter.circle_stroke(
+                    q,
+                    PIN_PICK_PX,
+                    LineStroke::new(1.0, Color32::from_rgba_unmultiplied(90, 200, 255, 120)),
+                );
+            }
+        }
     }
 
     fn gestures(
@@ -466,27 +618,63 @@ impl Viewport {
                 let origin = response
                     .ctx
                     .input(|i| i.pointer.press_origin())
-                    .or(response.interact_pointer_pos())
-                    .map(ndc);
-                let ray = origin.map(|at| self.camera.ray(at, aspect));
-                match ray.and_then(|r| session.pick(r.origin, r.direction)) {
-                    Some(pick) if session.begin_stroke(pick, settings.shape(diagonal)).is_ok() => {
+                    .or(response.interact_pointer_pos());
+                let tool = settings.tool(diagonal);
+                // a press on a pin drags every pin; elsewhere, the surface under the pointer
+                let on_pin = origin.and_then(|o| self.pin_near(o, aspect, rect));
+                let begun = match on_pin {
+                    Some(pin) => {
+                        let pins: Vec<Vec3> = self.pins.iter().map(|p| p.point).collect();
+                        session
+                            .begin_tool_stroke(pin.point, Some(pin.instance), tool, &pins)
+                            .is_ok()
+                            .then_some(pin.point)
+                    }
+                    None => {
+                        let ray = origin.map(|at| self.camera.ray(ndc(at), aspect));
+                        match ray.and_then(|r| session.pick(r.origin, r.direction)) {
+                            Some(pick) => session
+                                .begin_tool_stroke(pick.hit.point, Some(pick.instance), tool, &[])
+                                .is_ok()
+                                .then_some(pick.hit.point),
+                            None => None,
+                        }
+                    }
+                };
+                match begun {
+                    Some(anchor) => {
                         self.relayout = true;
+                        self.stroke_generation = session.stroke().map(|s| s.generation());
                         Gesture::Grab {
-                            anchor: pick.hit.point,
+                            anchor,
                             plane_normal: self.camera.backward(),
+                            knob: Knob::default(),
                         }
                     }
                     // a drag that starts off the mesh orbits, as in most sculpting apps
-                    _ => Gesture::Orbit,
+                    None => Gesture::Orbit,
                 }
             } else {
                 Gesture::None
             };
         }
+        if response.clicked()
+            && modifiers.shift
+            && let Some(p) = response.interact_pointer_pos()
+        {
+            let ray = self.camera.ray(ndc(p), aspect);
+            if let Some(pick) = session.pick(ray.origin, ray.direction) {
+                self.pins.push(Pin {
+                    point: pick.hit.point,
+                    instance: pick.instance,
+                });
+            }
+        }
         if response.dragged() {
             let delta = response.drag_delta();
-            match self.gesture {
+            let eps = settings.eps(diagonal) as f32;
+            let kind = settings.kind;
+            match &mut self.gesture {
                 Gesture::Orbit => self.camera.orbit(Vec2::new(delta.x, delta.y) * 0.008),
                 Gesture::Pan => self.camera.pan(
                     Vec2::new(delta.x / rect.width() * 2.0, -delta.y / rect.height() * 2.0),
@@ -495,15 +683,25 @@ impl Viewport {
                 Gesture::Grab {
                     anchor,
                     plane_normal,
+                    knob,
                 } => {
+                    let (anchor, plane_normal) = (*anchor, *plane_normal);
                     if let Some(p) = response.interact_pointer_pos() {
                         let ray = self.camera.ray(ndc(p), aspect);
                         let denom = ray.direction.dot(plane_normal);
-                        if denom.abs() > 1e-6 {
+                        let drag = (denom.abs() > 1e-6).then(|| {
                             let t = (anchor - ray.origin).dot(plane_normal) / denom;
-                            let target = ray.origin + ray.direction * t;
-                            self.deferred_drag = Some(target - anchor);
-                        }
+                            ray.origin + ray.direction * t - anchor
+                        });
+                        let centre = self.camera.project(anchor, aspect).map(|n| {
+                            Pos2::new(
+                                rect.left() + (n.x + 1.0) * 0.5 * rect.width(),
+                                rect.top() + (1.0 - n.y) * 0.5 * rect.height(),
+                            )
+                        });
+                        let angle = centre.map(|c| knob.turn(p - c));
+                        let up = self.camera.up();
+                        self.deferred_drag = brush_load(kind, drag, angle, plane_normal, up, eps);
                     }
                 }
                 Gesture::None => {}
@@ -518,6 +716,11 @@ impl Viewport {
                 if let Some(end) = session.end_stroke() {
                     if !end.changed_runs.is_empty() {
                         self.pending.add(Pending::Runs(end.changed_runs.clone()));
+                    }
+                    if end.carried.len() == self.pins.len() {
+                        for (pin, &p) in self.pins.iter_mut().zip(&end.carried) {
+                            pin.point = p;
+                        }
                     }
                     self.notice = small_brush_hint(end, settings.eps(diagonal));
                 }
@@ -872,6 +1075,7 @@ mod tests {
         let end = |f| StrokeEnd {
             largest_move_fraction: f,
             changed_runs: Vec::new(),
+            carried: Vec::new(),
         };
         let hint = small_brush_hint(end(Some(0.031)), 0.158_2).expect("a hint");
         assert!(

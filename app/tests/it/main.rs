@@ -7,6 +7,7 @@ mod builtin;
 mod document;
 mod export_dialog;
 mod fixtures;
+mod flows;
 mod fuzz_corpus;
 mod hostile;
 mod json_exact;

@@ -1,0 +1,170 @@
+//! `apply` with every brush: twist, scale and pinch beside the grab, the integrator, brushes
+//! together, the command line's order, and the refusals.
+
+use kelvin_e2e::{fixture, run, scratch, stderr, stdout};
+use std::path::Path;
+
+/// The positions of an OBJ's `v` lines.
+fn positions(path: &Path) -> Vec<[f32; 3]> {
+    std::fs::read_to_string(path)
+        .expect("written")
+        .lines()
+        .filter_map(|l| l.strip_prefix("v "))
+        .map(|l| {
+            let v: Vec<f32> = l
+                .split_whitespace()
+                .take(3)
+                .map(|t| t.parse().expect("a number"))
+                .collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect()
+}
+
+fn apply(out: &Path, extra: &[&str]) -> std::process::Output {
+    let input = fixture("spot/spot_quadrangulated.obj");
+    let mut args = vec![
+        "apply",
+        input.to_str().expect("path"),
+        "-o",
+        out.to_str().expect("path"),
+        "--force",
+        "--eps",
+        "0.15",
+    ];
+    args.extend(extra);
+    run(&args)
+}
+
+fn largest_move(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f32::max)
+}
+
+/// Each affine brush moves the mesh; a zero twist or pinch is a no-op, not an error; the
+/// brushes run in the order the command line gives, and `--together` is one field.
+#[test]
+fn affine_brushes_order_and_together() {
+    let dir = scratch("brushes");
+    let plain = dir.join("plain.obj");
+    assert!(apply(&plain, &[]).status.success());
+    let rest = positions(&plain);
+    let centre = "--twist=0,0.4,0.3:0,0,0.8";
+    for (name, flag) in [
+        ("twist", centre),
+        ("scale", "--scale=0,0.4,0.3:0.3"),
+        ("pinch", "--pinch=0,0.4,0.3:0.4,0,0"),
+    ] {
+        let out = dir.join(format!("{name}.obj"));
+        let res = apply(&out, &[flag]);
+        assert!(res.status.success(), "{name}: {}", stderr(&res));
+        assert!(stdout(&res).starts_with(name), "{name}: {}", stdout(&res));
+        let moved = largest_move(&rest, &positions(&out));
+        assert!(moved > 1e-3, "{name} moved at most {moved}");
+    }
+    for flag in ["--twist=0,0.4,0.3:0,0,0", "--pinch=0,0.4,0.3:0,0,0"] {
+        let out = dir.join("zero.obj");
+        let res = apply(&out, &[flag]);
+        assert!(res.status.success(), "{flag}: {}", stderr(&res));
+        assert_eq!(positions(&out), rest, "{flag} moved something");
+    }
+    let (a, b) = ("--grab=0,0.4,0.3:0,0.1,0", "--twist=0,0.45,0.3:0,0,1.2");
+    let ab = dir.join("ab.obj");
+    let ba = dir.join("ba.obj");
+    let res = apply(&ab, &[a, b]);
+    assert!(
+        stdout(&res)
+            .lines()
+            .next()
+            .unwrap_or("")
+            .starts_with("grab"),
+        "{}",
+        stdout(&res)
+    );
+    let res = apply(&ba, &[b, a]);
+    assert!(
+        stdout(&res)
+            .lines()
+            .next()
+            .unwrap_or("")
+            .starts_with("twist"),
+        "{}",
+        stdout(&res)
+    );
+    assert_ne!(positions(&ab), positions(&ba), "the order matters");
+    let together = dir.join("together.obj");
+    let res = apply(&together, &[a, b, "--together"]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    assert!(
+        stdout(&res).contains("2 brushes together"),
+        "{}",
+        stdout(&res)
+    );
+    assert_ne!(positions(&together), positions(&ab));
+}
+
+/// The linear step is what `apply` did before the flow, and the flow differs from it for a
+/// drag of several ε, keeping the grabbed vertex on its target.
+#[test]
+fn the_integrator_flag_chooses_the_flow_or_the_closed_form() {
+    let dir = scratch("integrator");
+    let plain = dir.join("plain.obj");
+    assert!(apply(&plain, &[]).status.success());
+    let rest = positions(&plain);
+    let v = rest[100];
+    let grab = format!("--grab={},{},{}:0.3,0.3,0", v[0], v[1], v[2]);
+    let (flow, linear, fine) = (
+        dir.join("flow.obj"),
+        dir.join("linear.obj"),
+        dir.join("fine.obj"),
+    );
+    assert!(apply(&flow, &[&grab]).status.success());
+    assert!(
+        apply(&linear, &[&grab, "--integrator", "linear"])
+            .status
+            .success()
+    );
+    assert!(apply(&fine, &[&grab, "--steps", "64"]).status.success());
+    let (f, l, s) = (positions(&flow), positions(&linear), positions(&fine));
+    for (name, p) in [("rk4", &f), ("linear", &l), ("rk4 --steps 64", &s)] {
+        let d = [p[100][0] - v[0], p[100][1] - v[1], p[100][2] - v[2]];
+        let off = ((d[0] - 0.3).powi(2) + (d[1] - 0.3).powi(2) + d[2].powi(2)).sqrt();
+        assert!(
+            off < 1e-4,
+            "{name}: the grabbed vertex is {off} off its target"
+        );
+    }
+    assert!(
+        largest_move(&f, &l) > 1e-3,
+        "a 4ε drag: the flow is not the linear step"
+    );
+    assert!(
+        largest_move(&f, &s) < 1e-4,
+        "RK4 converged: {}",
+        largest_move(&f, &s)
+    );
+}
+
+#[test]
+fn bad_brush_arguments_exit_2_naming_the_argument() {
+    let dir = scratch("bad-brushes");
+    let out = dir.join("x.obj");
+    for (args, names) in [
+        (vec!["--scale=0,0,0:-1"], "-1"),
+        (vec!["--scale=0,0,0:nan"], "nan"),
+        (vec!["--twist=0,0,0:1,inf,0"], "inf"),
+        (vec!["--pinch=0,0,0:1,0"], "1,0"),
+        (vec!["--grab=0,0,0:0,0.1,0", "--steps", "0"], "--steps"),
+        (vec!["--twist=0,0,0:0,0,1", "--sharpness", "0.5"], "--twist"),
+        (vec!["--integrator", "euler"], "euler"),
+    ] {
+        let res = apply(&out, &args);
+        assert_eq!(res.status.code(), Some(2), "{args:?}: {}", stderr(&res));
+        assert!(stderr(&res).contains(names), "{args:?}: {}", stderr(&res));
+        assert!(!out.exists(), "{args:?} wrote a file");
+    }
+}
