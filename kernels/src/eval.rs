@@ -13,11 +13,11 @@ pub const CHUNK: usize = 8192;
 /// computed over a block of plain `f32` squared distances (a loop with no stride-3 loads that
 /// the compiler vectorises and unrolls), and of the indexed pass, which gathers a block of
 /// listed points before evaluating them.
-const BLOCK: usize = 64;
+pub(crate) const BLOCK: usize = 64;
 
 /// |r|², with fused multiply-adds.
 #[inline(always)]
-fn length2(r: Vec3) -> f32 {
+pub(crate) fn length2(r: Vec3) -> f32 {
     r.x.mul_add(r.x, r.y.mul_add(r.y, r.z * r.z))
 }
 
@@ -124,7 +124,7 @@ fn displace_indexed<E: Factors<f32>>(
 
 /// An instruction-set level the passes are compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Tier {
+pub(crate) enum Tier {
     /// The build target's own (x86-64: SSE2, no FMA unit: `mul_add` is a correctly rounded
     /// library call).
     Baseline,
@@ -136,7 +136,7 @@ enum Tier {
 
 impl Tier {
     /// Whether this processor can run code compiled for `self`.
-    fn supported(self) -> bool {
+    pub(crate) fn supported(self) -> bool {
         match self {
             Tier::Baseline => true,
             #[cfg(target_arch = "x86_64")]
@@ -152,11 +152,41 @@ impl Tier {
     }
 
     /// The widest supported tier.
-    fn best() -> Tier {
+    pub(crate) fn best() -> Tier {
         [Tier::Avx512, Tier::Avx2]
             .into_iter()
             .find(|t| t.supported())
             .unwrap_or(Tier::Baseline)
+    }
+}
+
+/// The body of a pass: what one block of work does to its points. The grab brush's
+/// ([`GrabPass`]) and the affine brushes' (`affine::FieldPass`) are the two; any per-point
+/// evaluator whose `apply` is `#[inline(always)]` gets every [`Tier`] and the sequential,
+/// parallel and sparse drivers below for free.
+pub(crate) trait Pass: Sync {
+    /// Processes one block: `rest` into every point of `a`, or into its listed ones. Must be
+    /// `#[inline(always)]`, so that it is compiled into each tier's build.
+    fn apply(&self, rest: &[Vec3], a: Args<'_>);
+}
+
+/// The grab brush's pass: `out = p + α·d + β·(r·d)·r`.
+pub(crate) struct GrabPass<'a, E> {
+    e: &'a E,
+    center: Vec3,
+    d: Vec3,
+}
+
+impl<E: Factors<f32>> Pass for GrabPass<'_, E> {
+    #[inline(always)]
+    fn apply(&self, rest: &[Vec3], a: Args<'_>) {
+        let (e, center, d) = (self.e, self.center, self.d);
+        match a {
+            Args::All(out) => displace_all(e, center, d, rest, out),
+            Args::Indexed(indices, out, offset) => {
+                displace_indexed(e, center, d, rest, indices, out, offset)
+            }
+        }
     }
 }
 
@@ -166,73 +196,55 @@ impl Tier {
 /// multiply-adds are explicit fused ones (`mul_add`) everywhere and the compiler contracts
 /// nothing else, so all tiers agree bit for bit. The wider ones only process more points per
 /// instruction.
-fn run_on<E: Factors<f32>>(tier: Tier, e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
+pub(crate) fn run_on<P: Pass>(tier: Tier, p: &P, rest: &[Vec3], a: Args<'_>) {
     #[cfg(target_arch = "x86_64")]
     {
         if tier == Tier::Avx512 && tier.supported() {
             #[target_feature(enable = "avx512f")]
-            fn wide512<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
-                narrow(e, center, d, rest, a)
+            fn wide512<P: Pass>(p: &P, rest: &[Vec3], a: Args<'_>) {
+                p.apply(rest, a)
             }
             // SAFETY: the processor supports AVX-512F (checked just above), the only
             // requirement of calling a function compiled for it.
             #[allow(unsafe_code)]
             unsafe {
-                wide512(e, center, d, rest, a)
+                wide512(p, rest, a)
             };
             return;
         }
         if tier == Tier::Avx2 && tier.supported() {
             #[target_feature(enable = "avx2,fma")]
-            fn wide256<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
-                narrow(e, center, d, rest, a)
+            fn wide256<P: Pass>(p: &P, rest: &[Vec3], a: Args<'_>) {
+                p.apply(rest, a)
             }
             // SAFETY: the processor supports AVX2 and FMA (checked just above), the only
             // requirement of calling a function compiled for them.
             #[allow(unsafe_code)]
             unsafe {
-                wide256(e, center, d, rest, a)
+                wide256(p, rest, a)
             };
             return;
         }
     }
     let _ = tier;
-    narrow(e, center, d, rest, a)
+    p.apply(rest, a)
 }
 
-/// The output side of one pass: every point, or the listed ones.
-enum Args<'a> {
+/// The output side of one pass: every point, or the listed ones (indices into `rest`, written
+/// to `out[i - offset]`).
+pub(crate) enum Args<'a> {
     All(&'a mut [Vec3]),
     Indexed(&'a [u32], &'a mut [Vec3], usize),
 }
 
-/// The passes' body, inlined into each tier's build (and the baseline build itself).
-#[inline(always)]
-fn narrow<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
-    match a {
-        Args::All(out) => displace_all(e, center, d, rest, out),
-        Args::Indexed(indices, out, offset) => {
-            displace_indexed(e, center, d, rest, indices, out, offset)
-        }
-    }
-}
-
 /// One block of work, at the widest vector width the processor has.
-fn run<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], a: Args<'_>) {
-    run_on(Tier::best(), e, center, d, rest, a)
+fn run<P: Pass>(p: &P, rest: &[Vec3], a: Args<'_>) {
+    run_on(Tier::best(), p, rest, a)
 }
 
-fn split_sparse<E: Factors<f32>>(
-    e: &E,
-    center: Vec3,
-    d: Vec3,
-    rest: &[Vec3],
-    indices: &[u32],
-    out: &mut [Vec3],
-    offset: usize,
-) {
+fn split_sparse<P: Pass>(p: &P, rest: &[Vec3], indices: &[u32], out: &mut [Vec3], offset: usize) {
     if indices.len() <= CHUNK {
-        run(e, center, d, rest, Args::Indexed(indices, out, offset));
+        run(p, rest, Args::Indexed(indices, out, offset));
         return;
     }
     // Indices are strictly increasing, so the two halves write disjoint ranges of `out`.
@@ -241,9 +253,55 @@ fn split_sparse<E: Factors<f32>>(
     let (lo, hi) = out.split_at_mut(split);
     let (left, right) = indices.split_at(mid);
     rayon::join(
-        || split_sparse(e, center, d, rest, left, lo, offset),
-        || split_sparse(e, center, d, rest, right, hi, offset + split),
+        || split_sparse(p, rest, left, lo, offset),
+        || split_sparse(p, rest, right, hi, offset + split),
     );
+}
+
+/// `p` over every point, on this thread.
+pub(crate) fn dense<P: Pass>(p: &P, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
+    check_lengths(rest, out)?;
+    rest.chunks(CHUNK)
+        .zip(out.chunks_mut(CHUNK))
+        .for_each(|(rest, out)| run(p, rest, Args::All(out)));
+    Ok(())
+}
+
+/// `p` over every point, on all rayon threads (the same blocks, so the same bits).
+pub(crate) fn dense_par<P: Pass>(p: &P, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
+    check_lengths(rest, out)?;
+    rest.par_chunks(CHUNK)
+        .zip(out.par_chunks_mut(CHUNK))
+        .for_each(|(rest, out)| run(p, rest, Args::All(out)));
+    Ok(())
+}
+
+/// `p` over the listed points, on this thread.
+pub(crate) fn sparse<P: Pass>(
+    p: &P,
+    rest: &[Vec3],
+    indices: &[u32],
+    out: &mut [Vec3],
+) -> Result<(), ParamError> {
+    check_lengths(rest, out)?;
+    check_indices(indices, rest.len())?;
+    indices
+        .chunks(CHUNK)
+        .for_each(|block| run(p, rest, Args::Indexed(block, out, 0)));
+    Ok(())
+}
+
+/// `p` over the listed points, on all rayon threads.
+pub(crate) fn sparse_par<P: Pass>(
+    p: &P,
+    rest: &[Vec3],
+    indices: &[u32],
+    out: &mut [Vec3],
+) -> Result<(), ParamError> {
+    check_lengths(rest, out)?;
+    check_indices(indices, rest.len())?;
+    split_sparse(p, rest, indices, out, 0);
+    Ok(())
 }
 
 fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamError> {
@@ -271,25 +329,27 @@ fn check_indices(indices: &[u32], len: usize) -> Result<(), ParamError> {
     }
 }
 
+/// Runs `$body` with `$p` bound to the compile-time-specialised [`GrabPass`] of `$brush`.
+macro_rules! with_grab_pass {
+    ($brush:expr, $p:ident => $body:expr) => {{
+        let brush: &GrabBrush = $brush;
+        let (center, d) = (brush.center(), brush.displacement());
+        with_factors!(&brush.shape().plan32, e => {
+            let $p = GrabPass { e: &e, center, d };
+            $body
+        })
+    }};
+}
+
 impl GrabBrush {
     /// `out[i] = rest[i] + u(rest[i])` for every point, on this thread.
     pub fn deform(&self, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        let (c, d) = (self.center(), self.displacement());
-        with_factors!(&self.shape().plan32, e => rest.chunks(CHUNK).zip(out.chunks_mut(CHUNK)).for_each(|(rest, out)| run(&e, c, d, rest, Args::All(out))));
-        Ok(())
+        with_grab_pass!(self, p => dense(&p, rest, out))
     }
 
     /// [`GrabBrush::deform`] on all rayon threads; identical results.
     pub fn deform_par(&self, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        let (c, d) = (self.center(), self.displacement());
-        with_factors!(&self.shape().plan32, e => {
-            rest.par_chunks(CHUNK)
-                .zip(out.par_chunks_mut(CHUNK))
-                .for_each(|(rest, out)| run(&e, c, d, rest, Args::All(out)))
-        });
-        Ok(())
+        with_grab_pass!(self, p => dense_par(&p, rest, out))
     }
 
     /// `out[i] = rest[i] + u(rest[i])` for the listed points only (strictly increasing
@@ -300,11 +360,7 @@ impl GrabBrush {
         indices: &[u32],
         out: &mut [Vec3],
     ) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        check_indices(indices, rest.len())?;
-        let (c, d) = (self.center(), self.displacement());
-        with_factors!(&self.shape().plan32, e => indices.chunks(CHUNK).for_each(|block| run(&e, c, d, rest, Args::Indexed(block, out, 0))));
-        Ok(())
+        with_grab_pass!(self, p => sparse(&p, rest, indices, out))
     }
 
     /// [`GrabBrush::deform_sparse`] on all rayon threads; identical results.
@@ -314,11 +370,7 @@ impl GrabBrush {
         indices: &[u32],
         out: &mut [Vec3],
     ) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        check_indices(indices, rest.len())?;
-        let (c, d) = (self.center(), self.displacement());
-        with_factors!(&self.shape().plan32, e => split_sparse(&e, c, d, rest, indices, out, 0));
-        Ok(())
+        with_grab_pass!(self, p => sparse_par(&p, rest, indices, out))
     }
 }
 
@@ -339,16 +391,44 @@ pub fn translate_par(rest: &[Vec3], offset: Vec3, out: &mut [Vec3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::brush::with_factors;
     use crate::workload::{point_cloud, standard_brushes};
 
-    /// Every instruction-set build of a pass this processor can run gives the baseline build's
-    /// bits, on the full and the indexed path.
+    fn bits(v: &[Vec3]) -> Vec<u32> {
+        v.iter()
+            .flat_map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    }
+
+    /// `p` compiled for `tier` gives the baseline build's bits, on the full and the indexed
+    /// path.
+    pub(crate) fn check_tier<P: Pass>(tier: Tier, p: &P, rest: &[Vec3], name: &str) {
+        let indices: Vec<u32> = (0..rest.len() as u32).filter(|i| i % 7 != 3).collect();
+        let mut wide = vec![Vec3::ZERO; rest.len()];
+        let mut base = vec![Vec3::ONE; rest.len()];
+        let mut wide_sparse = rest.to_vec();
+        let mut base_sparse = rest.to_vec();
+        run_on(tier, p, rest, Args::All(&mut wide));
+        p.apply(rest, Args::All(&mut base));
+        run_on(tier, p, rest, Args::Indexed(&indices, &mut wide_sparse, 0));
+        p.apply(rest, Args::Indexed(&indices, &mut base_sparse, 0));
+        assert_eq!(bits(&wide), bits(&base), "{tier:?} {name}");
+        assert_eq!(bits(&wide_sparse), bits(&base_sparse), "{tier:?} {name}");
+        assert!(wide != rest, "{name} moved nothing");
+    }
+
+    /// The wide tiers this processor can run.
+    pub(crate) fn wide_tiers() -> impl Iterator<Item = Tier> {
+        [Tier::Avx2, Tier::Avx512]
+            .into_iter()
+            .filter(|t| t.supported())
+    }
+
+    /// Every instruction-set build of a grab pass this processor can run gives the baseline
+    /// build's bits, on the full and the indexed path.
     #[test]
     fn wide_and_narrow_builds_agree_bit_for_bit() {
         use crate::{BrushShape, Falloff, GrabBrush, Material};
         let rest = point_cloud(5_003);
-        let indices: Vec<u32> = (0..rest.len() as u32).filter(|i| i % 7 != 3).collect();
         let mut brushes: Vec<(String, GrabBrush)> = standard_brushes()
             .into_iter()
             .map(|c| (c.name.to_string(), c.brush))
@@ -368,30 +448,9 @@ mod tests {
             let brush = GrabBrush::new(shape, Vec3::new(0.1, -0.2, 0.3), Vec3::ONE).unwrap();
             brushes.push((format!("{falloff:?}"), brush));
         }
-        let bits = |v: &[Vec3]| {
-            v.iter()
-                .flat_map(|p| p.to_array().map(f32::to_bits))
-                .collect::<Vec<_>>()
-        };
-        for tier in [Tier::Avx2, Tier::Avx512] {
-            if !tier.supported() {
-                continue;
-            }
+        for tier in wide_tiers() {
             for (name, brush) in &brushes {
-                let (c, d) = (brush.center(), brush.displacement());
-                let mut wide = vec![Vec3::ZERO; rest.len()];
-                let mut base = vec![Vec3::ONE; rest.len()];
-                let mut wide_sparse = rest.clone();
-                let mut base_sparse = rest.clone();
-                with_factors!(&brush.shape().plan32, e => {
-                    run_on(tier, &e, c, d, &rest, Args::All(&mut wide));
-                    narrow(&e, c, d, &rest, Args::All(&mut base));
-                    run_on(tier, &e, c, d, &rest, Args::Indexed(&indices, &mut wide_sparse, 0));
-                    narrow(&e, c, d, &rest, Args::Indexed(&indices, &mut base_sparse, 0));
-                });
-                assert_eq!(bits(&wide), bits(&base), "{tier:?} {name}");
-                assert_eq!(bits(&wide_sparse), bits(&base_sparse), "{tier:?} {name}");
-                assert!(wide != rest, "{name} moved nothing");
+                with_grab_pass!(brush, p => check_tier(tier, &p, &rest, name));
             }
         }
     }
