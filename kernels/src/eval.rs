@@ -454,4 +454,43 @@ mod tests {
             }
         }
     }
+
+    /// The same for the affine brushes: every form (twist, scale, pinch, general) at every
+    /// blend of kernel orders.
+    #[test]
+    fn affine_wide_and_narrow_builds_agree_bit_for_bit() {
+        use crate::affine::{FieldPass, with_affine_field};
+        use crate::{AffineBrush, AffineShape, Falloff, Material};
+        use glam::Mat3;
+        let rest = point_cloud(5_003);
+        let mut brushes = Vec::new();
+        for locality in [0.0, 0.4, 1.0, 1.5, 2.0] {
+            let falloff = Falloff::Sharp {
+                sharpness: 0.0,
+                locality,
+            };
+            let shape = AffineShape::new(0.3, Material::default(), falloff).unwrap();
+            let c = Vec3::new(0.1, -0.2, 0.3);
+            let m = Mat3::from_cols_array(&[0.3, -0.1, 0.2, 0.4, -0.2, 0.1, 0.05, 0.3, 0.1]);
+            for b in [
+                AffineBrush::twist(shape.clone(), c, Vec3::new(0.3, 0.5, 0.2)),
+                AffineBrush::scale(shape.clone(), c, -0.3),
+                AffineBrush::pinch(shape.clone(), c, Vec3::new(0.1, 0.2, -0.4)),
+                AffineBrush::new(shape.clone(), c, m),
+            ] {
+                brushes.push((
+                    format!("{:?} ℓ {locality}", b.as_ref().unwrap().form),
+                    b.unwrap(),
+                ));
+            }
+        }
+        for tier in wide_tiers() {
+            for (name, brush) in &brushes {
+                with_affine_field!(brush, e => {
+                    let p = FieldPass { field: &e, center: brush.center() };
+                    check_tier(tier, &p, &rest, name)
+                });
+            }
+        }
+    }
 }

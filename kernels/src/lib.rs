@@ -2,8 +2,9 @@
 //!
 //! Every kernel of *Sharp Kelvinlets: Elastic Deformations with Cusps and Localized Falloffs*
 //! (de Goes & James, DigiPro 2019) in 3D and 2D, in `f32` and `f64`, the normalised grab brush
-//! built from them, the multi-scale presets of *Regularized Kelvinlets* (2017), and
-//! sequential / rayon-parallel evaluation over plain slices.
+//! built from them, the multi-scale presets of *Regularized Kelvinlets* (2017), the affine
+//! brushes (twist, scale, pinch) of the smooth kernels, and sequential / rayon-parallel
+//! evaluation over plain slices.
 //!
 //! ## Conventions
 //! - Material: shear modulus μ > 0, Poisson ratio ν ∈ [0, ½]; a = 1/(4πμ), b = a/(4(1−ν))
@@ -59,6 +60,49 @@
 //! the multi-scale extrapolations of de Goes & James 2017 with scales ε·1.5ⁱ, normalised the same
 //! way.
 //!
+//! ## Affine brushes
+//! [`AffineBrush`] is the gradient construction of de Goes & James 2017 applied to the three
+//! smooth kernels. For K = A·I + B·r rᵀ and a 3×3 load F, uᵢ = Σⱼₖ ∂ₖKᵢⱼ·Fⱼₖ is
+//!
+//! u = (A′/r)·F r + (B′/r)·(rᵀF r)·r + B·Fᵀr + B·tr(F)·r,
+//!
+//! whose gradient at the centre is α₀F + β₀Fᵀ + β₀·tr(F)·I (α₀ = lim A′/r, β₀ = B(0)). So M is
+//! split into its skew part W (W r = ω × r), symmetric traceless part S and isotropic part τI
+//! (τ = tr M/3), each loaded with its own normaliser, F = W/(α₀−β₀) + S/(α₀+β₀) + τI/(α₀+4β₀),
+//! and **∇u(c) = M exactly** for any M:
+//!
+//! u = φ_T·(ω × r + τ·r) + φ_S·S r + φ_SS·(rᵀS r)·r.
+//!
+//! The locality blends as the grab's does, u = (1−t)·ûₖ + t·ûₖ₊₁, each order normalised alone.
+//! [`AffineBrush::twist`] (rotation vector θâ: M = θ\[â\]×), [`AffineBrush::scale`] (M = s·I,
+//! s ≤ −1 refused) and [`AffineBrush::pinch`] (s·â: M = s(3/2·ââᵀ − ½I)) are the three the app
+//! offers; each evaluates only the factors it needs (one, one, two). Sharpness > 0 is refused
+//! ([`ParamError::AffineSharpness`]): the cusped kernels' gradients are discontinuous at the
+//! centre, as §6 of the paper says; so are the multi-scale presets.
+//!
+//! In q = ε/r_ε every factor is a short polynomial (`derive.py` derives and checks each), and
+//! three observations follow:
+//!
+//! - **A′/r − B = a·T(q) for every order** (the b-parts cancel), with T = −q³ − 3/2·q⁵,
+//!   −105/2·q⁹ and 2835q¹¹ − 10395/2·q¹³ over εᵖ⁺² for the Kelvinlet, Laplacian and
+//!   bi-Laplacian (the first is 2017's −a(1/r_ε³ + 3ε²/(2r_ε⁵))): the twist does not depend
+//!   on ν.
+//! - **The scale's factor A′/r + B′r + 4B is (a − 2b)·T**: the twist's radial function times
+//!   2b − a, which vanishes at ν = ½ (an incompressible medium cannot be inflated). Normalised,
+//!   φ_T = T(q)/T(1) = 0.4q³ + 0.6q⁵, q⁹ and 2.2q¹³ − 1.2q¹¹: the same for twist and scale, and
+//!   for every ν and μ. The normalisation is done on the polynomial, so ν = ½ gives this limit
+//!   with no 0/0. Pinch's α₀ + β₀ is a multiple of 5a − 4b, never 0 for ν ∈ [0, ½].
+//! - **Laplacian localisation is stronger for twist and scale than for grabs.** The
+//!   Kelvinlet's far fields ω × r/r³ (rotlet) and r/r³ (source) are harmonic, so −Δ removes
+//!   them: |u| = O(r⁻²), O(r⁻⁸), O(r⁻¹⁰) for the three orders (grabs: O(r⁻¹), O(r⁻³), O(r⁻⁹));
+//!   pinch O(r⁻²), O(r⁻⁴), O(r⁻¹⁰). The bi-Laplacian's factor changes sign at R = √(5/6):
+//!   beyond it the pure bi-Laplacian (ℓ = 2) twist turns the other way (and its scale pushes
+//!   the other way), by at most 1.8% of its peak (at R ≈ 1.11).
+//!
+//! The tests hold the `f64` field within 2e-9·max|u| of fourth-order finite differences of the
+//! crate's own K contracted with F (measured 3.4e-10, r ≤ 1000ε, every ℓ, ν ∈ {0, 0.3, ½}), and
+//! the `f32` passes within 1e-6·max|u| of the `f64` field (measured 4.9e-7).
+//!
 //! ## Numerics
 //! No NaN and no infinity in A, B·r², P or a displacement at any finite r ≥ 0 (B itself is ±∞ at
 //! r = 0 for the cusped kernels, where B·r² → 0). Over r/ε ∈ [0, 1000] the tests hold `f64`
@@ -72,6 +116,7 @@
 //! relatively. The kernels themselves, `profile`, and the brush's `f64` evaluation (its profile
 //! plot, its influence radius) keep the tail-exact forms.
 
+mod affine;
 mod brush;
 mod eval;
 pub mod kernels;
@@ -79,6 +124,7 @@ mod material;
 mod real;
 pub mod workload;
 
+pub use affine::{AffineBrush, AffineKind, AffineShape};
 pub use brush::{BrushShape, Falloff, GrabBrush, MULTISCALE_RATIO};
 pub use eval::{CHUNK, translate, translate_par};
 pub use kernels::{Dimension, Kernel, Parts, Radial, RadialKernel};

@@ -18,6 +18,14 @@ pub enum ParamError {
     Sharpness(f64),
     /// The locality must lie in [0, 2].
     Locality(f64),
+    /// Affine brushes (twist, scale, pinch) exist only for the smooth kernels: sharpness must
+    /// be 0 (the cusped kernels' gradients are discontinuous at the centre).
+    AffineSharpness(f64),
+    /// Affine brushes have no multi-scale presets (BiScale, TriScale); use the locality.
+    AffineMultiScale,
+    /// A scale brush's factor s must be finite and > −1 (s = −1 collapses the centre to a
+    /// point, s < −1 turns it inside out).
+    ScaleFactor(f64),
     /// A brush centre or displacement had a NaN or infinite component.
     NonFiniteVector(&'static str),
     /// A sparse pass needs strictly increasing indices inside the slice.
@@ -41,6 +49,19 @@ impl fmt::Display for ParamError {
             Self::Scale(v) => write!(f, "brush scale ε must be finite and > 0, got {v}"),
             Self::Sharpness(v) => write!(f, "sharpness must lie in [0, 1], got {v}"),
             Self::Locality(v) => write!(f, "locality must lie in [0, 2], got {v}"),
+            Self::AffineSharpness(v) => write!(
+                f,
+                "affine brushes (twist, scale, pinch) exist only for the smooth kernels: \
+                 sharpness must be 0, got {v} (cusped gradients are discontinuous at the centre)"
+            ),
+            Self::AffineMultiScale => write!(
+                f,
+                "affine brushes have no multi-scale presets (bi-/tri-scale): use the locality"
+            ),
+            Self::ScaleFactor(v) => write!(
+                f,
+                "scale factor must be finite and > -1 (-1 collapses the centre), got {v}"
+            ),
             Self::NonFiniteVector(what) => write!(f, "the brush {what} must be finite"),
             Self::BadIndices(why) => write!(f, "bad index list for a sparse pass: {why}"),
             Self::Tolerance(v) => write!(f, "tolerance must lie in (0, 1), got {v}"),

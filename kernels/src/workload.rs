@@ -1,7 +1,7 @@
 //! Deterministic workloads shared by the criterion benchmarks, the app's `bench` command and
 //! the tests: a point cloud and the standard set of brushes.
 
-use crate::{BrushShape, Falloff, GrabBrush, Material};
+use crate::{AffineBrush, AffineShape, BrushShape, Falloff, GrabBrush, Material};
 use glam::Vec3;
 
 /// `n` points filling the cube [−1, 1]³ evenly (an additive-recurrence low-discrepancy
@@ -55,6 +55,45 @@ pub fn standard_brushes() -> Vec<Case> {
             let brush = GrabBrush::new(shape, Vec3::ZERO, Vec3::new(0.1, 0.2, 0.05))
                 .expect("the standard brushes are valid");
             Case { name, brush }
+        })
+        .collect()
+}
+
+/// One affine benchmark case.
+#[derive(Debug, Clone)]
+pub struct AffineCase {
+    /// `twist`, `scale`, `pinch`.
+    pub name: &'static str,
+    /// About the origin of the cloud, ε = 0.1, ℓ = 1.5, default material.
+    pub brush: AffineBrush,
+}
+
+/// The twist (rotation vector (0.3, 0.5, 0.2)), scale (s = 0.25) and pinch (axis × strain
+/// (0.1, 0.2, 0.05)) brushes at ℓ = 1.5.
+pub fn standard_affine_brushes() -> Vec<AffineCase> {
+    let falloff = Falloff::Sharp {
+        sharpness: 0.0,
+        locality: 1.5,
+    };
+    let shape =
+        AffineShape::new(0.1, Material::default(), falloff).expect("the standard shape is valid");
+    let c = Vec3::ZERO;
+    let cases = [
+        (
+            "twist",
+            AffineBrush::twist(shape.clone(), c, Vec3::new(0.3, 0.5, 0.2)),
+        ),
+        ("scale", AffineBrush::scale(shape.clone(), c, 0.25)),
+        (
+            "pinch",
+            AffineBrush::pinch(shape, c, Vec3::new(0.1, 0.2, 0.05)),
+        ),
+    ];
+    cases
+        .into_iter()
+        .map(|(name, brush)| AffineCase {
+            name,
+            brush: brush.expect("the standard affine brushes are valid"),
         })
         .collect()
 }

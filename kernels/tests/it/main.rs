@@ -6,6 +6,7 @@
 // Index loops read like the tensor algebra they check.
 #![allow(clippy::needless_range_loop)]
 
+mod affine;
 mod brush;
 mod definitions;
 mod reference;
