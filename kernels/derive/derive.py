@@ -21,6 +21,10 @@ What it does, in order:
     kernels (their tails cancel catastrophically in closed form).
  5. Writes kernels/tests/data/reference.csv: the verified forms evaluated with mpmath at 80
     digits, the table the Rust accuracy tests compare against.
+ 6. Checks the affine brushes (kernels/src/affine.rs): the gradient construction
+    u_i = sum_jk d_k K_ij F_jk against its radial form, the gradient at the centre, the radial
+    factors' coefficient tables the Rust code ships, and the 2017 closed forms of the
+    Kelvinlet's twist and scale.
 """
 import os, struct, sys
 import sympy as sp
@@ -278,11 +282,77 @@ def reference_table():
     print(f"== wrote {os.path.relpath(path, ROOT)} ==")
 
 
+# The affine brushes' radial factors (kernels/src/affine.rs, AFFINE_TERMS), in q = 1/R1 with
+# eps = 1, for the smooth kernel of Laplacian order m: {power of q: coefficient}.
+#   T:   the a-part of A'/r (its b-part is the b-part of B, so A'/r - B = a T exactly)
+#   P1b: the b-part of A'/r + B (its a-part is T)
+#   P2b: the b-part of B'/r (it has no a-part)
+# so A'/r - B = a T, A'/r + B = a T + b P1b, B'/r = b P2b / eps^2 and A'/r + B' r + 4B =
+# (a - 2b) T (world units: each over eps^(p+2), p = 1 + 2m).
+AFFINE = [
+    ({3: -1, 5: sp.Rational(-3, 2)}, {3: 2}, {5: -3}),
+    ({9: sp.Rational(-105, 2)}, {5: 12, 7: 30}, {7: -30, 9: -105}),
+    ({11: 2835, 13: sp.Rational(-10395, 2)}, {11: 1890}, {13: -10395}),
+]
+
+
+def check_affine():
+    print("== affine brushes: u_i = sum_jk d_k K_ij F_jk ==")
+    Af, Bf = sp.Function("A"), sp.Function("B")
+    X = sp.Matrix([x, y, z])
+    rr = sp.sqrt(x**2 + y**2 + z**2)
+    F = sp.Matrix(3, 3, sp.symbols("f0:9", real=True))
+    # the radial form against the definition, for arbitrary A(r), B(r)
+    Kc = Af(rr) * sp.eye(3) + Bf(rr) * X * X.T
+    u_def = sp.Matrix([sum(sp.diff(Kc[i, j], X[k]) * F[j, k] for j in range(3) for k in range(3))
+                       for i in range(3)])
+    Ap, Bp = sp.diff(Af(rr), x) * rr / x, sp.diff(Bf(rr), x) * rr / x  # A'(r), B'(r)
+    u_rad = (Ap / rr) * F * X + (Bp / rr) * (X.T * F * X)[0] * X + Bf(rr) * F.T * X \
+        + Bf(rr) * F.trace() * X
+    assert sp.simplify(u_def - u_rad) == sp.zeros(3, 1)
+    print("  u = (A'/r) F r + (B'/r)(r.F r) r + B F^T r + B tr(F) r for any radial A, B")
+    qs = sp.symbols("q", positive=True)
+    for m, (A, B) in enumerate(K3):
+        A1, B1 = A.subs(e, 1), B.subs(e, 1)
+        Adr, Bdr = sp.diff(A1, r) / r, sp.diff(B1, r) / r
+        inq = lambda f: sp.expand(sp.simplify(sp.simplify(f).subs(r, sp.sqrt(1 / qs**2 - 1))))
+        poly = lambda d: sum(c * qs**k for k, c in d.items())
+        T, P1b, P2b = (poly(d) for d in AFFINE[m])
+        assert sp.simplify(inq(Adr - B1) - a * T) == 0, (m, "twist factor")
+        assert sp.simplify(inq(Adr + B1) - (a * T + b * P1b)) == 0, (m, "pinch factor")
+        assert sp.simplify(inq(Bdr) - b * P2b) == 0, (m, "pinch r r^T factor")
+        assert sp.simplify(inq(Adr + Bdr * r**2 + 4 * B1) - (a - 2 * b) * T) == 0, (m, "scale")
+        # the gradient at the centre, from the Cartesian field of the actual kernel
+        sub = {r: rr}
+        Kx = A1.subs(sub) * sp.eye(3) + B1.subs(sub) * X * X.T
+        u = sp.Matrix([sum(sp.diff(Kx[i, j], X[k]) * F[j, k] for j in range(3) for k in range(3))
+                       for i in range(3)])
+        grad = u.jacobian(X).subs({x: 0, y: 0, z: 0})
+        alpha0 = sp.limit(Adr, r, 0)
+        beta0 = B1.subs(r, 0)
+        expect = alpha0 * F + beta0 * F.T + beta0 * F.trace() * sp.eye(3)
+        assert sp.simplify(grad - expect) == sp.zeros(3, 3), (m, "gradient at the centre")
+        assert sp.simplify(alpha0 - beta0 - a * T.subs(qs, 1)) == 0
+        assert sp.simplify(alpha0 + beta0 - (a * T + b * P1b).subs(qs, 1)) == 0
+        assert sp.simplify(alpha0 + 4 * beta0 - (a - 2 * b) * T.subs(qs, 1)) == 0
+        print(f"  {NAMES[m]}: grad u(0) = ({alpha0}) F + ({beta0}) (F^T + tr F I); "
+              f"twist factor a({T}), pinch a({T}) + b({P1b}), b({P2b}), scale (a - 2b)({T})")
+    # 2017 closed forms of the plain Kelvinlet (eps kept): twist -a(1/re^3 + 3e^2/(2re^5)) q x r,
+    # scale (2b - a)(1/re^3 + 3e^2/(2re^5)) r
+    A, B = K3[0]
+    Adr, Bdr = sp.diff(A, r) / r, sp.diff(B, r) / r
+    closed = 1 / re_**3 + 3 * e**2 / (2 * re_**5)
+    assert sp.simplify(Adr - B + a * closed) == 0
+    assert sp.simplify(Adr + Bdr * r**2 + 4 * B - (2 * b - a) * closed) == 0
+    print("  the Kelvinlet's twist and scale are the closed forms of de Goes & James 2017")
+
+
 if __name__ == "__main__":
     check_pair_identity()
     compare_printed()
     print_3d_forms()
     check_compact_forms()
+    check_affine()
     if "--no-write" not in sys.argv:
         series_2d()
         reference_table()
