@@ -1,10 +1,11 @@
 //! criterion benchmarks of one full pass over 1M points: the memory-stream floor, every
-//! single-kernel grab, the blended and tri-scale grabs, and a sparse pass at 10% coverage.
+//! single-kernel grab, the blended and tri-scale grabs, a sparse pass at 10% coverage, and the
+//! twist, scale and pinch brushes (ℓ = 1.5).
 //! `cargo bench -p kelvinlets`; the app's `kelvin-sculpt bench` measures the same cases.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use glam::Vec3;
-use kelvinlets::workload::{ball_indices, point_cloud, standard_brushes};
+use kelvinlets::workload::{ball_indices, point_cloud, standard_affine_brushes, standard_brushes};
 use kelvinlets::{translate, translate_par};
 use std::hint::black_box;
 
@@ -24,6 +25,23 @@ fn passes(c: &mut Criterion) {
         b.iter(|| translate_par(black_box(&rest), offset, &mut out))
     });
     for case in standard_brushes() {
+        let brush = &case.brush;
+        group.bench_function(format!("{}/seq/{N}", case.name), |b| {
+            b.iter(|| {
+                brush
+                    .deform(black_box(&rest), &mut out)
+                    .expect("lengths match")
+            })
+        });
+        group.bench_function(format!("{}/par/{N}", case.name), |b| {
+            b.iter(|| {
+                brush
+                    .deform_par(black_box(&rest), &mut out)
+                    .expect("lengths match")
+            })
+        });
+    }
+    for case in standard_affine_brushes() {
         let brush = &case.brush;
         group.bench_function(format!("{}/seq/{N}", case.name), |b| {
             b.iter(|| {

@@ -875,3 +875,66 @@ impl AffineBrush {
         with_affine_field!(self, e => eval::sparse_par(&FieldPass { field: &e, center }, rest, indices, out))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shapes() -> Vec<AffineShape> {
+        let mut out = Vec::new();
+        for nu in [0.0, 0.3, 0.5] {
+            for locality in [0.0, 0.25, 1.0, 1.5, 1.75, 2.0] {
+                let falloff = Falloff::Sharp {
+                    sharpness: 0.0,
+                    locality,
+                };
+                let m = Material::with_poisson_ratio(nu).unwrap();
+                out.push(AffineShape::new(0.7, m, falloff).unwrap());
+            }
+        }
+        out
+    }
+
+    /// φ_T(q = 1) = φ_S(q = 1) = 1 (the normalisation) and every coefficient lies inside the
+    /// masks the passes evaluate.
+    #[test]
+    fn factors_are_normalised_and_masked() {
+        for shape in shapes() {
+            let p = &shape.plan64;
+            assert!((p.t.iter().sum::<f64>() - 1.0).abs() < 1e-15, "{p:?}");
+            assert!((p.s.iter().sum::<f64>() - 1.0).abs() < 1e-15, "{p:?}");
+            let (t, s, ss) = masks(p.orders);
+            for j in 0..SLOTS {
+                assert!(p.t[j] == 0.0 || t >> j & 1 != 0);
+                assert!(p.s[j] == 0.0 || s >> j & 1 != 0);
+                assert!(p.ss[j] == 0.0 || ss >> j & 1 != 0);
+            }
+            assert!([1, 2, 4, 3, 6].contains(&p.orders));
+        }
+    }
+
+    #[test]
+    fn forms_follow_the_parts_of_m() {
+        let shape = shapes().remove(3);
+        let c = Vec3::ZERO;
+        let v = Vec3::new(0.1, -0.4, 0.3);
+        let form = |b: Result<AffineBrush, ParamError>| b.unwrap().form;
+        assert_eq!(form(AffineBrush::twist(shape.clone(), c, v)), Form::Twist);
+        assert_eq!(form(AffineBrush::scale(shape.clone(), c, 0.2)), Form::Scale);
+        assert_eq!(form(AffineBrush::pinch(shape.clone(), c, v)), Form::Pinch);
+        assert_eq!(
+            form(AffineBrush::twist(shape.clone(), c, Vec3::ZERO)),
+            Form::Scale
+        );
+        let m = Mat3::from_cols_array(&[0.3, -0.1, 0.2, 0.4, -0.2, 0.1, 0.05, 0.3, 0.15]);
+        assert_eq!(form(AffineBrush::new(shape.clone(), c, m)), Form::General);
+        let sym = m + m.transpose();
+        assert_eq!(form(AffineBrush::new(shape.clone(), c, sym)), Form::General);
+        let twist_and_scale =
+            Mat3::from_cols_array(&[0.1, 0.3, 0.0, -0.3, 0.1, 0.0, 0.0, 0.0, 0.1]);
+        assert_eq!(
+            form(AffineBrush::new(shape, c, twist_and_scale)),
+            Form::General
+        );
+    }
+}
