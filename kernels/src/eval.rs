@@ -124,7 +124,7 @@ fn displace_indexed<E: Factors<f32>>(
 
 /// An instruction-set level the passes are compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Tier {
+pub(crate) enum Tier {
     /// The build target's own (x86-64: SSE2, no FMA unit: `mul_add` is a correctly rounded
     /// library call).
     Baseline,
@@ -136,7 +136,7 @@ enum Tier {
 
 impl Tier {
     /// Whether this processor can run code compiled for `self`.
-    fn supported(self) -> bool {
+    pub(crate) fn supported(self) -> bool {
         match self {
             Tier::Baseline => true,
             #[cfg(target_arch = "x86_64")]
@@ -152,7 +152,7 @@ impl Tier {
     }
 
     /// The widest supported tier.
-    fn best() -> Tier {
+    pub(crate) fn best() -> Tier {
         [Tier::Avx512, Tier::Avx2]
             .into_iter()
             .find(|t| t.supported())
@@ -246,7 +246,7 @@ fn split_sparse<E: Factors<f32>>(
     );
 }
 
-fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamError> {
+pub(crate) fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamError> {
     if rest.len() != out.len() {
         return Err(ParamError::LengthMismatch {
             rest: rest.len(),
@@ -256,7 +256,7 @@ fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamError> {
     Ok(())
 }
 
-fn check_indices(indices: &[u32], len: usize) -> Result<(), ParamError> {
+pub(crate) fn check_indices(indices: &[u32], len: usize) -> Result<(), ParamError> {
     if let Some(w) = indices.windows(2).find(|w| w[0] >= w[1]) {
         return Err(ParamError::BadIndices(format!(
             "not strictly increasing ({} then {})",

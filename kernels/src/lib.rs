@@ -74,6 +74,7 @@
 
 mod brush;
 mod eval;
+mod flow;
 pub mod kernels;
 mod material;
 mod real;
@@ -81,6 +82,7 @@ pub mod workload;
 
 pub use brush::{BrushShape, Falloff, GrabBrush, MULTISCALE_RATIO};
 pub use eval::{CHUNK, translate, translate_par};
+pub use flow::{GrabFlow, substeps_for};
 pub use kernels::{Dimension, Kernel, Parts, Radial, RadialKernel};
 pub use material::{Material, ParamError};
 pub use real::Real;

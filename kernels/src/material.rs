@@ -31,6 +31,8 @@ pub enum ParamError {
         /// Length of the output.
         out: usize,
     },
+    /// A flow needs at least one sub-step.
+    SubSteps(usize),
 }
 
 impl fmt::Display for ParamError {
@@ -47,6 +49,7 @@ impl fmt::Display for ParamError {
             Self::LengthMismatch { rest, out } => {
                 write!(f, "rest has {rest} points but the output has {out}")
             }
+            Self::SubSteps(n) => write!(f, "a flow needs at least one sub-step, got {n}"),
         }
     }
 }
