@@ -159,9 +159,10 @@ fn flow_indexed<V: Velocity>(
         }
         for k in 0..n {
             let t = stage_times(k, n);
-            for l in 0..SPARSE_BLOCK {
-                let m = rk4_step(v, Vec3::new(p[0][l], p[1][l], p[2][l]), t);
-                (p[0][l], p[1][l], p[2][l]) = (m.x, m.y, m.z);
+            let [px, py, pz] = &mut p;
+            for ((x, y), z) in px.iter_mut().zip(py.iter_mut()).zip(pz.iter_mut()) {
+                let m = rk4_step(v, Vec3::new(*x, *y, *z), t);
+                (*x, *y, *z) = (m.x, m.y, m.z);
             }
         }
         for (k, &i) in block.iter().enumerate() {
@@ -565,7 +566,11 @@ mod tests {
                         narrow(&v, n, &rest, Args::Indexed(&indices, &mut base_sparse, 0));
                     });
                     assert_eq!(bits(&wide), bits(&base), "{tier:?} {falloff:?} n {n}");
-                    assert_eq!(bits(&wide_sparse), bits(&base_sparse), "{tier:?} {falloff:?}");
+                    assert_eq!(
+                        bits(&wide_sparse),
+                        bits(&base_sparse),
+                        "{tier:?} {falloff:?}"
+                    );
                     assert!(wide != rest, "{falloff:?} moved nothing");
                     checked += 1;
                 }

@@ -8,4 +8,5 @@
 
 mod brush;
 mod definitions;
+mod flow;
 mod reference;
