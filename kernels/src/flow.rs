@@ -335,6 +335,9 @@ pub fn substeps_for(eps: f64, distance: f64) -> usize {
 ///
 /// The point at the centre rides on it and ends at `to`; with ν = ½ the flow is
 /// volume-preserving (the single linear step of [`crate::GrabBrush`] is not, for large drags).
+/// A cusped falloff holds only the point exactly at its tip: an offset behind it (rounding
+/// included) grows like e^(λ·D/ε) over a travel D, λ ≈ 1.1 (cusp) to 3.9 (cusped
+/// bi-Laplacian), so over long drags the points near the tip are left behind (crate docs, "Flow").
 /// A mouse path of several segments is integrated by applying one flow per segment, each to the
 /// previous one's result.
 #[derive(Debug, Clone)]

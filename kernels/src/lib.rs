@@ -59,6 +59,31 @@
 //! the multi-scale extrapolations of de Goes & James 2017 with scales ε·1.5ⁱ, normalised the same
 //! way.
 //!
+//! ## Flow
+//! A large drag applied as one linear step u = K̂·d is not what dragging the brush produces, and
+//! at ν = ½ it is not volume-preserving (det(I + ∇u) = 1 + O(|∇u|²)). [`GrabFlow`] integrates the
+//! drag instead: while the centre moves along a straight segment c(t) = c₀ + t·(c₁ − c₀),
+//! t ∈ [0, 1], every point follows
+//!
+//! dx/dt = K̂(x − c(t))·ċ(t),
+//!
+//! with classical RK4 in n equal sub-steps, n = max(1, ⌈|c₁ − c₀| / (ε/4)⌉) (the centre moves at
+//! most ε/4 per sub-step; [`substeps_for`], or any n ≥ 1 by [`GrabFlow::with_substeps`]). A
+//! mouse path of several segments is one flow per segment, each applied to the previous result.
+//!
+//! - K̂(0) = I, so the point at the centre rides on it and ends at c₁. (For a *cusped* kernel
+//!   that point is the only one held: behind the tip an offset s grows as ds/dD ≈ λ·s/ε with
+//!   λ = −ε·P′(0⁺) > 0, so rounding or a vertex slightly off the tip is left behind over drags of
+//!   a few ε/λ. Smooth kernels have P′(0) = 0 and no such growth.)
+//! - ν = ½: the field is divergence-free, so the flow preserves volume (to the RK4 error).
+//! - For |d| ≪ ε the flow is the linear step plus ½(∇u)·u = O(|d|²/ε).
+//! - Every point is integrated on its own (the field depends only on it and the centre), so the
+//!   passes fuse the whole integration per point: read from the input once, carried through
+//!   every sub-step × 4 stages (a block of points stays in L1 between sub-steps), written once;
+//!   an RK4 sub-step costs about four linear evaluations. They are compiled for the same tiers as the linear passes
+//!   and are bit-identical across tiers, sequential/parallel and dense/sparse.
+//!   [`GrabFlow::deform_f64`] is the same RK4 in `f64`, the reference.
+//!
 //! ## Numerics
 //! No NaN and no infinity in A, B·r², P or a displacement at any finite r ≥ 0 (B itself is ±∞ at
 //! r = 0 for the cusped kernels, where B·r² → 0). Over r/ε ∈ [0, 1000] the tests hold `f64`
