@@ -184,7 +184,8 @@ fn bench_json_has_every_case() {
             "cusp_bilaplacian",
             "blended",
             "triscale",
-            "sparse"
+            "sparse",
+            "blended_rk4_step"
         ]
     );
     for v in &lines {

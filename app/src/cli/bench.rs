@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use glam::Vec3;
 use kelvinlets::workload::{ball_indices, point_cloud, standard_brushes};
-use kelvinlets::{GrabBrush, translate_par};
+use kelvinlets::{GrabBrush, GrabFlow, translate_par};
 use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
@@ -41,7 +41,7 @@ pub struct BenchArgs {
 /// One measured case, as printed with `--json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Measurement {
-    /// `stream`, a kernel name, `blended`, `triscale` or `sparse`.
+    /// `stream`, a kernel name, `blended`, `triscale`, `sparse` or `blended_rk4_step`.
     pub name: String,
     /// Worker threads.
     pub threads: usize,
@@ -110,6 +110,20 @@ pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
                 .expect("ball indices are sorted and in range")
         });
         results.push(record("sparse", indices.len(), ms));
+        // The blended brush integrated as a flow (its drag in one RK4 sub-step per pass): four
+        // field evaluations per point, against `blended`'s one.
+        let flow = GrabFlow::new(
+            blended.shape().clone(),
+            blended.center(),
+            blended.center() + blended.displacement(),
+        )
+        .and_then(|f| f.with_substeps(1))
+        .expect("the standard brushes are valid flows");
+        let ms = median_ms(|| {
+            flow.deform_par(&rest, &mut out)
+                .expect("rest and out have one length")
+        });
+        results.push(record("blended_rk4_step", vertices, ms));
         Ok(results)
     })
 }
