@@ -304,7 +304,7 @@ pub(crate) fn sparse_par<P: Pass>(
     Ok(())
 }
 
-fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamError> {
+pub(crate) fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamError> {
     if rest.len() != out.len() {
         return Err(ParamError::LengthMismatch {
             rest: rest.len(),
@@ -314,7 +314,7 @@ fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamError> {
     Ok(())
 }
 
-fn check_indices(indices: &[u32], len: usize) -> Result<(), ParamError> {
+pub(crate) fn check_indices(indices: &[u32], len: usize) -> Result<(), ParamError> {
     if let Some(w) = indices.windows(2).find(|w| w[0] >= w[1]) {
         return Err(ParamError::BadIndices(format!(
             "not strictly increasing ({} then {})",

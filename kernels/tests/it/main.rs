@@ -9,4 +9,5 @@
 mod affine;
 mod brush;
 mod definitions;
+mod flow;
 mod reference;
