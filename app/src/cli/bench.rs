@@ -5,7 +5,7 @@ use super::BadArguments;
 use anyhow::{Context, Result};
 use clap::Args;
 use glam::Vec3;
-use kelvinlets::workload::{ball_indices, point_cloud, standard_brushes};
+use kelvinlets::workload::{ball_indices, point_cloud, standard_affine_brushes, standard_brushes};
 use kelvinlets::{GrabBrush, translate_par};
 use serde::Serialize;
 use std::io::Write;
@@ -41,7 +41,8 @@ pub struct BenchArgs {
 /// One measured case, as printed with `--json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Measurement {
-    /// `stream`, a kernel name, `blended`, `triscale` or `sparse`.
+    /// `stream`, a kernel name, `blended`, `triscale`, `sparse`, or an affine brush (ℓ = 1.5):
+    /// `twist`, `scale`, `pinch`.
     pub name: String,
     /// Worker threads.
     pub threads: usize,
@@ -110,6 +111,15 @@ pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
                 .expect("ball indices are sorted and in range")
         });
         results.push(record("sparse", indices.len(), ms));
+        // after `sparse`, so that the earlier rows keep their positions
+        for case in standard_affine_brushes() {
+            let ms = median_ms(|| {
+                case.brush
+                    .deform_par(&rest, &mut out)
+                    .expect("rest and out have one length")
+            });
+            results.push(record(case.name, vertices, ms));
+        }
         Ok(results)
     })
 }
