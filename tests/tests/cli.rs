@@ -185,7 +185,10 @@ fn bench_json_has_every_case() {
             "blended",
             "triscale",
             "sparse",
-            "blended_rk4_step"
+            "blended_rk4_step",
+            "twist",
+            "scale",
+            "pinch"
         ]
     );
     for v in &lines {
