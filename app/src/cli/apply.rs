@@ -71,8 +71,39 @@ impl Op {
     fn describe(&self) -> String {
         match self.load {
             Load::Grab(d) => format!("grab at {} by {d}", self.center),
+            Load::Twist(q) => format!("twist at {} by {q}", self.center),
+            Load::Scale(s) => format!("scale at {} by {s}", self.center),
+            Load::Pinch(a) => format!("pinch at {} by {a}", self.center),
         }
     }
+}
+
+/// Parses `cx,cy,cz:x,y,z` (a twist's rotation vector, a pinch's axis × strain).
+pub fn parse_center_vector(s: &str) -> Result<(Vec3, Vec3), String> {
+    let (c, v) = s
+        .split_once(':')
+        .ok_or_else(|| format!("'{s}' should look like cx,cy,cz:x,y,z"))?;
+    Ok((parse_vec3(c)?, parse_vec3(v)?))
+}
+
+/// Parses `cx,cy,cz:s` (a scale's relative scale at the centre, which must exceed −1).
+pub fn parse_scale(s: &str) -> Result<(Vec3, f32), String> {
+    let (c, v) = s
+        .split_once(':')
+        .ok_or_else(|| format!("'{s}' should look like cx,cy,cz:s"))?;
+    let scale = v
+        .trim()
+        .parse::<f32>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| format!("'{v}' is not a finite number"))?;
+    if scale <= -1.0 {
+        return Err(format!(
+            "s = {scale}: a scale must be greater than −1 (s = −1 collapses the centre, below \
+             it turns the surface inside out)"
+        ));
+    }
+    Ok((parse_vec3(c)?, scale))
 }
 
 /// Arguments of `apply`.
@@ -99,6 +130,18 @@ pub struct ApplyArgs {
     /// `--grab=-1,0.5,2:0,0.1,0`.
     #[arg(long, value_parser = parse_grab, allow_hyphen_values = true)]
     pub grab: Vec<Grab>,
+    /// A twist `cx,cy,cz:qx,qy,qz`: the rotation vector q is the axis times the angle in
+    /// radians at the centre (repeatable; a zero vector is a no-op).
+    #[arg(long, value_parser = parse_center_vector, allow_hyphen_values = true)]
+    pub twist: Vec<(Vec3, Vec3)>,
+    /// A scale `cx,cy,cz:s`: s is the relative scale at the centre (> 0 inflates, < 0
+    /// deflates, > −1).
+    #[arg(long, value_parser = parse_scale, allow_hyphen_values = true)]
+    pub scale: Vec<(Vec3, f32)>,
+    /// A pinch `cx,cy,cz:ax,ay,az`: axis times strain (stretch s along the axis, −s/2
+    /// across it; a zero vector is a no-op).
+    #[arg(long, value_parser = parse_center_vector, allow_hyphen_values = true)]
+    pub pinch: Vec<(Vec3, Vec3)>,
     /// `rk4` carries the mesh along the drag as a flow (large drags keep their shape and,
     /// at ν = 0.5, their volume); `linear` is the paper's single closed-form step.
     #[arg(long, value_enum, default_value_t = IntegratorArg::Rk4)]
@@ -128,7 +171,12 @@ impl ApplyArgs {
     /// Records the command-line order of the brush flags from clap's matches.
     pub fn note_order(&mut self, matches: &ArgMatches) {
         let mut order = Vec::new();
-        for (id, kind) in [("grab", BrushKind::Grab)] {
+        for (id, kind) in [
+            ("grab", BrushKind::Grab),
+            ("twist", BrushKind::Twist),
+            ("scale", BrushKind::Scale),
+            ("pinch", BrushKind::Pinch),
+        ] {
             if let Some(positions) = matches.indices_of(id) {
                 order.extend(positions.enumerate().map(|(i, at)| (at, kind, i)));
             }
@@ -144,10 +192,30 @@ impl ApplyArgs {
                 center: g.center,
                 load: Load::Grab(g.displacement),
             }),
+            BrushKind::Twist => self.twist.get(i).map(|&(center, q)| Op {
+                center,
+                load: Load::Twist(q),
+            }),
+            BrushKind::Scale => self.scale.get(i).map(|&(center, s)| Op {
+                center,
+                load: Load::Scale(s),
+            }),
+            BrushKind::Pinch => self.pinch.get(i).map(|&(center, a)| Op {
+                center,
+                load: Load::Pinch(a),
+            }),
         };
         if self.order.is_empty() {
-            (0..self.grab.len())
-                .filter_map(|i| op(BrushKind::Grab, i))
+            let counts = [
+                (BrushKind::Grab, self.grab.len()),
+                (BrushKind::Twist, self.twist.len()),
+                (BrushKind::Scale, self.scale.len()),
+                (BrushKind::Pinch, self.pinch.len()),
+            ];
+            counts
+                .into_iter()
+                .flat_map(|(k, n)| (0..n).map(move |i| (k, i)))
+                .filter_map(|(k, i)| op(k, i))
                 .collect()
         } else {
             self.order
@@ -172,6 +240,14 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
         return Err(BadArguments("--steps must be at least 1".into()).into());
     }
     let ops = args.ops();
+    if let Some(affine) = ops.iter().find(|o| o.load.kind().is_affine()) {
+        kelvinlets::AffineShape::new(args.eps.unwrap_or(1.0), material, falloff).map_err(|e| {
+            BadArguments(format!(
+                "--{}: {e}",
+                affine.load.kind().name().to_lowercase()
+            ))
+        })?;
+    }
     let Some(format) = crate::document::Format::from_path(&args.output) else {
         return Err(BadArguments(format!(
             "{}: the output must end in .obj, .gltf or .glb",

@@ -4,8 +4,11 @@
 //! Everything here works on plain slices of world points; [`super::stroke`] decides which
 //! points, and writes them back into the document.
 
-use glam::Vec3;
-use kelvinlets::{BrushShape, GrabBrush, Material, ParamError};
+use glam::{Mat3, Vec3};
+use kelvinlets::{
+    AffineBrush, AffineKind, AffineShape, BrushShape, Falloff, GrabBrush, GrabFlow, Material,
+    ParamError, substeps_for,
+};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -17,16 +20,54 @@ pub enum BrushKind {
     /// Move the picked point by the drag.
     #[default]
     Grab,
+    /// Turn about an axis through the picked point.
+    Twist,
+    /// Inflate or deflate about the picked point.
+    Scale,
+    /// Stretch along an axis and squeeze across it.
+    Pinch,
 }
 
 impl BrushKind {
     /// Every kind, in the order the brush panel lists them.
-    pub const ALL: [BrushKind; 1] = [BrushKind::Grab];
+    pub const ALL: [BrushKind; 4] = [
+        BrushKind::Grab,
+        BrushKind::Twist,
+        BrushKind::Scale,
+        BrushKind::Pinch,
+    ];
+
+    /// The affine kernel's kind, for the brushes that are not the grab.
+    pub fn affine(self) -> Option<AffineKind> {
+        match self {
+            BrushKind::Grab => None,
+            BrushKind::Twist => Some(AffineKind::Twist),
+            BrushKind::Scale => Some(AffineKind::Scale),
+            BrushKind::Pinch => Some(AffineKind::Pinch),
+        }
+    }
+
+    /// Whether it is an affine brush (twist, scale, pinch), which exists for the smooth
+    /// kernels only.
+    pub fn is_affine(self) -> bool {
+        self.affine().is_some()
+    }
 
     /// What it does, for a tooltip.
     pub fn help(self) -> &'static str {
         match self {
             BrushKind::Grab => "G: the picked point follows the pointer in the view plane",
+            BrushKind::Twist => {
+                "T: turns the surface about the view axis through the picked point; the angle \
+                 follows the pointer around it, like a knob"
+            }
+            BrushKind::Scale => {
+                "S: inflates (drag up) or deflates (drag down) the surface around the picked point"
+            }
+            BrushKind::Pinch => {
+                "P: stretches the surface along the drag's direction and squeezes it across, by \
+                 the drag's length over ε"
+            }
         }
     }
 
@@ -34,6 +75,9 @@ impl BrushKind {
     pub fn name(self) -> &'static str {
         match self {
             BrushKind::Grab => "Grab",
+            BrushKind::Twist => "Twist",
+            BrushKind::Scale => "Scale",
+            BrushKind::Pinch => "Pinch",
         }
     }
 }
@@ -56,6 +100,12 @@ pub enum Integrator {
 pub enum Load {
     /// The grabbed point moves by this displacement.
     Grab(Vec3),
+    /// A rotation vector: axis × angle in radians (∇u(c) = [q]×).
+    Twist(Vec3),
+    /// The relative scale s at the centre (∇u(c) = s·I; s > −1).
+    Scale(f32),
+    /// Axis × strain: stretch s along â, −s/2 across it (∇u(c) = s·(3/2·ââᵀ − 1/2·I)).
+    Pinch(Vec3),
 }
 
 impl Load {
@@ -63,6 +113,31 @@ impl Load {
     pub fn zero(kind: BrushKind) -> Load {
         match kind {
             BrushKind::Grab => Load::Grab(Vec3::ZERO),
+            BrushKind::Twist => Load::Twist(Vec3::ZERO),
+            BrushKind::Scale => Load::Scale(0.0),
+            BrushKind::Pinch => Load::Pinch(Vec3::ZERO),
+        }
+    }
+
+    /// An affine load's matrix ∇u(c) (`None` for the grab).
+    pub fn matrix(&self) -> Option<Mat3> {
+        match *self {
+            Load::Grab(_) => None,
+            Load::Twist(q) => Some(Mat3::from_cols(
+                Vec3::new(0.0, q.z, -q.y),
+                Vec3::new(-q.z, 0.0, q.x),
+                Vec3::new(q.y, -q.x, 0.0),
+            )),
+            Load::Scale(s) => Some(Mat3::from_diagonal(Vec3::splat(s))),
+            Load::Pinch(v) => {
+                let s = v.length();
+                if s == 0.0 {
+                    return Some(Mat3::ZERO);
+                }
+                let a = v / s;
+                let outer = Mat3::from_cols(a * a.x, a * a.y, a * a.z);
+                Some((outer * 1.5 - Mat3::IDENTITY * 0.5) * s)
+            }
         }
     }
 
@@ -70,27 +145,25 @@ impl Load {
     pub fn kind(&self) -> BrushKind {
         match self {
             Load::Grab(_) => BrushKind::Grab,
+            Load::Twist(_) => BrushKind::Twist,
+            Load::Scale(_) => BrushKind::Scale,
+            Load::Pinch(_) => BrushKind::Pinch,
         }
     }
 
     /// Whether this load moves nothing.
     pub fn is_zero(&self) -> bool {
         match *self {
-            Load::Grab(d) => d == Vec3::ZERO,
+            Load::Grab(d) | Load::Twist(d) | Load::Pinch(d) => d == Vec3::ZERO,
+            Load::Scale(s) => s == 0.0,
         }
     }
 
     /// Whether every number is finite.
     pub fn is_finite(&self) -> bool {
         match *self {
-            Load::Grab(d) => d.is_finite(),
-        }
-    }
-
-    /// The load's size for the preview's hint and for sub-stepping: the grab's distance.
-    pub fn magnitude(&self) -> f32 {
-        match *self {
-            Load::Grab(d) => d.length(),
+            Load::Grab(d) | Load::Twist(d) | Load::Pinch(d) => d.is_finite(),
+            Load::Scale(s) => s.is_finite(),
         }
     }
 }
@@ -101,6 +174,8 @@ impl Load {
 pub struct Tool {
     /// The grab's shape (also what the hover rings of a grab show).
     pub grab: BrushShape,
+    /// The affine brushes' shape, where the settings have one (smooth kernels only).
+    pub affine: Result<AffineShape, ParamError>,
     /// Which brush.
     pub kind: BrushKind,
     /// Linear step or RK4 flow.
@@ -110,9 +185,12 @@ pub struct Tool {
 }
 
 impl Tool {
-    /// A grab brush of `shape`, integrated as a flow.
+    /// A grab brush of `shape`, integrated as a flow (the affine brushes get the same ε, ν and
+    /// locality where `shape` is smooth).
     pub fn grab(shape: BrushShape) -> Tool {
+        let affine = AffineShape::new(shape.eps(), shape.material(), shape.falloff());
         Tool {
+            affine,
             grab: shape,
             kind: BrushKind::Grab,
             integrator: Integrator::Rk4,
@@ -129,8 +207,24 @@ impl Tool {
     /// Refuses loads this tool has no shape for (an affine load where the settings allow
     /// only the grab).
     pub fn check(&self, loads: &[Load]) -> Result<(), ParamError> {
-        let _ = loads;
-        Ok(())
+        match &self.affine {
+            Err(e) if loads.iter().any(|l| l.kind().is_affine()) => Err(e.clone()),
+            _ => Ok(()),
+        }
+    }
+
+    /// The same tool with its affine shape built on the smooth kernel of `locality` (the
+    /// window greys sharpness out for the affine brushes rather than refusing them).
+    pub fn with_smooth_affine(mut self, locality: f64) -> Tool {
+        self.affine = AffineShape::new(
+            self.eps(),
+            self.material(),
+            Falloff::Sharp {
+                sharpness: 0.0,
+                locality,
+            },
+        );
+        self
     }
 
     /// ε in world units.
@@ -146,8 +240,9 @@ impl Tool {
     /// Distance from a brush centre beyond which this tool moves points by less than
     /// `tolerance` of its largest motion.
     pub fn influence_radius(&self, tolerance: f64) -> Result<f64, ParamError> {
-        match self.kind {
-            BrushKind::Grab => self.grab.influence_radius(tolerance),
+        match self.kind.affine() {
+            None => self.grab.influence_radius(tolerance),
+            Some(kind) => self.affine.clone()?.influence_radius(kind, tolerance),
         }
     }
 }
@@ -200,9 +295,24 @@ fn one_linear(
     rest: &[Vec3],
     out: &mut [Vec3],
 ) -> Result<(), ParamError> {
+    // the kinds' own constructors, which evaluate only the factors their matrix needs
+    let affine = || tool.affine.clone();
     match load {
         Load::Grab(d) => GrabBrush::new(tool.grab.clone(), center, d)?.deform_par(rest, out),
+        Load::Twist(q) => AffineBrush::twist(affine()?, center, q)?.deform_par(rest, out),
+        Load::Scale(s) => AffineBrush::scale(affine()?, center, s)?.deform_par(rest, out),
+        Load::Pinch(v) => AffineBrush::pinch(affine()?, center, v)?.deform_par(rest, out),
     }
+}
+
+fn affine_linear(
+    tool: &Tool,
+    center: Vec3,
+    m: Mat3,
+    rest: &[Vec3],
+    out: &mut [Vec3],
+) -> Result<(), ParamError> {
+    AffineBrush::new(tool.affine.clone()?, center, m)?.deform_par(rest, out)
 }
 
 /// A brush's part of one flow segment: its centre at the segment's start and its load at
@@ -227,6 +337,13 @@ pub fn substeps(tool: &Tool, segments: &[Segment]) -> usize {
         .iter()
         .map(|s| match (s.from, s.to) {
             (Load::Grab(a), Load::Grab(b)) => substeps_for(tool.eps(), (b - a).length() as f64),
+            // the matrix grows by at most 1/4 a sub-step (Frobenius norm, which bounds the
+            // spectral one): a point at distance ε from the centre moves at most ε/4
+            (from, to) => {
+                let dm = matrix_of(to) - matrix_of(from);
+                let norm = dm.to_cols_array().iter().map(|x| x * x).sum::<f32>().sqrt();
+                ((norm as f64 * 4.0).ceil() as usize).max(1)
+            }
         })
         .max()
         .unwrap_or(1)
@@ -244,17 +361,46 @@ pub fn flow(tool: &Tool, segments: &[Segment], points: &mut [Vec3]) -> Result<()
     let n = substeps(tool, &segments);
     match segments.as_slice() {
         [] => Ok(()),
+        // one grab: the kernels' fused pass (every sub-step of a point in registers)
+        [
+            Segment {
+                center,
+                from: Load::Grab(a),
+                to: Load::Grab(b),
+            },
+        ] => {
+            let rest = points.to_vec();
+            GrabFlow::new(tool.grab.clone(), *center + *a, *center + *b)?
+                .with_substeps(n)?
+                .deform_par(&rest, points)
+        }
         _ => superposed_flow(tool, &segments, n, points),
     }
 }
 
-/// The load of segment `s` at parameter `t` ∈ [0, 1] and the load increment of one sub-step of
-/// `n`, as a brush placed at its centre of that moment.
-fn stage_brush(s: &Segment, t: f32, n: usize) -> Placed {
+fn matrix_of(load: Load) -> Mat3 {
+    load.matrix().unwrap_or(Mat3::ZERO)
+}
+
+/// One sub-step's brush at a stage of a flow segment.
+#[derive(Debug, Clone, Copy)]
+enum Stage {
+    Grab { center: Vec3, d: Vec3 },
+    Affine { center: Vec3, m: Mat3 },
+}
+
+/// Segment `s` at parameter `t` ∈ [0, 1], with the load increment of one sub-step of `n`: a
+/// grab's centre has moved along the drag; an affine brush stays at its centre, its matrix
+/// growing linearly from the segment's start to its end.
+fn stage_brush(s: &Segment, t: f32, n: usize) -> Stage {
     match (s.from, s.to) {
-        (Load::Grab(a), Load::Grab(b)) => Placed {
+        (Load::Grab(a), Load::Grab(b)) => Stage::Grab {
             center: s.center + a + (b - a) * t,
-            load: Load::Grab((b - a) / n as f32),
+            d: (b - a) / n as f32,
+        },
+        (from, to) => Stage::Affine {
+            center: s.center,
+            m: (matrix_of(to) - matrix_of(from)) * (1.0 / n as f32),
         },
     }
 }
@@ -277,8 +423,10 @@ fn superposed_flow(
         |x: &[Vec3], t: f32, k: &mut [Vec3], moved: &mut [Vec3]| -> Result<(), ParamError> {
             k.fill(Vec3::ZERO);
             for s in segments {
-                let b = stage_brush(s, t, n);
-                one_linear(tool, b.center, b.load, x, moved)?;
+                match stage_brush(s, t, n) {
+                    Stage::Grab { center, d } => one_linear(tool, center, Load::Grab(d), x, moved)?,
+                    Stage::Affine { center, m } => affine_linear(tool, center, m, x, moved)?,
+                }
                 k.par_iter_mut()
                     .zip(moved.par_iter().zip(x))
                     .for_each(|(k, (m, x))| *k += *m - *x);
@@ -317,9 +465,4 @@ fn superposed_flow(
             .for_each(|(p, (s, k))| *p += (*s + *k) / 6.0);
     }
     Ok(())
-}
-
-/// Sub-steps for a centre travel of `distance`: at most ε/4 each.
-fn substeps_for(eps: f64, distance: f64) -> usize {
-    ((distance / (0.25 * eps)).ceil() as usize).max(1)
 }

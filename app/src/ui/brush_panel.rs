@@ -77,7 +77,8 @@ impl BrushSettings {
 
     /// What a stroke with these settings applies.
     pub fn tool(&self, diagonal: f64) -> Tool {
-        let mut tool = Tool::grab(self.shape(diagonal));
+        let mut tool =
+            Tool::grab(self.shape(diagonal)).with_smooth_affine(self.locality.clamp(0.0, 2.0));
         tool.kind = self.kind;
         tool.integrator = if self.integrated {
             Integrator::Rk4
@@ -157,11 +158,21 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
     );
     settings.eps_fraction = eps_world / diagonal.max(1e-9);
     ui.add(egui::Slider::new(&mut settings.nu, 0.0..=0.5).text("Poisson ν"));
-    ui.add_enabled_ui(!settings.triscale, |ui| {
+    let affine = settings.kind.is_affine();
+    ui.add_enabled_ui(!settings.triscale && !affine, |ui| {
         ui.add(egui::Slider::new(&mut settings.sharpness, 0.0..=1.0).text("sharpness"));
+    });
+    ui.add_enabled_ui(!settings.triscale || affine, |ui| {
         ui.add(egui::Slider::new(&mut settings.locality, 0.0..=2.0).text("locality"));
     });
-    if settings.triscale {
+    if affine {
+        ui.label(format!(
+            "{} uses the smooth kernels (a cusped one's gradient is discontinuous at the \
+             tip): sharpness and tri-scale do not apply; locality: Kelvinlet, Laplacian, \
+             bi-Laplacian",
+            settings.kind.name()
+        ));
+    } else if settings.triscale {
         ui.label("Tri-scale (2017): three Kelvinlets at ε, 1.5ε, 2.25ε; sharpness and locality do not apply");
     } else {
         ui.label("sharpness: smooth to cusped; locality: Kelvinlet, Laplacian, bi-Laplacian");
@@ -170,15 +181,25 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
     ui.label("Presets");
     ui.horizontal_wrapped(|ui| {
         let current = settings.preset();
-        for (i, (name, ..)) in PRESETS.iter().enumerate() {
-            if ui.selectable_label(current == Some(i), *name).clicked() {
+        for (i, &(name, sharpness, _, tri)) in PRESETS.iter().enumerate() {
+            // the affine brushes have no cusped or multi-scale forms
+            let offered = !affine || (sharpness == 0.0 && !tri);
+            let shown = current == Some(i) && offered;
+            if ui
+                .add_enabled(offered, egui::Button::selectable(shown, name))
+                .clicked()
+            {
                 settings.apply_preset(i);
             }
         }
     });
     ui.separator();
     ui.horizontal(|ui| {
-        ui.label("Profile P(x)/P(0)");
+        ui.label(if affine {
+            "Profile |u|/max |u|"
+        } else {
+            "Profile P(x)/P(0)"
+        });
         ui.checkbox(&mut settings.log_plot, "log-log |P|");
     });
     profile_plot_ui(ui, settings, diagonal);
@@ -188,27 +209,34 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
 fn profile_plot_ui(ui: &mut egui::Ui, settings: &BrushSettings, diagonal: f64) {
     let shape = settings.shape(diagonal);
     let eps = shape.eps();
+    let tool = settings.tool(diagonal);
+    // an affine brush's field along a ray, relative to its largest: 0 at the centre
+    let profile = |x: f64| match (settings.kind.affine(), &tool.affine) {
+        (Some(kind), Ok(affine)) => affine.profile(kind, x.abs()),
+        _ => shape.profile(x),
+    };
     // about two pixels a segment: each is a few thin triangles, which software rasterisers pay
     // for by the block; x = 0 is a sample, so a cusp keeps its point
     let points: Vec<[f64; 2]> = if settings.log_plot {
         (0..=120)
             .map(|i| {
                 let x = eps * 10f64.powf(-2.0 + 5.0 * i as f64 / 120.0);
-                [(x / eps).log10(), shape.profile(x).abs().max(1e-30).log10()]
+                [(x / eps).log10(), profile(x).abs().max(1e-30).log10()]
             })
             .collect()
     } else {
         (0..=160)
             .map(|i| {
                 let x = eps * (-5.0 + 10.0 * i as f64 / 160.0);
-                [x / eps, shape.profile(x)]
+                [x / eps, profile(x)]
             })
             .collect()
     };
-    let (x_label, y_label) = if settings.log_plot {
-        ("log₁₀ x/ε", "log₁₀ |P|")
-    } else {
-        ("x/ε", "P/P(0)")
+    let (x_label, y_label) = match (settings.log_plot, settings.kind.is_affine()) {
+        (true, false) => ("log₁₀ x/ε", "log₁₀ |P|"),
+        (false, false) => ("x/ε", "P/P(0)"),
+        (true, true) => ("log₁₀ x/ε", "log₁₀ |u|/max"),
+        (false, true) => ("x/ε", "|u|/max"),
     };
     // the plot's background is an opaque backdrop (see render::backdrop), its outline egui's
     let under = ui.painter().add(egui::Shape::Noop);

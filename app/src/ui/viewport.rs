@@ -299,6 +299,9 @@ fn brush_load(
 ) -> Option<Load> {
     match kind {
         BrushKind::Grab => drag.map(Load::Grab),
+        BrushKind::Twist => angle.map(|a| Load::Twist(toward_eye * a)),
+        BrushKind::Scale => drag.map(|d| Load::Scale((d.dot(up) / eps).max(-0.9))),
+        BrushKind::Pinch => drag.map(|d| Load::Pinch(d / eps)),
     }
 }
 
@@ -306,6 +309,9 @@ fn brush_load(
 fn kind_key(kind: BrushKind) -> egui::Key {
     match kind {
         BrushKind::Grab => egui::Key::G,
+        BrushKind::Twist => egui::Key::T,
+        BrushKind::Scale => egui::Key::S,
+        BrushKind::Pinch => egui::Key::P,
     }
 }
 
@@ -815,7 +821,8 @@ impl Viewport {
             (None, None) => return,
         };
         let shape = settings.shape(diagonal);
-        let reach = shape
+        let reach = settings
+            .tool(diagonal)
             .influence_radius(FOLD_TOLERANCE)
             .unwrap_or(shape.eps()) as f32;
         let u = normal.any_orthonormal_vector();
