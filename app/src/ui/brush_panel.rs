@@ -200,7 +200,10 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
         } else {
             "Profile P(x)/P(0)"
         });
-        ui.checkbox(&mut settings.log_plot, "log-log |P|");
+        ui.checkbox(
+            &mut settings.log_plot,
+            if affine { "log-log" } else { "log-log |P|" },
+        );
     });
     profile_plot_ui(ui, settings, diagonal);
     *settings != before

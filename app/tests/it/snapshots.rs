@@ -90,6 +90,31 @@ fn snapshot_profile_plot() {
     harness.snapshot_options("brush_panel_cusped", &options(300, 480));
 }
 
+/// An affine brush: sharpness, the cusped presets and tri-scale greyed out (the settings keep
+/// a sharpness of 1, which the twist does not use), and the plot of its radial |u|/max |u|,
+/// zero at the centre.
+#[test]
+fn snapshot_twist_panel() {
+    if !gpu_available() {
+        return;
+    }
+    let mut settings = BrushSettings::default();
+    settings.apply_preset(1);
+    settings.kind = kelvin_sculpt::document::field::BrushKind::Twist;
+    settings.locality = 1.5;
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(300.0, 520.0))
+        .wgpu()
+        .build_eframe(|cc| {
+            if let Some(rs) = &cc.wgpu_render_state {
+                BackdropResources::install(rs);
+            }
+            PanelOnly(settings)
+        });
+    harness.run();
+    harness.snapshot_options("brush_panel_twist", &options(300, 520));
+}
+
 #[test]
 fn snapshot_obj_materials_and_wireframe() {
     if !gpu_available() {

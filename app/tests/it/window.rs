@@ -498,3 +498,104 @@ fn a_new_mesh_clears_the_last_meshs_timings() {
     assert_eq!(harness.state().viewport.upload_ms, 0.0);
     assert!(harness.query_by_label_contains("last drag").is_none());
 }
+
+/// G, T, S, P pick the brush over the view; a twist drag that circles the picked point turns
+/// the surface (the grabbed point itself stays); Shift+click leaves pins, a drag on one moves
+/// every pinned point, and Esc clears them.
+#[test]
+fn brush_keys_a_twist_knob_and_pins() {
+    use kelvin_sculpt::document::field::BrushKind;
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let at = over_the_mesh(harness.state());
+    harness.hover_at(at);
+    harness.run();
+    for (key, kind) in [
+        (Key::T, BrushKind::Twist),
+        (Key::S, BrushKind::Scale),
+        (Key::P, BrushKind::Pinch),
+        (Key::G, BrushKind::Grab),
+        (Key::T, BrushKind::Twist),
+    ] {
+        harness.key_press(key);
+        harness.run();
+        assert_eq!(harness.state().settings.kind, kind, "{key:?}");
+    }
+    // press at the point, pull out to the right, then circle it counter-clockwise
+    let before = positions(harness.state());
+    harness.drag_at(at);
+    harness.step();
+    let path: Vec<Pos2> = (0..=12)
+        .map(|k| {
+            let a = k as f32 / 12.0 * 2.0;
+            at + egui::vec2(40.0 * a.cos(), -40.0 * a.sin())
+        })
+        .collect();
+    for &p in &path {
+        harness.hover_at(p);
+        harness.step();
+    }
+    harness.drop_at(*path.last().unwrap());
+    harness.run();
+    let after = positions(harness.state());
+    let moved = before.iter().zip(&after).filter(|(a, b)| a != b).count();
+    assert!(moved > 100, "the twist moved {moved} vertices");
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    harness.run();
+    assert_eq!(positions(harness.state()), before, "undone exactly");
+
+    // keys act while the pointer is over the view
+    harness.hover_at(at);
+    harness.run();
+    harness.key_press(Key::G);
+    harness.run();
+    assert_eq!(harness.state().settings.kind, BrushKind::Grab);
+    let spots = [at + egui::vec2(-30.0, 0.0), at + egui::vec2(30.0, 0.0)];
+    for &p in &spots {
+        harness.hover_at(p);
+        harness.run();
+        harness.event_modifiers(
+            egui::Event::PointerButton {
+                pos: p,
+                button: egui::PointerButton::Primary,
+                pressed: true,
+                modifiers: Modifiers::SHIFT,
+            },
+            Modifiers::SHIFT,
+        );
+        harness.event_modifiers(
+            egui::Event::PointerButton {
+                pos: p,
+                button: egui::PointerButton::Primary,
+                pressed: false,
+                modifiers: Modifiers::SHIFT,
+            },
+            Modifiers::SHIFT,
+        );
+        harness.run();
+    }
+    let pins = harness.state().viewport.pins.clone();
+    assert_eq!(pins.len(), 2, "two pins");
+    let before = positions(harness.state());
+    drag(&mut harness, spots[0], spots[0] + egui::vec2(0.0, -40.0));
+    let after = positions(harness.state());
+    let n = before.iter().zip(&after).filter(|(a, b)| a != b).count();
+    assert!(n > 100, "the pinned drag moved {n} vertices");
+    let moved = harness.state().viewport.pins.clone();
+    for (a, b) in pins.iter().zip(&moved) {
+        assert!(
+            a.point.distance(b.point) > 1e-3,
+            "every pin moved: {a:?} → {b:?}"
+        );
+    }
+    harness.hover_at(at);
+    harness.run();
+    harness.key_press(Key::Escape);
+    harness.run();
+    assert!(
+        harness.state().viewport.pins.is_empty(),
+        "Esc clears the pins"
+    );
+}
