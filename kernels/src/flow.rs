@@ -6,7 +6,8 @@
 //! affine brushes (fixed centre, matrix growing linearly along the drag) plug in the same way.
 //!
 //! Every point is independent of the others, so the whole integration is fused per point:
-//! loaded once, carried through all sub-steps × 4 stages, stored once. The passes are compiled
+//! loaded once, carried through all sub-steps × 4 stages (in a block of coordinate arrays that
+//! stays in L1), stored once. The passes are compiled
 //! for the same instruction-set tiers as [`crate::eval`] and, like them, compute each point with
 //! the same IEEE operations in the same order (explicit `mul_add`s), so every tier, the
 //! sequential and parallel twins and the sparse passes agree bit for bit.
@@ -17,13 +18,11 @@ use crate::material::ParamError;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-/// Points per block of the dense pass when it takes more than one sub-step: the block is
-/// carried through all of them while it sits in L1 (12 bytes a point).
-const DENSE_BLOCK: usize = 256;
-
-/// Points per block of the indexed pass, gathered into coordinate arrays as in
-/// [`crate::eval`]'s sparse pass.
-const SPARSE_BLOCK: usize = 64;
+/// Points per block of the passes: gathered into coordinate arrays, carried through every
+/// sub-step there (in L1), scattered. Measured: the loop over interleaved `Vec3`s that the
+/// linear passes use is not vectorised by the compiler once it holds four field evaluations
+/// (it ran scalar, 33× the linear pass); over coordinate arrays it is.
+const BLOCK: usize = 64;
 
 /// The velocity field of a flow, which the RK4 integrator of this module carries points along.
 ///
@@ -119,21 +118,32 @@ fn rk4_step<V: Velocity>(v: &V, x: Vec3, t: [f32; 3]) -> Vec3 {
     fma(sum, 1.0 / 6.0, x)
 }
 
+/// The block's points (coordinate arrays) carried through `n` sub-steps. The loop runs over the
+/// full block, so it has no remainder; the passes fill unused tail lanes with earlier points
+/// and store nothing from them.
+#[inline(always)]
+fn integrate<V: Velocity>(v: &V, n: usize, p: &mut [[f32; BLOCK]; 3]) {
+    for k in 0..n {
+        let t = stage_times(k, n);
+        let [px, py, pz] = &mut *p;
+        for ((x, y), z) in px.iter_mut().zip(py.iter_mut()).zip(pz.iter_mut()) {
+            let m = rk4_step(v, Vec3::new(*x, *y, *z), t);
+            (*x, *y, *z) = (m.x, m.y, m.z);
+        }
+    }
+}
+
 /// `out[i]` = `rest[i]` carried through `n` sub-steps.
 #[inline(always)]
 fn flow_all<V: Velocity>(v: &V, n: usize, rest: &[Vec3], out: &mut [Vec3]) {
-    for (rest, out) in rest.chunks(DENSE_BLOCK).zip(out.chunks_mut(DENSE_BLOCK)) {
-        // The first sub-step reads `rest` and writes `out` (with n = 1, the whole pass is this
-        // one fused loop); the others update the block in place while it is in L1.
-        let t = stage_times(0, n);
-        for (o, &p) in out.iter_mut().zip(rest) {
-            *o = rk4_step(v, p, t);
+    let mut p = [[0.0f32; BLOCK]; 3];
+    for (rest, out) in rest.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
+        for (k, q) in rest.iter().enumerate() {
+            (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
         }
-        for k in 1..n {
-            let t = stage_times(k, n);
-            for o in out.iter_mut() {
-                *o = rk4_step(v, *o, t);
-            }
+        integrate(v, n, &mut p);
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = Vec3::new(p[0][k], p[1][k], p[2][k]);
         }
     }
 }
@@ -148,23 +158,13 @@ fn flow_indexed<V: Velocity>(
     out: &mut [Vec3],
     offset: usize,
 ) {
-    // Gathered into coordinate arrays, integrated there, scattered (as `eval`'s sparse pass);
-    // the loops run over the full block, whose tail lanes hold earlier points (not stored), so
-    // they have no remainder.
-    let mut p = [[0.0f32; SPARSE_BLOCK]; 3];
-    for block in indices.chunks(SPARSE_BLOCK) {
+    let mut p = [[0.0f32; BLOCK]; 3];
+    for block in indices.chunks(BLOCK) {
         for (k, &i) in block.iter().enumerate() {
             let q = rest[i as usize];
             (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
         }
-        for k in 0..n {
-            let t = stage_times(k, n);
-            let [px, py, pz] = &mut p;
-            for ((x, y), z) in px.iter_mut().zip(py.iter_mut()).zip(pz.iter_mut()) {
-                let m = rk4_step(v, Vec3::new(*x, *y, *z), t);
-                (*x, *y, *z) = (m.x, m.y, m.z);
-            }
-        }
+        integrate(v, n, &mut p);
         for (k, &i) in block.iter().enumerate() {
             out[i as usize - offset] = Vec3::new(p[0][k], p[1][k], p[2][k]);
         }
@@ -236,7 +236,7 @@ fn split_sparse<V: Velocity>(
     offset: usize,
 ) {
     // A task's work grows with n: split finer as n grows (at least 64 points a task).
-    if indices.len() <= (CHUNK / n).max(SPARSE_BLOCK) {
+    if indices.len() <= (CHUNK / n).max(BLOCK) {
         run(v, n, rest, Args::Indexed(indices, out, offset));
         return;
     }
@@ -278,8 +278,8 @@ pub(crate) mod passes {
         out: &mut [Vec3],
     ) -> Result<(), ParamError> {
         check_lengths(rest, out)?;
-        // A task's work grows with n: smaller chunks for many sub-steps (whole dense blocks).
-        let chunk = (CHUNK / n).max(DENSE_BLOCK);
+        // A task's work grows with n: smaller chunks for many sub-steps (whole blocks).
+        let chunk = (CHUNK / n).max(BLOCK);
         rest.par_chunks(chunk)
             .zip(out.par_chunks_mut(chunk))
             .for_each(|(rest, out)| run(v, n, rest, Args::All(out)));
