@@ -305,6 +305,11 @@ impl Stroke {
         &self.tool
     }
 
+    /// How many updates moved the stroke so far.
+    pub fn updates(&self) -> usize {
+        self.path.len() - 1
+    }
+
     /// Every brush's load at the last update.
     pub fn loads(&self) -> &[Load] {
         self.path

@@ -260,9 +260,14 @@ impl FacingRequest {
 /// Applies `load` to the session's stroke: whether the brush accepted it, and the seconds it
 /// took (the status bar's deform time).
 pub fn timed_drag(session: &mut Session, load: Load) -> (bool, f64) {
+    let updates = session.stroke().map(|s| s.updates());
     let start = Instant::now();
     let ok = session.drag_load(load).is_ok();
-    (ok, start.elapsed().as_secs_f64())
+    let seconds = start.elapsed().as_secs_f64();
+    // a flow's update to the same load (the pointer did not move) does nothing, and its time
+    // says nothing of the brush's cost: the status bar keeps the last real one (NaN here)
+    let idle = updates.is_some() && updates == session.stroke().map(|s| s.updates());
+    (ok, if idle { f64::NAN } else { seconds })
 }
 
 /// `p` in normalised device coordinates of the viewport `rect` (x, y ∈ [−1, 1], y up).
@@ -420,7 +425,9 @@ impl Viewport {
     ) {
         self.precomputed = None;
         if ok {
-            self.deform_ms = seconds * 1e3;
+            if !seconds.is_nan() {
+                self.deform_ms = seconds * 1e3;
+            }
             // a flow that reached new vertices: their triangles may fold too
             let generation = session.stroke().map(|s| s.generation());
             if generation != self.stroke_generation {
