@@ -425,16 +425,18 @@ fn deviatoric(
     )
 }
 
-/// The pass of an [`AffineField`]: `out = p + u(p − c)`.
-pub(crate) struct FieldPass<'a, E> {
-    pub field: &'a E,
+/// The pass of an [`AffineField`]: `out = p + u(p − c)`. It holds the field by value, as
+/// `eval::GrabPass` does and for the same reason (a field behind a second reference is
+/// reloaded inside the loop, which then does not vectorise).
+pub(crate) struct FieldPass<E> {
+    pub field: E,
     pub center: Vec3,
 }
 
-impl<E: AffineField> Pass for FieldPass<'_, E> {
+impl<E: AffineField> Pass for FieldPass<E> {
     #[inline(always)]
     fn apply(&self, rest: &[Vec3], a: Args<'_>) {
-        let (e, c) = (self.field, self.center);
+        let (e, c) = (&self.field, self.center);
         match a {
             Args::All(out) => {
                 for (o, &p) in out.iter_mut().zip(rest) {
@@ -843,13 +845,13 @@ impl AffineBrush {
     /// `out[i] = rest[i] + u(rest[i])` for every point, on this thread.
     pub fn deform(&self, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
         let center = self.center;
-        with_affine_field!(self, e => eval::dense(&FieldPass { field: &e, center }, rest, out))
+        with_affine_field!(self, e => eval::dense(&FieldPass { field: e, center }, rest, out))
     }
 
     /// [`AffineBrush::deform`] on all rayon threads; identical results.
     pub fn deform_par(&self, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
         let center = self.center;
-        with_affine_field!(self, e => eval::dense_par(&FieldPass { field: &e, center }, rest, out))
+        with_affine_field!(self, e => eval::dense_par(&FieldPass { field: e, center }, rest, out))
     }
 
     /// `out[i] = rest[i] + u(rest[i])` for the listed points only (strictly increasing
@@ -861,7 +863,7 @@ impl AffineBrush {
         out: &mut [Vec3],
     ) -> Result<(), ParamError> {
         let center = self.center;
-        with_affine_field!(self, e => eval::sparse(&FieldPass { field: &e, center }, rest, indices, out))
+        with_affine_field!(self, e => eval::sparse(&FieldPass { field: e, center }, rest, indices, out))
     }
 
     /// [`AffineBrush::deform_sparse`] on all rayon threads; identical results.
@@ -872,7 +874,7 @@ impl AffineBrush {
         out: &mut [Vec3],
     ) -> Result<(), ParamError> {
         let center = self.center;
-        with_affine_field!(self, e => eval::sparse_par(&FieldPass { field: &e, center }, rest, indices, out))
+        with_affine_field!(self, e => eval::sparse_par(&FieldPass { field: e, center }, rest, indices, out))
     }
 }
 

@@ -171,16 +171,22 @@ pub(crate) trait Pass: Sync {
 }
 
 /// The grab brush's pass: `out = p + α·d + β·(r·d)·r`.
-pub(crate) struct GrabPass<'a, E> {
-    e: &'a E,
+///
+/// It holds its evaluator by value, not by reference: the tiers' entry points take the pass
+/// by reference, and the optimiser treats only that first level as unaliased by the output,
+/// so an evaluator behind a second reference was reloaded inside the loop, which then did not
+/// vectorise (measured: the grab passes 3× slower, 3.9 ms against 1.3 ms for the plain
+/// Kelvinlet over 1M points on AVX2).
+pub(crate) struct GrabPass<E> {
+    e: E,
     center: Vec3,
     d: Vec3,
 }
 
-impl<E: Factors<f32>> Pass for GrabPass<'_, E> {
+impl<E: Factors<f32>> Pass for GrabPass<E> {
     #[inline(always)]
     fn apply(&self, rest: &[Vec3], a: Args<'_>) {
-        let (e, center, d) = (self.e, self.center, self.d);
+        let (e, center, d) = (&self.e, self.center, self.d);
         match a {
             Args::All(out) => displace_all(e, center, d, rest, out),
             Args::Indexed(indices, out, offset) => {
@@ -335,7 +341,7 @@ macro_rules! with_grab_pass {
         let brush: &GrabBrush = $brush;
         let (center, d) = (brush.center(), brush.displacement());
         with_factors!(&brush.shape().plan32, e => {
-            let $p = GrabPass { e: &e, center, d };
+            let $p = GrabPass { e, center, d };
             $body
         })
     }};
@@ -487,7 +493,7 @@ mod tests {
         for tier in wide_tiers() {
             for (name, brush) in &brushes {
                 with_affine_field!(brush, e => {
-                    let p = FieldPass { field: &e, center: brush.center() };
+                    let p = FieldPass { field: e, center: brush.center() };
                     check_tier(tier, &p, &rest, name)
                 });
             }
