@@ -168,6 +168,12 @@ pub(crate) trait Pass: Sync {
     /// Processes one block: `rest` into every point of `a`, or into its listed ones. Must be
     /// `#[inline(always)]`, so that it is compiled into each tier's build.
     fn apply(&self, rest: &[Vec3], a: Args<'_>);
+
+    /// Points per rayon task: [`CHUNK`] for one evaluation per point; a pass that does more
+    /// per point (a flow's sub-steps) asks for smaller tasks, so the threads stay balanced.
+    fn task_points(&self) -> usize {
+        CHUNK
+    }
 }
 
 /// The grab brush's pass: `out = p + α·d + β·(r·d)·r`.
@@ -244,12 +250,12 @@ pub(crate) enum Args<'a> {
 }
 
 /// One block of work, at the widest vector width the processor has.
-fn run<P: Pass>(p: &P, rest: &[Vec3], a: Args<'_>) {
+pub(crate) fn run<P: Pass>(p: &P, rest: &[Vec3], a: Args<'_>) {
     run_on(Tier::best(), p, rest, a)
 }
 
 fn split_sparse<P: Pass>(p: &P, rest: &[Vec3], indices: &[u32], out: &mut [Vec3], offset: usize) {
-    if indices.len() <= CHUNK {
+    if indices.len() <= p.task_points() {
         run(p, rest, Args::Indexed(indices, out, offset));
         return;
     }
@@ -276,8 +282,9 @@ pub(crate) fn dense<P: Pass>(p: &P, rest: &[Vec3], out: &mut [Vec3]) -> Result<(
 /// `p` over every point, on all rayon threads (the same blocks, so the same bits).
 pub(crate) fn dense_par<P: Pass>(p: &P, rest: &[Vec3], out: &mut [Vec3]) -> Result<(), ParamError> {
     check_lengths(rest, out)?;
-    rest.par_chunks(CHUNK)
-        .zip(out.par_chunks_mut(CHUNK))
+    let chunk = p.task_points();
+    rest.par_chunks(chunk)
+        .zip(out.par_chunks_mut(chunk))
         .for_each(|(rest, out)| run(p, rest, Args::All(out)));
     Ok(())
 }

@@ -13,10 +13,9 @@
 //! sequential and parallel twins and the sparse passes agree bit for bit.
 
 use crate::brush::{BrushShape, Factors, with_factors};
-use crate::eval::{CHUNK, Tier, check_indices, check_lengths};
+use crate::eval::{self, Args, CHUNK, Pass, check_indices, check_lengths};
 use crate::material::ParamError;
 use glam::{DVec3, Vec3};
-use rayon::prelude::*;
 
 /// Points per block of the passes: gathered into coordinate arrays, carried through every
 /// sub-step there (in L1), scattered. Measured: the loop over interleaved `Vec3`s that the
@@ -171,149 +170,27 @@ fn flow_indexed<V: Velocity>(
     }
 }
 
-/// The output side of one pass: every point, or the listed ones.
-enum Args<'a> {
-    All(&'a mut [Vec3]),
-    Indexed(&'a [u32], &'a mut [Vec3], usize),
+/// A [`Velocity`] field integrated over `n` ≥ 1 sub-steps, as a pass of [`crate::eval`]:
+/// its tiers and its sequential, parallel and sparse drivers.
+pub(crate) struct FlowPass<V> {
+    pub v: V,
+    pub n: usize,
 }
 
-/// The passes' body, inlined into each tier's build (and the baseline build itself).
-#[inline(always)]
-fn narrow<V: Velocity>(v: &V, n: usize, rest: &[Vec3], a: Args<'_>) {
-    match a {
-        Args::All(out) => flow_all(v, n, rest, out),
-        Args::Indexed(indices, out, offset) => flow_indexed(v, n, rest, indices, out, offset),
-    }
-}
-
-/// One block of work compiled for `tier` (the baseline build if the processor lacks it); every
-/// tier gives the baseline's bits (see `eval::run_on`).
-fn run_on<V: Velocity>(tier: Tier, v: &V, n: usize, rest: &[Vec3], a: Args<'_>) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if tier == Tier::Avx512 && tier.supported() {
-            #[target_feature(enable = "avx512f")]
-            fn wide512<V: Velocity>(v: &V, n: usize, rest: &[Vec3], a: Args<'_>) {
-                narrow(v, n, rest, a)
+impl<V: Velocity> Pass for FlowPass<V> {
+    #[inline(always)]
+    fn apply(&self, rest: &[Vec3], a: Args<'_>) {
+        match a {
+            Args::All(out) => flow_all(&self.v, self.n, rest, out),
+            Args::Indexed(indices, out, offset) => {
+                flow_indexed(&self.v, self.n, rest, indices, out, offset)
             }
-            // SAFETY: the processor supports AVX-512F (checked just above), the only
-            // requirement of calling a function compiled for it.
-            #[allow(unsafe_code)]
-            unsafe {
-                wide512(v, n, rest, a)
-            };
-            return;
-        }
-        if tier == Tier::Avx2 && tier.supported() {
-            #[target_feature(enable = "avx2,fma")]
-            fn wide256<V: Velocity>(v: &V, n: usize, rest: &[Vec3], a: Args<'_>) {
-                narrow(v, n, rest, a)
-            }
-            // SAFETY: the processor supports AVX2 and FMA (checked just above), the only
-            // requirement of calling a function compiled for them.
-            #[allow(unsafe_code)]
-            unsafe {
-                wide256(v, n, rest, a)
-            };
-            return;
         }
     }
-    let _ = tier;
-    narrow(v, n, rest, a)
-}
 
-/// One block of work, at the widest vector width the processor has.
-fn run<V: Velocity>(v: &V, n: usize, rest: &[Vec3], a: Args<'_>) {
-    run_on(Tier::best(), v, n, rest, a)
-}
-
-fn split_sparse<V: Velocity>(
-    v: &V,
-    n: usize,
-    rest: &[Vec3],
-    indices: &[u32],
-    out: &mut [Vec3],
-    offset: usize,
-) {
-    // A task's work grows with n: split finer as n grows (at least 64 points a task).
-    if indices.len() <= (CHUNK / n).max(BLOCK) {
-        run(v, n, rest, Args::Indexed(indices, out, offset));
-        return;
-    }
-    // Indices are strictly increasing, so the two halves write disjoint ranges of `out`.
-    let mid = indices.len() / 2;
-    let split = indices[mid] as usize - offset;
-    let (lo, hi) = out.split_at_mut(split);
-    let (left, right) = indices.split_at(mid);
-    rayon::join(
-        || split_sparse(v, n, rest, left, lo, offset),
-        || split_sparse(v, n, rest, right, hi, offset + split),
-    );
-}
-
-/// The four passes of any [`Velocity`] field integrated over `n` ≥ 1 sub-steps, for the flows
-/// of this crate to call (they validate their own parameters; these check the slices).
-pub(crate) mod passes {
-    use super::*;
-
-    /// `out[i]` = `rest[i]` carried by the flow, on this thread.
-    pub(crate) fn deform<V: Velocity>(
-        v: &V,
-        n: usize,
-        rest: &[Vec3],
-        out: &mut [Vec3],
-    ) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        rest.chunks(CHUNK)
-            .zip(out.chunks_mut(CHUNK))
-            .for_each(|(rest, out)| run(v, n, rest, Args::All(out)));
-        Ok(())
-    }
-
-    /// [`deform`] on all rayon threads; identical results.
-    pub(crate) fn deform_par<V: Velocity>(
-        v: &V,
-        n: usize,
-        rest: &[Vec3],
-        out: &mut [Vec3],
-    ) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        // A task's work grows with n: smaller chunks for many sub-steps (whole blocks).
-        let chunk = (CHUNK / n).max(BLOCK);
-        rest.par_chunks(chunk)
-            .zip(out.par_chunks_mut(chunk))
-            .for_each(|(rest, out)| run(v, n, rest, Args::All(out)));
-        Ok(())
-    }
-
-    /// The listed points only (strictly increasing indices); the rest of `out` is untouched.
-    pub(crate) fn deform_sparse<V: Velocity>(
-        v: &V,
-        n: usize,
-        rest: &[Vec3],
-        indices: &[u32],
-        out: &mut [Vec3],
-    ) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        check_indices(indices, rest.len())?;
-        indices
-            .chunks(CHUNK)
-            .for_each(|block| run(v, n, rest, Args::Indexed(block, out, 0)));
-        Ok(())
-    }
-
-    /// [`deform_sparse`] on all rayon threads; identical results.
-    pub(crate) fn deform_sparse_par<V: Velocity>(
-        v: &V,
-        n: usize,
-        rest: &[Vec3],
-        indices: &[u32],
-        out: &mut [Vec3],
-    ) -> Result<(), ParamError> {
-        check_lengths(rest, out)?;
-        check_indices(indices, rest.len())?;
-        split_sparse(v, n, rest, indices, out, 0);
-        Ok(())
+    /// A task's work grows with n: smaller tasks for many sub-steps (whole blocks).
+    fn task_points(&self) -> usize {
+        (CHUNK / self.n).max(BLOCK)
     }
 }
 
@@ -416,7 +293,7 @@ impl GrabFlow {
         }
         let (from, to, n) = (self.from, self.to, self.substeps);
         with_factors!(&self.shape.plan32, e => {
-            passes::deform(&GrabVelocity::new(&e, from, to, n), n, rest, out)
+            eval::dense(&FlowPass { v: GrabVelocity::new(&e, from, to, n), n }, rest, out)
         })
     }
 
@@ -429,7 +306,7 @@ impl GrabFlow {
         }
         let (from, to, n) = (self.from, self.to, self.substeps);
         with_factors!(&self.shape.plan32, e => {
-            passes::deform_par(&GrabVelocity::new(&e, from, to, n), n, rest, out)
+            eval::dense_par(&FlowPass { v: GrabVelocity::new(&e, from, to, n), n }, rest, out)
         })
     }
 
@@ -446,7 +323,8 @@ impl GrabFlow {
         }
         let (from, to, n) = (self.from, self.to, self.substeps);
         with_factors!(&self.shape.plan32, e => {
-            passes::deform_sparse(&GrabVelocity::new(&e, from, to, n), n, rest, indices, out)
+            let p = FlowPass { v: GrabVelocity::new(&e, from, to, n), n };
+            eval::sparse(&p, rest, indices, out)
         })
     }
 
@@ -462,7 +340,8 @@ impl GrabFlow {
         }
         let (from, to, n) = (self.from, self.to, self.substeps);
         with_factors!(&self.shape.plan32, e => {
-            passes::deform_sparse_par(&GrabVelocity::new(&e, from, to, n), n, rest, indices, out)
+            let p = FlowPass { v: GrabVelocity::new(&e, from, to, n), n };
+            eval::sparse_par(&p, rest, indices, out)
         })
     }
 
@@ -512,6 +391,7 @@ fn copy_listed(rest: &[Vec3], indices: &[u32], out: &mut [Vec3]) -> Result<(), P
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::eval::Tier;
     use crate::workload::point_cloud;
     use crate::{Falloff, Material};
 
@@ -562,11 +442,11 @@ mod tests {
                     let mut wide_sparse = rest.clone();
                     let mut base_sparse = rest.clone();
                     with_factors!(&shape.plan32, e => {
-                        let v = GrabVelocity::new(&e, from, to, n);
-                        run_on(tier, &v, n, &rest, Args::All(&mut wide));
-                        narrow(&v, n, &rest, Args::All(&mut base));
-                        run_on(tier, &v, n, &rest, Args::Indexed(&indices, &mut wide_sparse, 0));
-                        narrow(&v, n, &rest, Args::Indexed(&indices, &mut base_sparse, 0));
+                        let p = FlowPass { v: GrabVelocity::new(&e, from, to, n), n };
+                        eval::run_on(tier, &p, &rest, Args::All(&mut wide));
+                        p.apply(&rest, Args::All(&mut base));
+                        eval::run_on(tier, &p, &rest, Args::Indexed(&indices, &mut wide_sparse, 0));
+                        p.apply(&rest, Args::Indexed(&indices, &mut base_sparse, 0));
                     });
                     assert_eq!(bits(&wide), bits(&base), "{tier:?} {falloff:?} n {n}");
                     assert_eq!(
