@@ -4,6 +4,7 @@
 //! Everything here works on plain slices of world points; [`super::stroke`] decides which
 //! points, and writes them back into the document.
 
+use super::symmetry::Symmetry;
 use glam::{Mat3, Vec3};
 use kelvinlets::{
     AffineBrush, AffineKind, AffineShape, BrushShape, Falloff, GrabBrush, GrabFlow, Material,
@@ -159,6 +160,33 @@ impl Load {
         }
     }
 
+    /// The load of the brush's mirror image under the orthogonal map `m` (a reflection or a
+    /// product of them): a displacement or an axis turns with `m`, a rotation vector is an
+    /// axial vector and also flips with det `m`, a scale is unchanged. For an affine load this
+    /// is the matrix `m F mᵀ`.
+    pub fn mirrored(&self, m: Mat3) -> Load {
+        if m == Mat3::IDENTITY {
+            return *self;
+        }
+        match *self {
+            Load::Grab(d) => Load::Grab(m * d),
+            Load::Twist(q) => Load::Twist(m * q * m.determinant().signum()),
+            Load::Scale(s) => Load::Scale(s),
+            Load::Pinch(v) => Load::Pinch(m * v),
+        }
+    }
+
+    /// The load scaled by `k` (a brush's strength): the displacement, the rotation angle, the
+    /// relative scale or the strain.
+    pub fn scaled(&self, k: f32) -> Load {
+        match *self {
+            Load::Grab(d) => Load::Grab(d * k),
+            Load::Twist(q) => Load::Twist(q * k),
+            Load::Scale(s) => Load::Scale(s * k),
+            Load::Pinch(v) => Load::Pinch(v * k),
+        }
+    }
+
     /// Whether every number is finite.
     pub fn is_finite(&self) -> bool {
         match *self {
@@ -182,6 +210,10 @@ pub struct Tool {
     pub integrator: Integrator,
     /// RK4 sub-steps per segment, instead of the automatic ε/4 rule.
     pub steps: Option<usize>,
+    /// Mirror the stroke (see [`super::symmetry`]).
+    pub symmetry: Symmetry,
+    /// Move only the connected parts under the brushes' centres.
+    pub connected_only: bool,
 }
 
 impl Tool {
@@ -195,6 +227,8 @@ impl Tool {
             kind: BrushKind::Grab,
             integrator: Integrator::Rk4,
             steps: None,
+            symmetry: Symmetry::default(),
+            connected_only: false,
         }
     }
 

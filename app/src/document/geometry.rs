@@ -63,6 +63,9 @@ pub struct VertexSet {
     pub normals: Vec<Vec3>,
     /// Every triangle list drawn from this set, concatenated (indices into `positions`).
     pub triangles: Vec<[u32; 3]>,
+    /// The painted mask, a value in [0, 1] per vertex (empty: nothing masked); see
+    /// [`super::mask`]. Never written into a file.
+    pub mask: Vec<f32>,
     /// Vertices that share a position and a loaded normal share one normal (so UV seams stay
     /// smooth and hard edges stay hard): vertex → group.
     group_of: Vec<u32>,
@@ -113,6 +116,7 @@ impl VertexSet {
             normals: fallback.unwrap_or_else(|| vec![Vec3::Z; n]),
             positions,
             triangles,
+            mask: Vec::new(),
             group_of,
             group_members,
             group_triangles,

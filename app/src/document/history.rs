@@ -27,22 +27,57 @@ impl Delta {
     }
 }
 
+/// The mask values of one set that a step changed, before and after.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MaskDelta {
+    /// Which vertex set.
+    pub set: usize,
+    /// The whole mask before the step (empty: none).
+    pub before: Vec<f32>,
+    /// The whole mask after it.
+    pub after: Vec<f32>,
+}
+
+impl MaskDelta {
+    /// The change from `before` to `after` (`None` when they are the same, bit for bit).
+    pub fn between(set: usize, before: &[f32], after: &[f32]) -> Option<MaskDelta> {
+        let same = before.len() == after.len()
+            && before
+                .iter()
+                .zip(after)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        (!same).then(|| MaskDelta {
+            set,
+            before: before.to_vec(),
+            after: after.to_vec(),
+        })
+    }
+
+    fn bytes(&self) -> usize {
+        (self.before.len() + self.after.len()) * 4 + size_of::<Self>()
+    }
+}
+
 /// One undoable action (a whole stroke: press, drags, release).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Step {
     /// Per-set changes.
     pub deltas: Vec<Delta>,
+    /// Per-set mask changes (a mask stroke, clear, invert or smooth).
+    pub masks: Vec<MaskDelta>,
 }
 
 impl Step {
     /// Memory the step holds.
     pub fn bytes(&self) -> usize {
-        self.deltas.iter().map(Delta::bytes).sum::<usize>() + size_of::<Self>()
+        self.deltas.iter().map(Delta::bytes).sum::<usize>()
+            + self.masks.iter().map(MaskDelta::bytes).sum::<usize>()
+            + size_of::<Self>()
     }
 
     /// Whether it changes nothing.
     pub fn is_empty(&self) -> bool {
-        self.deltas.iter().all(|d| d.indices.is_empty())
+        self.deltas.iter().all(|d| d.indices.is_empty()) && self.masks.is_empty()
     }
 }
 
@@ -74,6 +109,12 @@ fn apply(geometry: &mut Geometry, step: &Step, forward: bool) {
         }
         let rewritten = set.update_normals(&d.indices);
         geometry.refresh_set(d.set, &rewritten);
+    }
+    for m in &step.masks {
+        if let Some(set) = geometry.sets.get_mut(m.set) {
+            set.mask
+                .clone_from(if forward { &m.after } else { &m.before });
+        }
     }
 }
 

@@ -12,6 +12,7 @@ pub mod field;
 pub mod geometry;
 pub mod gltf;
 pub mod history;
+pub mod mask;
 pub mod morton;
 pub mod mtl;
 pub mod obj;
@@ -25,6 +26,7 @@ pub mod save;
 pub mod session;
 pub mod stroke;
 pub mod subdivide;
+pub mod symmetry;
 
 pub use error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 pub use geometry::{Geometry, Instance, Surface, VertexSet};
@@ -110,6 +112,47 @@ pub struct Document {
 }
 
 impl Document {
+    /// The mask a per-vertex attribute `name` holds, one value in [0, 1] per vertex of each
+    /// set (0 where a set lacks it): see [`gltf::GltfSource::vertex_attribute`]. OBJ files have
+    /// no named vertex attributes.
+    pub fn mask_from_attribute(&self, name: &str) -> Result<Vec<Vec<f32>>, String> {
+        let Source::Gltf(source) = &self.source else {
+            return Err(format!(
+                "{}: an OBJ file has no named vertex attributes to read a mask from",
+                self.path.display()
+            ));
+        };
+        let found = source
+            .vertex_attribute(&self.geometry, name)
+            .map_err(|e| format!("{}: {e}", self.path.display()))?;
+        if found.iter().all(Option::is_none) {
+            return Err(format!(
+                "{}: no primitive has a vertex attribute named {name}",
+                self.path.display()
+            ));
+        }
+        Ok(found
+            .into_iter()
+            .zip(&self.geometry.sets)
+            .map(|(values, set)| {
+                values.map_or_else(
+                    || vec![0.0; set.positions.len()],
+                    |v| {
+                        v.into_iter()
+                            .map(|x| {
+                                if x.is_finite() {
+                                    x.clamp(0.0, 1.0)
+                                } else {
+                                    0.0
+                                }
+                            })
+                            .collect()
+                    },
+                )
+            })
+            .collect())
+    }
+
     /// Reads `path`; `progress` receives fractions in [0, 1] as loading proceeds.
     pub fn open(path: &Path, progress: &mut dyn FnMut(f32)) -> Result<Document, LoadError> {
         let io_error = |source| {

@@ -4,8 +4,10 @@
 use super::Document;
 use super::bvh::{Bvh, Hit};
 use super::field::{Load, Tool};
-use super::history::History;
+use super::history::{History, MaskDelta, Step};
+use super::mask;
 use super::stroke::{Finished, Stroke};
+use super::symmetry::{self, PairingCache, Symmetry, WorldMirror};
 use glam::Vec3;
 use kelvinlets::{BrushShape, ParamError};
 
@@ -28,6 +30,8 @@ pub struct StrokeEnd {
     pub changed_runs: Vec<std::ops::Range<u32>>,
     /// The points the stroke carried (the pins), where it took them.
     pub carried: Vec<Vec3>,
+    /// With symmetry: how many vertices found no mirror partner.
+    pub unpaired: Option<usize>,
 }
 
 /// See the module docs.
@@ -41,6 +45,10 @@ pub struct Session {
     pub history: History,
     stroke: Option<Stroke>,
     saved_state: u64,
+    /// Mirror partners found so far (on the loaded positions, so they serve every stroke).
+    pairings: PairingCache,
+    /// The masks as they were when the mask stroke in progress began.
+    mask_stroke: Option<Vec<Vec<f32>>>,
 }
 
 impl Session {
@@ -54,6 +62,8 @@ impl Session {
             history: History::default(),
             stroke: None,
             saved_state: 0,
+            pairings: PairingCache::default(),
+            mask_stroke: None,
         }
     }
 
@@ -94,16 +104,215 @@ impl Session {
         pins: &[Vec3],
     ) -> Result<(), ParamError> {
         self.end_stroke();
+        self.end_mask_stroke();
         let mut centers = vec![at];
         centers.extend(pins.iter().filter(|&&p| p != at));
-        self.stroke = Some(Stroke::start(
+        self.stroke = Some(Stroke::start_with(
             &self.document.geometry,
             tool,
             centers,
             instance,
             pins.to_vec(),
+            &mut self.pairings,
         )?);
         Ok(())
+    }
+
+    /// How many vertices of the sets placed like `instance` have no mirror partner under
+    /// `symmetry` (found once and kept; `None` with symmetry off).
+    pub fn unpaired(&mut self, symmetry: &Symmetry, instance: usize) -> Option<usize> {
+        let g = &self.document.geometry;
+        let frame = g.instances.get(instance)?.world_from_local;
+        if !symmetry.is_on() {
+            return None;
+        }
+        let sets: Vec<usize> = (0..g.sets.len())
+            .filter(|&s| {
+                g.instances
+                    .iter()
+                    .any(|i| i.set == s && i.world_from_local == frame)
+            })
+            .collect();
+        let originals: Vec<&[Vec3]> = sets
+            .iter()
+            .map(|&s| g.sets[s].original.as_slice())
+            .collect();
+        let flips = symmetry::flips_for(symmetry, &originals);
+        Some(
+            sets.iter()
+                .map(|&s| self.pairings.get(s, &g.sets[s].original, &flips).unpaired())
+                .sum(),
+        )
+    }
+
+    /// The world-space mirrors of `symmetry` in the frame of `instance`: where the mirrored
+    /// cursor rings and mask dabs go.
+    pub fn mirrors(&self, symmetry: &Symmetry, instance: usize) -> Vec<WorldMirror> {
+        let g = &self.document.geometry;
+        let Some(inst) = g.instances.get(instance) else {
+            return Vec::new();
+        };
+        let frame = inst.world_from_local;
+        let originals: Vec<&[Vec3]> = g
+            .instances
+            .iter()
+            .filter(|i| i.world_from_local == frame)
+            .map(|i| g.sets[i.set].original.as_slice())
+            .collect();
+        symmetry::flips_for(symmetry, &originals)
+            .iter()
+            .map(|f| WorldMirror::new(f, frame))
+            .collect()
+    }
+
+    /// The world-space mirror images of `point` (see [`Self::mirrors`]).
+    pub fn mirror_images(&self, symmetry: &Symmetry, instance: usize, point: Vec3) -> Vec<Vec3> {
+        self.mirrors(symmetry, instance)
+            .iter()
+            .map(|m| m.apply(point))
+            .collect()
+    }
+
+    /// How many connected parts the document has (an instance's parts count once per
+    /// instance): where there are several, "connected parts only" is the better default.
+    pub fn num_parts(&self) -> usize {
+        let g = &self.document.geometry;
+        g.sets
+            .iter()
+            .enumerate()
+            .map(|(s, set)| {
+                // primitives sharing a set and a placement share their world vertices
+                let mut offsets: Vec<u32> = g
+                    .instances
+                    .iter()
+                    .filter(|i| i.set == s)
+                    .map(|i| i.world_offset)
+                    .collect();
+                offsets.sort_unstable();
+                offsets.dedup();
+                let placed = offsets.len();
+                mask::count(&mask::components(set)) * placed.max(1)
+            })
+            .sum()
+    }
+
+    /// Starts painting the mask (one undo step until [`Self::end_mask_stroke`]).
+    pub fn begin_mask_stroke(&mut self) {
+        self.end_stroke();
+        self.end_mask_stroke();
+        self.mask_stroke = Some(
+            self.document
+                .geometry
+                .sets
+                .iter()
+                .map(|s| s.mask.clone())
+                .collect(),
+        );
+    }
+
+    /// Paints (or erases) the mask within `radius` of `centers` (world space; the caller adds
+    /// the mirror images), through `instance` where it is one of a set's; true when a value
+    /// changed.
+    pub fn mask_dab(
+        &mut self,
+        centers: &[Vec3],
+        instance: Option<usize>,
+        radius: f32,
+        erase: bool,
+    ) -> bool {
+        if self.mask_stroke.is_none() {
+            self.begin_mask_stroke();
+        }
+        let g = &mut self.document.geometry;
+        let mut changed = false;
+        for s in 0..g.sets.len() {
+            let through = instance
+                .filter(|&i| g.instances.get(i).is_some_and(|i| i.set == s))
+                .or_else(|| g.instances.iter().position(|i| i.set == s));
+            let Some(i) = through else { continue };
+            let off = g.instances[i].world_offset as usize;
+            let n = g.sets[s].positions.len();
+            let world = &g.world_positions[off..off + n];
+            changed |= mask::paint(&mut g.sets[s].mask, world, centers, radius, erase);
+        }
+        changed
+    }
+
+    /// Ends the mask stroke in progress, recording its undo step; true when it changed a mask.
+    pub fn end_mask_stroke(&mut self) -> bool {
+        let Some(before) = self.mask_stroke.take() else {
+            return false;
+        };
+        self.push_mask_step(&before)
+    }
+
+    fn push_mask_step(&mut self, before: &[Vec<f32>]) -> bool {
+        let masks: Vec<MaskDelta> = self
+            .document
+            .geometry
+            .sets
+            .iter()
+            .zip(before)
+            .enumerate()
+            .filter_map(|(s, (set, b))| MaskDelta::between(s, b, &set.mask))
+            .collect();
+        let changed = !masks.is_empty();
+        self.history.push(Step {
+            deltas: Vec::new(),
+            masks,
+        });
+        changed
+    }
+
+    /// Applies `edit` to every set's mask as one undo step; true when a mask changed.
+    fn edit_masks(&mut self, edit: impl Fn(&mut Vec<f32>, &super::geometry::VertexSet)) -> bool {
+        self.end_stroke();
+        self.end_mask_stroke();
+        let sets = &mut self.document.geometry.sets;
+        let before: Vec<Vec<f32>> = sets.iter().map(|s| s.mask.clone()).collect();
+        for set in sets.iter_mut() {
+            let mut m = std::mem::take(&mut set.mask);
+            edit(&mut m, set);
+            set.mask = m;
+        }
+        self.push_mask_step(&before)
+    }
+
+    /// Clears every mask (Alt+M).
+    pub fn clear_mask(&mut self) -> bool {
+        self.edit_masks(|m, _| m.clear())
+    }
+
+    /// Inverts every mask (Ctrl+I).
+    pub fn invert_mask(&mut self) -> bool {
+        self.edit_masks(|m, set| mask::invert(m, set.positions.len()))
+    }
+
+    /// Smooths every mask by one pass of neighbour averaging.
+    pub fn smooth_mask(&mut self) -> bool {
+        self.edit_masks(|m, set| mask::smooth(m, set))
+    }
+
+    /// Sets the masks (one per set; a wrong length clears that set's), as one undo step.
+    pub fn set_masks(&mut self, masks: Vec<Vec<f32>>) -> bool {
+        let masks = std::cell::RefCell::new(masks.into_iter());
+        self.edit_masks(|m, set| {
+            let new = masks.borrow_mut().next().unwrap_or_default();
+            *m = if new.len() == set.positions.len() {
+                new.into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
+            } else {
+                Vec::new()
+            };
+        })
+    }
+
+    /// Whether any vertex is masked.
+    pub fn has_mask(&self) -> bool {
+        self.document
+            .geometry
+            .sets
+            .iter()
+            .any(|s| s.mask.iter().any(|&m| m > 0.0))
     }
 
     /// Moves the grabbed point to start + `displacement` (world space).
@@ -144,6 +353,7 @@ impl Session {
     pub fn end_stroke(&mut self) -> Option<StrokeEnd> {
         let stroke = self.stroke.take()?;
         let largest_move_fraction = stroke.largest_move_fraction();
+        let unpaired = stroke.unpaired();
         let Finished {
             step,
             runs: changed_runs,
@@ -156,12 +366,14 @@ impl Session {
             largest_move_fraction,
             changed_runs,
             carried,
+            unpaired,
         })
     }
 
     /// Undoes the last stroke; false when there is nothing to undo.
     pub fn undo(&mut self) -> bool {
         self.end_stroke();
+        self.end_mask_stroke();
         let done = self.history.undo(&mut self.document.geometry);
         if done {
             self.refit();
@@ -172,6 +384,7 @@ impl Session {
     /// Redoes the last undone stroke; false when there is nothing to redo.
     pub fn redo(&mut self) -> bool {
         self.end_stroke();
+        self.end_mask_stroke();
         let done = self.history.redo(&mut self.document.geometry);
         if done {
             self.refit();

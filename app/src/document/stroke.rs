@@ -14,10 +14,13 @@
 use super::field::{self, Integrator, Load, Placed, Segment, Tool};
 use super::geometry::{Geometry, NormalRegion};
 use super::history::{Delta, Step};
-use glam::{Mat4, Vec3};
+use super::mask;
+use super::symmetry::{self, Pairing, PairingCache, WorldMirror};
+use glam::{Mat3, Mat4, Vec3};
 use kelvinlets::ParamError;
 use rayon::prelude::*;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// Beyond the preview's radius a vertex would move by less than this fraction of the drag
 /// (the stroke's end moves it anyway).
@@ -36,6 +39,9 @@ struct SetStroke {
     start_world: Vec<Vec3>,
     start_local: Vec<Vec3>,
     moved_world: Vec<Vec3>,
+    /// How much of the field each vertex takes (1 − mask, 0 outside the connected parts);
+    /// `None`: all of it.
+    weights: Option<Vec<f32>>,
     normals: NormalRegion,
 }
 
@@ -43,8 +49,19 @@ struct SetStroke {
 #[derive(Debug, Clone)]
 pub struct Stroke {
     tool: Tool,
-    /// The picked point, then any pinned ones: every brush of the stroke takes the same load.
+    /// Every brush of the stroke: the picked point, then any pinned ones (all taking the same
+    /// load), then the mirror images of all of those.
     centers: Vec<Vec3>,
+    /// Each brush's map of the load: the identity, or a mirror's orthogonal part.
+    maps: Vec<Mat3>,
+    /// Which of the caller's loads each brush takes (see [`Stroke::update_loads`]).
+    sources: Vec<usize>,
+    /// How many centres the caller gave.
+    users: usize,
+    /// The sets that are kept exactly symmetric, with their pairings.
+    pairings: Vec<(usize, Arc<Pairing>)>,
+    /// Per set: how much of the field each vertex takes (`None`: all of it).
+    weights: Vec<Option<Arc<Vec<f32>>>>,
     /// Each set the document has and the instance the brush is placed through.
     placements: Vec<(usize, usize)>,
     /// The sets the preview moves (those with vertices inside its radius).
@@ -118,6 +135,98 @@ fn distance2_to_instance(geometry: &Geometry, i: usize, p: Vec3) -> f32 {
         .fold(f32::INFINITY, f32::min)
 }
 
+/// The instance among `candidates` whose surface is nearest `p`.
+fn nearest_instance(geometry: &Geometry, candidates: &[usize], p: Vec3) -> Option<usize> {
+    candidates
+        .iter()
+        .copied()
+        .map(|i| (i, distance2_to_instance(geometry, i, p)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
+/// Per set, how much of the field each vertex takes: 1 − its painted mask, times 0 outside
+/// the connected parts under the brushes' centres where the tool asks for that. `None` where
+/// every vertex takes all of it.
+fn stroke_weights(
+    geometry: &Geometry,
+    tool: &Tool,
+    placements: &[(usize, usize)],
+    centers: &[Vec3],
+) -> Vec<Option<Arc<Vec<f32>>>> {
+    let mut weights: Vec<Option<Vec<f32>>> = geometry
+        .sets
+        .iter()
+        .map(|set| {
+            (set.mask.len() == set.positions.len() && set.mask.iter().any(|&m| m > 0.0)).then(
+                || {
+                    set.mask
+                        .iter()
+                        .map(|&m| (1.0 - m).clamp(0.0, 1.0))
+                        .collect()
+                },
+            )
+        })
+        .collect();
+    if tool.connected_only {
+        // the part under each centre: that of the nearest triangle of any placed set
+        let mut chosen: Vec<Vec<u32>> = vec![Vec::new(); geometry.sets.len()];
+        for &c in centers {
+            let nearest = placements
+                .iter()
+                .flat_map(|&(s, i)| {
+                    let inst = &geometry.instances[i];
+                    let off = inst.world_offset as usize;
+                    let set = &geometry.sets[s];
+                    let world = &geometry.world_positions[off..off + set.positions.len()];
+                    set.triangles[inst.triangles.clone()]
+                        .par_iter()
+                        .map(|t| (distance2_to_triangle(c, t.map(|v| world[v as usize])), t[0]))
+                        .min_by(|a, b| a.0.total_cmp(&b.0))
+                        .map(|(d, v)| (d, s, v))
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some((_, s, v)) = nearest {
+                chosen[s].push(v);
+            }
+        }
+        for (s, picks) in chosen.iter().enumerate() {
+            let n = geometry.sets[s].positions.len();
+            let inside: Vec<bool> = if picks.is_empty() {
+                vec![false; n]
+            } else {
+                let parts = mask::components(&geometry.sets[s]);
+                let mut keep = vec![false; mask::count(&parts)];
+                for &v in picks {
+                    keep[parts[v as usize] as usize] = true;
+                }
+                parts.iter().map(|&p| keep[p as usize]).collect()
+            };
+            let w = weights[s].get_or_insert_with(|| vec![1.0; n]);
+            for (w, &inside) in w.iter_mut().zip(&inside) {
+                if !inside {
+                    *w = 0.0;
+                }
+            }
+        }
+    }
+    weights.into_iter().map(|w| w.map(Arc::new)).collect()
+}
+
+/// `to[i] = from[i] + w[i]·(to[i] − from[i])`: a masked vertex takes its weight's share of
+/// the motion, an unmasked one all of it, a fully masked one none (bit for bit).
+fn take_share(from: &[Vec3], to: &mut [Vec3], weights: &[f32]) {
+    to.par_iter_mut()
+        .zip(from.par_iter().zip(weights))
+        .for_each(|(t, (f, &w))| {
+            if w <= 0.0 {
+                *t = *f;
+            } else if w < 1.0 {
+                *t = *f + (*t - *f) * w;
+            }
+        });
+}
+
 /// What [`Stroke::finish_all`] did.
 #[derive(Debug, Clone)]
 pub struct Finished {
@@ -165,6 +274,27 @@ impl Stroke {
         picked_instance: Option<usize>,
         carried: Vec<Vec3>,
     ) -> Result<Stroke, ParamError> {
+        let mut cache = PairingCache::default();
+        Stroke::start_with(
+            geometry,
+            tool,
+            centers,
+            picked_instance,
+            carried,
+            &mut cache,
+        )
+    }
+
+    /// [`Stroke::start`], with the symmetry pairings found so far (the session keeps them
+    /// between strokes).
+    pub fn start_with(
+        geometry: &Geometry,
+        tool: Tool,
+        centers: Vec<Vec3>,
+        picked_instance: Option<usize>,
+        carried: Vec<Vec3>,
+        cache: &mut PairingCache,
+    ) -> Result<Stroke, ParamError> {
         if centers.iter().any(|c| !c.is_finite()) {
             return Err(ParamError::NonFiniteVector("centre"));
         }
@@ -183,21 +313,65 @@ impl Stroke {
                 None => match candidates.as_slice() {
                     [] => continue,
                     [only] => *only,
-                    _ => candidates
-                        .iter()
-                        .copied()
-                        .map(|i| (i, distance2_to_instance(geometry, i, anchor)))
-                        .min_by(|a, b| a.1.total_cmp(&b.1))
-                        .map_or(candidates[0], |(i, _)| i),
+                    _ => nearest_instance(geometry, &candidates, anchor).unwrap_or(candidates[0]),
                 },
             };
             placements.push((s, chosen));
         }
-        let path = vec![vec![Load::zero(tool.kind); centers.len()]];
+        // the instance being sculpted, whose frame the mirrors are in
+        let sculpted = picked_instance
+            .filter(|&i| i < geometry.instances.len())
+            .or_else(|| {
+                let all: Vec<usize> = placements.iter().map(|&(_, i)| i).collect();
+                nearest_instance(geometry, &all, anchor)
+            });
+        let users = centers.len();
+        let mut maps = vec![Mat3::IDENTITY; users];
+        let mut sources: Vec<usize> = (0..users).collect();
+        let mut all_centers = centers;
+        let mut pairings = Vec::new();
+        if let (true, Some(sculpted)) = (tool.symmetry.is_on(), sculpted) {
+            let frame = geometry.instances[sculpted].world_from_local;
+            // the sets placed in the same frame are mirrored in it exactly
+            let same_frame: Vec<usize> = placements
+                .iter()
+                .filter(|&&(_, i)| geometry.instances[i].world_from_local == frame)
+                .map(|&(s, _)| s)
+                .collect();
+            let originals: Vec<&[Vec3]> = same_frame
+                .iter()
+                .map(|&s| geometry.sets[s].original.as_slice())
+                .collect();
+            let flips = symmetry::flips_for(&tool.symmetry, &originals);
+            for flip in &flips {
+                let mirror = WorldMirror::new(flip, frame);
+                for u in 0..users {
+                    all_centers.push(mirror.apply(all_centers[u]));
+                    maps.push(mirror.linear);
+                    sources.push(u);
+                }
+            }
+            for &s in &same_frame {
+                pairings.push((s, cache.get(s, &geometry.sets[s].original, &flips)));
+            }
+        }
+        let weights = stroke_weights(geometry, &tool, &placements, &all_centers);
+        // a set the brush may not move at all is left out
+        placements.retain(|&(s, _)| {
+            weights[s]
+                .as_ref()
+                .is_none_or(|w| w.iter().any(|&x| x > 0.0))
+        });
+        let path = vec![vec![Load::zero(tool.kind); all_centers.len()]];
         let mut stroke = Stroke {
             tool,
-            covered: centers.clone(),
-            centers,
+            covered: all_centers.clone(),
+            centers: all_centers,
+            maps,
+            sources,
+            users,
+            pairings,
+            weights,
             placements,
             sets: Vec::new(),
             world_runs: Vec::new(),
@@ -210,6 +384,17 @@ impl Stroke {
         };
         stroke.build_sets(geometry);
         Ok(stroke)
+    }
+
+    /// How many vertices of the symmetric sets found no mirror partner (`None` without
+    /// symmetry).
+    pub fn unpaired(&self) -> Option<usize> {
+        (!self.pairings.is_empty()).then(|| self.pairings.iter().map(|(_, p)| p.unpaired()).sum())
+    }
+
+    /// Every brush centre: the picked point, the pins, then their mirror images.
+    pub fn centers(&self) -> &[Vec3] {
+        &self.centers
     }
 
     /// (Re)builds the preview's vertex sets: every vertex within the preview's radius of a
@@ -253,6 +438,9 @@ impl Stroke {
                 .iter()
                 .map(|&v| pick(v, |o| &o.moved_world, world[v as usize]))
                 .collect();
+            let weights = self.weights[s]
+                .as_ref()
+                .map(|w| indices.iter().map(|&v| w[v as usize]).collect());
             let near = near_any(world, &self.covered, self.fold_radius);
             fold_runs.extend(geometry.world_runs(s, &near, 0));
             let normals = geometry.sets[s].normal_region(&indices);
@@ -261,6 +449,7 @@ impl Stroke {
                 set: s,
                 local_from_world: geometry.instances[chosen].local_from_world,
                 moved_world,
+                weights,
                 indices,
                 start_world,
                 start_local,
@@ -348,19 +537,20 @@ impl Stroke {
     /// flow from the last update's load. Writes the result, with updated normals, into
     /// `geometry`.
     pub fn update_load(&mut self, geometry: &mut Geometry, load: Load) -> Result<(), ParamError> {
-        let loads = vec![load; self.centers.len()];
+        let loads = vec![load; self.users];
         self.update_loads(geometry, &loads)
     }
 
-    /// [`Self::update_load`] with a load for each brush (in the order of the centres).
+    /// [`Self::update_load`] with a load for each centre the stroke was started with (in
+    /// their order); the mirror images take theirs mirrored.
     pub fn update_loads(
         &mut self,
         geometry: &mut Geometry,
         loads: &[Load],
     ) -> Result<(), ParamError> {
-        if loads.len() != self.centers.len() {
+        if loads.len() != self.users {
             return Err(ParamError::LengthMismatch {
-                rest: self.centers.len(),
+                rest: self.users,
                 out: loads.len(),
             });
         }
@@ -368,6 +558,13 @@ impl Stroke {
             return Err(ParamError::NonFiniteVector("load"));
         }
         self.tool.check(loads)?;
+        let loads: Vec<Load> = self
+            .sources
+            .iter()
+            .zip(&self.maps)
+            .map(|(&u, &m)| loads[u].mirrored(m))
+            .collect();
+        let loads = loads.as_slice();
         let last = self.loads().to_vec();
         match self.tool.integrator {
             Integrator::Linear => {
@@ -379,6 +576,9 @@ impl Stroke {
                         &s.start_world,
                         &mut s.moved_world,
                     )?;
+                    if let Some(w) = &s.weights {
+                        take_share(&s.start_world, &mut s.moved_world, w);
+                    }
                 }
             }
             Integrator::Rk4 => {
@@ -388,7 +588,11 @@ impl Stroke {
                 self.cover(geometry, &last, loads);
                 let segments = self.segments(&last, loads);
                 for s in &mut self.sets {
+                    let from = s.weights.as_ref().map(|_| s.moved_world.clone());
                     field::flow(&self.tool, &segments, &mut s.moved_world)?;
+                    if let (Some(w), Some(from)) = (&s.weights, from) {
+                        take_share(&from, &mut s.moved_world, w);
+                    }
                 }
             }
         }
@@ -455,8 +659,9 @@ impl Stroke {
     }
 
     /// The stroke's field applied to `points` (world space, at the stroke's start), with no
-    /// cut: the closed form of the last load, or the flow along the whole path.
-    fn carry(&self, points: &mut [Vec3]) -> Result<(), ParamError> {
+    /// cut: the closed form of the last load, or the flow along the whole path; each point
+    /// takes its `weights` share, if given.
+    fn carry(&self, points: &mut [Vec3], weights: Option<&[f32]>) -> Result<(), ParamError> {
         match self.tool.integrator {
             Integrator::Linear => {
                 let placed: Vec<Placed> = self
@@ -468,11 +673,19 @@ impl Stroke {
                     return Ok(());
                 }
                 let rest = points.to_vec();
-                field::displace_linear(&self.tool, &placed, &rest, points)
+                field::displace_linear(&self.tool, &placed, &rest, points)?;
+                if let Some(w) = weights {
+                    take_share(&rest, points, w);
+                }
+                Ok(())
             }
             Integrator::Rk4 => {
                 for w in self.path.windows(2) {
+                    let from = weights.map(|_| points.to_vec());
                     field::flow(&self.tool, &self.segments(&w[0], &w[1]), points)?;
+                    if let (Some(weights), Some(from)) = (weights, from) {
+                        take_share(&from, points, weights);
+                    }
                 }
                 Ok(())
             }
@@ -510,7 +723,8 @@ impl Stroke {
             }
             let mut after = before.clone();
             let mut moved = start_world.clone();
-            if self.carry(&mut moved).is_ok() {
+            let weights = self.weights[s].as_deref().map(Vec::as_slice);
+            if self.carry(&mut moved, weights).is_ok() {
                 let identity = local_from_world == Mat4::IDENTITY;
                 after
                     .par_iter_mut()
@@ -526,6 +740,9 @@ impl Stroke {
                             };
                         }
                     });
+                if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
+                    pairing.enforce(&before, &mut after, weights);
+                }
             }
             let set = &mut geometry.sets[s];
             let mut beyond = Vec::new();
@@ -560,11 +777,14 @@ impl Stroke {
         }
         runs.sort_unstable_by_key(|r| r.start);
         let mut carried = self.carried.clone();
-        if self.carry(&mut carried).is_err() {
+        if self.carry(&mut carried, None).is_err() {
             carried.clone_from(&self.carried);
         }
         Finished {
-            step: Step { deltas },
+            step: Step {
+                deltas,
+                masks: Vec::new(),
+            },
             runs,
             carried,
         }

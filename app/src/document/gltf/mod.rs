@@ -475,6 +475,60 @@ impl GltfSource {
         &self.set_accessors
     }
 
+    /// A per-vertex attribute `name` of each vertex set, as one number per vertex (the first
+    /// component of a vector attribute, dequantised where it is normalised): what
+    /// `--mask-from-attribute` reads. A set none of whose primitives has the attribute gets
+    /// `None`; an attribute that cannot be read, or whose count is not the set's, is an error.
+    pub fn vertex_attribute(
+        &self,
+        geometry: &Geometry,
+        name: &str,
+    ) -> Result<Vec<Option<Vec<f32>>>, String> {
+        let mut found = vec![None; self.set_accessors.len()];
+        for mesh in array(&self.json, "meshes") {
+            for prim in array(mesh, "primitives") {
+                let attrs = prim.get("attributes");
+                let (Some(pos), Some(acc)) = (
+                    attrs.and_then(|a| get_u64(a, "POSITION")),
+                    attrs.and_then(|a| get_u64(a, name)),
+                ) else {
+                    continue;
+                };
+                let Some(s) = self.set_accessors.iter().position(|&a| a as u64 == pos) else {
+                    continue;
+                };
+                if found[s].is_some() {
+                    continue;
+                }
+                let acc = acc as usize;
+                let values: Vec<f32> = accessor::read_f32::<1>(&self.json, &self.buffers, acc)
+                    .map(|v| v.into_iter().map(|[x]| x).collect())
+                    .or_else(|_| {
+                        accessor::read_f32::<2>(&self.json, &self.buffers, acc)
+                            .map(|v| v.into_iter().map(|x| x[0]).collect())
+                    })
+                    .or_else(|_| {
+                        accessor::read_f32::<3>(&self.json, &self.buffers, acc)
+                            .map(|v| v.into_iter().map(|x| x[0]).collect())
+                    })
+                    .or_else(|_| {
+                        accessor::read_f32::<4>(&self.json, &self.buffers, acc)
+                            .map(|v| v.into_iter().map(|x| x[0]).collect())
+                    })
+                    .map_err(|e| format!("attribute {name} (accessor {acc}): {e}"))?;
+                let count = geometry.sets.get(s).map_or(0, |set| set.positions.len());
+                if values.len() != count {
+                    return Err(format!(
+                        "attribute {name} (accessor {acc}) has {} values for {count} vertices",
+                        values.len()
+                    ));
+                }
+                found[s] = Some(values);
+            }
+        }
+        Ok(found)
+    }
+
     /// The JSON as loaded (for `info`).
     pub fn json(&self) -> &Value {
         &self.json

@@ -1,0 +1,624 @@
+//! Mirror symmetry that stays exact.
+//!
+//! A symmetric stroke superposes the brush and its mirror images (a grab at c by d, also at
+//! Mc by Md; an affine brush's matrix F as M F M). In exact arithmetic that field maps mirror
+//! pairs to mirror pairs and leaves a vertex on a mirror plane on it; in floating point the
+//! sums run in different orders at p and at Mp, so the last bits differ and asymmetry would
+//! accumulate stroke after stroke. So the field is evaluated once per orbit: at the orbit's
+//! representative (its lowest vertex index), whose displacement is projected onto the mirror
+//! plane where the vertex is its own mirror image, and every partner takes the representative's
+//! result mirrored. Mirroring about the local origin negates coordinates, which is exact in
+//! floating point, so a mesh that is exactly symmetric stays exactly symmetric, stroke after
+//! stroke.
+//!
+//! Partners are paired once per stroke, on the stroke-start pose: the nearest vertex to the
+//! mirror image within [`PAIRING_TOLERANCE`] of the bounding-box diagonal. A pair that is exact
+//! (the partner is bit for bit the mirror image) gets the mirrored position; a pair that is only
+//! close gets the mirrored displacement, so a nearly symmetric mesh keeps its small asymmetry
+//! and nothing far from the brush is snapped.
+
+use glam::{DMat3, DMat4, DVec3, Mat3, Mat4, Vec3};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// Partners are searched within this fraction of the bounding-box diagonal of the vertices
+/// being paired.
+pub const PAIRING_TOLERANCE: f32 = 1e-4;
+
+/// Where the mirror planes pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum MirrorCenter {
+    /// Through the local origin of the instance being sculpted (where modelling tools put
+    /// the plane of a mirrored model).
+    #[default]
+    Origin,
+    /// Through the centre of the bounding box, in the same frame.
+    BoundingBox,
+}
+
+/// Which axes mirror, and about which centre.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Symmetry {
+    /// Mirror across X, Y, Z (the plane x = 0 for X, and so on).
+    pub axes: [bool; 3],
+    /// Where the planes pass.
+    pub center: MirrorCenter,
+}
+
+impl Symmetry {
+    /// Whether any axis mirrors.
+    pub fn is_on(&self) -> bool {
+        self.axes.iter().any(|&a| a)
+    }
+
+    /// The non-identity elements of the group the mirrored axes generate: each is the set of
+    /// axes it flips (1 element for one axis, 3 for two, 7 for three), in a fixed order.
+    pub fn flips(&self) -> Vec<[bool; 3]> {
+        (1u8..8)
+            .map(|m| [m & 1 != 0, m & 2 != 0, m & 4 != 0])
+            .filter(|f| (0..3).all(|k| !f[k] || self.axes[k]))
+            .collect()
+    }
+
+    /// Parses `x`, `x,z`, `xyz`, … (the `--symmetry` argument).
+    pub fn parse_axes(s: &str) -> Result<[bool; 3], String> {
+        let mut axes = [false; 3];
+        for c in s.chars().filter(|c| *c != ',' && !c.is_whitespace()) {
+            match c.to_ascii_lowercase() {
+                'x' => axes[0] = true,
+                'y' => axes[1] = true,
+                'z' => axes[2] = true,
+                _ => return Err(format!("'{s}': the axes are x, y and z, e.g. x or x,z")),
+            }
+        }
+        if axes == [false; 3] {
+            return Err(format!("'{s}' names no axis"));
+        }
+        Ok(axes)
+    }
+
+    /// Short label, e.g. "X", "XZ", or "off".
+    pub fn label(&self) -> String {
+        let s: String = ["X", "Y", "Z"]
+            .iter()
+            .zip(self.axes)
+            .filter(|(_, on)| *on)
+            .map(|(n, _)| *n)
+            .collect();
+        if s.is_empty() { "off".into() } else { s }
+    }
+}
+
+/// One mirror image in a vertex set's frame: `p ↦ twice_center − p` on the flipped axes.
+/// With the centre at the origin this only negates, which is exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flip {
+    /// Which axes it negates.
+    pub axes: [bool; 3],
+    /// Twice the centre the planes pass through.
+    pub twice_center: Vec3,
+}
+
+impl Flip {
+    /// The mirror image of a point.
+    pub fn point(&self, p: Vec3) -> Vec3 {
+        let mut q = p;
+        for k in 0..3 {
+            if self.axes[k] {
+                q[k] = self.twice_center[k] - p[k];
+            }
+        }
+        q
+    }
+
+    /// The mirror image of a displacement.
+    pub fn vector(&self, v: Vec3) -> Vec3 {
+        let mut q = v;
+        for k in 0..3 {
+            if self.axes[k] {
+                q[k] = -v[k];
+            }
+        }
+        q
+    }
+
+    /// Keeps only the part of a displacement the mirror leaves unchanged (what a vertex
+    /// that is its own image may do: slide in the plane).
+    fn project(&self, before: Vec3, after: Vec3) -> Vec3 {
+        let mut q = after;
+        for k in 0..3 {
+            if self.axes[k] {
+                q[k] = before[k];
+            }
+        }
+        q
+    }
+
+    /// As a matrix (`local ← local`).
+    pub fn matrix(&self) -> DMat4 {
+        let s = |k: usize| if self.axes[k] { -1.0 } else { 1.0 };
+        let t = |k: usize| {
+            if self.axes[k] {
+                self.twice_center[k] as f64
+            } else {
+                0.0
+            }
+        };
+        DMat4::from_cols(
+            glam::DVec4::new(s(0), 0.0, 0.0, 0.0),
+            glam::DVec4::new(0.0, s(1), 0.0, 0.0),
+            glam::DVec4::new(0.0, 0.0, s(2), 0.0),
+            glam::DVec4::new(t(0), t(1), t(2), 1.0),
+        )
+    }
+}
+
+/// The flips of `symmetry` about the centre it names, for vertices `positions` (one frame).
+pub fn flips_for(symmetry: &Symmetry, positions: &[&[Vec3]]) -> Vec<Flip> {
+    let twice_center = match symmetry.center {
+        MirrorCenter::Origin => Vec3::ZERO,
+        MirrorCenter::BoundingBox => {
+            let mut lo = Vec3::splat(f32::INFINITY);
+            let mut hi = Vec3::splat(f32::NEG_INFINITY);
+            for p in positions.iter().flat_map(|s| s.iter()) {
+                lo = lo.min(*p);
+                hi = hi.max(*p);
+            }
+            if lo.cmple(hi).all() {
+                lo + hi
+            } else {
+                Vec3::ZERO
+            }
+        }
+    };
+    symmetry
+        .flips()
+        .into_iter()
+        .map(|axes| Flip { axes, twice_center })
+        .collect()
+}
+
+/// A mirror image in world space: where a brush's image is placed, and how its load turns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldMirror {
+    /// Maps a point to its image (the local flip seen through the instance's transform).
+    pub point: DMat4,
+    /// The orthogonal part that maps a load: a reflection (or a product of them) about the
+    /// world planes that the local planes become.
+    pub linear: Mat3,
+}
+
+impl WorldMirror {
+    /// `flip` (in the frame of an instance whose `world ← local` transform is
+    /// `world_from_local`) in world space.
+    pub fn new(flip: &Flip, world_from_local: Mat4) -> WorldMirror {
+        let t = world_from_local.as_dmat4();
+        let point = t * flip.matrix() * t.inverse();
+        // each flipped axis is a reflection about the world plane its local plane becomes:
+        // the normal is the inverse transpose of the local axis
+        let normal_from_local = DMat3::from_mat4(t).inverse().transpose();
+        let mut linear = DMat3::IDENTITY;
+        for k in 0..3 {
+            if flip.axes[k] {
+                let n = (normal_from_local * DVec3::AXES[k]).normalize_or_zero();
+                let outer = DMat3::from_cols(n * n.x, n * n.y, n * n.z);
+                linear *= DMat3::IDENTITY - outer * 2.0;
+            }
+        }
+        WorldMirror {
+            point,
+            linear: linear.as_mat3(),
+        }
+    }
+
+    /// The image of a world point.
+    pub fn apply(&self, p: Vec3) -> Vec3 {
+        self.point.transform_point3(p.as_dvec3()).as_vec3()
+    }
+}
+
+const NONE: u32 = u32::MAX;
+
+/// Each vertex's mirror partner under each flip, found once per stroke (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Pairing {
+    flips: Vec<Flip>,
+    /// `partner[g][v]`: the vertex nearest the image of v under flip g, or [`NONE`].
+    partner: Vec<Vec<u32>>,
+    unpaired: usize,
+    tolerance: f32,
+}
+
+/// A uniform grid of cells of the pairing tolerance's size over the vertices.
+struct Grid {
+    cell: f32,
+    cells: HashMap<[i32; 3], Vec<u32>>,
+}
+
+impl Grid {
+    fn key(&self, p: Vec3) -> [i32; 3] {
+        (p / self.cell).floor().as_ivec3().to_array()
+    }
+
+    fn new(positions: &[Vec3], cell: f32) -> Grid {
+        let mut grid = Grid {
+            cell,
+            cells: HashMap::with_capacity(positions.len()),
+        };
+        for (v, p) in positions.iter().enumerate() {
+            if p.is_finite() {
+                let key = grid.key(*p);
+                grid.cells.entry(key).or_default().push(v as u32);
+            }
+        }
+        grid
+    }
+
+    /// The vertices at the position nearest `q` within `cell` (several where the mesh has
+    /// coincident vertices, as at UV seams), in index order.
+    fn nearest_group(&self, positions: &[Vec3], q: Vec3) -> Vec<u32> {
+        // the cells the ball of radius `cell` around q overlaps: at most two along each axis
+        let lo = self.key(q - Vec3::splat(self.cell));
+        let hi = self.key(q + Vec3::splat(self.cell));
+        let r2 = self.cell * self.cell;
+        let mut best = f32::INFINITY;
+        let mut group: Vec<u32> = Vec::new();
+        for x in lo[0]..=hi[0] {
+            for y in lo[1]..=hi[1] {
+                for z in lo[2]..=hi[2] {
+                    let Some(cell) = self.cells.get(&[x, y, z]) else {
+                        continue;
+                    };
+                    for &v in cell {
+                        let p = positions[v as usize];
+                        let d2 = (p - q).length_squared();
+                        if d2 > r2 || d2 > best {
+                            continue;
+                        }
+                        if d2 < best {
+                            best = d2;
+                            group.clear();
+                            group.push(v);
+                        } else if same_point(positions[group[0] as usize], p) {
+                            group.push(v);
+                        }
+                    }
+                }
+            }
+        }
+        group.sort_unstable();
+        group
+    }
+}
+
+/// Equal coordinates, with −0 and +0 the same (the mirror image of 0 is −0).
+fn same_point(a: Vec3, b: Vec3) -> bool {
+    a.cmpeq(b).all()
+}
+
+/// Whether vertex `a` orders before `b`: by position (−0 as +0), then by index.
+fn comes_first(positions: &[Vec3], a: usize, b: usize) -> bool {
+    let key = |v: usize| positions[v].to_array().map(|c| c + 0.0);
+    let (ka, kb) = (key(a), key(b));
+    for k in 0..3 {
+        match ka[k].total_cmp(&kb[k]) {
+            std::cmp::Ordering::Less => return true,
+            std::cmp::Ordering::Greater => return false,
+            std::cmp::Ordering::Equal => {}
+        }
+    }
+    a < b
+}
+
+fn bits(p: Vec3) -> [u32; 3] {
+    p.to_array().map(f32::to_bits)
+}
+
+impl Pairing {
+    /// Pairs `positions` (one vertex set, in its frame) under every flip.
+    pub fn build(positions: &[Vec3], flips: &[Flip]) -> Pairing {
+        let mut lo = Vec3::splat(f32::INFINITY);
+        let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        for p in positions.iter().filter(|p| p.is_finite()) {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        let diagonal = if lo.cmple(hi).all() {
+            (hi - lo).length()
+        } else {
+            0.0
+        };
+        let tolerance = (diagonal * PAIRING_TOLERANCE).max(f32::MIN_POSITIVE);
+        let grid = Grid::new(positions, tolerance);
+        // a vertex's rank among the vertices at its exact position, so that coincident
+        // vertices pair one to one with their coincident images
+        let rank: Vec<u32> = {
+            let mut rank = vec![0u32; positions.len()];
+            for cell in grid.cells.values() {
+                for (i, &v) in cell.iter().enumerate() {
+                    let p = positions[v as usize];
+                    rank[v as usize] = cell[..i]
+                        .iter()
+                        .filter(|&&u| same_point(positions[u as usize], p))
+                        .count() as u32;
+                }
+            }
+            rank
+        };
+        let partner: Vec<Vec<u32>> = flips
+            .iter()
+            .map(|flip| {
+                use rayon::prelude::*;
+                (0..positions.len())
+                    .into_par_iter()
+                    .map(|v| {
+                        let p = positions[v];
+                        if !p.is_finite() {
+                            return NONE;
+                        }
+                        let group = grid.nearest_group(positions, flip.point(p));
+                        let k = (rank[v] as usize).min(group.len().saturating_sub(1));
+                        group.get(k).copied().unwrap_or(NONE)
+                    })
+                    .collect()
+            })
+            .collect();
+        let unpaired = (0..positions.len())
+            .filter(|&v| partner.iter().any(|p| p[v] == NONE))
+            .count();
+        Pairing {
+            flips: flips.to_vec(),
+            partner,
+            unpaired,
+            tolerance,
+        }
+    }
+
+    /// How many vertices have no mirror partner under at least one flip (they take the field
+    /// as it comes, without the exactness guarantee).
+    pub fn unpaired(&self) -> usize {
+        self.unpaired
+    }
+
+    /// The distance within which partners were searched (the set's units).
+    pub fn tolerance(&self) -> f32 {
+        self.tolerance
+    }
+
+    /// The partner of `v` under flip `g` (in the order of the flips given to `build`).
+    pub fn partner(&self, g: usize, v: u32) -> Option<u32> {
+        self.partner
+            .get(g)?
+            .get(v as usize)
+            .copied()
+            .filter(|&p| p != NONE)
+    }
+
+    /// Makes `after` (the stroke's result for the vertices that were at `before`) as
+    /// symmetric as `before` is: every orbit takes its representative's result, mirrored.
+    /// Where `weights` (a mask) differ between partners, each keeps its own result.
+    pub fn enforce(&self, before: &[Vec3], after: &mut [Vec3], weights: Option<&[f32]>) {
+        let n = before.len().min(after.len());
+        let mut done = vec![false; n];
+        let weight = |v: usize| weights.and_then(|w| w.get(v)).map(|x| x.to_bits());
+        let valid = |p: u32| p != NONE && (p as usize) < n;
+        for r in 0..n {
+            if done[r] {
+                continue;
+            }
+            // the representative comes first in the orbit by position (then index): coincident
+            // vertices (a seam) are in orbits of the same positions, so they choose
+            // representatives at the same point, which the field moves alike, bit for bit
+            if self
+                .partner
+                .iter()
+                .any(|p| valid(p[r]) && comes_first(before, p[r] as usize, r))
+            {
+                continue;
+            }
+            let mut orbit = vec![r];
+            for p in &self.partner {
+                let e = p[r];
+                if valid(e) && !done[e as usize] && !orbit.contains(&(e as usize)) {
+                    orbit.push(e as usize);
+                }
+            }
+            orbit.sort_by(|&a, &b| {
+                if a == b {
+                    std::cmp::Ordering::Equal
+                } else if comes_first(before, a, b) {
+                    std::cmp::Ordering::Less
+                } else {
+                    std::cmp::Ordering::Greater
+                }
+            });
+            // each class of equal mask weight takes its first member's result mirrored (a
+            // mask painted without this stroke's mirrors protects each side as painted)
+            for k in 0..orbit.len() {
+                let lead = orbit[k];
+                if done[lead] {
+                    continue;
+                }
+                done[lead] = true;
+                // a vertex that is its own image may only slide in that mirror's plane
+                for (g, p) in self.partner.iter().enumerate() {
+                    if p[lead] as usize == lead {
+                        after[lead] = self.flips[g].project(before[lead], after[lead]);
+                    }
+                }
+                let moved = bits(after[lead]) != bits(before[lead]);
+                for &e in &orbit[k + 1..] {
+                    if done[e] || weight(e) != weight(lead) {
+                        continue;
+                    }
+                    let Some(g) = (0..self.flips.len()).find(|&g| {
+                        self.partner[g][lead] as usize == e && self.partner[g][e] as usize == lead
+                    }) else {
+                        continue;
+                    };
+                    let flip = &self.flips[g];
+                    after[e] = if !moved {
+                        before[e]
+                    } else if same_point(before[e], flip.point(before[lead])) {
+                        flip.point(after[lead])
+                    } else {
+                        before[e] + flip.vector(after[lead] - before[lead])
+                    };
+                    done[e] = true;
+                }
+            }
+        }
+    }
+}
+
+/// Pairings already found, by vertex set and flips: partners are found on the loaded
+/// positions (a vertex's mirror partner is the one it had in the file), so one search serves
+/// every stroke.
+#[derive(Debug, Default, Clone)]
+pub struct PairingCache {
+    found: HashMap<PairingKey, std::sync::Arc<Pairing>>,
+}
+
+/// A vertex set and the flips it is paired under (axes and the bits of twice the centre).
+type PairingKey = (usize, Vec<([bool; 3], [u32; 3])>);
+
+impl PairingCache {
+    /// The pairing of set `set` (loaded positions `original`) under `flips`.
+    pub fn get(
+        &mut self,
+        set: usize,
+        original: &[Vec3],
+        flips: &[Flip],
+    ) -> std::sync::Arc<Pairing> {
+        let key = (
+            set,
+            flips
+                .iter()
+                .map(|f| (f.axes, bits(f.twice_center)))
+                .collect(),
+        );
+        self.found
+            .entry(key)
+            .or_insert_with(|| std::sync::Arc::new(Pairing::build(original, flips)))
+            .clone()
+    }
+
+    /// Forgets every pairing (the topology changed).
+    pub fn clear(&mut self) {
+        self.found.clear();
+    }
+}
+
+/// The largest distance, over paired vertices, between a vertex and its partner's mirror
+/// image (0 for an exactly symmetric mesh; −0 and +0 count as equal).
+pub fn asymmetry(positions: &[Vec3], pairing: &Pairing) -> f32 {
+    let mut worst = 0.0f32;
+    for (g, flip) in pairing.flips.iter().enumerate() {
+        for (v, &p) in pairing.partner[g].iter().enumerate() {
+            if p != NONE {
+                let image = flip.point(positions[v]);
+                let q = positions[p as usize];
+                if !same_point(image, q) {
+                    worst = worst.max((image - q).length().max(f32::MIN_POSITIVE));
+                }
+            }
+        }
+    }
+    worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sym(axes: [bool; 3]) -> Symmetry {
+        Symmetry {
+            axes,
+            center: MirrorCenter::Origin,
+        }
+    }
+
+    #[test]
+    fn the_group_has_the_right_elements() {
+        assert!(sym([false; 3]).flips().is_empty());
+        assert_eq!(
+            sym([true, false, false]).flips(),
+            vec![[true, false, false]]
+        );
+        assert_eq!(sym([true, false, true]).flips().len(), 3);
+        assert_eq!(sym([true; 3]).flips().len(), 7);
+        assert_eq!(Symmetry::parse_axes("x,Z").unwrap(), [true, false, true]);
+        assert_eq!(Symmetry::parse_axes("xyz").unwrap(), [true; 3]);
+        assert!(Symmetry::parse_axes("w").is_err());
+        assert!(Symmetry::parse_axes(",").is_err());
+    }
+
+    #[test]
+    fn seam_duplicates_pair_one_to_one_and_the_plane_pairs_with_itself() {
+        let p = vec![
+            Vec3::new(1.0, 2.0, 3.0),
+            Vec3::new(1.0, 2.0, 3.0),
+            Vec3::new(-1.0, 2.0, 3.0),
+            Vec3::new(0.0, 5.0, 0.0),
+            Vec3::new(-1.0, 2.0, 3.0),
+            Vec3::new(7.0, 0.0, 0.0),
+        ];
+        let flips = flips_for(&sym([true, false, false]), &[&p]);
+        let pairing = Pairing::build(&p, &flips);
+        assert_eq!(pairing.partner(0, 0), Some(2));
+        assert_eq!(pairing.partner(0, 1), Some(4));
+        assert_eq!(pairing.partner(0, 2), Some(0));
+        assert_eq!(pairing.partner(0, 4), Some(1));
+        assert_eq!(pairing.partner(0, 3), Some(3));
+        assert_eq!(pairing.partner(0, 5), None);
+        assert_eq!(pairing.unpaired(), 1);
+    }
+
+    #[test]
+    fn enforcing_mirrors_the_representative_and_projects_the_plane() {
+        let before = vec![
+            Vec3::new(1.0, 2.0, 3.0),
+            Vec3::new(-1.0, 2.0, 3.0),
+            Vec3::new(0.0, 5.0, 0.0),
+        ];
+        let flips = flips_for(&sym([true, false, false]), &[&before]);
+        let pairing = Pairing::build(&before, &flips);
+        let mut after = vec![
+            Vec3::new(1.25, 2.5, 3.0),
+            Vec3::new(-1.2500001, 2.5000002, 3.0),
+            Vec3::new(1e-9, 5.5, 0.0),
+        ];
+        pairing.enforce(&before, &mut after, None);
+        assert_eq!(after[1], Vec3::new(-1.25, 2.5, 3.0));
+        assert_eq!(after[2], Vec3::new(0.0, 5.5, 0.0));
+        assert_eq!(asymmetry(&after, &pairing), 0.0);
+    }
+
+    #[test]
+    fn a_nearly_symmetric_pair_gets_the_mirrored_displacement() {
+        let before = vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(-1.00001, 0.0, 0.0)];
+        let flips = flips_for(&sym([true, false, false]), &[&before]);
+        let pairing = Pairing::build(&before, &flips);
+        let mut after = vec![Vec3::new(1.5, 0.25, 0.0), Vec3::new(-1.00001, 0.0, 0.0)];
+        pairing.enforce(&before, &mut after, None);
+        assert_eq!(after[1], before[1] + Vec3::new(-0.5, 0.25, 0.0));
+    }
+
+    #[test]
+    fn the_world_mirror_of_a_rotated_instance_is_a_reflection() {
+        let t = Mat4::from_rotation_z(0.7) * Mat4::from_translation(Vec3::new(3.0, 0.0, 0.0));
+        let flip = Flip {
+            axes: [true, false, false],
+            twice_center: Vec3::ZERO,
+        };
+        let w = WorldMirror::new(&flip, t);
+        let local = Vec3::new(0.5, 1.0, -2.0);
+        let image = w.apply(t.transform_point3(local));
+        let expected = t.transform_point3(flip.point(local));
+        assert!((image - expected).length() < 1e-5);
+        let l = w.linear;
+        assert!((l * l - Mat3::IDENTITY).abs_diff_eq(Mat3::ZERO, 1e-6));
+        assert!((l.determinant() + 1.0).abs() < 1e-6);
+    }
+}
