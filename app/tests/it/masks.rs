@@ -179,7 +179,7 @@ fn mask_edits_are_undo_steps() {
     let painted = mask(&s);
     assert_eq!(painted.len(), n);
     assert_eq!(s.history.undo_len(), 1);
-    assert!(painted.iter().any(|&m| m == 1.0) && painted.iter().any(|&m| m == 0.0));
+    assert!(painted.contains(&1.0) && painted.contains(&0.0));
     assert!(s.smooth_mask());
     let smoothed = mask(&s);
     assert_ne!(smoothed, painted);
