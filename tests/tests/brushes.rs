@@ -168,3 +168,148 @@ fn bad_brush_arguments_exit_2_naming_the_argument() {
         assert!(!out.exists(), "{args:?} wrote a file");
     }
 }
+
+/// A grid symmetric across x = 0 (coordinates ±k/8, exact), bent a little in z, with a second
+/// part beside it when `two_parts`.
+fn symmetric_grid(path: &Path, two_parts: bool) {
+    let mut text = String::new();
+    let n = 8i32;
+    let parts = if two_parts { 2 } else { 1 };
+    for part in 0..parts {
+        let dy = part as f32 * 2.1;
+        for i in -n..=n {
+            for j in 0..=n {
+                let x = i as f32 / n as f32;
+                let y = j as f32 / n as f32 + dy;
+                let z = 0.1 * (x * x) + 0.05 * y;
+                text += &format!("v {x} {y} {z}\n");
+            }
+        }
+    }
+    let row = n + 1;
+    for part in 0..parts {
+        let base = part * (2 * n + 1) * row;
+        for i in 0..2 * n {
+            for j in 0..n {
+                let at = |i: i32, j: i32| base + i * row + j + 1;
+                let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                text += &format!("f {a} {b} {c}\nf {a} {c} {d}\n");
+            }
+        }
+    }
+    std::fs::write(path, text).expect("written");
+}
+
+fn apply_to(input: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "apply",
+        input.to_str().expect("path"),
+        "-o",
+        out.to_str().expect("path"),
+        "--force",
+        "--eps",
+        "0.4",
+    ];
+    args.extend(extra);
+    run(&args)
+}
+
+/// `--symmetry x` keeps a symmetric grid exactly symmetric (every vertex's mirror image is a
+/// vertex, bit for bit); `--strength 0.5` moves the grabbed point half as far; the flags'
+/// mistakes exit 2 and an OBJ has no attribute to mask by (exit 1, naming the file).
+#[test]
+fn symmetry_strength_and_masks_from_the_command_line() {
+    let dir = scratch("symmetry-cli");
+    let input = dir.join("grid.obj");
+    symmetric_grid(&input, false);
+    let out = dir.join("mirrored.obj");
+    let grabs = [
+        "--grab=0.4,0.5,0.116:0.1,0.2,0.3",
+        "--twist=0.3,0.2,0.019:0.2,0.5,0.1",
+        "--grab=0.0,0.3,0.015:0.0,0.1,0.2",
+        "--pinch=-0.5,0.6,0.055:0.2,0.1,0",
+    ];
+    let mut args = vec!["--symmetry", "x"];
+    args.extend(grabs);
+    let done = apply_to(&input, &out, &args);
+    assert!(done.status.success(), "{}", stderr(&done));
+    let p = positions(&out);
+    let rest = positions(&input);
+    assert!(largest_move(&p, &rest) > 0.1);
+    let key = |v: [f32; 3]| v.map(|c| (c + 0.0).to_bits());
+    let at: std::collections::HashSet<[u32; 3]> = p.iter().map(|&v| key(v)).collect();
+    for v in &p {
+        assert!(
+            at.contains(&key([-v[0], v[1], v[2]])),
+            "{v:?} has no mirror image"
+        );
+    }
+    // without symmetry the same brushes leave it asymmetric
+    let plain = dir.join("plain.obj");
+    assert!(apply_to(&input, &plain, &grabs).status.success());
+    let q = positions(&plain);
+    let at: std::collections::HashSet<[u32; 3]> = q.iter().map(|&v| key(v)).collect();
+    assert!(q.iter().any(|v| !at.contains(&key([-v[0], v[1], v[2]]))));
+
+    // half strength: the grabbed vertex moves by half the displacement
+    let half = dir.join("half.obj");
+    let done = apply_to(
+        &input,
+        &half,
+        &[
+            "--integrator",
+            "linear",
+            "--strength",
+            "0.5",
+            "--grab=0.5,0.5,0.05:0,0,0.2",
+        ],
+    );
+    assert!(done.status.success(), "{}", stderr(&done));
+    let h = positions(&half);
+    let v = rest
+        .iter()
+        .position(|r| *r == [0.5, 0.5, 0.05])
+        .expect("the grid has the vertex");
+    assert!((h[v][2] - (0.05 + 0.1)).abs() < 1e-6, "{:?}", h[v]);
+
+    for (bad, says) in [
+        (&["--symmetry", "w"][..], "axes"),
+        (&["--strength", "2"][..], "strength"),
+    ] {
+        let refused = apply_to(&input, &dir.join("bad.obj"), bad);
+        assert_eq!(refused.status.code(), Some(2), "{bad:?}");
+        assert!(stderr(&refused).contains(says), "{}", stderr(&refused));
+    }
+    let refused = apply_to(
+        &input,
+        &dir.join("bad.obj"),
+        &["--mask-from-attribute", "_MASK", "--grab=0,0,0:0,0,1"],
+    );
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(
+        stderr(&refused).contains("grid.obj"),
+        "{}",
+        stderr(&refused)
+    );
+}
+
+/// `--connected-only` moves the part under the brush and leaves the other bit for bit.
+#[test]
+fn connected_only_from_the_command_line() {
+    let dir = scratch("connected-cli");
+    let input = dir.join("two.obj");
+    symmetric_grid(&input, true);
+    let rest = positions(&input);
+    for (flag, other_moves) in [(None, true), (Some("--connected-only"), false)] {
+        let out = dir.join("out.obj");
+        let mut args = vec!["--grab=0,0.95,0.05:0,0.3,0.2"];
+        args.extend(flag);
+        let done = apply_to(&input, &out, &args);
+        assert!(done.status.success(), "{}", stderr(&done));
+        let p = positions(&out);
+        let moved = |v: usize| p[v] != rest[v];
+        let (near, far): (Vec<usize>, Vec<usize>) = (0..p.len()).partition(|&v| rest[v][1] < 1.5);
+        assert!(near.iter().any(|&v| moved(v)));
+        assert_eq!(far.iter().any(|&v| moved(v)), other_moves, "{flag:?}");
+    }
+}

@@ -6,6 +6,7 @@ use super::BadArguments;
 use crate::document::field::{BrushKind, Integrator, Load, Tool};
 use crate::document::history::History;
 use crate::document::stroke::Stroke;
+use crate::document::symmetry::{MirrorCenter, Symmetry};
 use crate::document::{Document, ExportOptions};
 use anyhow::{Context, Result};
 use clap::{ArgMatches, Args, ValueEnum};
@@ -56,6 +57,15 @@ pub enum IntegratorArg {
     Rk4,
     /// The paper's closed form, one step.
     Linear,
+}
+
+/// `--symmetry-center`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CenterArg {
+    /// The local origin of the instance being sculpted.
+    Origin,
+    /// The centre of the bounding box, in that frame.
+    Bbox,
 }
 
 /// One brush of the command line, in order.
@@ -154,6 +164,26 @@ pub struct ApplyArgs {
     /// of one after another.
     #[arg(long)]
     pub together: bool,
+    /// Mirror every brush across these local axes of the mesh (`x`, `x,z`, `xyz`): each brush
+    /// and its mirror images act as one field, and an exactly symmetric mesh stays exactly
+    /// symmetric.
+    #[arg(long, value_parser = Symmetry::parse_axes, value_name = "AXES")]
+    pub symmetry: Option<[bool; 3]>,
+    /// Where the mirror planes pass: the local origin, or the centre of the bounding box.
+    #[arg(long, value_enum, default_value_t = CenterArg::Origin)]
+    pub symmetry_center: CenterArg,
+    /// Move only the connected parts of the mesh under each brush's centre (a wheel beside
+    /// the body, or the far side of a thin part, stays where it is).
+    #[arg(long)]
+    pub connected_only: bool,
+    /// Protect vertices by a glTF vertex attribute (e.g. `_MASK`, or `COLOR_0`, whose first
+    /// component is read): the field is multiplied by 1 − value, clamped to [0, 1].
+    #[arg(long, value_name = "NAME")]
+    pub mask_from_attribute: Option<String>,
+    /// Scale every brush's load (displacement, angle, scale, strain) by this factor in
+    /// [0, 1]; for a grab, the grabbed point moves by that fraction of the displacement.
+    #[arg(long, default_value_t = 1.0)]
+    pub strength: f32,
     /// Replace OUT if it exists.
     #[arg(long)]
     pub force: bool,
@@ -239,6 +269,13 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
     if args.steps == Some(0) {
         return Err(BadArguments("--steps must be at least 1".into()).into());
     }
+    if !(0.0..=1.0).contains(&args.strength) {
+        return Err(BadArguments(format!(
+            "--strength {}: the strength is a fraction in [0, 1]",
+            args.strength
+        ))
+        .into());
+    }
     let ops = args.ops();
     if let Some(affine) = ops.iter().find(|o| o.load.kind().is_affine()) {
         kelvinlets::AffineShape::new(args.eps.unwrap_or(1.0), material, falloff).map_err(|e| {
@@ -262,6 +299,12 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
         return Err(BadArguments(format!("--as-morph-target: {why}")).into());
     }
     let mut doc = Document::open(&args.file, &mut |_| {})?;
+    if let Some(name) = &args.mask_from_attribute {
+        let masks = doc.mask_from_attribute(name).map_err(anyhow::Error::msg)?;
+        for (set, mask) in doc.geometry.sets.iter_mut().zip(masks) {
+            set.mask = mask;
+        }
+    }
     let eps = match args.eps {
         Some(e) => e,
         None => {
@@ -276,7 +319,18 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
         IntegratorArg::Rk4 => Integrator::Rk4,
         IntegratorArg::Linear => Integrator::Linear,
     };
+    tool.connected_only = args.connected_only;
+    if let Some(axes) = args.symmetry {
+        tool.symmetry = Symmetry {
+            axes,
+            center: match args.symmetry_center {
+                CenterArg::Origin => MirrorCenter::Origin,
+                CenterArg::Bbox => MirrorCenter::BoundingBox,
+            },
+        };
+    }
     let mut history = History::default();
+    let mut told_unpaired = false;
     // a file is not an interactive frame: each stroke ends with the field on every vertex,
     // with no cut
     let mut stroke_of = |ops: &[Op], doc: &mut Document| -> Result<usize> {
@@ -287,7 +341,17 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
         tool.kind = first.load.kind();
         let centers = ops.iter().map(|o| o.center).collect();
         let mut stroke = Stroke::start(&doc.geometry, tool, centers, None, Vec::new())?;
-        let loads: Vec<Load> = ops.iter().map(|o| o.load).collect();
+        if let (Some(n), false) = (stroke.unpaired(), told_unpaired) {
+            told_unpaired = true;
+            if n > 0 {
+                eprintln!(
+                    "note: symmetry: {n} vertices found no mirror partner within {} of the \
+                     bounding-box diagonal; they take the field without the exactness guarantee",
+                    crate::document::symmetry::PAIRING_TOLERANCE
+                );
+            }
+        }
+        let loads: Vec<Load> = ops.iter().map(|o| o.load.scaled(args.strength)).collect();
         stroke.update_loads(&mut doc.geometry, &loads)?;
         let (step, _) = stroke.finish(&mut doc.geometry);
         let moved = step.deltas.iter().map(|d| d.indices.len()).sum();

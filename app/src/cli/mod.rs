@@ -25,6 +25,8 @@ pub struct Cli {
 }
 
 /// The subcommands.
+// parsed once per run: the size of the largest, `apply`'s flags, costs nothing
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Print a kernel's radial coefficients A, B and its profile P = A + B·r² as CSV.

@@ -198,6 +198,8 @@ impl SculptApp {
             self.diagonal = f64::from((hi - lo).length()).max(1e-9);
         }
         self.viewport.new_mesh(&session);
+        // a file of several parts (a car and its wheels) is sculpted a part at a time
+        self.settings.connected_only = session.num_parts() > 1;
         self.session = Some(session);
         self.last_export = None;
         self.frame_times.clear();
@@ -300,6 +302,7 @@ impl SculptApp {
             && s.undo()
         {
             self.viewport.vertices_changed();
+            self.viewport.mask_changed = true;
         }
     }
 
@@ -309,6 +312,7 @@ impl SculptApp {
             && s.redo()
         {
             self.viewport.vertices_changed();
+            self.viewport.mask_changed = true;
         }
     }
 
@@ -582,6 +586,39 @@ impl SculptApp {
         });
     }
 
+    /// The mask's buttons; painting is in the viewport (Ctrl+drag).
+    fn mask_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(session) = &mut self.session else {
+            return;
+        };
+        ui.horizontal(|ui| {
+            ui.label("Mask")
+                .on_hover_text("Ctrl+drag paints the mask, Ctrl+Shift+drag erases it; masked vertices are darker and the brushes move them by 1 − mask");
+            let masked = session.has_mask();
+            let mut changed = false;
+            if ui
+                .add_enabled(masked, egui::Button::new("Clear"))
+                .on_hover_text("Alt+M")
+                .clicked()
+            {
+                changed |= session.clear_mask();
+            }
+            if ui.button("Invert").on_hover_text("Ctrl+I").clicked() {
+                changed |= session.invert_mask();
+            }
+            if ui
+                .add_enabled(masked, egui::Button::new("Smooth"))
+                .on_hover_text("average each vertex's mask with its neighbours'")
+                .clicked()
+            {
+                changed |= session.smooth_mask();
+            }
+            if changed {
+                self.viewport.mask_changed = true;
+            }
+        });
+    }
+
     fn side_panel_ui(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
             if ui.button("Open…").on_hover_text("Ctrl+O").clicked() {
@@ -618,6 +655,7 @@ impl SculptApp {
         });
         ui.separator();
         brush_panel_ui(ui, &mut self.settings, self.diagonal);
+        self.mask_ui(ui);
         ui.separator();
         ui.horizontal(|ui| {
             ui.checkbox(&mut self.viewport.options.wireframe, "Wireframe");
@@ -638,8 +676,9 @@ impl SculptApp {
         ui.separator();
         ui.label(
             "Left drag: brush · G T S P: grab, twist, scale, pinch · F: resize brush · \
-             Shift+click: pin · Middle / Alt+left: orbit · Shift+middle: pan · Wheel: zoom · \
-             Home: frame",
+             Shift+F: strength · Shift+X/Y/Z: mirror · Ctrl+drag: mask (Shift: erase) · \
+             Alt+M: clear mask · Ctrl+I: invert mask · Shift+click: pin · Middle / Alt+left: \
+             orbit · Shift+middle: pan · Wheel: zoom · Home: frame",
         );
     }
 }

@@ -2,6 +2,7 @@
 //! the brush's profile.
 
 use crate::document::field::{BrushKind, Integrator, Tool};
+use crate::document::symmetry::{MirrorCenter, Symmetry};
 use crate::render::backdrop::Backdrop;
 use egui_plot::{Line, Plot, PlotPoints};
 use kelvinlets::{BrushShape, Falloff, Material};
@@ -27,6 +28,30 @@ pub struct BrushSettings {
     pub kind: BrushKind,
     /// Integrate the drag as a flow (RK4) rather than one closed-form step.
     pub integrated: bool,
+    /// Mirror strokes (and mask dabs) across these axes.
+    pub symmetry: Symmetry,
+    /// Scales the brush's load: for the grab, the fraction of the pointer's motion that the
+    /// grabbed point follows.
+    pub strength: f32,
+    /// Pen pressure (where the platform reports it) scales the strength.
+    pub pressure: bool,
+    /// Whether the brush's size is kept in world units or in screen pixels.
+    pub radius_unit: RadiusUnit,
+    /// ε in screen pixels, for [`RadiusUnit::Screen`].
+    pub radius_px: f32,
+    /// Move only the connected parts under the brush (set on loading a file: on where the file
+    /// has several parts).
+    pub connected_only: bool,
+}
+
+/// What the brush's size follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum RadiusUnit {
+    /// ε is a length on the mesh: zooming in makes the ring larger on screen.
+    #[default]
+    World,
+    /// ε is a number of pixels: the ring keeps its size on screen and ε follows the zoom.
+    Screen,
 }
 
 impl Default for BrushSettings {
@@ -40,6 +65,12 @@ impl Default for BrushSettings {
             log_plot: false,
             kind: BrushKind::Grab,
             integrated: true,
+            symmetry: Symmetry::default(),
+            strength: 1.0,
+            pressure: true,
+            radius_unit: RadiusUnit::World,
+            radius_px: 60.0,
+            connected_only: false,
         }
     }
 }
@@ -80,6 +111,8 @@ impl BrushSettings {
         let mut tool =
             Tool::grab(self.shape(diagonal)).with_smooth_affine(self.locality.clamp(0.0, 2.0));
         tool.kind = self.kind;
+        tool.symmetry = self.symmetry;
+        tool.connected_only = self.connected_only;
         tool.integrator = if self.integrated {
             Integrator::Rk4
         } else {
@@ -147,16 +180,62 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
              ν = 0.5, their volume). Off: the paper's single closed-form step from the \
              stroke's start.",
         );
-    let mut eps_world = settings.eps(diagonal);
-    let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
-    let (lo, hi) = (diagonal * lo, diagonal * hi);
-    ui.add(
-        egui::Slider::new(&mut eps_world, lo..=hi)
-            .logarithmic(true)
-            .custom_formatter(|v, _| four_significant_digits(v))
-            .text("scale ε"),
-    );
-    settings.eps_fraction = eps_world / diagonal.max(1e-9);
+    ui.horizontal(|ui| {
+        ui.add(egui::Slider::new(&mut settings.strength, 0.0..=1.0).text("strength"))
+            .on_hover_text(
+                "Shift+F: set it with the pointer. Scales the brush: a grab's picked point \
+                 follows this fraction of the pointer's motion; a twist turns, a scale \
+                 inflates and a pinch strains by this fraction.",
+            );
+        ui.checkbox(&mut settings.pressure, "pen").on_hover_text(
+            "Pen pressure scales the strength where the pen or touch screen reports a force; \
+             with a mouse nothing changes.",
+        );
+    });
+    ui.horizontal(|ui| {
+        match settings.radius_unit {
+            RadiusUnit::World => {
+                let mut eps_world = settings.eps(diagonal);
+                let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
+                let (lo, hi) = (diagonal * lo, diagonal * hi);
+                ui.add(
+                    egui::Slider::new(&mut eps_world, lo..=hi)
+                        .logarithmic(true)
+                        .custom_formatter(|v, _| four_significant_digits(v))
+                        .text("scale ε"),
+                );
+                settings.eps_fraction = eps_world / diagonal.max(1e-9);
+            }
+            RadiusUnit::Screen => {
+                ui.add(
+                    egui::Slider::new(&mut settings.radius_px, 4.0..=400.0)
+                        .logarithmic(true)
+                        .integer()
+                        .suffix(" px")
+                        .text("scale ε"),
+                )
+                .on_hover_text(format!(
+                    "ε is now {} in world units, where the pointer is",
+                    four_significant_digits(settings.eps(diagonal))
+                ));
+            }
+        }
+        let mut screen = settings.radius_unit == RadiusUnit::Screen;
+        if ui
+            .toggle_value(&mut screen, "px")
+            .on_hover_text(
+                "Radius in screen pixels: the ring keeps its size on screen and ε follows the \
+                 zoom. Off: ε is a length on the mesh, and zooming in makes the ring larger.",
+            )
+            .changed()
+        {
+            settings.radius_unit = if screen {
+                RadiusUnit::Screen
+            } else {
+                RadiusUnit::World
+            };
+        }
+    });
     ui.add(egui::Slider::new(&mut settings.nu, 0.0..=0.5).text("Poisson ν"));
     let affine = settings.kind.is_affine();
     ui.add_enabled_ui(!settings.triscale && !affine, |ui| {
@@ -177,6 +256,13 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
     } else {
         ui.label("sharpness: smooth to cusped; locality: Kelvinlet, Laplacian, bi-Laplacian");
     }
+    symmetry_ui(ui, settings);
+    ui.checkbox(&mut settings.connected_only, "connected parts only")
+        .on_hover_text(
+            "Move only the part of the mesh under the brush: a wheel beside the body, or the \
+             far side of a thin part that is not joined to this one, stays where it is. On \
+             by default for files with several parts.",
+        );
     ui.separator();
     ui.label("Presets");
     ui.horizontal_wrapped(|ui| {
@@ -207,6 +293,45 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
     });
     profile_plot_ui(ui, settings, diagonal);
     *settings != before
+}
+
+/// The mirror toggles and where the planes pass.
+fn symmetry_ui(ui: &mut egui::Ui, settings: &mut BrushSettings) {
+    ui.horizontal(|ui| {
+        ui.label("mirror");
+        for (k, name) in ["X", "Y", "Z"].iter().enumerate() {
+            let on = settings.symmetry.axes[k];
+            if ui
+                .add(egui::Button::selectable(on, *name))
+                .on_hover_text(format!(
+                    "Shift+{name}: mirror strokes and mask across the plane {} = 0 of the \
+                     sculpted part's own frame; vertices on the plane stay on it exactly",
+                    name.to_lowercase()
+                ))
+                .clicked()
+            {
+                settings.symmetry.axes[k] = !on;
+            }
+        }
+        ui.separator();
+        ui.add_enabled_ui(settings.symmetry.is_on(), |ui| {
+            ui.selectable_value(
+                &mut settings.symmetry.center,
+                MirrorCenter::Origin,
+                "origin",
+            )
+            .on_hover_text("the planes pass through the sculpted part's local origin (exact)");
+            ui.selectable_value(
+                &mut settings.symmetry.center,
+                MirrorCenter::BoundingBox,
+                "box centre",
+            )
+            .on_hover_text(
+                "the planes pass through the centre of its loaded bounding box (exact where \
+                 each coordinate's mirror image is a float, as it is about 0)",
+            );
+        });
+    });
 }
 
 fn profile_plot_ui(ui: &mut egui::Ui, settings: &BrushSettings, diagonal: f64) {

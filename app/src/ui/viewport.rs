@@ -1,7 +1,7 @@
 //! The 3D view: camera gestures, the brush (hover ring, grab, F-key resize), and handing the
 //! changed mesh data to the renderer.
 
-use super::brush_panel::{BrushSettings, four_significant_digits};
+use super::brush_panel::{BrushSettings, RadiusUnit, four_significant_digits};
 use super::camera::OrbitCamera;
 use crate::document::field::{BrushKind, Load};
 use crate::document::session::{Pick, Session, StrokeEnd};
@@ -35,6 +35,12 @@ enum Gesture {
         anchor: Vec3,
         plane_normal: Vec3,
         knob: Knob,
+    },
+    /// Painting the mask (Ctrl+drag), or erasing it (Ctrl+Shift+drag): the last dab's centre.
+    Mask {
+        erase: bool,
+        last: Option<Vec3>,
+        instance: usize,
     },
     Orbit,
     Pan,
@@ -85,14 +91,21 @@ pub struct Pin {
 const PIN_PICK_PX: f32 = 10.0;
 
 /// F pressed: the ring's screen radius follows the pointer's distance from `anchor`, a point
-/// placed so that the radius starts where it was.
+/// placed so that the radius starts where it was. Shift+F: the strength does, from 0 at the
+/// anchor to 1 at [`STRENGTH_PX`] from it.
 struct Resize {
     center: Vec3,
     normal: Vec3,
     anchor: Pos2,
     start_px: f32,
     start_fraction: f64,
+    start_radius_px: f32,
+    /// `Some(strength at the start)` when Shift+F sets the strength.
+    strength: Option<f32>,
 }
+
+/// Shift+F: the pointer this far from the anchor is full strength.
+const STRENGTH_PX: f32 = 200.0;
 
 /// What changed in the mesh since the last upload.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,6 +179,10 @@ pub struct Viewport {
     /// The last frame's scale and brush-range diagonal, for [`Self::render_early`].
     pixels_per_point: f32,
     diagonal: f64,
+    /// The pen's latest force in [0, 1] during this stroke, where the platform reports one.
+    pressure: Option<f32>,
+    /// The masks changed: upload the mask shading.
+    pub mask_changed: bool,
 }
 
 impl Default for Viewport {
@@ -196,6 +213,8 @@ impl Default for Viewport {
             rendered_early: false,
             pixels_per_point: 1.0,
             diagonal: 1.0,
+            pressure: None,
+            mask_changed: false,
         }
     }
 }
@@ -318,6 +337,43 @@ fn kind_key(kind: BrushKind) -> egui::Key {
         BrushKind::Scale => egui::Key::S,
         BrushKind::Pinch => egui::Key::P,
     }
+}
+
+/// What the status bar says when the mirrors change: which, and how many vertices have no
+/// partner in the part under the pointer (or the first).
+pub fn symmetry_notice(
+    session: &mut Session,
+    settings: &BrushSettings,
+    hover: Option<Pick>,
+) -> String {
+    let symmetry = settings.symmetry;
+    if !symmetry.is_on() {
+        return "mirror: off".into();
+    }
+    let instance = hover.map_or(0, |h| h.instance);
+    match session.unpaired(&symmetry, instance) {
+        Some(0) | None => format!(
+            "mirror: {} (every vertex has its mirror partner)",
+            symmetry.label()
+        ),
+        Some(n) => format!(
+            "mirror: {}; {n} vertices found no mirror partner within {} of the mesh's size: \
+             they follow the mirrored field without the exactness guarantee",
+            symmetry.label(),
+            crate::document::symmetry::PAIRING_TOLERANCE
+        ),
+    }
+}
+
+/// The pen's force in this frame's events, where the platform reports one (winit passes a
+/// pen's or touch screen's pressure as a touch force).
+fn pen_force(ctx: &egui::Context) -> Option<f32> {
+    ctx.input(|i| {
+        i.events.iter().rev().find_map(|e| match e {
+            egui::Event::Touch { force: Some(f), .. } if f.is_finite() => Some(f.clamp(0.0, 1.0)),
+            _ => None,
+        })
+    })
 }
 
 /// Below this fraction of the drag for the vertex that moved most, a stroke gets a hint.
@@ -511,6 +567,7 @@ impl Viewport {
         let aspect = rect.width() / rect.height().max(1.0);
         let ndc = |p: Pos2| ndc_in(rect, p);
         let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+        self.follow_screen_radius(settings, diagonal, aspect, rect);
         if self.resize.is_some() {
             self.resize_input(ui, settings);
         } else {
@@ -541,7 +598,7 @@ impl Viewport {
         // hover pick for the brush cursor
         if self.resize.is_none() {
             self.hover = match (response.hover_pos(), session.as_deref(), &self.gesture) {
-                (Some(p), Some(s), Gesture::None | Gesture::Grab { .. }) => {
+                (Some(p), Some(s), Gesture::None | Gesture::Grab { .. } | Gesture::Mask { .. }) => {
                     let ray = self.camera.ray(ndc(p), aspect);
                     s.pick(ray.origin, ray.direction)
                 }
@@ -556,23 +613,64 @@ impl Viewport {
         callback.pre_rendered = std::mem::take(&mut self.rendered_early);
         ui.painter()
             .add(egui_wgpu::Callback::new_paint_callback(rect, callback));
-        self.rings_ui(ui, settings, diagonal, aspect, rect);
+        let images = match (self.hover, session.as_deref()) {
+            (Some(pick), Some(s)) if settings.symmetry.is_on() => s
+                .mirrors(&settings.symmetry, pick.instance)
+                .iter()
+                .map(|m| (m.apply(pick.hit.point), m.linear * pick.hit.normal))
+                .collect(),
+            _ => Vec::new(),
+        };
+        self.rings_ui(ui, settings, diagonal, aspect, rect, &images);
         self.pins_ui(ui, aspect, rect);
-        self.brush_keys(ui, &response, settings);
+        self.brush_keys(ui, &response, settings, session);
+    }
+
+    /// With the radius in screen pixels, ε follows the zoom: the ring keeps its size on
+    /// screen where the pointer is (a stroke keeps the ε it started with).
+    fn follow_screen_radius(
+        &self,
+        settings: &mut BrushSettings,
+        diagonal: f64,
+        aspect: f32,
+        rect: Rect,
+    ) {
+        if settings.radius_unit != RadiusUnit::Screen || self.is_grabbing() {
+            return;
+        }
+        let Some(pick) = self.hover else { return };
+        let p = pick.hit.point;
+        // pixels per world unit at the pointer's depth, across the view
+        let across = self.camera.up().cross(self.camera.backward());
+        let step = (diagonal as f32 * 1e-3).max(f32::MIN_POSITIVE);
+        let (Some(a), Some(b)) = (
+            self.to_screen(p, aspect, rect),
+            self.to_screen(p + across * step, aspect, rect),
+        ) else {
+            return;
+        };
+        let px_per_unit = a.distance(b) / step;
+        if px_per_unit > 0.0 && px_per_unit.is_finite() {
+            let eps = (settings.radius_px / px_per_unit) as f64;
+            let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
+            settings.eps_fraction = (eps / diagonal.max(1e-9)).clamp(lo, hi);
+        }
     }
 
     /// G, T, S, P pick the brush (Blender's letters for grab, and the initials of the
-    /// others); Esc clears the pins.
+    /// others); Shift+X, Shift+Y, Shift+Z toggle the mirrors; Alt+M clears the mask and Ctrl+I
+    /// inverts it (Blender's keys); Esc clears the pins.
     fn brush_keys(
         &mut self,
         ui: &egui::Ui,
         response: &egui::Response,
         settings: &mut BrushSettings,
+        session: Option<&mut Session>,
     ) {
         if !response.hovered() || ui.ctx().egui_wants_keyboard_input() || self.resize.is_some() {
             return;
         }
-        ui.input_mut(|i| {
+        let (clear, invert, mirrored) = ui.input_mut(|i| {
             for kind in BrushKind::ALL {
                 if i.consume_key(egui::Modifiers::NONE, kind_key(kind)) {
                     settings.kind = kind;
@@ -581,7 +679,29 @@ impl Viewport {
             if !self.pins.is_empty() && i.consume_key(egui::Modifiers::NONE, egui::Key::Escape) {
                 self.pins.clear();
             }
+            let mut mirrored = false;
+            for (k, key) in [egui::Key::X, egui::Key::Y, egui::Key::Z]
+                .into_iter()
+                .enumerate()
+            {
+                if i.consume_key(egui::Modifiers::SHIFT, key) {
+                    settings.symmetry.axes[k] = !settings.symmetry.axes[k];
+                    mirrored = true;
+                }
+            }
+            (
+                i.consume_key(egui::Modifiers::ALT, egui::Key::M),
+                i.consume_key(egui::Modifiers::COMMAND, egui::Key::I),
+                mirrored,
+            )
         });
+        let Some(session) = session else { return };
+        if clear && session.clear_mask() || invert && session.invert_mask() {
+            self.mask_changed = true;
+        }
+        if mirrored {
+            self.notice = Some(symmetry_notice(session, settings, self.hover));
+        }
     }
 
     /// The pins: a dot with a ring, where a drag moves them all.
@@ -622,10 +742,31 @@ impl Viewport {
         if response.drag_started() {
             let primary = response.dragged_by(PointerButton::Primary);
             let middle = response.dragged_by(PointerButton::Middle);
+            self.pressure = None;
+            let press = response
+                .ctx
+                .input(|i| i.pointer.press_origin())
+                .or(response.interact_pointer_pos());
+            let mask_pick = (primary && modifiers.command)
+                .then(|| press.map(|at| self.camera.ray(ndc(at), aspect)))
+                .flatten()
+                .and_then(|r| session.pick(r.origin, r.direction));
             self.gesture = if middle && modifiers.shift {
                 Gesture::Pan
             } else if middle || (primary && modifiers.alt) {
                 Gesture::Orbit
+            } else if primary && modifiers.command {
+                match mask_pick {
+                    Some(pick) => {
+                        session.begin_mask_stroke();
+                        Gesture::Mask {
+                            erase: modifiers.shift,
+                            last: None,
+                            instance: pick.instance,
+                        }
+                    }
+                    None => Gesture::Orbit,
+                }
             } else if primary {
                 // the press position, not where the drag was recognised
                 let origin = response
@@ -683,10 +824,50 @@ impl Viewport {
                 });
             }
         }
+        if let Some(force) = pen_force(&response.ctx) {
+            self.pressure = Some(force);
+        }
+        if (response.dragged() || response.drag_started())
+            && let Gesture::Mask {
+                erase,
+                last,
+                instance,
+            } = &mut self.gesture
+            && let Some(p) = response.interact_pointer_pos()
+        {
+            let ray = self.camera.ray(ndc(p), aspect);
+            if let Some(pick) = session.pick(ray.origin, ray.direction) {
+                let radius = settings.eps(diagonal) as f32;
+                let to = pick.hit.point;
+                // dabs a quarter of the radius apart along the way, so a fast stroke is
+                // painted as a slow one
+                let from = last.unwrap_or(to);
+                let pieces = ((to - from).length() / (radius * 0.25))
+                    .ceil()
+                    .clamp(1.0, 256.0);
+                let mirrors = session.mirrors(&settings.symmetry, *instance);
+                let mut centers = Vec::new();
+                for k in 1..=pieces as usize {
+                    let c = from + (to - from) * (k as f32 / pieces);
+                    centers.push(c);
+                    centers.extend(mirrors.iter().map(|m| m.apply(c)));
+                }
+                if session.mask_dab(&centers, Some(*instance), radius, *erase) {
+                    self.mask_changed = true;
+                }
+                *last = Some(to);
+            }
+        }
         if response.dragged() {
             let delta = response.drag_delta();
             let eps = settings.eps(diagonal) as f32;
             let kind = settings.kind;
+            let pressure = if settings.pressure {
+                self.pressure.unwrap_or(1.0)
+            } else {
+                1.0
+            };
+            let strength = settings.strength.clamp(0.0, 1.0) * pressure;
             match &mut self.gesture {
                 Gesture::Orbit => self.camera.orbit(Vec2::new(delta.x, delta.y) * 0.008),
                 Gesture::Pan => self.camera.pan(
@@ -714,13 +895,17 @@ impl Viewport {
                         });
                         let angle = centre.map(|c| knob.turn(p - c));
                         let up = self.camera.up();
-                        self.deferred_drag = brush_load(kind, drag, angle, plane_normal, up, eps);
+                        self.deferred_drag = brush_load(kind, drag, angle, plane_normal, up, eps)
+                            .map(|l| l.scaled(strength));
                     }
                 }
-                Gesture::None => {}
+                Gesture::Mask { .. } | Gesture::None => {}
             }
         }
         if response.drag_stopped() {
+            if matches!(self.gesture, Gesture::Mask { .. }) {
+                session.end_mask_stroke();
+            }
             if self.is_grabbing() {
                 // the release frame's own motion first, or the stroke would end short of it
                 if let Some(d) = self.deferred_drag.take() {
@@ -735,7 +920,10 @@ impl Viewport {
                             pin.point = p;
                         }
                     }
-                    self.notice = small_brush_hint(end, settings.eps(diagonal));
+                    let unpaired = end.unpaired.filter(|&n| n > 0);
+                    self.notice = small_brush_hint(end, settings.eps(diagonal)).or_else(|| {
+                        unpaired.map(|_| symmetry_notice(session, settings, self.hover))
+                    });
                 }
             }
             self.gesture = Gesture::None;
@@ -751,16 +939,28 @@ impl Viewport {
         aspect: f32,
         rect: Rect,
     ) {
-        let pressed = response.hovered()
-            && !self.is_grabbing()
-            && !ui.ctx().egui_wants_keyboard_input()
-            && ui.input_mut(|i| i.consume_key(egui::Modifiers::NONE, egui::Key::F));
+        let (pressed, strength) =
+            if response.hovered() && !self.is_grabbing() && !ui.ctx().egui_wants_keyboard_input() {
+                ui.input_mut(|i| {
+                    if i.consume_key(egui::Modifiers::SHIFT, egui::Key::F) {
+                        (true, true)
+                    } else {
+                        (i.consume_key(egui::Modifiers::NONE, egui::Key::F), false)
+                    }
+                })
+            } else {
+                (false, false)
+            };
         if !pressed {
             return;
         }
         let (Some(pick), Some(pointer)) = (self.hover, response.hover_pos()) else {
             // the rings lie on the surface: resizing needs a point of it to draw them at
-            self.notice = Some("F resizes the brush where the pointer is on the mesh".into());
+            self.notice = Some(if strength {
+                "Shift+F sets the strength where the pointer is on the mesh".into()
+            } else {
+                "F resizes the brush where the pointer is on the mesh".into()
+            });
             return;
         };
         let eps = settings.eps(diagonal) as f32;
@@ -771,12 +971,19 @@ impl Viewport {
             return;
         };
         let start_px = c.distance(edge).max(2.0);
+        let s = settings.strength.clamp(0.0, 1.0);
         self.resize = Some(Resize {
             center,
             normal: pick.hit.normal,
-            anchor: pointer - egui::vec2(start_px, 0.0),
+            anchor: if strength {
+                pointer - egui::vec2(s * STRENGTH_PX, 0.0)
+            } else {
+                pointer - egui::vec2(start_px, 0.0)
+            },
             start_px,
             start_fraction: settings.eps_fraction,
+            start_radius_px: settings.radius_px,
+            strength: strength.then_some(s),
         });
     }
 
@@ -791,13 +998,22 @@ impl Viewport {
             (confirm, cancel, i.pointer.latest_pos())
         });
         if let Some(p) = pointer {
-            let px = p.distance(resize.anchor).max(1.0);
-            let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
-            settings.eps_fraction =
-                (resize.start_fraction * f64::from(px / resize.start_px)).clamp(lo, hi);
+            let px = p.distance(resize.anchor);
+            if resize.strength.is_some() {
+                settings.strength = (px / STRENGTH_PX).clamp(0.0, 1.0);
+            } else {
+                let ratio = px.max(1.0) / resize.start_px;
+                let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
+                settings.eps_fraction = (resize.start_fraction * f64::from(ratio)).clamp(lo, hi);
+                settings.radius_px = (resize.start_radius_px * ratio).clamp(4.0, 400.0);
+            }
         }
         if cancel {
             settings.eps_fraction = resize.start_fraction;
+            settings.radius_px = resize.start_radius_px;
+            if let Some(s) = resize.strength {
+                settings.strength = s;
+            }
         }
         if confirm || cancel {
             self.resize = None;
@@ -821,6 +1037,7 @@ impl Viewport {
         diagonal: f64,
         aspect: f32,
         rect: Rect,
+        images: &[(Vec3, Vec3)],
     ) {
         let (center, normal) = match (&self.resize, self.hover) {
             (Some(r), _) => (r.center, r.normal),
@@ -832,13 +1049,56 @@ impl Viewport {
             .tool(diagonal)
             .influence_radius(FOLD_TOLERANCE)
             .unwrap_or(shape.eps()) as f32;
+        let painter = ui.painter().with_clip_rect(rect);
+        let orange = |alpha: u8| Color32::from_rgba_unmultiplied(255, 170, 60, alpha);
+        let blue = |alpha: u8| Color32::from_rgba_unmultiplied(120, 190, 255, alpha);
+        let rings = std::iter::once((center, normal, orange(255), orange(90)))
+            .chain(images.iter().map(|&(c, n)| (c, n, blue(220), blue(80))));
+        for (center, normal, inner, outer) in rings {
+            self.ring_pair_ui(
+                &painter,
+                center,
+                normal,
+                [(shape.eps() as f32, inner), (reach, outer)],
+                aspect,
+                rect,
+            );
+        }
+        if let Some(resize) = &self.resize
+            && let Some(p) = ui.input(|i| i.pointer.latest_pos())
+        {
+            let what = if resize.strength.is_some() {
+                painter.line_segment(
+                    [resize.anchor, p],
+                    LineStroke::new(1.0, Color32::from_rgb(255, 200, 120)),
+                );
+                format!("strength = {:.2}", settings.strength)
+            } else {
+                format!("ε = {:.4}", shape.eps())
+            };
+            painter.text(
+                p + egui::vec2(14.0, -14.0),
+                egui::Align2::LEFT_BOTTOM,
+                format!("{what}  (click or Enter: keep · Esc: cancel)"),
+                egui::FontId::proportional(14.0),
+                Color32::from_rgb(255, 200, 120),
+            );
+        }
+    }
+
+    /// Two rings on the surface's tangent plane at `center`.
+    fn ring_pair_ui(
+        &self,
+        painter: &egui::Painter,
+        center: Vec3,
+        normal: Vec3,
+        rings: [(f32, Color32); 2],
+        aspect: f32,
+        rect: Rect,
+    ) {
         let u = normal.any_orthonormal_vector();
         let v = normal.cross(u);
-        let painter = ui.painter().with_clip_rect(rect);
-        for (radius, color) in [
-            (shape.eps() as f32, Color32::from_rgb(255, 170, 60)),
-            (reach, Color32::from_rgba_unmultiplied(255, 170, 60, 90)),
-        ] {
+        for (radius, color) in rings {
             // a ring larger than the view can pass behind the eye: draw each run of points in
             // front of it on its own, rather than a chord across the view between the runs
             let mut run: Vec<Pos2> = Vec::new();
@@ -857,20 +1117,6 @@ impl Viewport {
             if run.len() > 1 {
                 painter.add(egui::Shape::line(run, LineStroke::new(1.5, color)));
             }
-        }
-        if self.resize.is_some()
-            && let Some(p) = ui.input(|i| i.pointer.latest_pos())
-        {
-            painter.text(
-                p + egui::vec2(14.0, -14.0),
-                egui::Align2::LEFT_BOTTOM,
-                format!(
-                    "ε = {:.4}  (click or Enter: keep · Esc: cancel)",
-                    shape.eps()
-                ),
-                egui::FontId::proportional(14.0),
-                Color32::from_rgb(255, 200, 120),
-            );
         }
     }
 
@@ -1090,6 +1336,7 @@ mod tests {
             largest_move_fraction: f,
             changed_runs: Vec::new(),
             carried: Vec::new(),
+            unpaired: None,
         };
         let hint = small_brush_hint(end(Some(0.031)), 0.158_2).expect("a hint");
         assert!(

@@ -4,6 +4,7 @@
 use egui::{Key, Modifiers, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
+use glam::Vec3;
 use kelvin_sculpt::ui::app::SculptApp;
 use kelvin_sculpt::ui::brush_panel::BrushSettings;
 
@@ -598,4 +599,123 @@ fn brush_keys_a_twist_knob_and_pins() {
         harness.state().viewport.pins.is_empty(),
         "Esc clears the pins"
     );
+}
+
+/// Shift+X mirrors the brush (the status bar says so, and a drag on one side moves both), a
+/// Ctrl+drag paints a mask that moves nothing and undoes as a step, Ctrl+I inverts it, Alt+M
+/// clears it, and Shift+F sets the strength with the pointer (Esc puts it back).
+#[test]
+fn mirror_keys_mask_painting_and_strength() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let centre = over_the_mesh(harness.state());
+    harness.hover_at(centre);
+    harness.run();
+    harness.key_press_modifiers(Modifiers::SHIFT, Key::X);
+    harness.run();
+    assert_eq!(harness.state().settings.symmetry.axes, [true, false, false]);
+    let said = harness.state().message().unwrap_or_default().to_string();
+    assert!(said.starts_with("mirror: X"), "{said}");
+
+    // a grab off the middle moves the mesh on both sides of its plane x = 0
+    let world = |h: &Harness<'_, SculptApp>| {
+        h.state()
+            .session()
+            .expect("a mesh")
+            .document
+            .geometry
+            .world_positions
+            .clone()
+    };
+    let before = world(&harness);
+    let at = centre + egui::vec2(-25.0, 0.0);
+    drag(&mut harness, at, at + egui::vec2(0.0, -40.0));
+    let after = world(&harness);
+    let moved: Vec<Vec3> = before
+        .iter()
+        .zip(&after)
+        .filter(|(a, b)| a.distance(**b) > 1e-3)
+        .map(|(a, _)| *a)
+        .collect();
+    let (left, right) = (
+        moved.iter().filter(|p| p.x < -0.05).count(),
+        moved.iter().filter(|p| p.x > 0.05).count(),
+    );
+    assert!(
+        left > 50 && right > 50,
+        "moved {left} on one side, {right} on the other"
+    );
+    harness.hover_at(centre);
+    harness.run();
+    harness.key_press_modifiers(Modifiers::SHIFT, Key::X);
+    harness.run();
+    assert!(!harness.state().settings.symmetry.is_on());
+
+    // Ctrl+drag paints the mask and moves nothing
+    let has_mask = |h: &Harness<'_, SculptApp>| h.state().session().expect("a mesh").has_mask();
+    let before = world(&harness);
+    let from = centre + egui::vec2(20.0, 10.0);
+    harness.hover_at(from);
+    harness.run();
+    // Ctrl held through the drag, as a keyboard holds it
+    harness.event(egui::Event::ModifiersChanged(Modifiers::COMMAND));
+    harness.event(egui::Event::PointerButton {
+        pos: from,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: Modifiers::COMMAND,
+    });
+    for k in 1..=6 {
+        let p = from + egui::vec2(6.0 * k as f32, 0.0);
+        harness.event(egui::Event::PointerMoved(p));
+        harness.step();
+    }
+    let to = from + egui::vec2(36.0, 0.0);
+    harness.event(egui::Event::PointerButton {
+        pos: to,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: Modifiers::COMMAND,
+    });
+    harness.event(egui::Event::ModifiersChanged(Modifiers::NONE));
+    harness.run();
+    assert!(has_mask(&harness), "the drag painted a mask");
+    assert_eq!(world(&harness), before, "a mask stroke moves nothing");
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    harness.run();
+    assert!(!has_mask(&harness), "undone as one step");
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Y);
+    harness.run();
+    assert!(has_mask(&harness), "redone");
+    harness.hover_at(centre);
+    harness.run();
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::I);
+    harness.run();
+    let session = harness.state().session().expect("a mesh");
+    let fully = session.document.geometry.sets[0]
+        .mask
+        .iter()
+        .filter(|&&m| m == 1.0)
+        .count();
+    assert!(
+        fully > session.document.geometry.sets[0].mask.len() / 2,
+        "inverted"
+    );
+    harness.key_press_modifiers(Modifiers::ALT, Key::M);
+    harness.run();
+    assert!(!has_mask(&harness), "cleared");
+
+    // Shift+F: the strength follows the pointer's distance; Esc restores it
+    // (resizing repaints every frame, so step rather than run)
+    harness.key_press_modifiers(Modifiers::SHIFT, Key::F);
+    harness.run_steps(2);
+    harness.hover_at(centre + egui::vec2(-100.0, 0.0));
+    harness.run_steps(2);
+    let s = harness.state().settings.strength;
+    assert!((s - 0.5).abs() < 0.02, "strength {s}");
+    harness.key_press(Key::Escape);
+    harness.run_steps(2);
+    assert_eq!(harness.state().settings.strength, 1.0);
 }
