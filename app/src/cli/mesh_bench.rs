@@ -4,8 +4,10 @@
 
 use crate::document::Document;
 use crate::document::bvh::Bvh;
+use crate::document::field::{Integrator, Tool};
 use crate::document::history::History;
 use crate::document::stroke::{CULL_TOLERANCE, Stroke};
+use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry};
 use crate::render::MeshUpload;
 use crate::render::facing::drop_back_faces;
 use crate::render::order::TriangleOrder;
@@ -211,6 +213,54 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
             bvh.refit(&g.world_positions, &g.world_triangles);
         }));
     }
+    // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
+    let mut variants: Vec<(&str, f64, f64)> = Vec::new();
+    for variant in ["plain", "mirrored X Y Z", "masked (half)"] {
+        let mut tool = Tool::grab(shape.clone());
+        tool.integrator = Integrator::Linear;
+        let mut cache = PairingCache::default();
+        if variant == "mirrored X Y Z" {
+            tool.symmetry = Symmetry {
+                axes: [true; 3],
+                center: MirrorCenter::Origin,
+            };
+            // the pairing is found once per mesh, not per stroke: out of the timing
+            let flips =
+                crate::document::symmetry::flips_for(&tool.symmetry, &[&g.sets[0].original]);
+            for s in 0..g.sets.len() {
+                cache.get(s, &g.sets[s].original, &flips);
+            }
+        }
+        for set in &mut g.sets {
+            set.mask = if variant == "masked (half)" {
+                set.positions
+                    .iter()
+                    .map(|p| f32::from(p.x < center.x) * 0.75)
+                    .collect()
+            } else {
+                Vec::new()
+            };
+        }
+        let (mut up, mut end) = (Vec::new(), Vec::new());
+        for s in 0..3 {
+            let mut stroke =
+                Stroke::start_with(g, tool.clone(), vec![grab], None, Vec::new(), &mut cache)?;
+            for k in 1..=6 {
+                let d = Vec3::new(0.0, 0.01 * k as f32, 0.005 * s as f32) * size;
+                let mut r = Ok(());
+                up.push(time_ms(|| r = stroke.update(g, d)));
+                r?;
+            }
+            end.push(time_ms(|| {
+                history.push(stroke.finish(g).0);
+                bvh.refit(&g.world_positions, &g.world_triangles);
+            }));
+        }
+        variants.push((variant, median(up), median(end)));
+    }
+    for set in &mut g.sets {
+        set.mask.clear();
+    }
     let ext = path
         .extension()
         .map_or_else(|| "glb".into(), |e| e.to_string_lossy().into_owned());
@@ -243,6 +293,21 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         ("export", median(export)),
     ] {
         writeln!(out, "{name:<32} {v:>10.3}")?;
+    }
+    let (_, plain_update, plain_end) = variants[0];
+    for &(name, update, end) in &variants[1..] {
+        writeln!(
+            out,
+            "{:<32} {update:>10.3}   ({:.2}x the plain stroke's {plain_update:.3})",
+            format!("update, {name}"),
+            update / plain_update
+        )?;
+        writeln!(
+            out,
+            "{:<32} {end:>10.3}   ({:.2}x the plain stroke's {plain_end:.3})",
+            format!("end, {name}"),
+            end / plain_end
+        )?;
     }
     Ok(())
 }

@@ -322,6 +322,48 @@ pub fn displace_linear(
     }
 }
 
+/// [`displace_linear`] for an interactive preview: each brush is evaluated only at the points
+/// within `radius` of its centre, beyond which it moves a point by less than the preview's
+/// tolerance (so brushes far apart, such as mirror images, cost one brush each, not all of
+/// them at every point). A single brush is [`displace_linear`] itself.
+pub fn displace_linear_near(
+    tool: &Tool,
+    brushes: &[Placed],
+    rest: &[Vec3],
+    out: &mut [Vec3],
+    radius: f32,
+) -> Result<(), ParamError> {
+    if brushes.len() < 2 {
+        return displace_linear(tool, brushes, rest, out);
+    }
+    let mut total = vec![Vec3::ZERO; rest.len()];
+    for b in brushes {
+        let near = near(rest, &[b.center], radius);
+        let points: Vec<Vec3> = near.iter().map(|&i| rest[i as usize]).collect();
+        let mut moved = vec![Vec3::ZERO; points.len()];
+        one_linear(tool, b.center, b.load, &points, &mut moved)?;
+        for ((&i, m), p) in near.iter().zip(&moved).zip(&points) {
+            total[i as usize] += *m - *p;
+        }
+    }
+    out.par_iter_mut()
+        .zip(rest.par_iter().zip(&total))
+        .for_each(|(o, (r, t))| *o = *r + *t);
+    Ok(())
+}
+
+/// The points within `radius` of any of `centers`, in order.
+fn near(points: &[Vec3], centers: &[Vec3], radius: f32) -> Vec<u32> {
+    let r2 = radius * radius;
+    (0..points.len() as u32)
+        .into_par_iter()
+        .filter(|&i| {
+            let p = points[i as usize];
+            centers.iter().any(|c| (p - *c).length_squared() <= r2)
+        })
+        .collect()
+}
+
 fn one_linear(
     tool: &Tool,
     center: Vec3,
@@ -408,8 +450,45 @@ pub fn flow(tool: &Tool, segments: &[Segment], points: &mut [Vec3]) -> Result<()
                 .with_substeps(n)?
                 .deform_par(&rest, points)
         }
-        _ => superposed_flow(tool, &segments, n, points),
+        _ => superposed_flow_on(tool, &segments, n, points, None),
     }
+}
+
+/// [`flow`] for an interactive preview: in a flow of several brushes, each moves only the
+/// points within `radius` of where its centre goes during the segment (see
+/// [`displace_linear_near`]). A single brush is [`flow`] itself.
+pub fn flow_near(
+    tool: &Tool,
+    segments: &[Segment],
+    points: &mut [Vec3],
+    radius: f32,
+) -> Result<(), ParamError> {
+    let segments: Vec<Segment> = segments
+        .iter()
+        .copied()
+        .filter(|s| s.from != s.to)
+        .collect();
+    if segments.len() < 2 {
+        return flow(tool, &segments, points);
+    }
+    let n = substeps(tool, &segments);
+    // a grab's centre sweeps from c + a to c + b: points near any of a few stops along it
+    let reach: Vec<Vec<u32>> = segments
+        .iter()
+        .map(|s| {
+            let stops: Vec<Vec3> = match (s.from, s.to) {
+                (Load::Grab(a), Load::Grab(b)) => {
+                    let pieces = ((b - a).length() / (radius * 0.25)).ceil().clamp(1.0, 64.0);
+                    (0..=pieces as usize)
+                        .map(|k| s.center + a + (b - a) * (k as f32 / pieces))
+                        .collect()
+                }
+                _ => vec![s.center],
+            };
+            near(points, &stops, radius)
+        })
+        .collect();
+    superposed_flow_on(tool, &segments, n, points, Some(&reach))
 }
 
 fn matrix_of(load: Load) -> Mat3 {
@@ -440,30 +519,47 @@ fn stage_brush(s: &Segment, t: f32, n: usize) -> Stage {
 }
 
 /// Classical RK4 on the sum of the brushes' velocities: each stage evaluates every brush's
-/// closed form for one sub-step's load at the stage's points.
-fn superposed_flow(
+/// closed form for one sub-step's load at the stage's points (at `reach[b]`'s points only,
+/// where given).
+fn superposed_flow_on(
     tool: &Tool,
     segments: &[Segment],
     n: usize,
     points: &mut [Vec3],
+    reach: Option<&[Vec<u32>]>,
 ) -> Result<(), ParamError> {
     let len = points.len();
     let mut stage = vec![Vec3::ZERO; len];
     let mut moved = vec![Vec3::ZERO; len];
     let mut k = vec![Vec3::ZERO; len];
     let mut sum = vec![Vec3::ZERO; len];
+    let mut gathered: Vec<Vec3> = Vec::new();
     // k(x, t) = Σ_b u_b(x; t), written into `k`
-    let velocity =
+    let mut velocity =
         |x: &[Vec3], t: f32, k: &mut [Vec3], moved: &mut [Vec3]| -> Result<(), ParamError> {
             k.fill(Vec3::ZERO);
-            for s in segments {
-                match stage_brush(s, t, n) {
-                    Stage::Grab { center, d } => one_linear(tool, center, Load::Grab(d), x, moved)?,
-                    Stage::Affine { center, m } => affine_linear(tool, center, m, x, moved)?,
+            for (b, s) in segments.iter().enumerate() {
+                let brush = |at: &[Vec3], out: &mut [Vec3]| match stage_brush(s, t, n) {
+                    Stage::Grab { center, d } => one_linear(tool, center, Load::Grab(d), at, out),
+                    Stage::Affine { center, m } => affine_linear(tool, center, m, at, out),
+                };
+                match reach.map(|r| r[b].as_slice()) {
+                    None => {
+                        brush(x, moved)?;
+                        k.par_iter_mut()
+                            .zip(moved.par_iter().zip(x))
+                            .for_each(|(k, (m, x))| *k += *m - *x);
+                    }
+                    Some(idx) => {
+                        gathered.clear();
+                        gathered.extend(idx.iter().map(|&i| x[i as usize]));
+                        let out = &mut moved[..idx.len()];
+                        brush(&gathered, out)?;
+                        for ((&i, m), p) in idx.iter().zip(out.iter()).zip(&gathered) {
+                            k[i as usize] += *m - *p;
+                        }
+                    }
                 }
-                k.par_iter_mut()
-                    .zip(moved.par_iter().zip(x))
-                    .for_each(|(k, (m, x))| *k += *m - *x);
             }
             Ok(())
         };

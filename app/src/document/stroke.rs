@@ -570,11 +570,12 @@ impl Stroke {
             Integrator::Linear => {
                 let placed = self.placed(loads);
                 for s in &mut self.sets {
-                    field::displace_linear(
+                    field::displace_linear_near(
                         &self.tool,
                         &placed,
                         &s.start_world,
                         &mut s.moved_world,
+                        self.radius,
                     )?;
                     if let Some(w) = &s.weights {
                         take_share(&s.start_world, &mut s.moved_world, w);
@@ -589,7 +590,7 @@ impl Stroke {
                 let segments = self.segments(&last, loads);
                 for s in &mut self.sets {
                     let from = s.weights.as_ref().map(|_| s.moved_world.clone());
-                    field::flow(&self.tool, &segments, &mut s.moved_world)?;
+                    field::flow_near(&self.tool, &segments, &mut s.moved_world, self.radius)?;
                     if let (Some(w), Some(from)) = (&s.weights, from) {
                         take_share(&from, &mut s.moved_world, w);
                     }

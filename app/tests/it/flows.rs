@@ -259,3 +259,59 @@ fn pins_move_together_and_are_carried() {
         );
     }
 }
+
+/// The preview's per-brush cut: two grabs (and a flow of them) evaluated only near each
+/// brush differ from the uncut field by less than the preview's tolerance per brush left
+/// out, and the points near one brush only get exactly that brush's closed form.
+#[test]
+fn the_preview_cuts_each_brush_at_its_own_radius() {
+    let doc = spot();
+    let rest = doc.geometry.world_positions.clone();
+    let eps = 0.03;
+    let t = tool_of(eps, 2.0, Integrator::Linear);
+    let radius = t.influence_radius(CULL_TOLERANCE).unwrap() as f32;
+    let d = Vec3::new(0.005, 0.01, -0.008);
+    let by_x = |a: &&Vec3, b: &&Vec3| a.x.total_cmp(&b.x);
+    let brushes = [
+        Placed {
+            center: *rest.iter().min_by(by_x).unwrap(),
+            load: Load::Grab(d),
+        },
+        Placed {
+            center: *rest.iter().max_by(by_x).unwrap(),
+            load: Load::Grab(-d),
+        },
+    ];
+    let apart = brushes[0].center.distance(brushes[1].center);
+    assert!(apart > 2.0 * radius, "{apart} vs 2 × {radius}");
+    let mut full = vec![Vec3::ZERO; rest.len()];
+    let mut cut = vec![Vec3::ZERO; rest.len()];
+    field::displace_linear(&t, &brushes, &rest, &mut full).unwrap();
+    field::displace_linear_near(&t, &brushes, &rest, &mut cut, radius).unwrap();
+    let worst = full
+        .iter()
+        .zip(&cut)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f32::max);
+    assert!(worst <= 2e-4 * d.length(), "{worst} vs {}", d.length());
+    assert!(worst > 0.0, "the cut leaves the far field out");
+    let segments: Vec<Segment> = brushes
+        .iter()
+        .map(|b| Segment {
+            center: b.center,
+            from: Load::Grab(Vec3::ZERO),
+            to: b.load,
+        })
+        .collect();
+    let mut full = rest.clone();
+    let mut cut = rest.clone();
+    let t = tool_of(eps, 2.0, Integrator::Rk4);
+    field::flow(&t, &segments, &mut full).unwrap();
+    field::flow_near(&t, &segments, &mut cut, radius).unwrap();
+    let worst = full
+        .iter()
+        .zip(&cut)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f32::max);
+    assert!(worst <= 2e-4 * d.length(), "flow: {worst}");
+}
