@@ -68,7 +68,11 @@ pub fn spot() -> Result<Document, LoadError> {
             tc + 1
         );
     }
-    Document::from_bytes(path, Format::Obj, text.into_bytes(), &mut |_| {})
+    let mut doc = Document::from_bytes(path, Format::Obj, text.into_bytes(), &mut |_| {})?;
+    // its digest is of the generated text: a build that subdivides differently makes a
+    // different Spot, and a recovery file of the old one is refused rather than misapplied
+    doc.origin.builtin = true;
+    Ok(doc)
 }
 
 /// Each triangle's corner texture coordinates (0, 0 where a corner has none).

@@ -4,6 +4,7 @@
 //! them (glTF/GLB losslessly from a glTF source; OBJ line for line from an OBJ source; the
 //! other way round, new files: [`gltf::fresh`], [`obj_fresh`]).
 
+pub mod autosave;
 pub mod builtin;
 pub mod bvh;
 pub mod companions;
@@ -21,6 +22,7 @@ pub mod obj_fresh;
 pub mod obj_lines;
 pub mod paths;
 pub mod read;
+pub mod recovery;
 pub mod save;
 pub mod session;
 pub mod stroke;
@@ -107,6 +109,18 @@ pub struct Document {
     pub geometry: Geometry,
     /// The file's own data.
     pub source: Source,
+    /// What it was read from, to recognise it again (a crash recovery file applies only to
+    /// the same bytes it was sculpted from).
+    pub origin: Origin,
+}
+
+/// Where a document's bytes came from and a digest of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Origin {
+    /// The built-in Spot (generated, no file), rather than the file at the document's path.
+    pub builtin: bool,
+    /// The bytes the document was parsed from.
+    pub digest: recovery::Digest,
 }
 
 impl Document {
@@ -147,6 +161,8 @@ impl Document {
         bytes: Vec<u8>,
         progress: &mut dyn FnMut(f32),
     ) -> Result<Document, LoadError> {
+        // hashed before the parsers take the bytes (a few ms per 10 MB)
+        let bytes_digest = recovery::Digest::of(&bytes);
         let (geometry, source, format) = match format {
             Format::Obj => {
                 let (g, s) = obj::parse(path, bytes)?;
@@ -164,6 +180,10 @@ impl Document {
         };
         progress(1.0);
         Ok(Document {
+            origin: Origin {
+                builtin: false,
+                digest: bytes_digest,
+            },
             path: path.to_path_buf(),
             format,
             geometry,

@@ -193,4 +193,11 @@ impl Session {
     pub fn mark_saved(&mut self) {
         self.saved_state = self.history.state_id();
     }
+
+    /// Marks the current state as not saved anywhere, though history is empty: a document
+    /// that opens with edits its file does not have (a recovered sculpt).
+    pub fn mark_unsaved(&mut self) {
+        // history ids count up from 1 and never reach this one
+        self.saved_state = u64::MAX;
+    }
 }
