@@ -22,6 +22,9 @@ pub struct Cli {
     pub command: Option<Command>,
     /// A mesh to open in the window (.obj, .gltf, .glb); without one, the built-in Spot.
     pub file: Option<std::path::PathBuf>,
+    /// Open the most recent autosaved sculpt that was never exported, without asking.
+    #[arg(long, conflicts_with = "file")]
+    pub recover: bool,
 }
 
 /// The subcommands.
@@ -54,9 +57,13 @@ pub fn main() -> ExitCode {
     {
         args.note_order(m);
     }
+    if cli.recover && cli.command.is_some() {
+        eprintln!("error: --recover opens the window; it does not go with a subcommand");
+        return ExitCode::from(EXIT_BAD_ARGUMENTS);
+    }
     let mut stdout = std::io::stdout().lock();
     let result = match cli.command {
-        None => crate::ui::app::run(cli.file),
+        None => window(cli.file, cli.recover),
         Some(command) => match command {
             Command::Profile(args) => profile::run(&args, &mut stdout),
             Command::Bench(args) => bench::run(&args, &mut stdout),
@@ -77,6 +84,31 @@ pub fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// Opens the window, with autosave and the start-up recovery question (or, with `recover`,
+/// the newest recovery at once).
+fn window(file: Option<std::path::PathBuf>, recover: bool) -> anyhow::Result<()> {
+    use crate::document::autosave::Config;
+    use crate::ui::recovery_prompt::{Recovery, Start};
+    let (config, warning) = Config::from_env();
+    if let Some(w) = &warning {
+        eprintln!("warning: {w}");
+    }
+    let start = if recover { Start::Newest } else { Start::Ask };
+    let dir = config.dir.clone();
+    let mut recovery = Recovery::start(config, start);
+    if recover && !recovery.is_loading() {
+        let where_ = dir.map_or_else(
+            || "there is no data folder (HOME is not set)".to_string(),
+            |d| format!("no recovery file in {}", d.display()),
+        );
+        anyhow::bail!("nothing to recover: {where_}");
+    }
+    if let Some(w) = warning {
+        recovery.warn(w);
+    }
+    crate::ui::app::run(file, recovery)
 }
 
 /// Whether `err` comes from writing to a pipe whose reader has closed it.

@@ -3,6 +3,7 @@
 
 use super::brush_panel::{BrushSettings, brush_panel_ui};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
+use super::recovery_prompt::{Outcome, Recovery};
 use super::retained_panel::RetainedPanel;
 use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
 use crate::document::session::Session;
@@ -15,8 +16,9 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-/// Opens the window on `file`, or on the built-in mesh.
-pub fn run(file: Option<PathBuf>) -> anyhow::Result<()> {
+/// Opens the window on `file`, or on the built-in mesh, with autosave and crash recovery as
+/// `recovery` says.
+pub fn run(file: Option<PathBuf>, recovery: Recovery) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1280.0, 800.0])
@@ -30,7 +32,7 @@ pub fn run(file: Option<PathBuf>) -> anyhow::Result<()> {
     eframe::run_native(
         "Kelvin Sculpt",
         options,
-        Box::new(move |cc| Ok(Box::new(SculptApp::new(cc, file)))),
+        Box::new(move |cc| Ok(Box::new(SculptApp::with_recovery(cc, file, recovery)))),
     )
     .map_err(|e| anyhow::anyhow!("could not open the window: {e}"))
 }
@@ -97,6 +99,8 @@ pub struct SculptApp {
     drag_job: Option<DragJob>,
     /// The side panel's pixels, kept while it does not change.
     pub retained_panel: RetainedPanel,
+    /// Autosave, and the start-up question about unsaved work.
+    pub recovery: Recovery,
 }
 
 /// A drag update on its thread: the session it holds, and the brush's verdict with the seconds
@@ -108,8 +112,19 @@ struct DragJob {
 }
 
 impl SculptApp {
-    /// Sets up GPU resources and starts loading `file` (or the built-in mesh).
+    /// Sets up GPU resources and starts loading `file` (or the built-in mesh), without
+    /// autosave or recovery (tests; the user's window is [`Self::with_recovery`]'s).
     pub fn new(cc: &eframe::CreationContext<'_>, file: Option<PathBuf>) -> Self {
+        Self::with_recovery(cc, file, Recovery::off())
+    }
+
+    /// [`Self::new`] with autosave and recovery; while a recovery loads, the built-in mesh is
+    /// not made.
+    pub fn with_recovery(
+        cc: &eframe::CreationContext<'_>,
+        file: Option<PathBuf>,
+        recovery: Recovery,
+    ) -> Self {
         if let Some(rs) = &cc.wgpu_render_state {
             ViewportResources::install(rs);
             BackdropResources::install(rs);
@@ -120,12 +135,14 @@ impl SculptApp {
             .and_then(|s| eframe::get_value(s, "brush"))
             .unwrap_or_default();
         let mut app = Self::headless(settings);
+        app.recovery = recovery;
         app.viewport.options = cc
             .storage
             .and_then(|s| eframe::get_value::<ViewOptions>(s, "view"))
             .unwrap_or_default();
         match file {
             Some(path) => app.open(path),
+            None if app.recovery.is_loading() => {}
             None => match builtin::spot() {
                 Ok(doc) => app.set_session(Session::new(doc)),
                 Err(e) => app.error(e.to_string()),
@@ -155,6 +172,7 @@ impl SculptApp {
             diagonal: 1.0,
             drag_job: None,
             retained_panel: RetainedPanel::default(),
+            recovery: Recovery::off(),
         }
     }
 
@@ -198,6 +216,7 @@ impl SculptApp {
             self.diagonal = f64::from((hi - lo).length()).max(1e-9);
         }
         self.viewport.new_mesh(&session);
+        self.recovery.autosave.watch(&session);
         self.session = Some(session);
         self.last_export = None;
         self.frame_times.clear();
@@ -251,11 +270,15 @@ impl SculptApp {
             .export(&path, overwrite, &options)
             .map_err(|e| e.to_string())?;
         session.mark_saved();
+        let kept = self.recovery.autosave.discard(session);
         self.message = Some(exported_message(
             &path,
             options.morph_target.as_deref(),
             &warnings,
         ));
+        if let Some(e) = kept {
+            self.error(e);
+        }
         self.last_export = Some(path);
         self.export_options = options;
         Ok(())
@@ -430,15 +453,40 @@ impl SculptApp {
                 }
             },
             Some(Request::Replace(session)) => {
+                // the open mesh's edits are given up: nothing of them to recover
+                self.discard_recovery();
                 let name = session.document.path.display().to_string();
                 self.set_session(*session);
                 self.info(format!("opened {name}"));
             }
             Some(Request::Quit) => {
+                self.discard_recovery();
                 self.allow_close = true;
                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             }
             Some(Request::ExportThenQuit) => self.export_as(true),
+        }
+    }
+
+    /// The open mesh's edits were given up: its recovery file goes.
+    fn discard_recovery(&mut self) {
+        if let Some(s) = &self.session
+            && let Some(e) = self.recovery.autosave.discard(s)
+        {
+            self.error(e);
+        }
+    }
+
+    /// The start-up question, a recovery's load and the autosave (see [`Recovery::frame`]).
+    fn recovery_frame(&mut self, ctx: &egui::Context) {
+        match self.recovery.frame(ctx, self.session.as_ref()) {
+            Some(Outcome::Recovered(session, text)) => {
+                self.set_session(*session);
+                self.info(text);
+            }
+            Some(Outcome::Message(text, true)) => self.error(text),
+            Some(Outcome::Message(text, false)) => self.info(text),
+            None => {}
         }
     }
 
@@ -668,6 +716,7 @@ impl eframe::App for SculptApp {
         self.dropped_files(&ctx);
         self.shortcuts(&ctx);
         self.dialogs(&ctx);
+        self.recovery_frame(&ctx);
         self.update_title(&ctx);
         // the panels' backgrounds are opaque backdrops, painted under them (see
         // render::backdrop); egui's frames only keep their margins and outline

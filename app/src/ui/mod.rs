@@ -5,5 +5,6 @@ pub mod app;
 pub mod brush_panel;
 pub mod camera;
 pub mod files;
+pub mod recovery_prompt;
 pub mod retained_panel;
 pub mod viewport;

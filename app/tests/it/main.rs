@@ -12,6 +12,7 @@ mod fuzz_corpus;
 mod hostile;
 mod json_exact;
 mod panel;
+mod recovery;
 mod snapshots;
 mod strokes;
 mod synthetic;
