@@ -208,3 +208,22 @@ fn a_stroke_is_autosaved_and_the_export_removes_the_file() {
     assert!(out.exists());
     assert!(!target.exists(), "exported: nothing left to recover");
 }
+
+#[test]
+fn enter_on_discard_after_tab_discards() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = temp_dir("recover-tab");
+    let (file, _) = spot_recovery(&dir);
+    let mut harness = harness(&dir, None);
+    harness.key_press(Key::Tab);
+    harness.run();
+    harness.key_press(Key::Enter);
+    harness.run_steps(3);
+    assert!(!file.exists(), "Enter takes the button that has the focus");
+    assert_eq!(
+        harness.state().message(),
+        Some("discarded the unsaved sculpt of spot.obj")
+    );
+}

@@ -3,8 +3,8 @@
 //! window, so that the test can SIGKILL a process that sculpts and autosaves on a machine with
 //! no display. A test fixture, not a user tool (this package is not published).
 //!
-//! - `autosave-probe sculpt OUT`: opens the built-in Spot, sculpts three strokes, writes the
-//!   positions to OUT, then ticks the autosave every 10 ms (as the window does every frame)
+//! - `autosave-probe sculpt OUT [MESH]`: opens MESH (without one, the built-in Spot), sculpts
+//!   three strokes, writes the positions to OUT, then ticks the autosave every 10 ms (as the window does every frame)
 //!   until it is killed (or a minute passes: then it fails, so no orphan lingers).
 //! - `autosave-probe recover OUT`: recovers the newest recovery file, as
 //!   `kelvin-sculpt --recover` does, and writes its positions to OUT.
@@ -24,9 +24,9 @@ use std::time::{Duration, Instant};
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     let result = match (args.get(1).map(String::as_str), args.get(2)) {
-        (Some("sculpt"), Some(out)) => sculpt(Path::new(out)),
+        (Some("sculpt"), Some(out)) => sculpt(Path::new(out), args.get(3).map(Path::new)),
         (Some("recover"), Some(out)) => recover(Path::new(out)),
-        _ => Err("usage: autosave-probe sculpt|recover OUT".into()),
+        _ => Err("usage: autosave-probe sculpt OUT [MESH] | recover OUT".into()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -37,12 +37,16 @@ fn main() -> ExitCode {
     }
 }
 
-fn sculpt(out: &Path) -> Result<(), String> {
+fn sculpt(out: &Path, mesh: Option<&Path>) -> Result<(), String> {
     let (config, warning) = Config::from_env();
     if let Some(w) = warning {
         return Err(w);
     }
-    let mut session = Session::new(builtin::spot().map_err(|e| e.to_string())?);
+    let doc = match mesh {
+        Some(path) => Document::open(path, &mut |_| {}),
+        None => builtin::spot(),
+    };
+    let mut session = Session::new(doc.map_err(|e| e.to_string())?);
     let mut autosave = Autosave::new(config);
     autosave.watch(&session);
     let falloff = Falloff::Sharp {
