@@ -13,6 +13,7 @@ mod hostile;
 mod json_exact;
 mod masks;
 mod panel;
+mod recovery;
 mod snapshots;
 mod strokes;
 mod symmetry;
