@@ -3,6 +3,7 @@
 
 use super::morton;
 use super::subdivide::{CornerUvs, Seams, loop_step_uv, sqrt3_step_uv};
+use super::texture::{self, Appearance, Sampler, SurfaceTexture, UvTransform};
 use super::{Document, Format, LoadError, Source};
 use std::collections::HashMap;
 use std::fmt::Write;
@@ -10,6 +11,9 @@ use std::path::Path;
 
 /// Spot's quad tessellation as shipped (2,930 vertices).
 const SPOT: &[u8] = include_bytes!("../../../assets/fixtures/spot/spot_quadrangulated.obj");
+
+/// Spot's texture as shipped (public domain, as the mesh).
+const SPOT_TEXTURE: &[u8] = include_bytes!("../../../assets/fixtures/spot/spot_texture.png");
 
 /// The name the default document carries (its title, and the default export name).
 pub const NAME: &str = "spot.obj";
@@ -68,7 +72,32 @@ pub fn spot() -> Result<Document, LoadError> {
             tc + 1
         );
     }
-    Document::from_bytes(path, Format::Obj, text.into_bytes(), &mut |_| {})
+    let mut doc = Document::from_bytes(path, Format::Obj, text.into_bytes(), &mut |_| {})?;
+    doc.appearance = std::sync::Arc::new(spot_appearance(&doc));
+    Ok(doc)
+}
+
+/// Spot's texture on her one surface, with her `vt` corners.
+fn spot_appearance(doc: &Document) -> Appearance {
+    let mut out = Appearance::default();
+    match texture::decode("spot_texture.png", SPOT_TEXTURE) {
+        Ok(image) => out.images.push(std::sync::Arc::new(image)),
+        Err(why) => out.warnings.push(why),
+    }
+    out.surfaces = (0..doc.geometry.surfaces.len())
+        .map(|_| {
+            (!out.images.is_empty()).then_some(SurfaceTexture {
+                image: 0,
+                texcoord: 0,
+                transform: UvTransform::default(),
+                sampler: Sampler::default(),
+            })
+        })
+        .collect();
+    if let Source::Obj(src) = &doc.source {
+        src.fill_corners(&doc.geometry, &mut out);
+    }
+    out
 }
 
 /// Each triangle's corner texture coordinates (0, 0 where a corner has none).
@@ -88,4 +117,41 @@ fn corner_uvs(doc: &Document, num_triangles: usize) -> CornerUvs {
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    /// Spot's texture is drawn; her UV seams give some vertices a copy each.
+    #[test]
+    fn spot_has_her_texture_and_seam_copies() {
+        let doc = super::spot().expect("the built-in mesh builds");
+        let a = &doc.appearance;
+        assert!(a.warnings.is_empty(), "{:?}", a.warnings);
+        assert!(a.is_textured());
+        assert_eq!(a.images[0].size, [1024, 1024]);
+        let g = &doc.geometry;
+        assert!(a.corners.iter().all(Option::is_some));
+        let uvs = crate::document::texture::world_uvs(
+            g.world_positions.len(),
+            &g.world_triangles,
+            &a.corners,
+        );
+        // the seams are a small part of the mesh
+        assert!(!uvs.copies.is_empty());
+        assert!(
+            uvs.copies.len() < g.world_positions.len() / 20,
+            "{}",
+            uvs.copies.len()
+        );
+        // every corner's GPU vertex carries the corner's coordinate
+        let seams: std::collections::HashMap<[u32; 3], [(u32, u32); 3]> =
+            uvs.remapped.iter().map(|c| (c.map(|x| x.0), *c)).collect();
+        for (t, corners) in g.world_triangles.iter().zip(&a.corners) {
+            let corners = corners.expect("textured");
+            for k in 0..3 {
+                let gpu = seams.get(t).map_or(t[k], |c| c[k].1);
+                assert_eq!(uvs.uvs[gpu as usize], corners[k]);
+            }
+        }
+    }
 }

@@ -25,6 +25,7 @@ pub mod save;
 pub mod session;
 pub mod stroke;
 pub mod subdivide;
+pub mod texture;
 
 pub use error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 pub use geometry::{Geometry, Instance, Surface, VertexSet};
@@ -107,6 +108,8 @@ pub struct Document {
     pub geometry: Geometry,
     /// The file's own data.
     pub source: Source,
+    /// The base-colour textures the viewport draws, and what could not be loaded of them.
+    pub appearance: std::sync::Arc<texture::Appearance>,
 }
 
 impl Document {
@@ -136,6 +139,8 @@ impl Document {
         if let Source::Obj(src) = &doc.source {
             let folder = path.parent().unwrap_or(Path::new("."));
             obj::apply_material_libraries(&mut doc.geometry, src, folder);
+            let appearance = src.appearance(&doc.geometry, folder, &doc.file_name());
+            doc.appearance = std::sync::Arc::new(appearance);
         }
         Ok(doc)
     }
@@ -162,13 +167,32 @@ impl Document {
                 (g, Source::Gltf(Box::new(s)), format)
             }
         };
+        let file = Self::name_of(path);
+        let appearance = match &source {
+            Source::Gltf(src) => src.appearance(&geometry, &file),
+            // an OBJ's libraries are files beside it: read in `open`
+            Source::Obj(_) => texture::Appearance::default(),
+        };
         progress(1.0);
         Ok(Document {
             path: path.to_path_buf(),
             format,
             geometry,
             source,
+            appearance: std::sync::Arc::new(appearance),
         })
+    }
+
+    fn name_of(path: &Path) -> String {
+        path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    }
+
+    /// The file's name (without its folder), for messages.
+    pub fn file_name(&self) -> String {
+        Self::name_of(&self.path)
     }
 
     /// Writes the document to `out` in the format its extension names, with copies of the

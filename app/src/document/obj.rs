@@ -21,6 +21,7 @@ use super::geometry::{Geometry, Instance, Surface, VertexSet};
 use super::mtl;
 use super::obj_lines::{self, fields, joined, number, shown};
 use super::save::{Transaction, folder_of};
+use super::texture::{Appearance, ImageCache, Sampler, SurfaceTexture, UvTransform, decode_file};
 use glam::{Mat4, Vec3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -358,6 +359,93 @@ pub fn apply_material_libraries(
         }
     }
     missing
+}
+
+/// Per surface, the file its material's `map_Kd` names (resolved against its library's
+/// folder, itself relative to `folder`), from the file's `mtllib` libraries; the last
+/// `map_Kd` of a material wins. Libraries that cannot be read name none.
+fn diffuse_maps(source: &ObjSource, folder: &Path, num_surfaces: usize) -> Vec<Option<PathBuf>> {
+    let mut maps = vec![None; num_surfaces];
+    for lib in source.material_library_paths() {
+        let lib = folder.join(lib);
+        let Ok(bytes) = super::read::read_file(&lib) else {
+            continue;
+        };
+        let lib_dir = folder_of(&lib).to_path_buf();
+        let mut current: Option<usize> = None;
+        for line in obj_lines::lines(&bytes) {
+            let mut fields = fields(line.body);
+            match fields.next() {
+                Some(b"newmtl") => {
+                    let name = joined(fields);
+                    current = source.material_names.iter().position(|n| *n == name);
+                }
+                Some(k) if k.eq_ignore_ascii_case(b"map_Kd") => {
+                    let text = String::from_utf8_lossy(line.body);
+                    let args = text.trim_start();
+                    let args = &args[args.len().min(6)..];
+                    if let (Some(i), Some(name)) = (current, mtl::file_name(args))
+                        && let Some(slot) = maps.get_mut(i)
+                    {
+                        *slot = Some(lib_dir.join(name));
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    maps
+}
+
+impl ObjSource {
+    /// The surfaces' `map_Kd` textures (read from `folder`'s libraries; `file` names the OBJ
+    /// in warnings) and each triangle's `vt` corners, v flipped to glTF's orientation. A
+    /// triangle with a corner without `vt` is drawn in its colour.
+    pub fn appearance(&self, geometry: &Geometry, folder: &Path, file: &str) -> Appearance {
+        let maps = diffuse_maps(self, folder, geometry.surfaces.len());
+        let mut out = Appearance::default();
+        let mut cache: ImageCache<PathBuf> = ImageCache::default();
+        out.surfaces = maps
+            .iter()
+            .map(|map| {
+                let path = map.as_ref()?;
+                let name = format!("{} (map_Kd of {file})", path.display());
+                let image = cache.get(&mut out, path.clone(), || decode_file(&name, path))?;
+                Some(SurfaceTexture {
+                    image,
+                    texcoord: 0,
+                    transform: UvTransform::default(),
+                    sampler: Sampler::default(),
+                })
+            })
+            .collect();
+        self.fill_corners(geometry, &mut out);
+        out
+    }
+
+    /// [`Appearance::corners`] of the triangles whose surface has a texture in `out`.
+    pub fn fill_corners(&self, geometry: &Geometry, out: &mut Appearance) {
+        let textured = |t: usize| {
+            geometry
+                .triangle_surface
+                .get(t)
+                .is_some_and(|&s| out.texture_of(s as usize).is_some())
+        };
+        out.corners = (0..geometry.world_triangles.len())
+            .map(|t| {
+                if !textured(t) {
+                    return None;
+                }
+                let c = self.corner_texcoords.get(t)?;
+                let mut uv = [[0.0; 2]; 3];
+                for (slot, vt) in uv.iter_mut().zip(c) {
+                    let [u, v] = *self.texcoords.get((*vt)? as usize)?;
+                    *slot = [u, 1.0 - v];
+                }
+                Some(uv)
+            })
+            .collect();
+    }
 }
 
 /// An `mtllib` line with the library names in `renamed` replaced, the rest of the line
@@ -726,5 +814,42 @@ mod tests {
                 shown(text)
             );
         }
+    }
+
+    /// `map_Kd` with options, resolved against its library's folder; `vt` v flipped; a
+    /// material whose texture is missing keeps its `Kd` and the warning names the file.
+    #[test]
+    fn map_kd_textures_load_beside_their_library_and_a_missing_one_warns() {
+        let dir = std::env::temp_dir().join(format!("ks-obj-map-kd-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("lib/tex")).unwrap();
+        let png = super::super::texture::tests::png(1, 1, &[10, 20, 30, 255]);
+        std::fs::write(dir.join("lib/tex/wood.png"), png).unwrap();
+        std::fs::write(
+            dir.join("lib/m.mtl"),
+            "newmtl wood\nKd 1 1 1\nmap_Kd -s 1 1 1 tex/wood.png\n\
+             newmtl gone\nKd 0.5 0 0\nmap_Kd tex/gone.png\n",
+        )
+        .unwrap();
+        let obj = "mtllib lib/m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n\
+                   vt 0 0\nvt 1 0\nvt 0 1\nvt 1 0.25\n\
+                   usemtl wood\nf 1/1 2/2 3/3\nusemtl gone\nf 2/2 4/4 3/3\n";
+        std::fs::write(dir.join("two.obj"), obj).unwrap();
+        let doc = super::super::Document::open(&dir.join("two.obj"), &mut |_| {}).unwrap();
+        let a = &doc.appearance;
+        assert_eq!(a.images.len(), 1);
+        assert_eq!(a.images[0].rgba, [10, 20, 30, 255]);
+        assert!(a.surfaces[0].is_some());
+        assert_eq!(a.surfaces[1], None);
+        assert_eq!(a.corners[0], Some([[0.0, 1.0], [1.0, 1.0], [0.0, 0.0]]));
+        assert_eq!(a.corners[1], None, "its surface has no texture");
+        assert_eq!(a.warnings.len(), 1, "{:?}", a.warnings);
+        let w = &a.warnings[0];
+        assert!(
+            w.contains("gone.png (map_Kd of two.obj): cannot read"),
+            "{w}"
+        );
+        assert_eq!(doc.geometry.surfaces[1].base_color, [0.5, 0.0, 0.0, 1.0]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -67,6 +67,23 @@ fn exported_message(
     }
 }
 
+/// The status line after a load: what of the file could not be shown (textures drawn in
+/// their colour instead), the first warning in the line and all of them on hover.
+fn opened_message(name: &str, warnings: &[String]) -> Message {
+    let mut text = format!("opened {name}");
+    if let Some(first) = warnings.first() {
+        text += &format!("; warning: {first}");
+        if warnings.len() > 1 {
+            text += &format!(" (and {} more)", warnings.len() - 1);
+        }
+    }
+    Message {
+        text,
+        error: false,
+        detail: (!warnings.is_empty()).then(|| warnings.join("\n")),
+    }
+}
+
 /// The application state.
 pub struct SculptApp {
     session: Option<Session>,
@@ -220,8 +237,9 @@ impl SculptApp {
                 if self.session.as_ref().is_some_and(Session::is_modified) {
                     self.dialog = Some(Dialog::Replace(Box::new(session)));
                 } else {
+                    let warnings = session.document.appearance.warnings.clone();
                     self.set_session(session);
-                    self.info(format!("opened {name}"));
+                    self.message = Some(opened_message(&name, &warnings));
                 }
             }
             Err(failure) => {
@@ -431,8 +449,9 @@ impl SculptApp {
             },
             Some(Request::Replace(session)) => {
                 let name = session.document.path.display().to_string();
+                let warnings = session.document.appearance.warnings.clone();
                 self.set_session(*session);
-                self.info(format!("opened {name}"));
+                self.message = Some(opened_message(&name, &warnings));
             }
             Some(Request::Quit) => {
                 self.allow_close = true;

@@ -15,6 +15,7 @@ pub mod fresh;
 pub mod morph;
 mod nodes;
 pub mod test_util;
+mod textures;
 
 use super::ExportOptions;
 use super::companions::{Companions, Referrer};
@@ -69,6 +70,8 @@ pub struct GltfSource {
     tangent_links: Vec<(usize, usize)>,
     /// The TEXCOORD_0 accessor of each instance's primitive, if it has one (for OBJ export).
     instance_texcoords: Vec<Option<usize>>,
+    /// The (mesh, primitive) of each instance (for its material's texture coordinates).
+    instance_primitives: Vec<(usize, usize)>,
     /// Whether the file was a GLB.
     pub was_binary: bool,
 }
@@ -204,6 +207,7 @@ pub fn load(
             normal_links: links.normal_links,
             tangent_links: links.tangent_links,
             instance_texcoords: links.instance_texcoords,
+            instance_primitives: links.instance_primitives,
             was_binary,
         },
     ))
@@ -215,6 +219,7 @@ struct Links {
     normal_links: Vec<(usize, usize)>,
     tangent_links: Vec<(usize, usize)>,
     instance_texcoords: Vec<Option<usize>>,
+    instance_primitives: Vec<(usize, usize)>,
 }
 
 /// A vertex set being gathered: POSITION accessor, positions, triangles, loaded normals.
@@ -237,6 +242,7 @@ fn build_geometry(
     let mut instances = Vec::new();
     let mut instance_material: Vec<Option<u32>> = Vec::new();
     let mut instance_texcoords: Vec<Option<usize>> = Vec::new();
+    let mut instance_primitives = Vec::new();
     for (n, world) in placed {
         let node = &nodes[n];
         let Some(m) = get_u64(node, "mesh") else {
@@ -333,6 +339,7 @@ fn build_geometry(
                     .and_then(|a| get_u64(a, "TEXCOORD_0"))
                     .map(|a| a as usize),
             );
+            instance_primitives.push((m as usize, p));
             instances.push(Instance {
                 set,
                 world_from_local: world,
@@ -372,6 +379,7 @@ fn build_geometry(
             normal_links,
             tangent_links,
             instance_texcoords,
+            instance_primitives,
         },
     ))
 }
