@@ -8,8 +8,8 @@ use crate::document::builtin;
 use crate::render::facing::{drop_back_faces, edges_on};
 use crate::render::order::TriangleOrder;
 use crate::render::{
-    MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback, ViewportResources, render_into,
-    texture_2d,
+    MaskRun, Matcap, MeshData, MeshUpload, Shading, Uniforms, UploadQueue, ViewportCallback,
+    ViewportResources, render_into, texture_2d,
 };
 use crate::ui::camera::OrbitCamera;
 use anyhow::{Context, Result, bail};
@@ -27,32 +27,58 @@ struct Case {
     wireframe: bool,
     /// Drop the back faces on the CPU, as the window does.
     drop_back_faces: bool,
+    /// Texture, material colour or matcap.
+    shading: Shading,
+    /// With a mask on every vertex (the masked pipelines).
+    masked: bool,
 }
 
-const CASES: [Case; 4] = [
-    Case {
-        name: "mesh",
-        heat_map: false,
-        wireframe: false,
-        drop_back_faces: true,
-    },
+const PLAIN: Case = Case {
+    name: "mesh",
+    heat_map: false,
+    wireframe: false,
+    drop_back_faces: true,
+    shading: Shading::Material,
+    masked: false,
+};
+
+const CASES: [Case; 8] = [
+    PLAIN,
     Case {
         name: "mesh, back faces culled by the GPU only",
-        heat_map: false,
-        wireframe: false,
         drop_back_faces: false,
+        ..PLAIN
     },
     Case {
         name: "heat map",
         heat_map: true,
-        wireframe: false,
-        drop_back_faces: true,
+        ..PLAIN
     },
     Case {
         name: "wireframe",
-        heat_map: false,
         wireframe: true,
-        drop_back_faces: true,
+        ..PLAIN
+    },
+    Case {
+        name: "textured",
+        shading: Shading::Texture,
+        ..PLAIN
+    },
+    Case {
+        name: "matcap (clay)",
+        shading: Shading::Matcap(Matcap::Clay),
+        ..PLAIN
+    },
+    Case {
+        name: "masked",
+        masked: true,
+        ..PLAIN
+    },
+    Case {
+        name: "textured, masked",
+        shading: Shading::Texture,
+        masked: true,
+        ..PLAIN
     },
 ];
 
@@ -83,7 +109,7 @@ pub fn run(frames: usize, out: &mut impl Write) -> Result<()> {
     let mut camera = OrbitCamera::default();
     camera.frame(lo, hi);
     let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
-    let data = MeshData::new(g, &order);
+    let data = MeshData::new(g, &order).textured(g, &document.appearance);
     let target = texture_2d(
         &render_state.device,
         "kelvin bench target",
@@ -132,6 +158,15 @@ pub fn run(frames: usize, out: &mut impl Write) -> Result<()> {
         let edges_drawn = if case.wireframe { edges.len() } else { 0 };
         uploads.push(MeshUpload::Triangles(triangles, draws));
         uploads.push(MeshUpload::Edges(edges));
+        uploads.push(if case.masked {
+            // a soft gradient along the mesh, so every vertex carries a value
+            let values = (0..data.positions.len())
+                .map(|v| (v % 1024) as f32 / 1023.0)
+                .collect();
+            MeshUpload::Mask(vec![MaskRun { first: 0, values }])
+        } else {
+            MeshUpload::ClearMask
+        });
         let aspect = SIZE[0] as f32 / SIZE[1] as f32;
         // the heat map's scale is arbitrary here: the mesh has not moved, the cost is the same
         let heat_scale = if case.heat_map { 0.1 } else { 0.0 };
@@ -145,6 +180,7 @@ pub fn run(frames: usize, out: &mut impl Write) -> Result<()> {
             uploads: uploads.clone(),
             size_px: SIZE,
             wireframe: case.wireframe,
+            shading: case.shading,
             pre_rendered: false,
         };
         let mut times = Vec::with_capacity(frames);

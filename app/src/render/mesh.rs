@@ -3,20 +3,49 @@
 //! edges for the wireframe, and the pipelines that draw them into the offscreen target.
 
 use super::order::Draw;
-use super::{DEPTH_FORMAT, MeshData, Uniforms, VertexRun};
+use super::{DEPTH_FORMAT, MaskRun, MeshData, Shading, Uniforms, VertexRun};
 use crate::document::morton;
+use crate::document::texture::{Filter, Sampler, WorldUvs, Wrap};
 use egui_wgpu::wgpu;
 use glam::Vec3;
+use rayon::prelude::*;
+use std::collections::HashMap;
 use std::ops::Range;
 
 /// Materials with a colour of their own; further ones reuse colours modulo this.
 pub const MAX_SURFACES: usize = 256;
+
+/// What a fill pipeline draws, beyond the plain shading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Kind {
+    Plain,
+    Heat,
+    Textured,
+    Matcap(u32),
+}
+
+/// A fill pipeline built on first use: the plain and heat-map ones unmasked are built up
+/// front, the others (textured, matcap, masked) only when a frame draws them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Key {
+    kind: Kind,
+    masked: bool,
+    culled: bool,
+}
 
 /// Pipelines and uniforms, built once.
 pub struct MeshPipelines {
     /// `[heat map][culled]`: the heat map needs the loaded positions and one more value per
     /// vertex, which the plain shading does not pay for.
     fill: [[wgpu::RenderPipeline; 2]; 2],
+    /// Every other fill pipeline, built by [`Self::prepare`].
+    extra: HashMap<Key, wgpu::RenderPipeline>,
+    shader: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    /// Group 0 and the draw's texture in group 1.
+    textured_layout: wgpu::PipelineLayout,
+    texture_layout: wgpu::BindGroupLayout,
+    target: wgpu::TextureFormat,
     wire: wgpu::RenderPipeline,
     bind_group: wgpu::BindGroup,
     uniforms: wgpu::Buffer,
@@ -37,7 +66,61 @@ pub struct GpuMesh {
     /// Edges the buffer holds room for: all of the mesh's.
     edge_capacity: usize,
     num_edge_indices: u32,
+    /// World vertices (the GPU arrays hold them, then their copies at texture seams).
     num_vertices: usize,
+    /// World vertex of each copy, ascending (see [`crate::document::texture::WorldUvs`]).
+    copies: Vec<u32>,
+    /// Texture coordinates per GPU vertex, and per surface its texture's bind group.
+    uvs: Option<wgpu::Buffer>,
+    surface_textures: Vec<Option<wgpu::BindGroup>>,
+    /// Where laid-out triangles take their corners from the copies.
+    seams: SeamRemap,
+    /// Mask per GPU vertex, once something is masked.
+    mask: Option<wgpu::Buffer>,
+}
+
+const MASK: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![4 => Float32];
+const UV: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![3 => Float32x2];
+const POSITION: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![0 => Float32x3];
+const NORMAL: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![1 => Float32x3];
+const REST: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![2 => Float32x3];
+
+fn address_mode(w: Wrap) -> wgpu::AddressMode {
+    match w {
+        Wrap::Repeat => wgpu::AddressMode::Repeat,
+        Wrap::Clamp => wgpu::AddressMode::ClampToEdge,
+        Wrap::Mirror => wgpu::AddressMode::MirrorRepeat,
+    }
+}
+
+fn filter_mode(f: Filter) -> wgpu::FilterMode {
+    match f {
+        Filter::Nearest => wgpu::FilterMode::Nearest,
+        Filter::Linear => wgpu::FilterMode::Linear,
+    }
+}
+
+/// The wgpu sampler of a glTF sampler description.
+pub fn sampler_descriptor(s: &Sampler) -> wgpu::SamplerDescriptor<'static> {
+    wgpu::SamplerDescriptor {
+        label: Some("kelvin base colour sampler"),
+        address_mode_u: address_mode(s.wrap_u),
+        address_mode_v: address_mode(s.wrap_v),
+        mag_filter: filter_mode(s.mag),
+        min_filter: filter_mode(s.min),
+        ..Default::default()
+    }
+}
+
+fn scalar_layout(
+    attributes: &'static [wgpu::VertexAttribute],
+    stride: u64,
+) -> wgpu::VertexBufferLayout<'static> {
+    wgpu::VertexBufferLayout {
+        array_stride: stride,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes,
+    }
 }
 
 fn vec3_layout(attributes: &'static [wgpu::VertexAttribute]) -> wgpu::VertexBufferLayout<'static> {
@@ -74,9 +157,6 @@ impl MeshPipelines {
             bind_group_layouts: &[Some(&bind_group_layout)],
             immediate_size: 0,
         });
-        const POSITION: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![0 => Float32x3];
-        const NORMAL: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![1 => Float32x3];
-        const REST: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![2 => Float32x3];
         // the shader encodes sRGB itself only where the target cannot
         let encode = [("ENCODE_SRGB", if target.is_srgb() { 0.0 } else { 1.0 })];
         let compilation = wgpu::PipelineCompilationOptions {
@@ -189,8 +269,40 @@ impl MeshPipelines {
                 },
             ],
         });
+        let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("kelvin base colour texture"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let textured_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("kelvin textured mesh layout"),
+            bind_group_layouts: &[Some(&bind_group_layout), Some(&texture_layout)],
+            immediate_size: 0,
+        });
         Self {
             fill,
+            extra: HashMap::new(),
+            shader,
+            layout,
+            textured_layout,
+            texture_layout,
+            target,
             wire,
             bind_group,
             uniforms,
@@ -204,7 +316,7 @@ impl MeshPipelines {
         queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(uniforms));
     }
 
-    /// Uploads a whole mesh (and its material colours).
+    /// Uploads a whole mesh (and its material colours and textures).
     pub fn upload(&self, device: &wgpu::Device, queue: &wgpu::Queue, data: &MeshData) -> GpuMesh {
         let buffer = |label: &str, bytes: &[u8], usage: wgpu::BufferUsages| {
             let buffer = device.create_buffer(&wgpu::BufferDescriptor {
@@ -225,42 +337,276 @@ impl MeshPipelines {
             slot[..4].copy_from_slice(c);
         }
         queue.write_buffer(&self.surfaces, 0, bytemuck::cast_slice(&colors));
-        GpuMesh {
+        let uvs = data.textures.as_deref().map(|t| &t.uvs);
+        let copies = uvs
+            .filter(|u| u.num_world() == data.positions.len())
+            .map_or_else(Vec::new, |u| u.copies.clone());
+        // the GPU's vertices: the world's, then the copies of some at texture seams
+        let extended = |world: &[Vec3]| -> Vec<Vec3> {
+            let mut out = world.to_vec();
+            out.extend(copies.iter().map(|&v| world[v as usize]));
+            out
+        };
+        let seams = match uvs {
+            Some(uvs) if !copies.is_empty() => SeamRemap::new(uvs),
+            _ => SeamRemap::default(),
+        };
+        let surface_textures = self.upload_textures(device, queue, data);
+        let mut mesh = GpuMesh {
             positions: buffer(
                 "kelvin positions",
-                bytemuck::cast_slice(&data.positions),
+                bytemuck::cast_slice(&extended(&data.positions)),
                 vertex,
             ),
             normals: buffer(
                 "kelvin normals",
-                bytemuck::cast_slice(&data.normals),
+                bytemuck::cast_slice(&extended(&data.normals)),
                 vertex,
             ),
             rest: buffer(
                 "kelvin loaded positions",
-                bytemuck::cast_slice(&data.rest),
+                bytemuck::cast_slice(&extended(&data.rest)),
                 vertex,
             ),
-            triangles: buffer(
-                "kelvin triangles",
-                bytemuck::cast_slice(&data.triangles),
-                index,
-            ),
+            triangles: buffer("kelvin triangles", &[], index),
             num_triangles: data.triangles.len(),
             draws: data.draws.clone(),
             edges: buffer("kelvin edges", bytemuck::cast_slice(&data.edges), index),
             edge_capacity: data.edges.len(),
             num_edge_indices: (data.edges.len() * 2) as u32,
             num_vertices: data.positions.len(),
+            uvs: uvs
+                .filter(|_| surface_textures.iter().any(Option::is_some))
+                .map(|u| {
+                    buffer(
+                        "kelvin texture coordinates",
+                        bytemuck::cast_slice(&u.uvs),
+                        vertex,
+                    )
+                }),
+            copies,
+            surface_textures,
+            seams,
+            mask: None,
+        };
+        mesh.triangles = buffer(
+            "kelvin triangles",
+            bytemuck::cast_slice(&mesh.seams.apply(&data.triangles)),
+            index,
+        );
+        if let Some(mask) = &data.mask {
+            mesh.write_mask(
+                device,
+                queue,
+                &[MaskRun {
+                    first: 0,
+                    values: mask.clone(),
+                }],
+            );
+        }
+        mesh
+    }
+
+    /// Per surface, the bind group of its texture (each image uploaded once).
+    fn upload_textures(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        data: &MeshData,
+    ) -> Vec<Option<wgpu::BindGroup>> {
+        let Some(textures) = &data.textures else {
+            return Vec::new();
+        };
+        let appearance = &textures.appearance;
+        let max = device.limits().max_texture_dimension_2d;
+        let views: Vec<Option<wgpu::TextureView>> = appearance
+            .images
+            .iter()
+            .map(|image| {
+                let [w, h] = image.size;
+                if w == 0
+                    || h == 0
+                    || w > max
+                    || h > max
+                    || image.rgba.len() != (w * h * 4) as usize
+                {
+                    return None;
+                }
+                let texture = super::texture_2d(
+                    device,
+                    "kelvin base colour",
+                    image.size,
+                    wgpu::TextureFormat::Rgba8UnormSrgb,
+                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    &[],
+                );
+                queue.write_texture(
+                    texture.as_image_copy(),
+                    &image.rgba,
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(w * 4),
+                        rows_per_image: Some(h),
+                    },
+                    texture.size(),
+                );
+                Some(texture.create_view(&wgpu::TextureViewDescriptor::default()))
+            })
+            .collect();
+        appearance
+            .surfaces
+            .iter()
+            .map(|t| {
+                let t = t.as_ref()?;
+                let view = views.get(t.image)?.as_ref()?;
+                let sampler = device.create_sampler(&sampler_descriptor(&t.sampler));
+                Some(device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("kelvin base colour texture"),
+                    layout: &self.texture_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: wgpu::BindingResource::TextureView(view),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: wgpu::BindingResource::Sampler(&sampler),
+                        },
+                    ],
+                }))
+            })
+            .collect()
+    }
+
+    /// The pipeline that draws `draw` of `mesh`.
+    fn key(mesh: &GpuMesh, draw: &Draw, heat_map: bool, shading: Shading) -> Key {
+        let kind = if heat_map {
+            Kind::Heat
+        } else {
+            match shading {
+                Shading::Texture if mesh.texture_of(draw.surface).is_some() => Kind::Textured,
+                Shading::Texture | Shading::Material => Kind::Plain,
+                Shading::Matcap(m) => Kind::Matcap(m.code()),
+            }
+        };
+        Key {
+            kind,
+            masked: mesh.mask.is_some(),
+            culled: draw.culled,
         }
     }
 
-    /// Draws `mesh` (coloured by displacement when `heat_map`), and its edges when `wireframe`.
+    fn pipeline(&self, key: Key) -> Option<&wgpu::RenderPipeline> {
+        match key {
+            Key {
+                kind: Kind::Plain,
+                masked: false,
+                culled,
+            } => Some(&self.fill[0][usize::from(culled)]),
+            Key {
+                kind: Kind::Heat,
+                masked: false,
+                culled,
+            } => Some(&self.fill[1][usize::from(culled)]),
+            _ => self.extra.get(&key),
+        }
+    }
+
+    /// Builds the pipelines that drawing `mesh` this way needs and are not built yet.
+    pub fn prepare(
+        &mut self,
+        device: &wgpu::Device,
+        mesh: &GpuMesh,
+        heat_map: bool,
+        shading: Shading,
+    ) {
+        for draw in &mesh.draws {
+            let key = Self::key(mesh, draw, heat_map, shading);
+            if self.pipeline(key).is_none() {
+                let pipeline = self.build(device, key);
+                self.extra.insert(key, pipeline);
+            }
+        }
+    }
+
+    fn build(&self, device: &wgpu::Device, key: Key) -> wgpu::RenderPipeline {
+        let (vs, fs) = match (key.kind, key.masked) {
+            (Kind::Plain, false) => ("vs_main", "fs_main"),
+            (Kind::Plain, true) => ("vs_mask", "fs_mask"),
+            (Kind::Heat, false) => ("vs_heat", "fs_heat"),
+            (Kind::Heat, true) => ("vs_heat_mask", "fs_heat_mask"),
+            (Kind::Textured, false) => ("vs_tex", "fs_tex"),
+            (Kind::Textured, true) => ("vs_tex_mask", "fs_tex_mask"),
+            (Kind::Matcap(_), false) => ("vs_main", "fs_matcap"),
+            (Kind::Matcap(_), true) => ("vs_mask", "fs_matcap_mask"),
+        };
+        let encode = if self.target.is_srgb() { 0.0 } else { 1.0 };
+        let matcap = match key.kind {
+            Kind::Matcap(m) => f64::from(m),
+            _ => 0.0,
+        };
+        let constants = [("ENCODE_SRGB", encode), ("MATCAP", matcap)];
+        let compilation = wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            ..Default::default()
+        };
+        let buffers = [
+            Some(vec3_layout(&POSITION)),
+            Some(vec3_layout(&NORMAL)),
+            (key.kind == Kind::Heat).then(|| vec3_layout(&REST)),
+            (key.kind == Kind::Textured).then(|| scalar_layout(&UV, 8)),
+            key.masked.then(|| scalar_layout(&MASK, 4)),
+        ];
+        let used = buffers
+            .iter()
+            .rposition(Option::is_some)
+            .map_or(0, |i| i + 1);
+        let layout = if key.kind == Kind::Textured {
+            &self.textured_layout
+        } else {
+            &self.layout
+        };
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("kelvin mesh fill (textured, matcap or masked)"),
+            layout: Some(layout),
+            vertex: wgpu::VertexState {
+                module: &self.shader,
+                entry_point: Some(vs),
+                compilation_options: compilation.clone(),
+                buffers: &buffers[..used],
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &self.shader,
+                entry_point: Some(fs),
+                compilation_options: compilation.clone(),
+                targets: &[Some(self.target.into())],
+            }),
+            primitive: wgpu::PrimitiveState {
+                cull_mode: key.culled.then_some(wgpu::Face::Back),
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            multiview_mask: None,
+            cache: None,
+        })
+    }
+
+    /// Draws `mesh` (coloured by displacement when `heat_map`, else as `shading` says), and
+    /// its edges when `wireframe`. A draw whose pipeline [`Self::prepare`] did not build is
+    /// drawn plain.
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         mesh: &GpuMesh,
         heat_map: bool,
+        shading: Shading,
         wireframe: bool,
     ) {
         pass.set_vertex_buffer(0, mesh.positions.slice(..));
@@ -268,11 +614,29 @@ impl MeshPipelines {
         if heat_map {
             pass.set_vertex_buffer(2, mesh.rest.slice(..));
         }
+        if let Some(uvs) = &mesh.uvs {
+            pass.set_vertex_buffer(3, uvs.slice(..));
+        }
+        if let Some(mask) = &mesh.mask {
+            pass.set_vertex_buffer(4, mask.slice(..));
+        }
         pass.set_index_buffer(mesh.triangles.slice(..), wgpu::IndexFormat::Uint32);
         for draw in &mesh.draws {
             let slot = draw.surface % MAX_SURFACES as u32;
             pass.set_bind_group(0, &self.bind_group, &[slot * self.surface_stride]);
-            pass.set_pipeline(&self.fill[usize::from(heat_map)][usize::from(draw.culled)]);
+            let key = Self::key(mesh, draw, heat_map, shading);
+            let pipeline = match self.pipeline(key) {
+                Some(p) => p,
+                None if key.masked => continue,
+                None => &self.fill[0][usize::from(draw.culled)],
+            };
+            if key.kind == Kind::Textured {
+                let Some(texture) = mesh.texture_of(draw.surface) else {
+                    continue;
+                };
+                pass.set_bind_group(1, texture, &[]);
+            }
+            pass.set_pipeline(pipeline);
             pass.draw_indexed(draw.indices.clone(), 0, 0..1);
         }
         if wireframe && mesh.num_edge_indices > 0 {
@@ -285,21 +649,80 @@ impl MeshPipelines {
 }
 
 impl GpuMesh {
-    /// Rewrites the positions and normals of the vertices in `runs` (same topology).
+    /// The bind group of `surface`'s texture, if it draws one.
+    fn texture_of(&self, surface: u32) -> Option<&wgpu::BindGroup> {
+        self.uvs.as_ref()?;
+        self.surface_textures.get(surface as usize)?.as_ref()
+    }
+
+    /// The copies (as a range of `copies`) of world vertices `first..end`.
+    fn copies_of(&self, first: u32, end: u32) -> Range<usize> {
+        self.copies.partition_point(|&v| v < first)..self.copies.partition_point(|&v| v < end)
+    }
+
+    /// Writes `values` (of world vertices from `first`) into `buffer`, `size` bytes each, and
+    /// the same values into the copies of those vertices.
+    fn write_vertex_values<T: bytemuck::Pod>(
+        &self,
+        queue: &wgpu::Queue,
+        buffer: &wgpu::Buffer,
+        first: u32,
+        values: &[T],
+    ) {
+        let size = size_of::<T>() as u64;
+        queue.write_buffer(
+            buffer,
+            u64::from(first) * size,
+            bytemuck::cast_slice(values),
+        );
+        let end = first + values.len() as u32;
+        let copies = self.copies_of(first, end);
+        if !copies.is_empty() {
+            let gathered: Vec<T> = self.copies[copies.clone()]
+                .iter()
+                .map(|&v| values[(v - first) as usize])
+                .collect();
+            let at = (self.num_vertices + copies.start) as u64 * size;
+            queue.write_buffer(buffer, at, bytemuck::cast_slice(&gathered));
+        }
+    }
+
+    /// Rewrites the positions and normals of the vertices in `runs` (same topology), and of
+    /// their copies.
     pub fn write_runs(&self, queue: &wgpu::Queue, runs: &[VertexRun]) {
         for run in runs {
             let end = run.first as usize + run.positions.len();
-            if end > self.num_vertices {
+            if end > self.num_vertices || run.normals.len() != run.positions.len() {
                 continue;
             }
-            let offset = u64::from(run.first) * 12;
-            queue.write_buffer(
-                &self.positions,
-                offset,
-                bytemuck::cast_slice(&run.positions),
-            );
-            queue.write_buffer(&self.normals, offset, bytemuck::cast_slice(&run.normals));
+            self.write_vertex_values(queue, &self.positions, run.first, &run.positions);
+            self.write_vertex_values(queue, &self.normals, run.first, &run.normals);
         }
+    }
+
+    /// Writes mask values of world vertex runs; the first makes the mesh masked (every other
+    /// vertex 0), which the draws then pay for until [`Self::clear_mask`].
+    pub fn write_mask(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, runs: &[MaskRun]) {
+        let buffer = self.mask.take().unwrap_or_else(|| {
+            // wgpu zero-initialises a new buffer
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("kelvin mask"),
+                size: ((self.num_vertices + self.copies.len()) as u64 * 4).max(16),
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        });
+        for run in runs {
+            if run.first as usize + run.values.len() <= self.num_vertices {
+                self.write_vertex_values(queue, &buffer, run.first, &run.values);
+            }
+        }
+        self.mask = Some(buffer);
+    }
+
+    /// Drops the mask: the draws are unmasked again, at no extra cost.
+    pub fn clear_mask(&mut self) {
+        self.mask = None;
     }
 
     /// Replaces the wireframe's edges by `edges`, some of the mesh's.
@@ -320,8 +743,64 @@ impl GpuMesh {
         if triangles.len() > self.num_triangles || !draws.iter().all(fits) {
             return;
         }
-        queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(triangles));
+        let triangles = self.seams.apply(triangles);
+        queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(&triangles));
         self.draws = draws.to_vec();
+    }
+}
+
+/// Triangles laid out in world vertices (by [`super::order`] and [`super::facing`], which know
+/// nothing of texture seams), put onto the GPU vertices that carry each corner's texture
+/// coordinate.
+#[derive(Debug, Clone, Default)]
+pub struct SeamRemap {
+    /// Triangles with a corner on a copy, by their sorted world vertices: (world, GPU) vertex
+    /// of each corner.
+    map: HashMap<[u32; 3], [(u32, u32); 3]>,
+    /// World vertices with copies.
+    has_copies: Vec<bool>,
+}
+
+impl SeamRemap {
+    /// The remapping of `uvs`.
+    pub fn new(uvs: &WorldUvs) -> Self {
+        let mut map = HashMap::with_capacity(uvs.remapped.len());
+        let mut has_copies = vec![false; uvs.num_world()];
+        for corners in &uvs.remapped {
+            let mut key = corners.map(|c| c.0);
+            key.sort_unstable();
+            map.entry(key).or_insert(*corners);
+            for &(w, g) in corners {
+                if w != g
+                    && let Some(flag) = has_copies.get_mut(w as usize)
+                {
+                    *flag = true;
+                }
+            }
+        }
+        Self { map, has_copies }
+    }
+
+    /// `triangles` with each corner on its GPU vertex, in the same order and winding (a
+    /// triangle flipped or reordered by the layout is found by its vertices). Borrowed as they
+    /// are where there are no seams.
+    pub fn apply<'a>(&self, triangles: &'a [[u32; 3]]) -> std::borrow::Cow<'a, [[u32; 3]]> {
+        if self.map.is_empty() {
+            return std::borrow::Cow::Borrowed(triangles);
+        }
+        let seam = |v: u32| self.has_copies.get(v as usize).copied().unwrap_or(false);
+        let one = |t: [u32; 3]| {
+            if !t.iter().any(|&v| seam(v)) {
+                return t;
+            }
+            let mut key = t;
+            key.sort_unstable();
+            let Some(corners) = self.map.get(&key) else {
+                return t;
+            };
+            t.map(|v| corners.iter().find(|c| c.0 == v).map_or(v, |c| c.1))
+        };
+        std::borrow::Cow::Owned(triangles.par_iter().map(|&t| one(t)).collect())
     }
 }
 
@@ -396,6 +875,40 @@ mod tests {
         let (order, surfaces) = group_by_surface(&positions, &tris, &[1, 0, 1, 7]);
         assert_eq!(order, [1, 2, 0, 3]);
         assert_eq!(surfaces, [(0, 0..1), (1, 1..3), (7, 3..4)]);
+    }
+
+    #[test]
+    fn laid_out_triangles_find_their_seam_copies_whatever_their_order_and_winding() {
+        // vertex 2 has a copy (GPU vertex 5) in the second triangle
+        let tris = [[0, 1, 2], [1, 3, 2], [2, 3, 4]];
+        let a = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let b = [[1.0, 0.0], [1.0, 1.0], [0.5, 1.0]];
+        let uvs = crate::document::texture::world_uvs(5, &tris, &[Some(a), Some(b), None]);
+        let seams = SeamRemap::new(&uvs);
+        // reordered, the second flipped (as order.rs flips inward components)
+        let laid_out = [[2, 3, 4], [1, 2, 3], [0, 1, 2]];
+        assert_eq!(&*seams.apply(&laid_out), [[2, 3, 4], [1, 5, 3], [0, 1, 2]]);
+        let none = SeamRemap::default();
+        assert!(matches!(
+            none.apply(&laid_out),
+            std::borrow::Cow::Borrowed(_)
+        ));
+    }
+
+    #[test]
+    fn sampler_modes_map_to_wgpu() {
+        let d = sampler_descriptor(&Sampler {
+            wrap_u: Wrap::Mirror,
+            wrap_v: Wrap::Clamp,
+            mag: Filter::Nearest,
+            min: Filter::Linear,
+        });
+        assert_eq!(d.address_mode_u, wgpu::AddressMode::MirrorRepeat);
+        assert_eq!(d.address_mode_v, wgpu::AddressMode::ClampToEdge);
+        assert_eq!(d.mag_filter, wgpu::FilterMode::Nearest);
+        assert_eq!(d.min_filter, wgpu::FilterMode::Linear);
+        let d = sampler_descriptor(&Sampler::default());
+        assert_eq!(d.address_mode_u, wgpu::AddressMode::Repeat);
     }
 
     #[test]

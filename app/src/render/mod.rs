@@ -15,11 +15,13 @@ pub mod order;
 pub mod panel_cache;
 
 use crate::document::Geometry;
+use crate::document::texture::{Appearance, WorldUvs, world_uvs};
 use egui_wgpu::wgpu;
 use glam::{Mat4, Vec3};
 use mesh::{GpuMesh, MeshPipelines};
 use offscreen::Offscreen;
 use order::{Draw, TriangleOrder};
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 use std::sync::{Arc, Mutex};
 
@@ -92,6 +94,67 @@ impl Uniforms {
     }
 }
 
+/// A built-in matcap: a light and material baked as a function of the view-space normal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Matcap {
+    /// Warm matte clay.
+    #[default]
+    Clay,
+    /// Red wax: light wrapped round, a wet highlight.
+    RedWax,
+    /// Chrome: a sky and ground reflected.
+    Chrome,
+    /// Soft white, low contrast.
+    SoftWhite,
+}
+
+impl Matcap {
+    /// Every matcap, in the menu's order.
+    pub const ALL: [Matcap; 4] = [
+        Matcap::Clay,
+        Matcap::RedWax,
+        Matcap::Chrome,
+        Matcap::SoftWhite,
+    ];
+
+    /// The name shown.
+    pub fn name(self) -> &'static str {
+        match self {
+            Matcap::Clay => "clay",
+            Matcap::RedWax => "red wax",
+            Matcap::Chrome => "chrome",
+            Matcap::SoftWhite => "soft white",
+        }
+    }
+
+    /// The shader's `MATCAP` constant.
+    pub fn code(self) -> u32 {
+        self as u32
+    }
+}
+
+/// What colours the surfaces.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Shading {
+    /// The base-colour texture where a surface has one (times its colour factor), else the
+    /// material colour.
+    #[default]
+    Texture,
+    /// The material's colour factor only.
+    Material,
+    /// One matcap on every surface.
+    Matcap(Matcap),
+}
+
+/// The textures of a mesh and its texture coordinates, for the GPU.
+#[derive(Debug, Clone)]
+pub struct MeshTextures {
+    /// Per GPU vertex coordinates, and the world vertices copied at seams.
+    pub uvs: WorldUvs,
+    /// The images and which surface draws which.
+    pub appearance: Arc<Appearance>,
+}
+
 /// Everything drawn of a mesh, laid out for the GPU.
 #[derive(Debug, Clone)]
 pub struct MeshData {
@@ -109,6 +172,11 @@ pub struct MeshData {
     pub edges: Vec<[u32; 2]>,
     /// Linear RGBA per surface.
     pub surface_colors: Vec<[f32; 4]>,
+    /// Textures, where some surface draws one (see [`MeshData::textured`]).
+    pub textures: Option<Arc<MeshTextures>>,
+    /// Per world vertex mask in [0, 1] (0 = unmasked), drawn darker; `None` when nothing is
+    /// masked, which costs the draw nothing.
+    pub mask: Option<Vec<f32>>,
 }
 
 impl MeshData {
@@ -123,8 +191,36 @@ impl MeshData {
             triangles,
             draws,
             surface_colors: g.surfaces.iter().map(|s| s.base_color).collect(),
+            textures: None,
+            mask: None,
         }
     }
+
+    /// With the textures of `appearance` (the document's, for this geometry): nothing
+    /// changes where no surface draws a texture or the corners do not match the triangles.
+    pub fn textured(mut self, g: &Geometry, appearance: &Arc<Appearance>) -> Self {
+        if appearance.is_textured() && appearance.corners.len() == g.world_triangles.len() {
+            let uvs = world_uvs(
+                g.world_positions.len(),
+                &g.world_triangles,
+                &appearance.corners,
+            );
+            self.textures = Some(Arc::new(MeshTextures {
+                uvs,
+                appearance: Arc::clone(appearance),
+            }));
+        }
+        self
+    }
+}
+
+/// New mask values for consecutive world vertices from `first`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MaskRun {
+    /// First world vertex.
+    pub first: u32,
+    /// Its mask values in [0, 1].
+    pub values: Vec<f32>,
 }
 
 /// New positions and normals for consecutive vertices from `first`.
@@ -150,6 +246,10 @@ pub enum MeshUpload {
     Triangles(Vec<[u32; 3]>, Vec<Draw>),
     /// The wireframe's edges, some of the mesh's (see [`facing::edges_on`]).
     Edges(Vec<[u32; 2]>),
+    /// Mask values of some vertices (the first makes the mesh masked, the others zero).
+    Mask(Vec<MaskRun>),
+    /// No mask any more: the draws go back to the unmasked pipelines.
+    ClearMask,
 }
 
 impl MeshUpload {
@@ -169,6 +269,8 @@ impl MeshUpload {
             MeshUpload::Runs(runs) => runs.iter().map(|r| r.positions.len() * 24).sum(),
             MeshUpload::Triangles(t, _) => t.len() * 12,
             MeshUpload::Edges(e) => e.len() * 8,
+            MeshUpload::Mask(runs) => runs.iter().map(|r| r.values.len() * 4).sum(),
+            MeshUpload::ClearMask => 0,
         }
     }
 }
@@ -313,6 +415,8 @@ pub struct ViewportCallback {
     pub size_px: [u32; 2],
     /// Draw the edges.
     pub wireframe: bool,
+    /// What colours the surfaces.
+    pub shading: Shading,
     /// [`render_now`] drew this frame already: `prepare` draws again only if something
     /// changed since (an upload, a new size).
     pub pre_rendered: bool,
@@ -352,6 +456,16 @@ impl ViewportCallback {
                         mesh.write_edges(queue, &edges);
                     }
                 }
+                MeshUpload::Mask(runs) => {
+                    if let Some(mesh) = &mut res.mesh {
+                        mesh.write_mask(device, queue, &runs);
+                    }
+                }
+                MeshUpload::ClearMask => {
+                    if let Some(mesh) = &mut res.mesh {
+                        mesh.clear_mask();
+                    }
+                }
             }
         }
         let mut uniforms = self.uniforms;
@@ -360,13 +474,16 @@ impl ViewportCallback {
         uniforms.wire_alpha = if res.encode_srgb { 0.22 } else { 0.4 };
         res.pipelines.write_uniforms(queue, &uniforms);
         res.offscreen.ensure(device, self.size_px);
+        let heat_map = self.uniforms.heat_scale > 0.0;
+        if let Some(mesh) = &res.mesh {
+            res.pipelines.prepare(device, mesh, heat_map, self.shading);
+        }
         let Some(mut pass) = res.offscreen.begin(encoder, background(res.encode_srgb)) else {
             return false;
         };
         if let Some(mesh) = &res.mesh {
-            let heat_map = self.uniforms.heat_scale > 0.0;
             res.pipelines
-                .draw(&mut pass, mesh, heat_map, self.wireframe);
+                .draw(&mut pass, mesh, heat_map, self.shading, self.wireframe);
         }
         true
     }

@@ -8,7 +8,9 @@ use crate::document::session::{Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
-use crate::render::{MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback};
+use crate::render::{
+    MaskRun, MeshData, MeshUpload, Shading, Uniforms, UploadQueue, ViewportCallback,
+};
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke as LineStroke};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -25,6 +27,8 @@ pub struct ViewOptions {
     pub wireframe: bool,
     /// Colour the mesh by how far each point moved from the loaded mesh.
     pub heat_map: bool,
+    /// Texture, material colour or a matcap.
+    pub shading: Shading,
 }
 
 enum Gesture {
@@ -442,6 +446,17 @@ impl Viewport {
         }
     }
 
+    /// Shows `runs` of world-vertex mask values (drawn darker; see [`MaskRun`]) until
+    /// [`Self::clear_mask`] or a new mesh. The first call makes the draws masked.
+    pub fn upload_mask(&self, runs: Vec<MaskRun>) {
+        self.uploads.push(MeshUpload::Mask(runs));
+    }
+
+    /// Stops showing a mask: the draws go back to the unmasked pipelines.
+    pub fn clear_mask(&self) {
+        self.uploads.push(MeshUpload::ClearMask);
+    }
+
     /// This frame's draw of the mesh into a `rect` of the window (logical points, `ppp`
     /// pixels per point).
     fn callback(&self, rect: Rect, ppp: f32, diagonal: f64) -> ViewportCallback {
@@ -465,6 +480,7 @@ impl Viewport {
             uploads: self.uploads.clone(),
             size_px,
             wireframe: self.options.wireframe,
+            shading: self.options.shading,
             pre_rendered: false,
         }
     }
@@ -897,7 +913,7 @@ impl Viewport {
                 self.order =
                     TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
                 self.relayout = false;
-                let data = MeshData::new(g, &self.order);
+                let data = MeshData::new(g, &self.order).textured(g, &session.document.appearance);
                 self.layout = Arc::new((data.triangles.clone(), data.draws.clone()));
                 self.edges = Arc::new(data.edges.clone());
                 self.rest = Arc::new(data.rest.clone());

@@ -155,3 +155,54 @@ fn snapshot_during_a_grab() {
     harness.drop_at(at + egui::vec2(70.0, -30.0));
     harness.run();
 }
+
+/// A textured glTF (the milk truck: one JPEG in the GLB for the wheels and the body, the glass
+/// and trim in their colours), drawn in its texture, the view's default.
+#[test]
+fn snapshot_textured_milk_truck() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(800.0, 500.0);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../assets/fixtures/CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb");
+    let doc = kelvin_sculpt::document::Document::open(&path, &mut |_| {}).unwrap();
+    assert!(doc.appearance.is_textured());
+    harness
+        .state_mut()
+        .set_session(kelvin_sculpt::document::session::Session::new(doc));
+    harness.run();
+    harness.snapshot_options("milk_truck_textured", &options(800, 500));
+}
+
+/// The built-in Spot in the red wax matcap, her left half (x > 0) fully masked and a band
+/// across her half masked, which the shading darkens.
+#[test]
+fn snapshot_matcap_and_mask() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(800.0, 500.0);
+    harness.state_mut().viewport.options.shading =
+        kelvin_sculpt::render::Shading::Matcap(kelvin_sculpt::render::Matcap::RedWax);
+    let g = &harness.state().session().expect("Spot").document.geometry;
+    let values = g
+        .world_positions
+        .iter()
+        .map(|p| {
+            if p.x > 0.0 {
+                1.0
+            } else if p.y.abs() < 0.1 {
+                0.5
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    harness
+        .state()
+        .viewport
+        .upload_mask(vec![kelvin_sculpt::render::MaskRun { first: 0, values }]);
+    harness.run();
+    harness.snapshot_options("spot_matcap_red_wax_masked", &options(800, 500));
+}
