@@ -643,6 +643,7 @@ impl SculptApp {
             ui.checkbox(&mut self.viewport.options.heat_map, "Heat map")
                 .on_hover_text("colour by distance moved from the loaded mesh");
         });
+        super::viewport::shading_ui(ui, &mut self.viewport.options.shading);
         ui.horizontal(|ui| {
             let pins = self.viewport.pins.len();
             ui.label(match pins {

@@ -9,7 +9,7 @@ use crate::document::stroke::FOLD_TOLERANCE;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
 use crate::render::{
-    MaskRun, MeshData, MeshUpload, Shading, Uniforms, UploadQueue, ViewportCallback,
+    MaskRun, Matcap, MeshData, MeshUpload, Shading, Uniforms, UploadQueue, ViewportCallback,
 };
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke as LineStroke};
 use glam::{Vec2, Vec3};
@@ -29,6 +29,31 @@ pub struct ViewOptions {
     pub heat_map: bool,
     /// Texture, material colour or a matcap.
     pub shading: Shading,
+}
+
+/// The view options' surface menu: texture, material colour or one of the matcaps.
+pub fn shading_ui(ui: &mut egui::Ui, shading: &mut Shading) {
+    let name = |s: Shading| match s {
+        Shading::Texture => "Texture".to_owned(),
+        Shading::Material => "Material colour".to_owned(),
+        Shading::Matcap(m) => format!("Matcap: {}", m.name()),
+    };
+    egui::ComboBox::from_label("Surface")
+        .width(140.0)
+        .selected_text(name(*shading))
+        .show_ui(ui, |ui| {
+            let choices = [Shading::Texture, Shading::Material]
+                .into_iter()
+                .chain(Matcap::ALL.map(Shading::Matcap));
+            for choice in choices {
+                ui.selectable_value(shading, choice, name(choice));
+            }
+        })
+        .response
+        .on_hover_text(
+            "Texture: the base-colour texture where the material has one. Matcap: a studio \
+             material that shows the form, whatever the file's colours",
+        );
 }
 
 enum Gesture {

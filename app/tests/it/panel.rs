@@ -35,3 +35,27 @@ fn presets_change_the_brush() {
         }
     );
 }
+
+/// The view options' surface menu picks texture, material colour or a matcap.
+#[test]
+fn the_surface_menu_switches_between_texture_material_and_matcaps() {
+    use kelvin_sculpt::render::{Matcap, Shading};
+    use kelvin_sculpt::ui::viewport::shading_ui;
+    let mut harness = Harness::new_ui_state(
+        |ui, shading: &mut Shading| shading_ui(ui, shading),
+        Shading::default(),
+    );
+    assert_eq!(*harness.state(), Shading::Texture, "textures by default");
+    for (label, want) in [
+        ("Matcap: chrome", Shading::Matcap(Matcap::Chrome)),
+        ("Material colour", Shading::Material),
+        ("Matcap: red wax", Shading::Matcap(Matcap::RedWax)),
+        ("Texture", Shading::Texture),
+    ] {
+        harness.get_by_role(egui::accesskit::Role::ComboBox).click();
+        harness.run();
+        harness.get_by_label(label).click();
+        harness.run();
+        assert_eq!(*harness.state(), want, "{label}");
+    }
+}
