@@ -8,7 +8,6 @@ use crate::document::morton;
 use crate::document::texture::{Filter, Sampler, WorldUvs, Wrap};
 use egui_wgpu::wgpu;
 use glam::Vec3;
-use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
 
@@ -783,7 +782,9 @@ impl SeamRemap {
 
     /// `triangles` with each corner on its GPU vertex, in the same order and winding (a
     /// triangle flipped or reordered by the layout is found by its vertices). Borrowed as they
-    /// are where there are no seams.
+    /// are where there are no seams. One thread: on the built-in Spot (1,735 copies, 4,059
+    /// seam triangles) all 213k triangles take about 0.9 ms, where rayon took 2 ms on a busy
+    /// two-core machine; it runs with every new triangle order (each new eye).
     pub fn apply<'a>(&self, triangles: &'a [[u32; 3]]) -> std::borrow::Cow<'a, [[u32; 3]]> {
         if self.map.is_empty() {
             return std::borrow::Cow::Borrowed(triangles);
@@ -800,7 +801,7 @@ impl SeamRemap {
             };
             t.map(|v| corners.iter().find(|c| c.0 == v).map_or(v, |c| c.1))
         };
-        std::borrow::Cow::Owned(triangles.par_iter().map(|&t| one(t)).collect())
+        std::borrow::Cow::Owned(triangles.iter().map(|&t| one(t)).collect())
     }
 }
 
