@@ -65,7 +65,7 @@ impl Filter {
 }
 
 /// How a surface samples its image.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Sampler {
     /// Along u.
     pub wrap_u: Wrap,
@@ -75,6 +75,33 @@ pub struct Sampler {
     pub mag: Filter,
     /// Minification.
     pub min: Filter,
+    /// Between mipmap levels; `None` reads the full-size image only (glTF `minFilter` 9728
+    /// or 9729).
+    pub mipmap: Option<Filter>,
+}
+
+impl Default for Sampler {
+    /// What a file that says nothing gets: bilinear, mipmapped, repeating.
+    fn default() -> Self {
+        Self {
+            wrap_u: Wrap::Repeat,
+            wrap_v: Wrap::Repeat,
+            mag: Filter::Linear,
+            min: Filter::Linear,
+            mipmap: Some(Filter::Linear),
+        }
+    }
+}
+
+/// The mipmap filtering a glTF `minFilter` asks for: none for 9728 and 9729 (NEAREST,
+/// LINEAR), nearest level for 9984 and 9985, blended levels for 9986, 9987 and where the
+/// file says nothing.
+pub fn mipmap_from_gltf(code: Option<u64>) -> Option<Filter> {
+    match code {
+        Some(9728 | 9729) => None,
+        Some(9984 | 9985) => Some(Filter::Nearest),
+        _ => Some(Filter::Linear),
+    }
 }
 
 /// `KHR_texture_transform`: uv' = T(offset) · R(rotation) · S(scale) · uv.
@@ -119,6 +146,79 @@ pub struct Image {
     pub size: [u32; 2],
     /// `size[0] * size[1] * 4` bytes.
     pub rgba: Vec<u8>,
+    /// The smaller mipmap levels, each half the last (rounded down, at least 1) down to 1×1,
+    /// averaged in linear light (see [`halve`]).
+    pub mips: Vec<Vec<u8>>,
+}
+
+impl Image {
+    /// The size of mipmap `level` (0 = the image).
+    pub fn level_size(&self, level: usize) -> [u32; 2] {
+        self.size.map(|s| (s >> level.min(31)).max(1))
+    }
+}
+
+/// sRGB-encoded byte → linear.
+fn to_linear(c: u8) -> f32 {
+    let c = f32::from(c) / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear → sRGB-encoded byte.
+fn to_srgb(c: f32) -> u8 {
+    let c = c.clamp(0.0, 1.0);
+    let e = if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (e * 255.0).round() as u8
+}
+
+/// The next mipmap level of a `size` RGBA8 image: each texel the mean of (up to) four, colour
+/// averaged in linear light (as the GPU filters an sRGB texture), alpha as it is.
+pub fn halve(rgba: &[u8], size: [u32; 2]) -> ([u32; 2], Vec<u8>) {
+    let [w, h] = size.map(|s| s as usize);
+    let (w2, h2) = ((w / 2).max(1), (h / 2).max(1));
+    let lut: Vec<f32> = (0..=255u8).map(to_linear).collect();
+    let mut out = Vec::with_capacity(w2 * h2 * 4);
+    for y in 0..h2 {
+        for x in 0..w2 {
+            let mut sum = [0.0f32; 4];
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let sx = (2 * x + dx).min(w - 1);
+                let sy = (2 * y + dy).min(h - 1);
+                let texel = &rgba[(sy * w + sx) * 4..][..4];
+                for c in 0..3 {
+                    sum[c] += lut[texel[c] as usize];
+                }
+                sum[3] += f32::from(texel[3]);
+            }
+            out.extend_from_slice(&[
+                to_srgb(sum[0] / 4.0),
+                to_srgb(sum[1] / 4.0),
+                to_srgb(sum[2] / 4.0),
+                (sum[3] / 4.0).round() as u8,
+            ]);
+        }
+    }
+    ([w2 as u32, h2 as u32], out)
+}
+
+/// Every level below `rgba` (of `size`), down to 1×1.
+fn mip_chain(rgba: &[u8], size: [u32; 2]) -> Vec<Vec<u8>> {
+    let mut levels: Vec<Vec<u8>> = Vec::new();
+    let mut size = size;
+    while size[0] > 1 || size[1] > 1 {
+        let (next, level) = halve(levels.last().map_or(rgba, Vec::as_slice), size);
+        levels.push(level);
+        size = next;
+    }
+    levels
 }
 
 /// The base-colour texture of one surface.
@@ -183,10 +283,13 @@ pub fn decode(name: &str, bytes: &[u8]) -> Result<Image, String> {
     if rgba.width() == 0 || rgba.height() == 0 {
         return Err(format!("{name}: the image is empty; drawn without it"));
     }
+    let size = [rgba.width(), rgba.height()];
+    let rgba = rgba.into_raw();
     Ok(Image {
         name: name.to_owned(),
-        size: [rgba.width(), rgba.height()],
-        rgba: rgba.into_raw(),
+        size,
+        mips: mip_chain(&rgba, size),
+        rgba,
     })
 }
 
@@ -350,6 +453,32 @@ pub(crate) mod tests {
         assert_eq!(Filter::from_gltf(Some(9986)), Filter::Nearest);
         assert_eq!(Filter::from_gltf(Some(9987)), Filter::Linear);
         assert_eq!(Filter::from_gltf(None), Filter::Linear);
+    }
+
+    #[test]
+    fn mipmaps_average_in_linear_light_down_to_one_texel() {
+        // black and white in a checker: half the light, which sRGB encodes as 188, not 128
+        let rgba = [
+            0, 0, 0, 255, 255, 255, 255, 255, 255, 255, 255, 255, 0, 0, 0, 0,
+        ];
+        let (size, level) = halve(&rgba, [2, 2]);
+        assert_eq!(size, [1, 1]);
+        // alpha: three opaque, one clear
+        assert_eq!(level, [188, 188, 188, 191]);
+        let image = decode("c.png", &png(5, 3, &[200; 60])).expect("decodes");
+        let sizes: Vec<[u32; 2]> = (1..=image.mips.len())
+            .map(|l| image.level_size(l))
+            .collect();
+        assert_eq!(sizes, [[2, 1], [1, 1]]);
+        for (l, level) in image.mips.iter().enumerate() {
+            let [w, h] = image.level_size(l + 1);
+            assert_eq!(level.len(), (w * h * 4) as usize);
+            assert!(level.iter().all(|&c| c == 200), "a flat image stays flat");
+        }
+        assert_eq!(mipmap_from_gltf(Some(9729)), None);
+        assert_eq!(mipmap_from_gltf(Some(9985)), Some(Filter::Nearest));
+        assert_eq!(mipmap_from_gltf(Some(9987)), Some(Filter::Linear));
+        assert_eq!(mipmap_from_gltf(None), Some(Filter::Linear));
     }
 
     #[test]

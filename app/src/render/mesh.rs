@@ -107,6 +107,12 @@ pub fn sampler_descriptor(s: &Sampler) -> wgpu::SamplerDescriptor<'static> {
         address_mode_v: address_mode(s.wrap_v),
         mag_filter: filter_mode(s.mag),
         min_filter: filter_mode(s.min),
+        mipmap_filter: match s.mipmap {
+            Some(Filter::Linear) => wgpu::MipmapFilterMode::Linear,
+            Some(Filter::Nearest) | None => wgpu::MipmapFilterMode::Nearest,
+        },
+        // no mipmapping: the full-size level only
+        lod_max_clamp: if s.mipmap.is_some() { 32.0 } else { 0.0 },
         ..Default::default()
     }
 }
@@ -431,24 +437,47 @@ impl MeshPipelines {
                 {
                     return None;
                 }
-                let texture = super::texture_2d(
-                    device,
-                    "kelvin base colour",
-                    image.size,
-                    wgpu::TextureFormat::Rgba8UnormSrgb,
-                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                    &[],
-                );
-                queue.write_texture(
-                    texture.as_image_copy(),
-                    &image.rgba,
-                    wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(w * 4),
-                        rows_per_image: Some(h),
+                let levels = 1 + image.mips.len() as u32;
+                let texture = device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("kelvin base colour"),
+                    size: wgpu::Extent3d {
+                        width: w,
+                        height: h,
+                        depth_or_array_layers: 1,
                     },
-                    texture.size(),
-                );
+                    mip_level_count: levels,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba8UnormSrgb,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                });
+                let all = std::iter::once(&image.rgba).chain(&image.mips);
+                for (level, texels) in all.enumerate() {
+                    let [lw, lh] = image.level_size(level);
+                    if texels.len() != (lw * lh * 4) as usize {
+                        break;
+                    }
+                    queue.write_texture(
+                        wgpu::TexelCopyTextureInfo {
+                            texture: &texture,
+                            mip_level: level as u32,
+                            origin: wgpu::Origin3d::ZERO,
+                            aspect: wgpu::TextureAspect::All,
+                        },
+                        texels,
+                        wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(lw * 4),
+                            rows_per_image: Some(lh),
+                        },
+                        wgpu::Extent3d {
+                            width: lw,
+                            height: lh,
+                            depth_or_array_layers: 1,
+                        },
+                    );
+                }
                 Some(texture.create_view(&wgpu::TextureViewDescriptor::default()))
             })
             .collect();
@@ -903,13 +932,17 @@ mod tests {
             wrap_v: Wrap::Clamp,
             mag: Filter::Nearest,
             min: Filter::Linear,
+            mipmap: None,
         });
         assert_eq!(d.address_mode_u, wgpu::AddressMode::MirrorRepeat);
         assert_eq!(d.address_mode_v, wgpu::AddressMode::ClampToEdge);
         assert_eq!(d.mag_filter, wgpu::FilterMode::Nearest);
         assert_eq!(d.min_filter, wgpu::FilterMode::Linear);
+        assert_eq!(d.lod_max_clamp, 0.0, "no mipmaps: level 0 only");
         let d = sampler_descriptor(&Sampler::default());
         assert_eq!(d.address_mode_u, wgpu::AddressMode::Repeat);
+        assert_eq!(d.mipmap_filter, wgpu::MipmapFilterMode::Linear);
+        assert!(d.lod_max_clamp > 10.0);
     }
 
     #[test]

@@ -7,6 +7,7 @@ use super::{GltfSource, accessor, array, container, get_u64};
 use crate::document::geometry::Geometry;
 use crate::document::texture::{
     Appearance, Filter, ImageCache, Sampler, SurfaceTexture, UvTransform, Wrap, decode,
+    mipmap_from_gltf,
 };
 use serde_json::Value;
 use std::collections::HashMap;
@@ -59,6 +60,7 @@ fn sampler(json: &Value, texture: &Value) -> Sampler {
         wrap_v: Wrap::from_gltf(get_u64(s, "wrapT")),
         mag: Filter::from_gltf(get_u64(s, "magFilter")),
         min: Filter::from_gltf(get_u64(s, "minFilter")),
+        mipmap: mipmap_from_gltf(get_u64(s, "minFilter")),
     }
 }
 
@@ -280,6 +282,7 @@ mod tests {
         let s = a.surfaces[0].expect("textured").sampler;
         assert_eq!((s.wrap_u, s.wrap_v), (Wrap::Mirror, Wrap::Clamp));
         assert_eq!((s.mag, s.min), (Filter::Nearest, Filter::Linear));
+        assert_eq!(s.mipmap, Some(Filter::Linear), "no minFilter: mipmapped");
     }
 
     #[test]
@@ -357,6 +360,7 @@ mod tests {
         assert_eq!(offset_u.transform.offset, [0.5, 0.0]);
         let s = offset_u.sampler;
         assert_eq!((s.wrap_u, s.wrap_v), (Wrap::Clamp, Wrap::Clamp));
+        assert_eq!(s.mipmap, None, "minFilter LINEAR: the full-size image only");
         // node 0 ("Offset U") draws TEXCOORD_0 shifted by half in u: read the coordinates
         // with the gltf crate and compare
         let (gdoc, buffers, _) = gltf::import(&path).expect("gltf imports it");
