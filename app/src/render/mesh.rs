@@ -74,6 +74,11 @@ pub struct GpuMesh {
     surface_textures: Vec<Option<wgpu::BindGroup>>,
     /// Where laid-out triangles take their corners from the copies.
     seams: SeamRemap,
+    /// Where there are seams: the triangles as last laid out (world vertices), and whether
+    /// the index buffer holds them on the copies (only while a texture is drawn, so every
+    /// other shading indexes exactly the vertices it did before textures).
+    laid_out: Vec<[u32; 3]>,
+    on_copies: bool,
     /// Mask per GPU vertex, once something is masked.
     mask: Option<wgpu::Buffer>,
 }
@@ -342,10 +347,12 @@ impl MeshPipelines {
             slot[..4].copy_from_slice(c);
         }
         queue.write_buffer(&self.surfaces, 0, bytemuck::cast_slice(&colors));
-        let uvs = data.textures.as_deref().map(|t| &t.uvs);
-        let copies = uvs
-            .filter(|u| u.num_world() == data.positions.len())
-            .map_or_else(Vec::new, |u| u.copies.clone());
+        let uvs = data
+            .textures
+            .as_deref()
+            .map(|t| &t.uvs)
+            .filter(|u| u.num_world() == data.positions.len());
+        let copies = uvs.map_or_else(Vec::new, |u| u.copies.clone());
         // the GPU's vertices: the world's, then the copies of some at texture seams
         let extended = |world: &[Vec3]| -> Vec<Vec3> {
             let mut out = world.to_vec();
@@ -392,13 +399,18 @@ impl MeshPipelines {
             copies,
             surface_textures,
             seams,
+            laid_out: Vec::new(),
+            on_copies: false,
             mask: None,
         };
         mesh.triangles = buffer(
             "kelvin triangles",
-            bytemuck::cast_slice(&mesh.seams.apply(&data.triangles)),
+            bytemuck::cast_slice(&data.triangles),
             index,
         );
+        if !mesh.seams.is_empty() {
+            mesh.laid_out = data.triangles.clone();
+        }
         if let Some(mask) = &data.mask {
             mesh.write_mask(
                 device,
@@ -771,9 +783,33 @@ impl GpuMesh {
         if triangles.len() > self.num_triangles || !draws.iter().all(fits) {
             return;
         }
-        let triangles = self.seams.apply(triangles);
-        queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(&triangles));
+        if self.seams.is_empty() {
+            queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(triangles));
+        } else {
+            self.laid_out = triangles.to_vec();
+            let written = if self.on_copies {
+                self.seams.apply(triangles)
+            } else {
+                std::borrow::Cow::Borrowed(triangles)
+            };
+            queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(&written));
+        }
         self.draws = draws.to_vec();
+    }
+
+    /// Puts the seam corners on their copies (`on`, to draw a texture) or back on the world
+    /// vertices; nothing to do where there are no seams or nothing changes.
+    pub fn use_seam_copies(&mut self, queue: &wgpu::Queue, on: bool) {
+        if self.seams.is_empty() || self.on_copies == on {
+            return;
+        }
+        let written = if on {
+            self.seams.apply(&self.laid_out)
+        } else {
+            std::borrow::Cow::Borrowed(self.laid_out.as_slice())
+        };
+        queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(&written));
+        self.on_copies = on;
     }
 }
 
@@ -790,6 +826,11 @@ pub struct SeamRemap {
 }
 
 impl SeamRemap {
+    /// Whether no triangle has a corner on a copy.
+    pub fn is_empty(&self) -> bool {
+        self.map.is_empty()
+    }
+
     /// The remapping of `uvs`.
     pub fn new(uvs: &WorldUvs) -> Self {
         let mut map = HashMap::with_capacity(uvs.remapped.len());
@@ -813,7 +854,8 @@ impl SeamRemap {
     /// triangle flipped or reordered by the layout is found by its vertices). Borrowed as they
     /// are where there are no seams. One thread: on the built-in Spot (1,735 copies, 4,059
     /// seam triangles) all 213k triangles take about 0.9 ms, where rayon took 2 ms on a busy
-    /// two-core machine; it runs with every new triangle order (each new eye).
+    /// two-core machine; it runs with every new triangle order (each new eye) while a texture
+    /// is drawn.
     pub fn apply<'a>(&self, triangles: &'a [[u32; 3]]) -> std::borrow::Cow<'a, [[u32; 3]]> {
         if self.map.is_empty() {
             return std::borrow::Cow::Borrowed(triangles);

@@ -475,7 +475,8 @@ impl ViewportCallback {
         res.pipelines.write_uniforms(queue, &uniforms);
         res.offscreen.ensure(device, self.size_px);
         let heat_map = self.uniforms.heat_scale > 0.0;
-        if let Some(mesh) = &res.mesh {
+        if let Some(mesh) = &mut res.mesh {
+            mesh.use_seam_copies(queue, self.shading == Shading::Texture && !heat_map);
             res.pipelines.prepare(device, mesh, heat_map, self.shading);
         }
         let Some(mut pass) = res.offscreen.begin(encoder, background(res.encode_srgb)) else {

@@ -194,6 +194,9 @@ impl GltfSource {
         }
         out.surfaces = surfaces;
         out.corners = corners;
+        // instances of one mesh would say the same thing each
+        let mut seen = std::collections::HashSet::new();
+        out.warnings.retain(|w| seen.insert(w.clone()));
         out
     }
 }
