@@ -8,7 +8,9 @@ use crate::document::session::{Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
-use crate::render::{MeshData, MeshUpload, Uniforms, UploadQueue, ViewportCallback};
+use crate::render::{
+    MaskRun, Matcap, MeshData, MeshUpload, Shading, Uniforms, UploadQueue, ViewportCallback,
+};
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke as LineStroke};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -25,6 +27,33 @@ pub struct ViewOptions {
     pub wireframe: bool,
     /// Colour the mesh by how far each point moved from the loaded mesh.
     pub heat_map: bool,
+    /// Texture, material colour or a matcap.
+    pub shading: Shading,
+}
+
+/// The view options' surface menu: texture, material colour or one of the matcaps.
+pub fn shading_ui(ui: &mut egui::Ui, shading: &mut Shading) {
+    let name = |s: Shading| match s {
+        Shading::Texture => "Texture".to_owned(),
+        Shading::Material => "Material colour".to_owned(),
+        Shading::Matcap(m) => format!("Matcap: {}", m.name()),
+    };
+    egui::ComboBox::from_label("Surface")
+        .width(140.0)
+        .selected_text(name(*shading))
+        .show_ui(ui, |ui| {
+            let choices = [Shading::Texture, Shading::Material]
+                .into_iter()
+                .chain(Matcap::ALL.map(Shading::Matcap));
+            for choice in choices {
+                ui.selectable_value(shading, choice, name(choice));
+            }
+        })
+        .response
+        .on_hover_text(
+            "Texture: the base-colour texture where the material has one. Matcap: a studio \
+             material that shows the form, whatever the file's colours",
+        );
 }
 
 enum Gesture {
@@ -404,9 +433,30 @@ impl Viewport {
         self.resize = None;
         self.pending = Pending::Mesh;
         self.precomputed = None;
+        // the new mesh's upload has no mask: show the session's again
+        self.mask_changed = true;
         // the last mesh's timings say nothing about this one
         self.deform_ms = 0.0;
         self.upload_ms = 0.0;
+    }
+
+    /// Queues the mask shading: every world vertex's mask (through its instance's set), or
+    /// none where nothing is masked (the draws then cost what they did without masks).
+    fn push_mask(&self, session: &Session) {
+        if !session.has_mask() {
+            self.clear_mask();
+            return;
+        }
+        let g = &session.document.geometry;
+        let mut values = vec![0.0f32; g.world_positions.len()];
+        for inst in &g.instances {
+            let mask = &g.sets[inst.set].mask;
+            let off = inst.world_offset as usize;
+            if let Some(out) = values.get_mut(off..off + mask.len()) {
+                out.copy_from_slice(mask);
+            }
+        }
+        self.upload_mask(vec![MaskRun { first: 0, values }]);
     }
 
     /// Every vertex may have moved (undo, redo).
@@ -498,6 +548,17 @@ impl Viewport {
         }
     }
 
+    /// Shows `runs` of world-vertex mask values (drawn darker; see [`MaskRun`]) until
+    /// [`Self::clear_mask`] or a new mesh. The first call makes the draws masked.
+    pub fn upload_mask(&self, runs: Vec<MaskRun>) {
+        self.uploads.push(MeshUpload::Mask(runs));
+    }
+
+    /// Stops showing a mask: the draws go back to the unmasked pipelines.
+    pub fn clear_mask(&self) {
+        self.uploads.push(MeshUpload::ClearMask);
+    }
+
     /// This frame's draw of the mesh into a `rect` of the window (logical points, `ppp`
     /// pixels per point).
     fn callback(&self, rect: Rect, ppp: f32, diagonal: f64) -> ViewportCallback {
@@ -521,6 +582,7 @@ impl Viewport {
             uploads: self.uploads.clone(),
             size_px,
             wireframe: self.options.wireframe,
+            shading: self.options.shading,
             pre_rendered: false,
         }
     }
@@ -607,6 +669,9 @@ impl Viewport {
         }
         if let Some(s) = session.as_deref() {
             self.push_uploads(s);
+            if std::mem::take(&mut self.mask_changed) {
+                self.push_mask(s);
+            }
         }
         let ppp = ui.ctx().pixels_per_point();
         let mut callback = self.callback(rect, ppp, diagonal);
@@ -1143,7 +1208,7 @@ impl Viewport {
                 self.order =
                     TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
                 self.relayout = false;
-                let data = MeshData::new(g, &self.order);
+                let data = MeshData::new(g, &self.order).textured(g, &session.document.appearance);
                 self.layout = Arc::new((data.triangles.clone(), data.draws.clone()));
                 self.edges = Arc::new(data.edges.clone());
                 self.rest = Arc::new(data.rest.clone());
