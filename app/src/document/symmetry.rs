@@ -585,12 +585,14 @@ mod tests {
         let flips = flips_for(&sym([true, false, false]), &[&before]);
         let pairing = Pairing::build(&before, &flips);
         let mut after = vec![
-            Vec3::new(1.25, 2.5, 3.0),
-            Vec3::new(-1.2500001, 2.5000002, 3.0),
+            Vec3::new(1.2500001, 2.5000002, 3.0),
+            Vec3::new(-1.25, 2.5, 3.0),
             Vec3::new(1e-9, 5.5, 0.0),
         ];
         pairing.enforce(&before, &mut after, None);
+        // the representative is the first by position: x = −1 before x = 1
         assert_eq!(after[1], Vec3::new(-1.25, 2.5, 3.0));
+        assert_eq!(after[0], Vec3::new(1.25, 2.5, 3.0));
         assert_eq!(after[2], Vec3::new(0.0, 5.5, 0.0));
         assert_eq!(asymmetry(&after, &pairing), 0.0);
     }
@@ -600,9 +602,13 @@ mod tests {
         let before = vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(-1.00001, 0.0, 0.0)];
         let flips = flips_for(&sym([true, false, false]), &[&before]);
         let pairing = Pairing::build(&before, &flips);
-        let mut after = vec![Vec3::new(1.5, 0.25, 0.0), Vec3::new(-1.00001, 0.0, 0.0)];
+        let mut after = vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(-1.50001, 0.25, 0.0)];
         pairing.enforce(&before, &mut after, None);
-        assert_eq!(after[1], before[1] + Vec3::new(-0.5, 0.25, 0.0));
+        assert_eq!(after[1], Vec3::new(-1.50001, 0.25, 0.0));
+        assert_eq!(
+            after[0],
+            before[0] + Vec3::new(-(after[1].x - before[1].x), 0.25, 0.0)
+        );
     }
 
     #[test]

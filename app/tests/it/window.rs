@@ -719,3 +719,81 @@ fn mirror_keys_mask_painting_and_strength() {
     harness.run_steps(2);
     assert_eq!(harness.state().settings.strength, 1.0);
 }
+
+/// The largest distance any vertex moved between two snapshots of the world positions.
+fn largest_move(before: &[Vec3], after: &[Vec3]) -> f32 {
+    before
+        .iter()
+        .zip(after)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f32::max)
+}
+
+/// Half strength, or a pen pressing at half force, moves the grabbed point half as far as the
+/// same drag at full strength; with the pressure switch off the force changes nothing.
+#[test]
+fn strength_and_pen_pressure_scale_the_grab() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let at = over_the_mesh(harness.state());
+    let to = at + egui::vec2(0.0, -30.0);
+    let world = |h: &Harness<'_, SculptApp>| {
+        h.state()
+            .session()
+            .expect("a mesh")
+            .document
+            .geometry
+            .world_positions
+            .clone()
+    };
+    // a drag, with a pen's force on every move where given
+    let stroke = |harness: &mut Harness<'_, SculptApp>, force: Option<f32>| {
+        let before = world(harness);
+        harness.hover_at(at);
+        harness.run();
+        harness.drag_at(at);
+        harness.step();
+        for k in 1..=6 {
+            let p = at + (to - at) * (k as f32 / 6.0);
+            harness.hover_at(p);
+            if let Some(f) = force {
+                harness.event(egui::Event::Touch {
+                    device_id: egui::TouchDeviceId(1),
+                    id: egui::TouchId(1),
+                    phase: egui::TouchPhase::Move,
+                    pos: p,
+                    force: Some(f),
+                });
+            }
+            harness.step();
+        }
+        harness.drop_at(to);
+        harness.run();
+        let moved = largest_move(&before, &world(harness));
+        harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+        harness.run();
+        moved
+    };
+    let full = stroke(&mut harness, None);
+    assert!(full > 0.0);
+    harness.state_mut().settings.strength = 0.5;
+    let half = stroke(&mut harness, None);
+    assert!(
+        (half / full - 0.5).abs() < 0.05,
+        "strength ½: {half} vs {full}"
+    );
+    harness.state_mut().settings.strength = 1.0;
+    let pressed = stroke(&mut harness, Some(0.5));
+    assert!(
+        (pressed / full - 0.5).abs() < 0.05,
+        "force ½: {pressed} vs {full}"
+    );
+    harness.state_mut().settings.pressure = false;
+    let ignored = stroke(&mut harness, Some(0.5));
+    assert!(
+        (ignored / full - 1.0).abs() < 0.05,
+        "switch off: {ignored} vs {full}"
+    );
+}
