@@ -552,6 +552,25 @@ impl MeshPipelines {
         }
     }
 
+    /// Binds the vertex streams `key`'s pipeline reads, in consecutive slots in the order its
+    /// layout lists them: position, normal, then rest, texture coordinates and mask where read.
+    fn bind_streams(pass: &mut wgpu::RenderPass<'_>, mesh: &GpuMesh, key: Key) {
+        let streams = [
+            Some(&mesh.positions),
+            Some(&mesh.normals),
+            (key.kind == Kind::Heat).then_some(&mesh.rest),
+            if key.kind == Kind::Textured {
+                mesh.uvs.as_ref()
+            } else {
+                None
+            },
+            if key.masked { mesh.mask.as_ref() } else { None },
+        ];
+        for (slot, buffer) in streams.into_iter().flatten().enumerate() {
+            pass.set_vertex_buffer(slot as u32, buffer.slice(..));
+        }
+    }
+
     /// Builds the pipelines that drawing `mesh` this way needs and are not built yet.
     pub fn prepare(
         &mut self,
@@ -590,17 +609,20 @@ impl MeshPipelines {
             constants: &constants,
             ..Default::default()
         };
-        let buffers = [
+        // the streams this pipeline reads, in consecutive slots (see `bind_streams`): a gap
+        // in the slots (the mask in slot 4 with 2 and 3 unused) read the mask with the wrong
+        // vertex numbering on lavapipe
+        let buffers: Vec<Option<wgpu::VertexBufferLayout<'static>>> = [
             Some(vec3_layout(&POSITION)),
             Some(vec3_layout(&NORMAL)),
             (key.kind == Kind::Heat).then(|| vec3_layout(&REST)),
             (key.kind == Kind::Textured).then(|| scalar_layout(&UV, 8)),
             key.masked.then(|| scalar_layout(&MASK, 4)),
-        ];
-        let used = buffers
-            .iter()
-            .rposition(Option::is_some)
-            .map_or(0, |i| i + 1);
+        ]
+        .into_iter()
+        .flatten()
+        .map(Some)
+        .collect();
         let layout = if key.kind == Kind::Textured {
             &self.textured_layout
         } else {
@@ -613,7 +635,7 @@ impl MeshPipelines {
                 module: &self.shader,
                 entry_point: Some(vs),
                 compilation_options: compilation.clone(),
-                buffers: &buffers[..used],
+                buffers: &buffers,
             },
             fragment: Some(wgpu::FragmentState {
                 module: &self.shader,
@@ -649,17 +671,6 @@ impl MeshPipelines {
         shading: Shading,
         wireframe: bool,
     ) {
-        pass.set_vertex_buffer(0, mesh.positions.slice(..));
-        pass.set_vertex_buffer(1, mesh.normals.slice(..));
-        if heat_map {
-            pass.set_vertex_buffer(2, mesh.rest.slice(..));
-        }
-        if let Some(uvs) = &mesh.uvs {
-            pass.set_vertex_buffer(3, uvs.slice(..));
-        }
-        if let Some(mask) = &mesh.mask {
-            pass.set_vertex_buffer(4, mask.slice(..));
-        }
         pass.set_index_buffer(mesh.triangles.slice(..), wgpu::IndexFormat::Uint32);
         for draw in &mesh.draws {
             let slot = draw.surface % MAX_SURFACES as u32;
@@ -677,11 +688,13 @@ impl MeshPipelines {
                 pass.set_bind_group(1, texture, &[]);
             }
             pass.set_pipeline(pipeline);
+            Self::bind_streams(pass, mesh, key);
             pass.draw_indexed(draw.indices.clone(), 0, 0..1);
         }
         if wireframe && mesh.num_edge_indices > 0 {
             pass.set_bind_group(0, &self.bind_group, &[0]);
             pass.set_pipeline(&self.wire);
+            pass.set_vertex_buffer(0, mesh.positions.slice(..));
             pass.set_index_buffer(mesh.edges.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..mesh.num_edge_indices, 0, 0..1);
         }

@@ -223,9 +223,9 @@ fn lit(frag: vec4<f32>, normal_view: vec3<f32>, albedo: vec3<f32>) -> vec3<f32> 
     return albedo * (0.06 + 0.12 * sky + diffuse) + vec3<f32>(specular + rim);
 }
 
-// A masked point reads darker: 65% at full mask.
+// A masked point reads darker: a fifth of its light (linear) at full mask.
 fn masked(linear: vec3<f32>, mask: f32) -> vec4<f32> {
-    return vec4<f32>(encode(linear * (1.0 - 0.65 * clamp(mask, 0.0, 1.0))), 1.0);
+    return vec4<f32>(encode(linear * (1.0 - 0.8 * clamp(mask, 0.0, 1.0))), 1.0);
 }
 
 // The built-in matcaps, computed from the view-space normal (what a matcap image stores,

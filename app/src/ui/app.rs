@@ -193,6 +193,11 @@ impl SculptApp {
         }
     }
 
+    /// The open session, to change it (tests; the window's own edits go through its input).
+    pub fn session_mut(&mut self) -> Option<&mut Session> {
+        self.session.as_mut()
+    }
+
     /// The open session, if any. Between frames of a grab the session is away on its drag
     /// update (see [`Viewport::take_deferred_drag`]); every frame takes it back first.
     pub fn session(&self) -> Option<&Session> {

@@ -185,9 +185,10 @@ fn snapshot_matcap_and_mask() {
     let mut harness = app_harness_sized(800.0, 500.0);
     harness.state_mut().viewport.options.shading =
         kelvin_sculpt::render::Shading::Matcap(kelvin_sculpt::render::Matcap::RedWax);
-    let g = &harness.state().session().expect("Spot").document.geometry;
-    let values = g
-        .world_positions
+    // through the session's mask, as painting leaves it, and the viewport's upload of it
+    let session = harness.state_mut().session_mut().expect("Spot");
+    let positions = &session.document.geometry.sets[0].positions;
+    let values = positions
         .iter()
         .map(|p| {
             if p.x > 0.0 {
@@ -199,10 +200,57 @@ fn snapshot_matcap_and_mask() {
             }
         })
         .collect();
-    harness
-        .state()
-        .viewport
-        .upload_mask(vec![kelvin_sculpt::render::MaskRun { first: 0, values }]);
+    assert!(session.set_masks(vec![values]));
+    harness.state_mut().viewport.mask_changed = true;
     harness.run();
     harness.snapshot_options("spot_matcap_red_wax_masked", &options(800, 500));
+}
+
+/// A painted mask shows where it was painted, in the default (textured) shading: masking the
+/// upper half of the mesh darkens the upper rows of the view and leaves the lower ones, and
+/// masking the lower half the other way round (a mask read with the wrong vertex numbering
+/// darkens both alike, or nothing).
+#[test]
+fn a_mask_darkens_where_it_is_painted() {
+    if !gpu_available() {
+        return;
+    }
+    // mean brightness of the view's rows above and below the mesh's middle
+    let halves = |upper: bool| {
+        let mut harness = app_harness_sized(800.0, 500.0);
+        let s = harness.state_mut().session_mut().expect("Spot");
+        let p = &s.document.geometry.sets[0].positions;
+        let (lo, hi) = s.document.geometry.bounds().expect("bounds");
+        let mid = (lo.y + hi.y) * 0.5;
+        let mask = p.iter().map(|q| f32::from((q.y > mid) == upper)).collect();
+        assert!(s.set_masks(vec![mask]));
+        harness.state_mut().viewport.mask_changed = true;
+        harness.run();
+        let middle = over_the_mesh(harness.state());
+        let image = harness.render().expect("rendered");
+        let mean = |rows: std::ops::Range<u32>| {
+            let mut sum = 0.0;
+            let mut n = 0.0;
+            for y in rows {
+                for x in 320..780 {
+                    let px = image.get_pixel(x, y).0;
+                    sum += f64::from(px[0]) + f64::from(px[1]) + f64::from(px[2]);
+                    n += 1.0;
+                }
+            }
+            sum / n
+        };
+        let split = middle.y as u32;
+        (mean(60..split), mean(split..440))
+    };
+    let (top_masked, bottom_clear) = halves(true);
+    let (top_clear, bottom_masked) = halves(false);
+    assert!(
+        top_masked < 0.85 * top_clear,
+        "upper rows: {top_masked} masked vs {top_clear}"
+    );
+    assert!(
+        bottom_masked < 0.85 * bottom_clear,
+        "lower rows: {bottom_masked} masked vs {bottom_clear}"
+    );
 }
