@@ -214,7 +214,7 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         }));
     }
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
-    let mut variants: Vec<(&str, f64, f64)> = Vec::new();
+    let mut variants: Vec<(&str, f64, f64, usize)> = Vec::new();
     for variant in ["plain", "mirrored X Y Z", "masked (half)"] {
         let mut tool = Tool::grab(shape.clone());
         tool.integrator = Integrator::Linear;
@@ -242,9 +242,11 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
             };
         }
         let (mut up, mut end) = (Vec::new(), Vec::new());
+        let mut reached = 0;
         for s in 0..3 {
             let mut stroke =
                 Stroke::start_with(g, tool.clone(), vec![grab], None, Vec::new(), &mut cache)?;
+            reached = stroke.num_affected();
             for k in 1..=6 {
                 let d = Vec3::new(0.0, 0.01 * k as f32, 0.005 * s as f32) * size;
                 let mut r = Ok(());
@@ -256,7 +258,7 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
                 bvh.refit(&g.world_positions, &g.world_triangles);
             }));
         }
-        variants.push((variant, median(up), median(end)));
+        variants.push((variant, median(up), median(end), reached));
     }
     for set in &mut g.sets {
         set.mask.clear();
@@ -294,11 +296,12 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
     ] {
         writeln!(out, "{name:<32} {v:>10.3}")?;
     }
-    let (_, plain_update, plain_end) = variants[0];
-    for &(name, update, end) in &variants[1..] {
+    let (_, plain_update, plain_end, plain_reached) = variants[0];
+    for &(name, update, end, reached) in &variants[1..] {
         writeln!(
             out,
-            "{:<32} {update:>10.3}   ({:.2}x the plain stroke's {plain_update:.3})",
+            "{:<32} {update:>10.3}   ({:.2}x the plain stroke's {plain_update:.3}; {reached} \
+             vertices reached, {plain_reached} plain)",
             format!("update, {name}"),
             update / plain_update
         )?;

@@ -336,13 +336,33 @@ pub fn displace_linear_near(
     if brushes.len() < 2 {
         return displace_linear(tool, brushes, rest, out);
     }
+    let near = near_each(rest, brushes, radius);
+    displace_linear_on(tool, brushes, rest, out, &near)
+}
+
+/// For each brush, the points within `radius` of its centre (what [`displace_linear_on`]
+/// evaluates it at).
+pub fn near_each(points: &[Vec3], brushes: &[Placed], radius: f32) -> Vec<Vec<u32>> {
+    brushes
+        .iter()
+        .map(|b| near(points, &[b.center], radius))
+        .collect()
+}
+
+/// [`displace_linear_near`] with each brush's points given (`near[b]`, indices into `rest`).
+pub fn displace_linear_on(
+    tool: &Tool,
+    brushes: &[Placed],
+    rest: &[Vec3],
+    out: &mut [Vec3],
+    near: &[Vec<u32>],
+) -> Result<(), ParamError> {
     let mut total = vec![Vec3::ZERO; rest.len()];
-    for b in brushes {
-        let near = near(rest, &[b.center], radius);
-        let points: Vec<Vec3> = near.iter().map(|&i| rest[i as usize]).collect();
+    for (b, idx) in brushes.iter().zip(near) {
+        let points: Vec<Vec3> = idx.par_iter().map(|&i| rest[i as usize]).collect();
         let mut moved = vec![Vec3::ZERO; points.len()];
         one_linear(tool, b.center, b.load, &points, &mut moved)?;
-        for ((&i, m), p) in near.iter().zip(&moved).zip(&points) {
+        for ((&i, m), p) in idx.iter().zip(&moved).zip(&points) {
             total[i as usize] += *m - *p;
         }
     }

@@ -42,6 +42,9 @@ struct SetStroke {
     /// How much of the field each vertex takes (1 − mask, 0 outside the connected parts);
     /// `None`: all of it.
     weights: Option<Vec<f32>>,
+    /// With several brushes, each brush's vertices (indices into `start_world`) within the
+    /// preview's radius of its centre: the linear preview evaluates it there only.
+    near_brush: Vec<Vec<u32>>,
     normals: NormalRegion,
 }
 
@@ -444,7 +447,21 @@ impl Stroke {
             let near = near_any(world, &self.covered, self.fold_radius);
             fold_runs.extend(geometry.world_runs(s, &near, 0));
             let normals = geometry.sets[s].normal_region(&indices);
+            let near_brush = if self.centers.len() > 1 {
+                let placed: Vec<Placed> = self
+                    .centers
+                    .iter()
+                    .map(|&center| Placed {
+                        center,
+                        load: Load::zero(self.tool.kind),
+                    })
+                    .collect();
+                field::near_each(&start_world, &placed, self.radius)
+            } else {
+                Vec::new()
+            };
             sets.push(SetStroke {
+                near_brush,
                 normals,
                 set: s,
                 local_from_world: geometry.instances[chosen].local_from_world,
@@ -570,13 +587,22 @@ impl Stroke {
             Integrator::Linear => {
                 let placed = self.placed(loads);
                 for s in &mut self.sets {
-                    field::displace_linear_near(
-                        &self.tool,
-                        &placed,
-                        &s.start_world,
-                        &mut s.moved_world,
-                        self.radius,
-                    )?;
+                    if s.near_brush.len() == placed.len() {
+                        field::displace_linear_on(
+                            &self.tool,
+                            &placed,
+                            &s.start_world,
+                            &mut s.moved_world,
+                            &s.near_brush,
+                        )?;
+                    } else {
+                        field::displace_linear(
+                            &self.tool,
+                            &placed,
+                            &s.start_world,
+                            &mut s.moved_world,
+                        )?;
+                    }
                     if let Some(w) = &s.weights {
                         take_share(&s.start_world, &mut s.moved_world, w);
                     }
