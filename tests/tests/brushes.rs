@@ -172,6 +172,11 @@ fn bad_brush_arguments_exit_2_naming_the_argument() {
 /// A grid symmetric across x = 0 (coordinates ±k/8, exact), bent a little in z, with a second
 /// part beside it when `two_parts`.
 fn symmetric_grid(path: &Path, two_parts: bool) {
+    symmetric_grid_at(path, two_parts, 0.0);
+}
+
+/// [`symmetric_grid`] moved `dx` along x (symmetric about x = `dx`).
+fn symmetric_grid_at(path: &Path, two_parts: bool, dx: f32) {
     let mut text = String::new();
     let n = 8i32;
     let parts = if two_parts { 2 } else { 1 };
@@ -182,7 +187,7 @@ fn symmetric_grid(path: &Path, two_parts: bool) {
                 let x = i as f32 / n as f32;
                 let y = j as f32 / n as f32 + dy;
                 let z = 0.1 * (x * x) + 0.05 * y;
-                text += &format!("v {x} {y} {z}\n");
+                text += &format!("v {} {y} {z}\n", x + dx);
             }
         }
     }
@@ -312,4 +317,48 @@ fn connected_only_from_the_command_line() {
         assert!(near.iter().any(|&v| moved(v)));
         assert_eq!(far.iter().any(|&v| moved(v)), other_moves, "{flag:?}");
     }
+}
+
+/// A grid symmetric about x = 3, not about the origin: `--symmetry-center bbox` keeps it
+/// symmetric about its box's centre to rounding (the image 6 − x of a moved coordinate is
+/// rounded to a float; about the origin it is exact), and about the origin its vertices find
+/// no partner, which `apply` says.
+#[test]
+fn symmetry_about_the_bounding_box_centre() {
+    let dir = scratch("symmetry-bbox");
+    let input = dir.join("shifted.obj");
+    symmetric_grid_at(&input, false, 3.0);
+    let out = dir.join("mirrored.obj");
+    let grab = "--grab=3.4,0.5,0.116:0.1,0.2,0.3";
+    let done = apply_to(
+        &input,
+        &out,
+        &["--symmetry", "x", "--symmetry-center", "bbox", grab],
+    );
+    assert!(done.status.success(), "{}", stderr(&done));
+    assert!(
+        !stderr(&done).contains("no mirror partner"),
+        "{}",
+        stderr(&done)
+    );
+    let p = positions(&out);
+    assert!(largest_move(&p, &positions(&input)) > 0.1);
+    for v in &p {
+        let image = [6.0 - v[0], v[1], v[2]];
+        let nearest = p
+            .iter()
+            .map(|q| largest_move(&[image], &[*q]))
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            nearest < 1e-6,
+            "{v:?}: its mirror image is {nearest} from a vertex"
+        );
+    }
+    let about_origin = apply_to(&input, &dir.join("origin.obj"), &["--symmetry", "x", grab]);
+    assert!(about_origin.status.success());
+    assert!(
+        stderr(&about_origin).contains("found no mirror partner"),
+        "{}",
+        stderr(&about_origin)
+    );
 }

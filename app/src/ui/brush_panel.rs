@@ -327,8 +327,9 @@ fn symmetry_ui(ui: &mut egui::Ui, settings: &mut BrushSettings) {
                 "box centre",
             )
             .on_hover_text(
-                "the planes pass through the centre of its loaded bounding box (exact where \
-                 each coordinate's mirror image is a float, as it is about 0)",
+                "the planes pass through the centre of its loaded bounding box (symmetric to \
+                 rounding: the mirror image of a moved coordinate is rounded; about the origin \
+                 it is exact)",
             );
         });
     });
