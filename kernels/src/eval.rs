@@ -124,7 +124,7 @@ fn displace_indexed<E: Factors<f32>>(
 
 /// An instruction-set level the passes are compiled for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Tier {
+pub enum Tier {
     /// The build target's own (x86-64: SSE2, no FMA unit: `mul_add` is a correctly rounded
     /// library call).
     Baseline,
@@ -135,8 +135,20 @@ pub(crate) enum Tier {
 }
 
 impl Tier {
+    /// Every tier, narrowest first.
+    pub const ALL: [Tier; 3] = [Tier::Baseline, Tier::Avx2, Tier::Avx512];
+
+    /// The name `bench --tier` and its JSON use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Tier::Baseline => "baseline",
+            Tier::Avx2 => "avx2",
+            Tier::Avx512 => "avx512",
+        }
+    }
+
     /// Whether this processor can run code compiled for `self`.
-    pub(crate) fn supported(self) -> bool {
+    pub fn supported(self) -> bool {
         match self {
             Tier::Baseline => true,
             #[cfg(target_arch = "x86_64")]
@@ -152,13 +164,43 @@ impl Tier {
     }
 
     /// The widest supported tier.
-    pub(crate) fn best() -> Tier {
+    pub fn best() -> Tier {
         [Tier::Avx512, Tier::Avx2]
             .into_iter()
             .find(|t| t.supported())
             .unwrap_or(Tier::Baseline)
     }
+
+    /// The tier the passes run: the widest supported, unless [`Tier::force`] chose another.
+    pub fn active() -> Tier {
+        match FORCED.load(std::sync::atomic::Ordering::Relaxed) {
+            1 => Tier::Baseline,
+            2 => Tier::Avx2,
+            3 => Tier::Avx512,
+            _ => Tier::best(),
+        }
+    }
+
+    /// Makes every pass of this process run `tier` (`None`: the widest supported again), so
+    /// that a narrower instruction set can be measured on a wider processor. The tiers give
+    /// the same bits; only their speed differs. Refuses a tier this processor lacks.
+    pub fn force(tier: Option<Tier>) -> Result<(), String> {
+        let code = match tier {
+            None => 0,
+            Some(t) if !t.supported() => {
+                return Err(format!("this processor cannot run the {} passes", t.name()));
+            }
+            Some(Tier::Baseline) => 1,
+            Some(Tier::Avx2) => 2,
+            Some(Tier::Avx512) => 3,
+        };
+        FORCED.store(code, std::sync::atomic::Ordering::Relaxed);
+        Ok(())
+    }
 }
+
+/// [`Tier::force`]'s choice: 0 none, else 1 + the tier's place in [`Tier::ALL`].
+static FORCED: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
 
 /// The body of a pass: what one block of work does to its points. The grab brush's
 /// ([`GrabPass`]) and the affine brushes' (`affine::FieldPass`) are the two; any per-point
@@ -251,7 +293,7 @@ pub(crate) enum Args<'a> {
 
 /// One block of work, at the widest vector width the processor has.
 pub(crate) fn run<P: Pass>(p: &P, rest: &[Vec3], a: Args<'_>) {
-    run_on(Tier::best(), p, rest, a)
+    run_on(Tier::active(), p, rest, a)
 }
 
 fn split_sparse<P: Pass>(p: &P, rest: &[Vec3], indices: &[u32], out: &mut [Vec3], offset: usize) {
@@ -505,5 +547,29 @@ mod tests {
                 });
             }
         }
+    }
+
+    /// `Tier::force` picks the passes every entry point runs, refuses a tier the processor
+    /// lacks, and the forced passes give the same bits as the widest (other tests may run
+    /// meanwhile: the tiers agree, so they cannot tell).
+    #[test]
+    fn a_forced_tier_runs_and_gives_the_same_bits() {
+        let rest = point_cloud(4099);
+        let brush = &standard_brushes()[0].brush;
+        let mut best = vec![Vec3::ZERO; rest.len()];
+        brush.deform_par(&rest, &mut best).unwrap();
+        for tier in Tier::ALL {
+            if !tier.supported() {
+                assert!(Tier::force(Some(tier)).is_err(), "{tier:?}");
+                continue;
+            }
+            Tier::force(Some(tier)).unwrap();
+            assert_eq!(Tier::active(), tier);
+            let mut forced = vec![Vec3::ONE; rest.len()];
+            brush.deform_par(&rest, &mut forced).unwrap();
+            assert_eq!(bits(&forced), bits(&best), "{tier:?}");
+        }
+        Tier::force(None).unwrap();
+        assert_eq!(Tier::active(), Tier::best());
     }
 }

@@ -152,7 +152,7 @@ pub mod workload;
 
 pub use affine::{AffineBrush, AffineKind, AffineShape};
 pub use brush::{BrushShape, Falloff, GrabBrush, MULTISCALE_RATIO};
-pub use eval::{CHUNK, translate, translate_par};
+pub use eval::{CHUNK, Tier, translate, translate_par};
 pub use flow::{GrabFlow, substeps_for};
 pub use kernels::{Dimension, Kernel, Parts, Radial, RadialKernel};
 pub use material::{Material, ParamError};

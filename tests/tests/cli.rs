@@ -175,6 +175,7 @@ fn bench_json_has_every_case() {
     assert_eq!(
         names,
         [
+            "copy",
             "stream",
             "kelvinlet",
             "laplacian",
@@ -193,13 +194,17 @@ fn bench_json_has_every_case() {
     );
     for v in &lines {
         assert_eq!(v["threads"], 2);
+        assert!(
+            ["baseline", "avx2", "avx512"].contains(&v["tier"].as_str().expect("a tier")),
+            "{v}"
+        );
         let ms = v["ms_median"].as_f64().expect("ms");
         let ns = v["ns_per_vertex"].as_f64().expect("ns");
         let n = v["vertices"].as_f64().expect("vertices");
         assert!(ms > 0.0 && (ns - ms * 1e6 / n).abs() < 1e-6 * ns);
     }
     assert_eq!(lines[0]["vertices"], 20000);
-    let sparse = lines[9]["vertices"].as_u64().expect("count");
+    let sparse = lines[10]["vertices"].as_u64().expect("count");
     assert!(
         (1800..2200).contains(&sparse),
         "about 10% of the points: {sparse}"
@@ -210,7 +215,26 @@ fn bench_json_has_every_case() {
 fn bench_table_and_bad_arguments() {
     let out = run(&["bench", "--vertices", "5000"]);
     assert!(out.status.success());
-    assert!(stdout(&out).contains("x stream"));
+    assert!(stdout(&out).contains("x copy"));
+    // every tier this processor runs can be chosen, and the JSON says which ran
+    let out = run(&[
+        "bench",
+        "--vertices",
+        "2000",
+        "--tier",
+        "baseline",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stdout(&out)
+            .lines()
+            .all(|l| l.contains(r#""tier":"baseline""#)),
+        "{}",
+        stdout(&out)
+    );
+    let out = run(&["bench", "--vertices", "1000", "--tier", "sse9"]);
+    assert_eq!(out.status.code(), Some(2));
     let out = run(&["bench", "--vertices", "0"]);
     assert_eq!(out.status.code(), Some(2));
     let out = run(&["bench", "--threads", "0"]);

@@ -1,12 +1,14 @@
 //! `kelvin-sculpt bench`: median time of one full pass of each brush over a deterministic point
-//! cloud, against the memory-stream floor `out = rest + constant` over the same arrays.
+//! cloud, against the floor of a memcpy of the same arrays (`copy`) and the stream
+//! `out = rest + constant`, for one instruction-set tier (`--tier`).
 
 use super::BadArguments;
 use anyhow::{Context, Result};
 use clap::Args;
 use glam::Vec3;
 use kelvinlets::workload::{ball_indices, point_cloud, standard_affine_brushes, standard_brushes};
-use kelvinlets::{GrabBrush, GrabFlow, translate_par};
+use kelvinlets::{CHUNK, GrabBrush, GrabFlow, Tier, translate_par};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::io::Write;
 use std::path::PathBuf;
@@ -36,6 +38,35 @@ pub struct BenchArgs {
     /// Frames timed per case of `--render` (after two untimed ones).
     #[arg(long, default_value_t = 25, requires = "render")]
     pub frames: usize,
+    /// The instruction set the passes run: `best` is the widest this processor has; a
+    /// narrower one measures, say, the AVX2 passes on an AVX-512 machine (the tiers give the
+    /// same bits).
+    #[arg(long, value_enum, default_value_t = TierArg::Best)]
+    pub tier: TierArg,
+}
+
+/// `--tier`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TierArg {
+    /// The build target's own instructions (x86-64: SSE2).
+    Baseline,
+    /// AVX2 with FMA.
+    Avx2,
+    /// AVX-512F.
+    Avx512,
+    /// The widest this processor runs.
+    Best,
+}
+
+impl TierArg {
+    fn tier(self) -> Tier {
+        match self {
+            TierArg::Baseline => Tier::Baseline,
+            TierArg::Avx2 => Tier::Avx2,
+            TierArg::Avx512 => Tier::Avx512,
+            TierArg::Best => Tier::best(),
+        }
+    }
 }
 
 /// One measured case, as printed with `--json`.
@@ -52,6 +83,9 @@ pub struct Measurement {
     pub ms_median: f64,
     /// `ms_median` per evaluated point, nanoseconds.
     pub ns_per_vertex: f64,
+    /// The instruction-set tier the passes ran (`baseline`, `avx2`, `avx512`; `copy` and
+    /// `stream` are plain loops, the same whatever the tier).
+    pub tier: &'static str,
 }
 
 /// Median of repeated runs of `pass`: two warm-ups, then at least 7 runs and about 0.5 s.
@@ -77,15 +111,24 @@ pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
         .context("starting the worker threads")?;
     let rest = point_cloud(vertices);
     let mut out = vec![Vec3::ZERO; vertices];
+    let tier = Tier::active().name();
     let record = |name: &str, n: usize, ms: f64| Measurement {
         name: name.to_owned(),
         threads,
         vertices: n,
         ms_median: ms,
         ns_per_vertex: ms * 1e6 / n.max(1) as f64,
+        tier,
     };
     pool.install(|| {
         let mut results = Vec::new();
+        // the floor: a memcpy of the same arrays, in the same chunks on the same threads
+        let ms = median_ms(|| {
+            out.par_chunks_mut(CHUNK)
+                .zip(rest.par_chunks(CHUNK))
+                .for_each(|(o, r)| o.copy_from_slice(r))
+        });
+        results.push(record("copy", vertices, ms));
         let offset = Vec3::new(0.1, 0.2, 0.05);
         let ms = median_ms(|| translate_par(&rest, offset, &mut out));
         results.push(record("stream", vertices, ms));
@@ -168,6 +211,8 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         Some(t) => t,
         None => cores,
     };
+    Tier::force(Some(args.tier.tier()))
+        .map_err(|e| BadArguments(format!("--tier {}: {e}", args.tier.tier().name())))?;
     let results = measure(args.vertices, threads)?;
     if args.json {
         for m in &results {
@@ -175,19 +220,20 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         }
         return Ok(());
     }
-    let stream = results[0].ms_median;
+    let copy = results[0].ms_median;
     writeln!(
         out,
-        "{} points, {threads} threads; median of repeated passes",
-        args.vertices
+        "{} points, {threads} threads, {} passes; median of repeated passes",
+        args.vertices,
+        Tier::active().name()
     )?;
     writeln!(
         out,
         "{:<18} {:>10} {:>10} {:>12} {:>10}",
-        "pass", "points", "ms", "ns/point", "x stream"
+        "pass", "points", "ms", "ns/point", "x copy"
     )?;
     for m in &results {
-        let ratio = m.ms_median / (stream * m.vertices as f64 / args.vertices as f64);
+        let ratio = m.ms_median / (copy * m.vertices as f64 / args.vertices as f64);
         writeln!(
             out,
             "{:<18} {:>10} {:>10.3} {:>12.3} {:>10.2}",
