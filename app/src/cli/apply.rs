@@ -184,6 +184,11 @@ pub struct ApplyArgs {
     /// [0, 1]; for a grab, the grabbed point moves by that fraction of the displacement.
     #[arg(long, default_value_t = 1.0)]
     pub strength: f32,
+    /// Subdivide the whole mesh N times (Loop; texture coordinates carried, normals
+    /// recomputed) before the brushes: the output is the new, denser mesh (so it cannot be
+    /// combined with --as-morph-target). Each round quadruples the triangles.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub subdivide: u32,
     /// Replace OUT if it exists.
     #[arg(long)]
     pub force: bool,
@@ -298,7 +303,30 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
     if let Some(why) = options.refusal(format) {
         return Err(BadArguments(format!("--as-morph-target: {why}")).into());
     }
+    if let Some(why) = options.refusal_after_subdividing(args.subdivide > 0) {
+        return Err(BadArguments(format!("--as-morph-target with --subdivide: {why}")).into());
+    }
+    if args.subdivide > crate::document::refine::MAX_ROUNDS {
+        return Err(BadArguments(format!(
+            "--subdivide {}: at most {} rounds (each quadruples the triangles)",
+            args.subdivide,
+            crate::document::refine::MAX_ROUNDS
+        ))
+        .into());
+    }
     let mut doc = Document::open(&args.file, &mut |_| {})?;
+    if args.subdivide > 0 {
+        let mut after = doc.subdivided(args.subdivide).map_err(anyhow::Error::msg)?;
+        doc.swap_state(&mut after);
+        let g = &doc.geometry;
+        writeln!(
+            out,
+            "subdivided {} times: {} vertices, {} triangles",
+            args.subdivide,
+            g.num_world_vertices(),
+            g.world_triangles.len()
+        )?;
+    }
     if let Some(name) = &args.mask_from_attribute {
         let masks = doc.mask_from_attribute(name).map_err(anyhow::Error::msg)?;
         for (set, mask) in doc.geometry.sets.iter_mut().zip(masks) {

@@ -19,6 +19,10 @@ pub const ENV_INTERVAL: &str = "KELVIN_AUTOSAVE_S";
 /// The interval without it.
 pub const DEFAULT_INTERVAL: Duration = Duration::from_secs(60);
 
+/// What autosave says while the mesh is subdivided.
+pub const SUBDIVIDED: &str = "autosave is paused: a subdivided mesh cannot be stored as edits \
+     of its file (export it to keep it; undoing the subdivision resumes autosave)";
+
 /// Where and how often to autosave.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Config {
@@ -203,6 +207,16 @@ impl Autosave {
             self.on_disk = false;
             self.saved_state = Some(state);
             return self.discard(session).map(Event::Failed);
+        }
+        if session.is_subdivided() {
+            // a recovery file stores edits of the source's vertices, and a subdivided mesh
+            // has other vertices: nothing is written (the last recovery file, of the sculpt
+            // before the subdivision, stays), and the user is told once per state
+            if self.saved_state == Some(state) {
+                return None;
+            }
+            self.saved_state = Some(state);
+            return Some(Event::Failed(SUBDIVIDED.into()));
         }
         let due = self.job.is_none()
             && session.is_modified()
@@ -390,6 +404,37 @@ mod tests {
         assert!(s.undo());
         assert_eq!(a.tick(&s, now), None);
         assert!(!target.exists(), "nothing left to recover");
+    }
+
+    /// A recovery file holds edits of the source's vertices, which a subdivided mesh no
+    /// longer has: autosave writes nothing then (the file of the sculpt before the
+    /// subdivision stays as it was), says why once, and resumes when the subdivision is undone.
+    #[test]
+    fn a_subdivided_mesh_is_not_autosaved_and_the_last_recovery_stays() {
+        let dir = temp_dir("autosave-subdivided");
+        let mut s = grid_session(&dir);
+        let mut a = Autosave::new(config(&dir, 0));
+        a.watch(&s);
+        stroke(&mut s, 0.3);
+        let now = Instant::now();
+        assert_eq!(a.tick(&s, now), Some(Event::Started));
+        assert!(matches!(a.wait(), Some(Event::Written { .. })));
+        let target = a.target().cloned().expect("named");
+        let before = std::fs::read(&target).expect("written");
+        s.subdivide(1).expect("a grid subdivides");
+        assert_eq!(a.tick(&s, now), Some(Event::Failed(SUBDIVIDED.into())));
+        assert_eq!(a.tick(&s, now), None, "said once");
+        stroke(&mut s, 0.1);
+        assert_eq!(
+            a.tick(&s, now),
+            Some(Event::Failed(SUBDIVIDED.into())),
+            "a new state is still not written"
+        );
+        assert_eq!(std::fs::read(&target).expect("kept"), before, "untouched");
+        assert!(s.undo() && s.undo(), "the stroke, then the subdivision");
+        assert!(!s.is_subdivided());
+        assert_eq!(a.tick(&s, now), Some(Event::Started), "resumed");
+        assert!(matches!(a.wait(), Some(Event::Written { .. })));
     }
 
     #[test]

@@ -2,9 +2,11 @@
 //!
 //! Undo and redo write stored positions back, so they are bit-exact; normals are recomputed
 //! from those positions by the same code that made them, so they come back bit-exact too. A
-//! memory budget drops the oldest steps.
+//! memory budget drops the oldest steps. A topology change (subdivision) cannot be a delta:
+//! its step holds the whole other state ([`Snapshot`]) and undo and redo swap it in.
 
-use super::geometry::Geometry;
+use super::Document;
+use super::refine::Snapshot;
 use glam::Vec3;
 use std::collections::VecDeque;
 
@@ -65,6 +67,9 @@ pub struct Step {
     pub deltas: Vec<Delta>,
     /// Per-set mask changes (a mask stroke, clear, invert or smooth).
     pub masks: Vec<MaskDelta>,
+    /// A topology change: the document's state on the other side of the step (before it while
+    /// it is applied, after it while it is undone). Undo and redo swap it with the document's.
+    pub topology: Option<Box<Snapshot>>,
 }
 
 impl Step {
@@ -72,12 +77,15 @@ impl Step {
     pub fn bytes(&self) -> usize {
         self.deltas.iter().map(Delta::bytes).sum::<usize>()
             + self.masks.iter().map(MaskDelta::bytes).sum::<usize>()
+            + self.topology.as_ref().map_or(0, |t| t.bytes())
             + size_of::<Self>()
     }
 
     /// Whether it changes nothing.
     pub fn is_empty(&self) -> bool {
-        self.deltas.iter().all(|d| d.indices.is_empty()) && self.masks.is_empty()
+        self.deltas.iter().all(|d| d.indices.is_empty())
+            && self.masks.is_empty()
+            && self.topology.is_none()
     }
 }
 
@@ -87,8 +95,10 @@ pub const DEFAULT_BUDGET_BYTES: usize = 1 << 30;
 /// Undo and redo stacks under a memory budget.
 #[derive(Debug, Clone)]
 pub struct History {
-    undo: VecDeque<(u64, Step)>,
-    redo: Vec<(u64, Step)>,
+    /// Each step with its id and the bytes it was counted at (a topology step's size changes
+    /// as undo and redo swap its state, so it is counted once, at its larger side).
+    undo: VecDeque<(u64, Step, usize)>,
+    redo: Vec<(u64, Step, usize)>,
     next_id: u64,
     budget_bytes: usize,
     used_bytes: usize,
@@ -100,7 +110,12 @@ impl Default for History {
     }
 }
 
-fn apply(geometry: &mut Geometry, step: &Step, forward: bool) {
+/// Applies (`forward`) or reverts `step`; a topology step swaps its state with the document's.
+fn apply(doc: &mut Document, step: &mut Step, forward: bool) {
+    if let Some(other) = &mut step.topology {
+        doc.swap_state(other);
+    }
+    let geometry = &mut doc.geometry;
     for d in &step.deltas {
         let values = if forward { &d.after } else { &d.before };
         let set = &mut geometry.sets[d.set];
@@ -135,36 +150,48 @@ impl History {
         if step.is_empty() {
             return;
         }
+        let bytes = step.bytes();
+        self.push_sized(step, bytes);
+    }
+
+    /// [`Self::push`], counting the step as `bytes` (at least its own size): a topology step
+    /// holds the state before it, and once undone the state after it, so its caller counts
+    /// the larger of the two.
+    pub fn push_sized(&mut self, step: Step, bytes: usize) {
+        if step.is_empty() {
+            return;
+        }
+        let bytes = bytes.max(step.bytes());
         self.redo.clear();
-        self.used_bytes += step.bytes();
-        self.undo.push_back((self.next_id, step));
+        self.used_bytes += bytes;
+        self.undo.push_back((self.next_id, step, bytes));
         self.next_id += 1;
         while self.used_bytes > self.budget_bytes && self.undo.len() > 1 {
-            if let Some((_, old)) = self.undo.pop_front() {
-                self.used_bytes -= old.bytes();
+            if let Some((_, _, old)) = self.undo.pop_front() {
+                self.used_bytes -= old;
             }
         }
     }
 
     /// Reverts the newest step; false when there is none.
-    pub fn undo(&mut self, geometry: &mut Geometry) -> bool {
-        let Some((id, step)) = self.undo.pop_back() else {
+    pub fn undo(&mut self, doc: &mut Document) -> bool {
+        let Some((id, mut step, bytes)) = self.undo.pop_back() else {
             return false;
         };
-        apply(geometry, &step, false);
-        self.used_bytes -= step.bytes();
-        self.redo.push((id, step));
+        apply(doc, &mut step, false);
+        self.used_bytes -= bytes;
+        self.redo.push((id, step, bytes));
         true
     }
 
     /// Re-applies the newest undone step; false when there is none.
-    pub fn redo(&mut self, geometry: &mut Geometry) -> bool {
-        let Some((id, step)) = self.redo.pop() else {
+    pub fn redo(&mut self, doc: &mut Document) -> bool {
+        let Some((id, mut step, bytes)) = self.redo.pop() else {
             return false;
         };
-        apply(geometry, &step, true);
-        self.used_bytes += step.bytes();
-        self.undo.push_back((id, step));
+        apply(doc, &mut step, true);
+        self.used_bytes += bytes;
+        self.undo.push_back((id, step, bytes));
         true
     }
 
@@ -181,7 +208,7 @@ impl History {
     /// Identifies the current state: the id of the newest applied step (0 before any). Equal
     /// ids mean equal geometry, whatever was undone and redone in between.
     pub fn state_id(&self) -> u64 {
-        self.undo.back().map_or(0, |(id, _)| *id)
+        self.undo.back().map_or(0, |(id, _, _)| *id)
     }
 
     /// Memory held by the undo stack.

@@ -24,6 +24,8 @@ pub mod obj_lines;
 pub mod paths;
 pub mod read;
 pub mod recovery;
+pub mod refine;
+mod refine_export;
 pub mod save;
 pub mod session;
 pub mod stroke;
@@ -90,6 +92,17 @@ impl ExportOptions {
                 .into()
         })
     }
+
+    /// Why these options cannot write a document whose mesh was subdivided, if they cannot:
+    /// a morph target must have the base mesh's vertex count, and the base is gone.
+    pub fn refusal_after_subdividing(&self, subdivided: bool) -> Option<String> {
+        (subdivided && self.morph_target.is_some()).then(|| {
+            "the mesh was subdivided, so the sculpt can no longer be a morph target of the \
+             file's mesh (a target needs the same vertices): export without the morph-target \
+             option to write the subdivided mesh, or undo the subdivision first"
+                .into()
+        })
+    }
 }
 
 /// What the file was, for writing it back.
@@ -117,6 +130,9 @@ pub struct Document {
     pub origin: Origin,
     /// The base-colour textures the viewport draws, and what could not be loaded of them.
     pub appearance: std::sync::Arc<texture::Appearance>,
+    /// Set once the mesh was subdivided ([`refine`]): its topology is no longer the file's,
+    /// so export writes the new mesh and a recovery file cannot describe it as edits.
+    pub topology: Option<std::sync::Arc<refine::Topology>>,
 }
 
 /// Where a document's bytes came from and a digest of them.
@@ -243,6 +259,7 @@ impl Document {
             geometry,
             source,
             appearance: std::sync::Arc::new(appearance),
+            topology: None,
         })
     }
 
@@ -281,7 +298,13 @@ impl Document {
         if let Some(why) = options.refusal(format) {
             return Err(SaveError::new(out, SaveErrorKind::Unsupported(why)));
         }
+        if let Some(why) = options.refusal_after_subdividing(self.topology.is_some()) {
+            return Err(SaveError::new(out, SaveErrorKind::Unsupported(why)));
+        }
         let morph_target = options.morph_target.as_deref();
+        if let Some(topology) = &self.topology {
+            return self.export_subdivided(topology, out, format, overwrite, options);
+        }
         match (&self.source, format) {
             (Source::Obj(src), Format::Obj) => {
                 src.export_files(&self.geometry.sets[0], &self.path, out, overwrite)
@@ -292,7 +315,7 @@ impl Document {
                 } else {
                     gltf::OutputKind::Text
                 };
-                src.export(&self.geometry, out, kind, overwrite, options)
+                src.export(&self.geometry, out, kind, overwrite, options, None)
             }
             (Source::Gltf(src), Format::Obj) => {
                 let (arrays, by_instance) = src.instance_texcoords(&self.geometry);

@@ -260,6 +260,7 @@ impl Session {
         self.history.push(Step {
             deltas: Vec::new(),
             masks,
+            topology: None,
         });
         changed
     }
@@ -374,9 +375,10 @@ impl Session {
     pub fn undo(&mut self) -> bool {
         self.end_stroke();
         self.end_mask_stroke();
-        let done = self.history.undo(&mut self.document.geometry);
+        let triangles = self.document.geometry.world_triangles.len();
+        let done = self.history.undo(&mut self.document);
         if done {
-            self.refit();
+            self.after_history_step(triangles);
         }
         done
     }
@@ -385,11 +387,56 @@ impl Session {
     pub fn redo(&mut self) -> bool {
         self.end_stroke();
         self.end_mask_stroke();
-        let done = self.history.redo(&mut self.document.geometry);
+        let triangles = self.document.geometry.world_triangles.len();
+        let done = self.history.redo(&mut self.document);
         if done {
-            self.refit();
+            self.after_history_step(triangles);
         }
         done
+    }
+
+    /// After an undo or redo: a topology change (the triangle count changed; subdivision
+    /// always changes it) needs a new BVH and new mirror pairings, a stroke only a refit.
+    fn after_history_step(&mut self, triangles_before: usize) {
+        if self.document.geometry.world_triangles.len() == triangles_before {
+            self.refit();
+        } else {
+            self.topology_changed();
+        }
+    }
+
+    fn topology_changed(&mut self) {
+        let g = &self.document.geometry;
+        self.bvh = Bvh::build(&g.world_positions, &g.world_triangles);
+        self.pairings.clear();
+    }
+
+    /// Subdivides every vertex set `rounds` times (Loop; see [`super::refine`]) as one undo
+    /// step; returns how many world vertices and triangles the mesh has now. The error says
+    /// why it cannot (nothing changes then).
+    pub fn subdivide(&mut self, rounds: u32) -> Result<(usize, usize), String> {
+        self.end_stroke();
+        self.end_mask_stroke();
+        let mut after = self.document.subdivided(rounds)?;
+        self.document.swap_state(&mut after);
+        let before = after;
+        let bytes = before.bytes().max(self.document.snapshot_bytes());
+        self.history.push_sized(
+            Step {
+                deltas: Vec::new(),
+                masks: Vec::new(),
+                topology: Some(Box::new(before)),
+            },
+            bytes,
+        );
+        self.topology_changed();
+        let g = &self.document.geometry;
+        Ok((g.world_positions.len(), g.world_triangles.len()))
+    }
+
+    /// Whether the mesh was subdivided (its topology is no longer the file's).
+    pub fn is_subdivided(&self) -> bool {
+        self.document.topology.is_some()
     }
 
     fn refit(&mut self) {

@@ -785,6 +785,7 @@ impl Stroke {
             step: Step {
                 deltas,
                 masks: Vec::new(),
+                topology: None,
             },
             runs,
             carried,

@@ -16,6 +16,7 @@ mod panel;
 mod recovery;
 mod snapshots;
 mod strokes;
+mod subdiv;
 mod symmetry;
 mod synthetic;
 mod window;

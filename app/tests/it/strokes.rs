@@ -137,10 +137,10 @@ proptest! {
             history.push(stroke.finish(g).0);
         }
         let end = snapshot(g);
-        while history.undo(g) {}
-        prop_assert_eq!(snapshot(g), original);
-        while history.redo(g) {}
-        prop_assert_eq!(snapshot(g), end);
+        while history.undo(&mut doc) {}
+        prop_assert_eq!(snapshot(&doc.geometry), original);
+        while history.redo(&mut doc) {}
+        prop_assert_eq!(snapshot(&doc.geometry), end);
     }
 }
 
@@ -159,7 +159,7 @@ fn the_memory_budget_drops_the_oldest_steps() {
     assert!(history.undo_len() < 20);
     let kept = history.undo_len();
     let mut undone = 0;
-    while history.undo(g) {
+    while history.undo(&mut doc) {
         undone += 1;
     }
     assert_eq!(undone, kept);

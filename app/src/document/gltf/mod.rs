@@ -14,6 +14,7 @@ mod differential;
 pub mod fresh;
 pub mod morph;
 mod nodes;
+mod refined;
 pub mod test_util;
 mod textures;
 
@@ -583,6 +584,7 @@ impl GltfSource {
         kind: OutputKind,
         overwrite: bool,
         options: &ExportOptions,
+        topology: Option<&crate::document::refine::Topology>,
     ) -> Result<Vec<String>, SaveError> {
         let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
         let mut json = self.json.clone();
@@ -621,8 +623,22 @@ impl GltfSource {
             )
             .map_err(fail)?;
         }
+        // A subdivided set's primitives get new data altogether (refined.rs); the baking loop
+        // below skips those sets.
+        if let Some(topology) = topology {
+            refined::replace_primitives(
+                self,
+                &mut json,
+                &mut buffers,
+                &mut changed,
+                geometry,
+                topology,
+            )
+            .map_err(fail)?;
+        }
+        let refined = |s: usize| topology.is_some_and(|t| t.is_refined(s));
         for (s, set) in geometry.sets.iter().enumerate() {
-            if !set.any_edited() || options.morph_target.is_some() {
+            if !set.any_edited() || options.morph_target.is_some() || refined(s) {
                 continue;
             }
             let acc = self.set_accessors[s];

@@ -1,0 +1,411 @@
+//! "Subdivide for sculpting" on real files: Loop's counts, bit-exact undo and redo, texture
+//! corners and masks carried, denser strokes, and the exports of the new mesh (read back by
+//! our reader and by the `gltf` crate).
+
+use crate::fixtures::{fixture, scratch};
+use glam::Vec3;
+use kelvin_sculpt::document::field::Tool;
+use kelvin_sculpt::document::session::Session;
+use kelvin_sculpt::document::stroke::FOLD_TOLERANCE;
+use kelvin_sculpt::document::{Document, ExportOptions, Geometry, VertexSet};
+use kelvinlets::{BrushShape, Falloff, Material};
+use serde_json::Value;
+use std::collections::HashSet;
+use std::path::Path;
+
+fn open(rel: &str) -> Document {
+    Document::open(&fixture(rel), &mut |_| {}).unwrap()
+}
+
+fn bits(v: &[Vec3]) -> Vec<[u32; 3]> {
+    v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+}
+
+/// Everything undo must restore, bit for bit.
+fn state(g: &Geometry) -> impl PartialEq + std::fmt::Debug + use<> {
+    let sets: Vec<_> = g
+        .sets
+        .iter()
+        .map(|s| {
+            (
+                bits(&s.positions),
+                bits(&s.original),
+                bits(&s.normals),
+                s.triangles.clone(),
+                s.mask.iter().map(|m| m.to_bits()).collect::<Vec<_>>(),
+            )
+        })
+        .collect();
+    (
+        sets,
+        bits(&g.world_positions),
+        bits(&g.world_normals),
+        g.world_triangles.clone(),
+        g.triangle_surface.clone(),
+        g.triangle_instance.clone(),
+        g.instances
+            .iter()
+            .map(|i| (i.set, i.triangles.clone(), i.world_offset))
+            .collect::<Vec<_>>(),
+    )
+}
+
+/// What one Loop round must give a set, counted independently of the subdivision code: with
+/// vertices at one position counted once, V + E vertices and 4F triangles.
+fn loop_counts(set: &VertexSet) -> (usize, usize) {
+    let key = |v: u32| set.positions[v as usize].to_array().map(f32::to_bits);
+    let mut vertices = HashSet::new();
+    let mut edges = HashSet::new();
+    for t in &set.triangles {
+        for k in 0..3 {
+            let (a, b) = (key(t[k]), key(t[(k + 1) % 3]));
+            vertices.insert(a);
+            edges.insert(if a < b { (a, b) } else { (b, a) });
+        }
+    }
+    (vertices.len() + edges.len(), 4 * set.triangles.len())
+}
+
+fn distinct_positions(set: &VertexSet) -> usize {
+    set.positions
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect::<HashSet<_>>()
+        .len()
+}
+
+#[test]
+fn subdividing_the_sedan_gives_loops_counts_and_undo_and_redo_are_bit_exact() {
+    let mut s = Session::new(open("kenney-car-kit/sedan.obj"));
+    let before = state(&s.document.geometry);
+    let triangles_before = s.document.geometry.world_triangles.len();
+    let expected: Vec<(usize, usize)> = s.document.geometry.sets.iter().map(loop_counts).collect();
+    let (vertices, triangles) = s.subdivide(1).unwrap();
+    assert!(s.is_subdivided());
+    let g = &s.document.geometry;
+    assert_eq!(triangles, 4 * triangles_before);
+    for (set, &(v, f)) in g.sets.iter().zip(&expected) {
+        assert_eq!(distinct_positions(set), v, "V + E distinct positions");
+        assert_eq!(set.triangles.len(), f, "4F triangles");
+        assert!(set.positions.len() >= v, "seam copies come on top");
+    }
+    assert_eq!(vertices, g.world_positions.len());
+    assert_eq!(s.document.appearance.corners.len(), g.world_triangles.len());
+    let after = state(g);
+    assert_eq!(s.history.undo_len(), 1, "one undo step");
+    assert!(s.undo());
+    assert!(!s.is_subdivided());
+    assert_eq!(state(&s.document.geometry), before, "undo is bit-exact");
+    assert!(s.redo());
+    assert!(s.is_subdivided());
+    assert_eq!(state(&s.document.geometry), after, "redo is bit-exact");
+    // a second request subdivides the subdivided mesh
+    s.subdivide(1).unwrap();
+    assert_eq!(
+        s.document.geometry.world_triangles.len(),
+        16 * triangles_before
+    );
+    assert!(s.undo() && s.undo());
+    assert_eq!(state(&s.document.geometry), before);
+}
+
+/// The milk truck's texture corners ride along: each parent's four children take its corners
+/// and edge midpoints (in [`Loop`](kelvin_sculpt::document::subdivide::loop_step)'s order), so
+/// the texture lands where it did, and UV seams stay seams.
+#[test]
+fn the_milk_trucks_texture_corners_and_seams_are_carried() {
+    let doc = open("CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb");
+    let old = doc.appearance.corners.clone();
+    assert!(doc.appearance.is_textured());
+    let mut s = Session::new(doc);
+    s.subdivide(1).unwrap();
+    let g = &s.document.geometry;
+    let new = &s.document.appearance.corners;
+    assert_eq!(new.len(), g.world_triangles.len());
+    assert_eq!(new.len(), 4 * old.len());
+    let mid = |a: [f32; 2], b: [f32; 2]| [(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5];
+    let mut textured = 0;
+    for (t, parent) in old.iter().enumerate() {
+        let children = &new[4 * t..4 * t + 4];
+        let Some([a, b, c]) = *parent else {
+            assert!(children.iter().all(Option::is_none));
+            continue;
+        };
+        textured += 1;
+        let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
+        let want = [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]];
+        for (got, want) in children.iter().zip(want) {
+            assert_eq!(got.unwrap(), want, "triangle {t}");
+        }
+    }
+    assert!(textured > 1000, "{textured}");
+    // welded for Loop, split again along the seams: copies at one position remain
+    for set in &g.sets {
+        assert!(distinct_positions(set) <= set.positions.len());
+    }
+    let copies: usize = g
+        .sets
+        .iter()
+        .map(|set| set.positions.len() - distinct_positions(set))
+        .sum();
+    assert!(copies > 0, "the truck's seams keep their copies");
+}
+
+fn grab_tool(eps: f64) -> Tool {
+    let shape = BrushShape::new(
+        eps,
+        Material::default(),
+        Falloff::Sharp {
+            sharpness: 0.0,
+            locality: 1.0,
+        },
+    )
+    .unwrap();
+    Tool::grab(shape)
+}
+
+/// Vertices a grab at `at` moves by more than the fold tolerance of the drag.
+fn moved_by_grab(s: &mut Session, at: Vec3, eps: f64) -> usize {
+    let before = s.document.geometry.world_positions.clone();
+    let d = Vec3::new(0.0, eps as f32 * 0.5, 0.0);
+    s.begin_tool_stroke(at, Some(0), grab_tool(eps), &[])
+        .unwrap();
+    s.drag(d).unwrap();
+    s.end_stroke().unwrap();
+    let g = &s.document.geometry;
+    let n = before
+        .iter()
+        .zip(&g.world_positions)
+        .filter(|(a, b)| a.distance(**b) > FOLD_TOLERANCE as f32 * d.length())
+        .count();
+    assert!(s.undo());
+    n
+}
+
+#[test]
+fn a_grab_after_subdividing_moves_many_more_vertices() {
+    let mut s = Session::new(open("kenney-car-kit/sedan.obj"));
+    let (lo, hi) = s.document.geometry.bounds().unwrap();
+    let eps = f64::from((hi - lo).length()) * 0.08;
+    // the middle of the roof, picked from above
+    let top = Vec3::new((lo.x + hi.x) * 0.5, hi.y + 1.0, (lo.z + hi.z) * 0.5);
+    let at = s.pick(top, Vec3::NEG_Y).expect("the roof").hit.point;
+    let coarse = moved_by_grab(&mut s, at, eps);
+    s.subdivide(2).unwrap();
+    let at = s.pick(top, Vec3::NEG_Y).expect("the roof").hit.point;
+    let fine = moved_by_grab(&mut s, at, eps);
+    assert!(
+        coarse > 0,
+        "the brush reaches some vertices of the coarse roof"
+    );
+    assert!(
+        fine >= 8 * coarse,
+        "{fine} vertices after two rounds, {coarse} before"
+    );
+}
+
+#[test]
+fn the_mask_is_carried_like_the_positions() {
+    let mut s = Session::new(open("Box/glTF/Box.gltf"));
+    let n = s.document.geometry.sets[0].positions.len();
+    // the box's top face (y = +0.5) fully masked, the rest free
+    let mask: Vec<f32> = s.document.geometry.sets[0]
+        .positions
+        .iter()
+        .map(|p| if p.y > 0.0 { 1.0 } else { 0.0 })
+        .collect();
+    assert_eq!(mask.len(), n);
+    s.set_masks(vec![mask]);
+    s.subdivide(1).unwrap();
+    let set = &s.document.geometry.sets[0];
+    assert_eq!(set.mask.len(), set.positions.len());
+    assert!(set.mask.iter().all(|m| (0.0..=1.0).contains(m)));
+    // Loop's weights are convex: strictly inside the free half, no mask at all
+    let low = set
+        .positions
+        .iter()
+        .zip(&set.mask)
+        .filter(|(p, _)| p.y < -0.49);
+    assert!(low.clone().count() > 0);
+    for (p, m) in low {
+        assert!(*m < 0.2, "{m} at {p}");
+    }
+    assert!(set.mask.iter().any(|&m| m > 0.4), "the top stays masked");
+    assert!(s.undo());
+    assert_eq!(
+        s.document.geometry.sets[0].mask.len(),
+        n,
+        "undo gives it back"
+    );
+}
+
+fn glb_json(path: &Path) -> Value {
+    let bytes = std::fs::read(path).unwrap();
+    let glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+    serde_json::from_slice(&glb.json).unwrap()
+}
+
+/// The JSON without what the subdivision rewrites: accessors, views, buffers, and each
+/// primitive's attributes, indices and mode.
+fn without_mesh_data(json: &Value) -> Value {
+    let mut j = json.clone();
+    for key in ["accessors", "bufferViews", "buffers"] {
+        j.as_object_mut().unwrap().remove(key);
+    }
+    for mesh in j["meshes"].as_array_mut().unwrap() {
+        for prim in mesh["primitives"].as_array_mut().unwrap() {
+            let p = prim.as_object_mut().unwrap();
+            for key in ["attributes", "indices", "mode"] {
+                p.remove(key);
+            }
+        }
+    }
+    j
+}
+
+#[test]
+fn a_subdivided_gltf_exports_the_new_primitives_and_keeps_the_rest_of_the_file() {
+    let src = fixture("CesiumMilkTruck/glTF-Binary/CesiumMilkTruck.glb");
+    let mut s = Session::new(Document::open(&src, &mut |_| {}).unwrap());
+    s.subdivide(1).unwrap();
+    let dir = scratch("subdiv-gltf");
+    let out = dir.join("truck.glb");
+    s.document.save(&out, false).unwrap();
+    // our reader
+    let back = Document::open(&out, &mut |_| {}).unwrap();
+    let (g, b) = (&s.document.geometry, &back.geometry);
+    assert_eq!(b.world_triangles.len(), g.world_triangles.len());
+    assert_eq!(b.world_positions.len(), g.world_positions.len());
+    assert_eq!(bits(&b.world_positions), bits(&g.world_positions));
+    assert!(back.appearance.is_textured());
+    for (x, y) in back
+        .appearance
+        .corners
+        .iter()
+        .zip(&s.document.appearance.corners)
+    {
+        let (Some(x), Some(y)) = (x, y) else {
+            assert_eq!(x.is_some(), y.is_some());
+            continue;
+        };
+        for (p, q) in x.iter().zip(y) {
+            assert!((p[0] - q[0]).abs() < 1e-6 && (p[1] - q[1]).abs() < 1e-6);
+        }
+    }
+    // the gltf crate, independently: every primitive's counts are the subdivided set's
+    let bytes = std::fs::read(&out).unwrap();
+    let (doc, buffers, _) = gltf::import_slice(&bytes).unwrap();
+    let mut triangles = 0;
+    for mesh in doc.meshes() {
+        for prim in mesh.primitives() {
+            let r = prim.reader(|buf| buffers.get(buf.index()).map(|d| &d.0[..]));
+            let n = r.read_positions().unwrap().count();
+            assert_eq!(r.read_normals().unwrap().count(), n);
+            assert_eq!(r.read_tex_coords(0).unwrap().into_f32().count(), n);
+            let idx: Vec<u32> = r.read_indices().unwrap().into_u32().collect();
+            assert!(idx.iter().all(|&i| (i as usize) < n));
+            triangles += idx.len() / 3;
+        }
+    }
+    let old = Document::open(&src, &mut |_| {}).unwrap();
+    let old_triangles: usize = old.geometry.sets.iter().map(|s| s.triangles.len()).sum();
+    assert_eq!(triangles, 4 * old_triangles);
+    // everything but the mesh data is as it was
+    let (before, after) = (glb_json(&src), glb_json(&out));
+    assert_eq!(without_mesh_data(&after), without_mesh_data(&before));
+    for (m, mesh) in before["meshes"].as_array().unwrap().iter().enumerate() {
+        for (p, prim) in mesh["primitives"].as_array().unwrap().iter().enumerate() {
+            let keys = |v: &Value| -> Vec<String> {
+                let mut k: Vec<String> = v["attributes"]
+                    .as_object()
+                    .unwrap()
+                    .keys()
+                    .filter(|k| *k != "TANGENT")
+                    .cloned()
+                    .collect();
+                k.sort();
+                k
+            };
+            let new = &after["meshes"][m]["primitives"][p];
+            let mut want = keys(prim);
+            if !want.contains(&"NORMAL".to_string()) {
+                want.push("NORMAL".into());
+                want.sort();
+            }
+            assert_eq!(keys(new), want, "mesh {m} primitive {p}");
+        }
+    }
+}
+
+#[test]
+fn a_subdivided_obj_exports_a_fresh_obj_and_a_fresh_gltf() {
+    let mut s = Session::new(open("kenney-car-kit/sedan.obj"));
+    s.subdivide(1).unwrap();
+    let g = &s.document.geometry;
+    let dir = scratch("subdiv-obj");
+    let obj = dir.join("car.obj");
+    let warnings = s.document.save(&obj, false).unwrap();
+    assert!(
+        warnings.iter().any(|w| w.contains("material library")),
+        "{warnings:?}"
+    );
+    let back = Document::open(&obj, &mut |_| {}).unwrap();
+    assert_eq!(back.geometry.world_triangles.len(), g.world_triangles.len());
+    assert_eq!(back.geometry.world_positions.len(), g.world_positions.len());
+    let glb = dir.join("car.glb");
+    s.document.save(&glb, false).unwrap();
+    let back = Document::open(&glb, &mut |_| {}).unwrap();
+    assert_eq!(back.geometry.world_triangles.len(), g.world_triangles.len());
+    let bytes = std::fs::read(&glb).unwrap();
+    let (doc, _, _) = gltf::import_slice(&bytes).unwrap();
+    let indices: usize = doc
+        .meshes()
+        .flat_map(|m| m.primitives())
+        .map(|p| p.indices().unwrap().count())
+        .sum();
+    assert_eq!(indices, 3 * g.world_triangles.len());
+}
+
+#[test]
+fn the_morph_target_export_is_refused_after_subdividing() {
+    let mut s = Session::new(open("Box/glTF/Box.gltf"));
+    let dir = scratch("subdiv-morph");
+    let options = ExportOptions {
+        morph_target: Some("bulge".into()),
+    };
+    s.subdivide(1).unwrap();
+    let err = s
+        .document
+        .export(&dir.join("box.glb"), false, &options)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("subdivided") && err.contains("morph target"),
+        "{err}"
+    );
+    assert!(!dir.join("box.glb").exists(), "nothing written");
+    // once undone, the morph target is possible again
+    assert!(s.undo());
+    s.document
+        .export(&dir.join("box.glb"), false, &options)
+        .unwrap();
+}
+
+#[test]
+fn skinned_and_morphed_meshes_are_refused_and_left_as_they_were() {
+    for (rel, what) in [
+        ("SimpleSkin/glTF/SimpleSkin.gltf", "skinned"),
+        ("SimpleMorph/glTF/SimpleMorph.gltf", "morph targets"),
+    ] {
+        let mut s = Session::new(open(rel));
+        let before = state(&s.document.geometry);
+        let err = s.subdivide(1).unwrap_err();
+        assert!(err.contains(what) && err.contains(".gltf"), "{err}");
+        assert!(!s.is_subdivided());
+        assert_eq!(s.history.undo_len(), 0);
+        assert_eq!(state(&s.document.geometry), before);
+    }
+    let mut s = Session::new(open("Box/glTF/Box.gltf"));
+    assert!(s.subdivide(0).is_err());
+    assert!(s.subdivide(9).is_err());
+}
