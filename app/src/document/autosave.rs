@@ -208,16 +208,6 @@ impl Autosave {
             self.saved_state = Some(state);
             return self.discard(session).map(Event::Failed);
         }
-        if session.is_subdivided() {
-            // a recovery file stores edits of the source's vertices, and a subdivided mesh
-            // has other vertices: nothing is written (the last recovery file, of the sculpt
-            // before the subdivision, stays), and the user is told once per state
-            if self.saved_state == Some(state) {
-                return None;
-            }
-            self.saved_state = Some(state);
-            return Some(Event::Failed(SUBDIVIDED.into()));
-        }
         let due = self.job.is_none()
             && session.is_modified()
             && !session.is_stroking()
@@ -225,6 +215,14 @@ impl Autosave {
             && now.duration_since(self.last) >= interval;
         if !due {
             return None;
+        }
+        if session.is_subdivided() {
+            // a recovery file stores edits of the source's vertices, and a subdivided mesh
+            // has other vertices: nothing is written (the last recovery file, of the sculpt
+            // before the subdivision, stays), and the user is told once per state
+            self.last = now;
+            self.saved_state = Some(state);
+            return Some(Event::Failed(SUBDIVIDED.into()));
         }
         let started = Instant::now();
         let snapshot = Snapshot::of(&session.document, SystemTime::now());

@@ -37,6 +37,10 @@ pub fn run(file: Option<PathBuf>, recovery: Recovery) -> anyhow::Result<()> {
     .map_err(|e| anyhow::anyhow!("could not open the window: {e}"))
 }
 
+/// The most world triangles the subdivide button makes (a round past it is refused): the
+/// viewport and the brushes slow down well before the index limits.
+const SUBDIVIDE_LIMIT: usize = 16 << 20;
+
 /// A line in the status bar.
 struct Message {
     text: String,
@@ -339,21 +343,65 @@ impl SculptApp {
 
     /// Undo (Ctrl+Z).
     pub fn undo(&mut self) {
-        if let Some(s) = &mut self.session
-            && s.undo()
-        {
-            self.viewport.vertices_changed();
-            self.viewport.mask_changed = true;
-        }
+        self.history_step(Session::undo);
     }
 
     /// Redo (Ctrl+Shift+Z, Ctrl+Y).
     pub fn redo(&mut self) {
-        if let Some(s) = &mut self.session
-            && s.redo()
-        {
-            self.viewport.vertices_changed();
+        self.history_step(Session::redo);
+    }
+
+    /// Undoes or redoes, and tells the viewport what changed: the vertices, or (a subdivision
+    /// undone or redone) the whole mesh.
+    fn history_step(&mut self, step: fn(&mut Session) -> bool) {
+        let Some(s) = &mut self.session else {
+            return;
+        };
+        let triangles = s.document.geometry.world_triangles.len();
+        if step(s) {
+            if s.document.geometry.world_triangles.len() == triangles {
+                self.viewport.vertices_changed();
+            } else {
+                self.viewport.topology_changed();
+            }
             self.viewport.mask_changed = true;
+        }
+    }
+
+    /// The "Subdivide for sculpting" button: one Loop round of the whole mesh, undoable.
+    fn subdivide_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(session) = &mut self.session else {
+            return;
+        };
+        let triangles = session.document.geometry.world_triangles.len();
+        let fits = triangles.saturating_mul(4) <= SUBDIVIDE_LIMIT;
+        let tip = format!(
+            "One round of Loop subdivision of the whole mesh ({triangles} triangles become {}), \
+             so that a small brush has vertices to move; texture coordinates are carried, \
+             normals recomputed, the mask carried.\n\nThis changes the topology: export then \
+             writes the new mesh (a glTF's subdivided primitives replace the old ones), the \
+             export as a morph target is no longer possible, and autosave pauses. Ctrl+Z \
+             undoes it.",
+            triangles.saturating_mul(4)
+        );
+        let button = ui
+            .add_enabled(fits, egui::Button::new("Subdivide for sculpting"))
+            .on_hover_text(tip)
+            .on_disabled_hover_text(format!(
+                "the mesh has {triangles} triangles: another round would pass {SUBDIVIDE_LIMIT}"
+            ));
+        if !button.clicked() {
+            return;
+        }
+        match session.subdivide(1) {
+            Ok((vertices, triangles)) => {
+                self.viewport.topology_changed();
+                self.info(format!(
+                    "subdivided: {vertices} vertices, {triangles} triangles (the topology \
+                     changed: export writes the new mesh; Ctrl+Z undoes it)"
+                ));
+            }
+            Err(e) => self.error(format!("cannot subdivide: {e}")),
         }
     }
 
@@ -723,6 +771,7 @@ impl SculptApp {
         ui.separator();
         brush_panel_ui(ui, &mut self.settings, self.diagonal);
         self.mask_ui(ui);
+        self.subdivide_ui(ui);
         ui.separator();
         ui.horizontal(|ui| {
             ui.checkbox(&mut self.viewport.options.wireframe, "Wireframe");

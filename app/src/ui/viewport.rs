@@ -459,6 +459,16 @@ impl Viewport {
         self.upload_mask(vec![MaskRun { first: 0, values }]);
     }
 
+    /// The mesh's topology changed (subdivided, or that undone): upload it whole and lay out
+    /// its triangles again, keeping the camera where it is.
+    pub fn topology_changed(&mut self) {
+        self.gesture = Gesture::None;
+        self.pending = Pending::Mesh;
+        self.relayout = false;
+        self.precomputed = None;
+        self.mask_changed = true;
+    }
+
     /// Every vertex may have moved (undo, redo).
     pub fn vertices_changed(&mut self) {
         self.pending.add(Pending::AllVertices);

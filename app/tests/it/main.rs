@@ -17,6 +17,7 @@ mod recovery;
 mod snapshots;
 mod strokes;
 mod subdiv;
+mod subdiv_window;
 mod symmetry;
 mod synthetic;
 mod window;
