@@ -26,6 +26,7 @@ pub mod read;
 pub mod recovery;
 pub mod refine;
 mod refine_export;
+pub mod refine_local;
 pub mod save;
 pub mod session;
 pub mod stroke;

@@ -15,10 +15,11 @@
 //! same weights, so the heat map still measures the sculpt against the (smoothed) loaded shape.
 
 use super::geometry::{Geometry, Instance, VertexSet};
+use super::refine_local::{Split, child_starts, expand, red_green, within_reach};
 use super::subdivide::loop_step;
 use super::texture::Appearance;
 use super::{Document, Source};
-use glam::Vec3;
+use glam::{Mat4, Vec3};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -138,20 +139,41 @@ fn mid4(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
     std::array::from_fn(|i| (a[i] + b[i]) * 0.5)
 }
 
-/// The children of one parent triangle's corner values, in [`loop_step`]'s order.
-fn children<T: Copy>(c: [T; 3], mid: impl Fn(T, T) -> T) -> [[T; 3]; 4] {
-    let [a, b, c] = c;
-    let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
-    [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
+/// Where a request subdivides.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reach {
+    /// Every triangle, by Loop's rules (smoothing).
+    Whole,
+    /// The triangles within `radius` of the world point `center`, by red-green refinement at
+    /// the edge midpoints (no smoothing; see [`super::refine_local`]).
+    Near {
+        /// World space.
+        center: Vec3,
+        /// World units.
+        radius: f32,
+    },
 }
 
-/// `rounds` Loop rounds of `set` (welded by position, split again by `channels`); returns the
-/// new set and its per-vertex channels.
+/// A set after [`refine_set`]: the new set, its per-vertex channels, and per round how each
+/// triangle was split.
+pub struct Refined {
+    /// The new set.
+    pub set: VertexSet,
+    /// Its per-vertex attributes.
+    pub channels: Vec<Channel>,
+    /// Per round, per parent triangle of that round.
+    pub splits: Vec<Vec<Split>>,
+}
+
+/// `rounds` rounds of `set` within `reach` (welded by position, split again by `channels`);
+/// `frames` are the set's placements (where [`Reach::Near`] measures its distance).
 pub fn refine_set(
     set: &VertexSet,
     channels: &[CornerChannel],
     rounds: u32,
-) -> (VertexSet, Vec<Channel>) {
+    reach: Reach,
+    frames: &[Mat4],
+) -> Refined {
     // weld: one vertex per distinct position
     let mut welded_of: HashMap<[u32; 3], u32> = HashMap::with_capacity(set.positions.len());
     let mut first_of: Vec<usize> = Vec::new();
@@ -187,19 +209,46 @@ pub fn refine_set(
         .map(|t| t.map(|v| weld[v as usize]))
         .collect();
     let mut corners: Vec<Vec<[[f32; 4]; 3]>> = channels.iter().map(|c| c.corners.clone()).collect();
+    let mut all_splits = Vec::with_capacity(rounds as usize);
     for _ in 0..rounds {
-        let (p, t) = loop_step(&positions, &triangles);
-        if edited {
-            originals = loop_step(&originals, &triangles).0;
-        }
-        if has_mask {
-            mask = loop_step(&mask, &triangles).0;
-        }
+        let (p, t, splits) = match reach {
+            Reach::Whole => {
+                let (p, t) = loop_step(&positions, &triangles);
+                if edited {
+                    originals = loop_step(&originals, &triangles).0;
+                }
+                if has_mask {
+                    mask = loop_step(&mask, &triangles).0;
+                }
+                (p, t, vec![Split::Four; triangles.len()])
+            }
+            Reach::Near { center, radius } => {
+                let chosen = within_reach(&positions, &triangles, frames, center, radius);
+                let (splits, t, mids) = red_green(positions.len(), &triangles, chosen);
+                let halfway = |xs: &mut Vec<Vec3>| {
+                    let more: Vec<Vec3> = mids
+                        .iter()
+                        .map(|&(a, b)| (xs[a as usize] + xs[b as usize]) * 0.5)
+                        .collect();
+                    xs.extend(more);
+                };
+                let mut p = positions.clone();
+                halfway(&mut p);
+                if edited {
+                    halfway(&mut originals);
+                }
+                if has_mask {
+                    halfway(&mut mask);
+                }
+                (p, t, splits)
+            }
+        };
         for c in &mut corners {
-            *c = c.iter().flat_map(|&x| children(x, mid4)).collect();
+            *c = expand(c, &splits, mid4);
         }
         positions = p;
         triangles = t;
+        all_splits.push(splits);
     }
     if !edited {
         originals.clone_from(&positions);
@@ -262,7 +311,40 @@ pub fn refine_set(
             .map(|&w| mask[w as usize].x.clamp(0.0, 1.0))
             .collect();
     }
-    (new_set, out_channels)
+    Refined {
+        set: new_set,
+        channels: out_channels,
+        splits: all_splits,
+    }
+}
+
+/// Per-world-triangle values (`per_world`, laid out instance by instance over each set's
+/// range, as [`Geometry::new`] does) carried through every round of `splits` (per set, per
+/// round) by `step`, which gives a block of parents' children.
+fn expand_world<T: Clone>(
+    g: &Geometry,
+    per_world: &[T],
+    splits: &[Vec<Vec<Split>>],
+    starts: &[Vec<Vec<usize>>],
+    step: impl Fn(&[T], &[Split]) -> Vec<T>,
+) -> Vec<T> {
+    let mut out = Vec::new();
+    let mut at = 0;
+    for inst in &g.instances {
+        let n = inst.triangles.len();
+        let Some(block) = per_world.get(at..at + n) else {
+            break;
+        };
+        at += n;
+        let mut block = block.to_vec();
+        let mut range = inst.triangles.clone();
+        for (round, start) in splits[inst.set].iter().zip(&starts[inst.set]) {
+            block = step(&block, &round[range.clone()]);
+            range = start[range.start]..start[range.end];
+        }
+        out.extend(block);
+    }
+    out
 }
 
 /// The corner channels of set `s` when it was subdivided before: its per-vertex channels read
@@ -332,22 +414,30 @@ impl Document {
     /// error says why a set cannot be subdivided (a skinned or morphed glTF primitive, whose
     /// joints and targets cannot be carried).
     pub fn subdivided(&self, rounds: u32) -> Result<Snapshot, String> {
+        self.subdivided_within(rounds, Reach::Whole)
+    }
+
+    /// The document after `rounds` rounds within `reach`: the whole mesh by Loop, or the
+    /// triangles near a point by red-green refinement ([`super::refine_local`]). The error
+    /// says why not (nothing within reach, a skinned or morphed glTF primitive, too many
+    /// triangles).
+    pub fn subdivided_within(&self, rounds: u32, reach: Reach) -> Result<Snapshot, String> {
         if rounds == 0 || rounds > MAX_ROUNDS {
             return Err(format!(
                 "subdivide between 1 and {MAX_ROUNDS} rounds at a time, not {rounds}"
             ));
         }
         let g = &self.geometry;
-        let factor = 4usize.pow(rounds);
-        let new_triangles = g.world_triangles.len().saturating_mul(factor);
+        let new_triangles = g.world_triangles.len().saturating_mul(4usize.pow(rounds));
         if new_triangles > u32::MAX as usize / 4 {
             return Err(format!(
-                "{} rounds would make {new_triangles} triangles, more than Kelvin Sculpt can hold",
-                rounds
+                "{rounds} rounds would make {new_triangles} triangles, more than Kelvin Sculpt \
+                 can hold"
             ));
         }
         let mut sets = Vec::with_capacity(g.sets.len());
         let mut topo_sets = Vec::with_capacity(g.sets.len());
+        let mut splits = Vec::with_capacity(g.sets.len());
         for (s, set) in g.sets.iter().enumerate() {
             let channels = match (
                 self.topology.as_ref().and_then(|t| t.sets.get(s)),
@@ -359,42 +449,64 @@ impl Document {
                     .corner_channels(g, s)
                     .map_err(|e| format!("{}: {e}", self.file_name()))?,
             };
-            let (new_set, channels) = refine_set(set, &channels, rounds);
-            sets.push(new_set);
-            topo_sets.push(Some(channels));
+            let mut frames: Vec<Mat4> = Vec::new();
+            for inst in g.instances.iter().filter(|i| i.set == s) {
+                if !frames.contains(&inst.world_from_local) {
+                    frames.push(inst.world_from_local);
+                }
+            }
+            let refined = refine_set(set, &channels, rounds, reach, &frames);
+            sets.push(refined.set);
+            topo_sets.push(Some(refined.channels));
+            splits.push(refined.splits);
         }
+        let reached = splits.iter().flatten().flatten().any(|s| *s != Split::Keep);
+        if !reached {
+            return Err("no triangle is within the brush's reach".into());
+        }
+        let starts: Vec<Vec<Vec<usize>>> = splits
+            .iter()
+            .map(|rounds| rounds.iter().map(|r| child_starts(r)).collect())
+            .collect();
         let instances: Vec<Instance> = g
             .instances
             .iter()
-            .map(|i| Instance {
-                triangles: i.triangles.start * factor..i.triangles.end * factor,
-                ..i.clone()
+            .map(|i| {
+                let mut range = i.triangles.clone();
+                for start in &starts[i.set] {
+                    range = start[range.start]..start[range.end];
+                }
+                Instance {
+                    triangles: range,
+                    ..i.clone()
+                }
             })
             .collect();
         let mut geometry = Geometry::new(sets, instances);
         geometry.surfaces.clone_from(&g.surfaces);
-        geometry.triangle_surface = g
-            .triangle_surface
-            .iter()
-            .flat_map(|&s| std::iter::repeat_n(s, factor))
-            .collect();
+        geometry.triangle_surface =
+            expand_world(g, &g.triangle_surface, &splits, &starts, |block, round| {
+                block
+                    .iter()
+                    .zip(round)
+                    .flat_map(|(&x, s)| std::iter::repeat_n(x, s.children()))
+                    .collect()
+            });
         let mut appearance = (*self.appearance).clone();
         if !appearance.corners.is_empty() {
-            let mut corners = appearance.corners;
+            let mut corners = std::mem::take(&mut appearance.corners);
             corners.resize(g.world_triangles.len(), None);
-            for _ in 0..rounds {
-                corners = corners
-                    .into_iter()
-                    .flat_map(|c| match c {
-                        Some(c) => children(c, |a: [f32; 2], b: [f32; 2]| {
-                            [(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5]
-                        })
-                        .map(Some),
-                        None => [None; 4],
+            let mid2 = |a: [f32; 2], b: [f32; 2]| [(a[0] + b[0]) * 0.5, (a[1] + b[1]) * 0.5];
+            appearance.corners = expand_world(g, &corners, &splits, &starts, |block, round| {
+                block
+                    .iter()
+                    .zip(round)
+                    .flat_map(|(c, &s)| match c {
+                        Some(c) => expand(&[*c], &[s], mid2).into_iter().map(Some).collect(),
+                        None => vec![None; s.children()],
                     })
-                    .collect();
-            }
-            appearance.corners = corners;
+                    .collect()
+            });
         }
         let rounds_before = self.topology.as_ref().map_or(0, |t| t.rounds);
         Ok(Snapshot {

@@ -6,6 +6,7 @@ use super::bvh::{Bvh, Hit};
 use super::field::{Load, Tool};
 use super::history::{History, MaskDelta, Step};
 use super::mask;
+use super::refine::Reach;
 use super::stroke::{Finished, Stroke};
 use super::symmetry::{self, PairingCache, Symmetry, WorldMirror};
 use glam::Vec3;
@@ -415,9 +416,30 @@ impl Session {
     /// step; returns how many world vertices and triangles the mesh has now. The error says
     /// why it cannot (nothing changes then).
     pub fn subdivide(&mut self, rounds: u32) -> Result<(usize, usize), String> {
+        self.subdivide_within(rounds, Reach::Whole)
+    }
+
+    /// Subdivides the triangles within `radius` of the world point `center` (red-green at
+    /// the edge midpoints, conforming; see [`super::refine_local`]) `rounds` times, as one
+    /// undo step; as [`Self::subdivide`] otherwise.
+    pub fn subdivide_near(
+        &mut self,
+        center: Vec3,
+        radius: f32,
+        rounds: u32,
+    ) -> Result<(usize, usize), String> {
+        if !(radius.is_finite() && radius > 0.0 && center.is_finite()) {
+            return Err(format!(
+                "the brush's reach ({radius} about {center}) is not a ball to subdivide in"
+            ));
+        }
+        self.subdivide_within(rounds, Reach::Near { center, radius })
+    }
+
+    fn subdivide_within(&mut self, rounds: u32, reach: Reach) -> Result<(usize, usize), String> {
         self.end_stroke();
         self.end_mask_stroke();
-        let mut after = self.document.subdivided(rounds)?;
+        let mut after = self.document.subdivided_within(rounds, reach)?;
         self.document.swap_state(&mut after);
         let before = after;
         let bytes = before.bytes().max(self.document.snapshot_bytes());

@@ -7,6 +7,7 @@ use super::recovery_prompt::{Outcome, Recovery};
 use super::retained_panel::RetainedPanel;
 use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
 use crate::document::session::Session;
+use crate::document::stroke::FOLD_TOLERANCE;
 use crate::document::{ExportOptions, builtin};
 use crate::render::ViewportResources;
 use crate::render::backdrop::{Backdrop, BackdropResources};
@@ -390,10 +391,33 @@ impl SculptApp {
             .on_disabled_hover_text(format!(
                 "the mesh has {triangles} triangles: another round would pass {SUBDIVIDE_LIMIT}"
             ));
-        if !button.clicked() {
+        let last = self.viewport.last_hover();
+        let reach = self
+            .settings
+            .tool(self.diagonal)
+            .influence_radius(FOLD_TOLERANCE)
+            .ok()
+            .map(|r| r as f32);
+        let near = ui
+            .add_enabled(
+                last.is_some() && reach.is_some(),
+                egui::Button::new("Subdivide near the brush"),
+            )
+            .on_hover_text(
+                "Splits the triangles within the brush's outer ring, where the brush last was \
+                 on the mesh, in four at their edge midpoints (their neighbours in two, so that \
+                 no crack can open); the surface stays where it is. Changes the topology, as \
+                 the whole-mesh subdivision does. Ctrl+Z undoes it.",
+            )
+            .on_disabled_hover_text("move the brush over the mesh first");
+        let done = if button.clicked() {
+            session.subdivide(1)
+        } else if let (true, Some(at), Some(radius)) = (near.clicked(), last, reach) {
+            session.subdivide_near(at.hit.point, radius, 1)
+        } else {
             return;
-        }
-        match session.subdivide(1) {
+        };
+        match done {
             Ok((vertices, triangles)) => {
                 self.viewport.topology_changed();
                 self.info(format!(

@@ -167,6 +167,9 @@ pub struct Viewport {
     pub options: ViewOptions,
     gesture: Gesture,
     hover: Option<Pick>,
+    /// Where the brush last was on the mesh: what "subdivide near the brush" refines once the
+    /// pointer has left the mesh for the panel.
+    last_hover: Option<Pick>,
     resize: Option<Resize>,
     pending: Pending,
     /// The vertices that may move changed (a stroke began, undo, redo): lay the triangles
@@ -221,6 +224,7 @@ impl Default for Viewport {
             options: ViewOptions::default(),
             gesture: Gesture::None,
             hover: None,
+            last_hover: None,
             resize: None,
             pending: Pending::Nothing,
             relayout: false,
@@ -423,8 +427,15 @@ fn small_brush_hint(end: StrokeEnd, eps: f64) -> Option<String> {
 }
 
 impl Viewport {
+    /// Where the brush last was on the mesh (see [`Self::hover`]), if it has been on it since
+    /// the mesh was opened.
+    pub fn last_hover(&self) -> Option<Pick> {
+        self.last_hover
+    }
+
     /// A new mesh: frame it from the default direction and upload everything.
     pub fn new_mesh(&mut self, session: &Session) {
+        self.last_hover = None;
         self.camera.reset_orientation();
         if let Some((lo, hi)) = session.document.geometry.bounds() {
             self.camera.frame(lo, hi);
@@ -676,6 +687,9 @@ impl Viewport {
                 }
                 _ => None,
             };
+            if self.hover.is_some() {
+                self.last_hover = self.hover;
+            }
         }
         if let Some(s) = session.as_deref() {
             self.push_uploads(s);

@@ -409,3 +409,127 @@ fn skinned_and_morphed_meshes_are_refused_and_left_as_they_were() {
     assert!(s.subdivide(0).is_err());
     assert!(s.subdivide(9).is_err());
 }
+
+/// Positions as bit patterns, the key that welds copies at one place.
+type Key = [u32; 3];
+
+fn key(p: Vec3) -> Key {
+    p.to_array().map(f32::to_bits)
+}
+
+/// The edges (by position) that only one triangle uses: the mesh's outline, and wherever a
+/// T-junction leaves one side with an edge the other side has split.
+fn open_edges(g: &Geometry) -> Vec<(Vec3, Vec3)> {
+    let p = &g.world_positions;
+    let mut uses: std::collections::HashMap<(Key, Key), u32> = std::collections::HashMap::new();
+    for t in &g.world_triangles {
+        for k in 0..3 {
+            let (a, b) = (key(p[t[k] as usize]), key(p[t[(k + 1) % 3] as usize]));
+            *uses.entry(if a < b { (a, b) } else { (b, a) }).or_default() += 1;
+        }
+    }
+    let at = |k: Key| Vec3::from_array(k.map(f32::from_bits));
+    uses.into_iter()
+        .filter(|&(_, n)| n == 1)
+        .map(|((a, b), _)| (at(a), at(b)))
+        .collect()
+}
+
+/// Whether `x` lies on the segment p–q (within `tol`).
+fn on_segment(x: Vec3, p: Vec3, q: Vec3, tol: f32) -> bool {
+    let d = q - p;
+    let t = ((x - p).dot(d) / d.length_squared()).clamp(0.0, 1.0);
+    (p + d * t).distance(x) <= tol
+}
+
+#[test]
+fn subdividing_near_the_brush_refines_only_there_conformingly_and_undoes_exactly() {
+    let mut s = Session::new(open("kenney-car-kit/sedan.obj"));
+    let (lo, hi) = s.document.geometry.bounds().unwrap();
+    let eps = f64::from((hi - lo).length()) * 0.08;
+    let top = Vec3::new((lo.x + hi.x) * 0.5, hi.y + 1.0, (lo.z + hi.z) * 0.5);
+    let at = s.pick(top, Vec3::NEG_Y).expect("the roof").hit.point;
+    // a smaller brush for the subdivision than for the grab that measures it
+    let radius = grab_tool(eps * 0.4)
+        .influence_radius(FOLD_TOLERANCE)
+        .unwrap() as f32;
+    let before = state(&s.document.geometry);
+    let old = s.document.geometry.clone();
+    let old_open = open_edges(&old);
+    let coarse = moved_by_grab(&mut s, at, eps);
+    let (_, triangles) = s.subdivide_near(at, radius, 2).unwrap();
+    let g = &s.document.geometry;
+    assert!(
+        triangles > old.world_triangles.len() && triangles < 2 * old.world_triangles.len(),
+        "{triangles} triangles from {}: only near the brush",
+        old.world_triangles.len()
+    );
+    // conforming: every edge only one triangle uses lies on one of the old outline's (a
+    // T-junction would leave an unsplit edge inside the surface open)
+    let tol = (hi - lo).length() * 1e-6;
+    for (a, b) in open_edges(g) {
+        assert!(
+            old_open
+                .iter()
+                .any(|&(p, q)| on_segment(a, p, q, tol) && on_segment(b, p, q, tol)),
+            "a T-junction at {a}–{b}"
+        );
+    }
+    assert!(open_edges(g).len() >= old_open.len());
+    // the surface is where it was: every old vertex is still there, none has moved, and the
+    // bounds are the same
+    let now: HashSet<Key> = g.world_positions.iter().map(|&p| key(p)).collect();
+    assert!(old.world_positions.iter().all(|&p| now.contains(&key(p))));
+    assert_eq!(g.bounds(), old.bounds());
+    // the old triangles that were split: near the brush (or beside one that is), and few
+    let tri_keys = |g: &Geometry| -> HashSet<[Key; 3]> {
+        g.world_triangles
+            .iter()
+            .map(|t| {
+                let mut k = t.map(|v| key(g.world_positions[v as usize]));
+                let r = (0..3).min_by_key(|&i| k[i]).unwrap();
+                k.rotate_left(r);
+                k
+            })
+            .collect()
+    };
+    let kept = tri_keys(g);
+    let split: Vec<[Key; 3]> = tri_keys(&old)
+        .into_iter()
+        .filter(|t| !kept.contains(t))
+        .collect();
+    assert!(
+        !split.is_empty() && split.len() < old.world_triangles.len() / 4,
+        "{}",
+        split.len()
+    );
+    let at_key = |k: Key| Vec3::from_array(k.map(f32::from_bits));
+    let near = |t: &[Key; 3]| {
+        let [a, b, c] = t.map(at_key);
+        (0..=20).any(|i| {
+            (0..=20 - i).any(|j| {
+                let (u, v) = (i as f32 / 20.0, j as f32 / 20.0);
+                (a + (b - a) * u + (c - a) * v).distance(at) <= radius
+            })
+        })
+    };
+    let shares_edge = |t: &[Key; 3], u: &[Key; 3]| t.iter().filter(|k| u.contains(k)).count() >= 2;
+    for t in &split {
+        assert!(
+            near(t) || split.iter().any(|u| u != t && shares_edge(t, u)),
+            "a triangle split far from the brush: {t:?}"
+        );
+    }
+    assert_eq!(s.document.appearance.corners.len(), g.world_triangles.len());
+    let fine = moved_by_grab(&mut s, at, eps);
+    assert!(
+        fine >= 4 * coarse && coarse > 0,
+        "{fine} vertices after, {coarse} before"
+    );
+    assert!(s.undo());
+    assert_eq!(state(&s.document.geometry), before, "undo is bit-exact");
+    // nothing within reach: refused, no step
+    let away = hi + (hi - lo);
+    assert!(s.subdivide_near(away, radius * 0.01, 1).is_err());
+    assert_eq!(s.history.undo_len(), 0);
+}

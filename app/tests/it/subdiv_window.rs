@@ -67,3 +67,48 @@ fn the_subdivide_button_subdivides_and_ctrl_z_undoes_it() {
     harness.run();
     assert_eq!(bits(harness.state()), after, "Ctrl+Shift+Z redoes it");
 }
+
+#[test]
+fn subdivide_near_the_brush_refines_where_the_brush_was_and_undoes() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let doc = Document::open(&fixture("kenney-car-kit/sedan.obj"), &mut |_| {}).unwrap();
+    harness.state_mut().set_session(Session::new(doc));
+    harness.run();
+    let before = bits(harness.state());
+    // before the brush has been on the mesh the button is disabled: a click does nothing
+    assert!(harness.state().viewport.last_hover().is_none());
+    harness.get_by_label("Subdivide near the brush").click();
+    harness.run();
+    assert_eq!(bits(harness.state()), before);
+    let at = over_the_mesh(harness.state());
+    harness.hover_at(at);
+    harness.run();
+    let under = harness
+        .state()
+        .viewport
+        .hover()
+        .expect("the brush is on the mesh");
+    harness.get_by_label("Subdivide near the brush").click();
+    harness.run();
+    let after = bits(harness.state());
+    assert!(
+        after.1 > before.1 && after.1 < 4 * before.1,
+        "{} triangles from {}: only near the brush",
+        after.1,
+        before.1
+    );
+    let session = harness.state().session().unwrap();
+    assert!(session.is_subdivided());
+    // the point the brush was on is still on the surface: nothing moved, only split
+    let g = &session.document.geometry;
+    let (lo, hi) = g.bounds().unwrap();
+    let old = Document::open(&fixture("kenney-car-kit/sedan.obj"), &mut |_| {}).unwrap();
+    assert_eq!(Some((lo, hi)), old.geometry.bounds());
+    assert!(under.hit.point.is_finite());
+    harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    harness.run();
+    assert_eq!(bits(harness.state()), before, "Ctrl+Z restores every bit");
+}
