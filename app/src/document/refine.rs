@@ -140,15 +140,17 @@ fn mid4(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
 }
 
 /// Where a request subdivides.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Reach {
     /// Every triangle, by Loop's rules (smoothing).
     Whole,
-    /// The triangles within `radius` of the world point `center`, by red-green refinement at
-    /// the edge midpoints (no smoothing; see [`super::refine_local`]).
+    /// The triangles within `radius` of any of the world points `centers` (the brush and,
+    /// with symmetry, its mirror images, so that the new vertices are mirrored too), by
+    /// red-green refinement at the edge midpoints (no smoothing; see
+    /// [`super::refine_local`]).
     Near {
         /// World space.
-        center: Vec3,
+        centers: Vec<Vec3>,
         /// World units.
         radius: f32,
     },
@@ -171,7 +173,7 @@ pub fn refine_set(
     set: &VertexSet,
     channels: &[CornerChannel],
     rounds: u32,
-    reach: Reach,
+    reach: &Reach,
     frames: &[Mat4],
 ) -> Refined {
     // weld: one vertex per distinct position
@@ -222,8 +224,8 @@ pub fn refine_set(
                 }
                 (p, t, vec![Split::Four; triangles.len()])
             }
-            Reach::Near { center, radius } => {
-                let chosen = within_reach(&positions, &triangles, frames, center, radius);
+            Reach::Near { centers, radius } => {
+                let chosen = within_reach(&positions, &triangles, frames, centers, *radius);
                 let (splits, t, mids) = red_green(positions.len(), &triangles, chosen);
                 let halfway = |xs: &mut Vec<Vec3>| {
                     let more: Vec<Vec3> = mids
@@ -455,7 +457,7 @@ impl Document {
                     frames.push(inst.world_from_local);
                 }
             }
-            let refined = refine_set(set, &channels, rounds, reach, &frames);
+            let refined = refine_set(set, &channels, rounds, &reach, &frames);
             sets.push(refined.set);
             topo_sets.push(Some(refined.channels));
             splits.push(refined.splits);

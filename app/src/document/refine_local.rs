@@ -137,13 +137,13 @@ fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     a + ab * (vb / denom) + ac * (vc / denom)
 }
 
-/// The triangles (of local `positions`) that come within `radius` of the world point
-/// `center` in any of the set's placements `frames`.
+/// The triangles (of local `positions`) that come within `radius` of any of the world points
+/// `centers` (the brush and its mirror images) in any of the set's placements `frames`.
 pub fn within_reach(
     positions: &[Vec3],
     triangles: &[[u32; 3]],
     frames: &[Mat4],
-    center: Vec3,
+    centers: &[Vec3],
     radius: f32,
 ) -> Vec<bool> {
     triangles
@@ -151,7 +151,9 @@ pub fn within_reach(
         .map(|t| {
             frames.iter().any(|m| {
                 let [a, b, c] = t.map(|v| m.transform_point3(positions[v as usize]));
-                closest_on_triangle(center, a, b, c).distance(center) <= radius
+                centers
+                    .iter()
+                    .any(|&p| closest_on_triangle(p, a, b, c).distance(p) <= radius)
             })
         })
         .collect()
@@ -314,7 +316,7 @@ mod tests {
         let n = 8;
         let (p, t) = grid(n);
         // a ball at the middle of the grid, smaller than a square: a few triangles chosen
-        let chosen = within_reach(&p, &t, &[Mat4::IDENTITY], Vec3::new(4.2, 4.6, 0.5), 1.3);
+        let chosen = within_reach(&p, &t, &[Mat4::IDENTITY], &[Vec3::new(4.2, 4.6, 0.5)], 1.3);
         let red = chosen.iter().filter(|&&c| c).count();
         assert!((8..40).contains(&red), "{red}");
         let (splits, out, mids) = red_green(p.len(), &t, chosen.clone());

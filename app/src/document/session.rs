@@ -419,21 +419,26 @@ impl Session {
         self.subdivide_within(rounds, Reach::Whole)
     }
 
-    /// Subdivides the triangles within `radius` of the world point `center` (red-green at
-    /// the edge midpoints, conforming; see [`super::refine_local`]) `rounds` times, as one
-    /// undo step; as [`Self::subdivide`] otherwise.
+    /// Subdivides the triangles within `radius` of any of the world points `centers` (the
+    /// brush and, with symmetry, its mirror images; red-green at the edge midpoints,
+    /// conforming; see [`super::refine_local`]) `rounds` times, as one undo step; as
+    /// [`Self::subdivide`] otherwise.
     pub fn subdivide_near(
         &mut self,
-        center: Vec3,
+        centers: &[Vec3],
         radius: f32,
         rounds: u32,
     ) -> Result<(usize, usize), String> {
-        if !(radius.is_finite() && radius > 0.0 && center.is_finite()) {
+        if !(radius.is_finite() && radius > 0.0)
+            || centers.is_empty()
+            || !centers.iter().all(|c| c.is_finite())
+        {
             return Err(format!(
-                "the brush's reach ({radius} about {center}) is not a ball to subdivide in"
+                "the brush's reach ({radius} about {centers:?}) is not a ball to subdivide in"
             ));
         }
-        self.subdivide_within(rounds, Reach::Near { center, radius })
+        let centers = centers.to_vec();
+        self.subdivide_within(rounds, Reach::Near { centers, radius })
     }
 
     fn subdivide_within(&mut self, rounds: u32, reach: Reach) -> Result<(usize, usize), String> {

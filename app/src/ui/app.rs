@@ -413,7 +413,14 @@ impl SculptApp {
         let done = if button.clicked() {
             session.subdivide(1)
         } else if let (true, Some(at), Some(radius)) = (near.clicked(), last, reach) {
-            session.subdivide_near(at.hit.point, radius, 1)
+            // with symmetry, the mirror images too: the new vertices come in mirror pairs
+            let mut centers = vec![at.hit.point];
+            centers.extend(session.mirror_images(
+                &self.settings.symmetry,
+                at.instance,
+                at.hit.point,
+            ));
+            session.subdivide_near(&centers, radius, 1)
         } else {
             return;
         };

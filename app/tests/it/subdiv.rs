@@ -457,7 +457,7 @@ fn subdividing_near_the_brush_refines_only_there_conformingly_and_undoes_exactly
     let old = s.document.geometry.clone();
     let old_open = open_edges(&old);
     let coarse = moved_by_grab(&mut s, at, eps);
-    let (_, triangles) = s.subdivide_near(at, radius, 2).unwrap();
+    let (_, triangles) = s.subdivide_near(&[at], radius, 2).unwrap();
     let g = &s.document.geometry;
     assert!(
         triangles > old.world_triangles.len() && triangles < 2 * old.world_triangles.len(),
@@ -530,6 +530,70 @@ fn subdividing_near_the_brush_refines_only_there_conformingly_and_undoes_exactly
     assert_eq!(state(&s.document.geometry), before, "undo is bit-exact");
     // nothing within reach: refused, no step
     let away = hi + (hi - lo);
-    assert!(s.subdivide_near(away, radius * 0.01, 1).is_err());
+    assert!(s.subdivide_near(&[away], radius * 0.01, 1).is_err());
     assert_eq!(s.history.undo_len(), 0);
+}
+
+/// With symmetry, the local subdivision refines the mirror image too, so an exactly symmetric
+/// mesh stays exactly symmetric (every vertex has its mirror image, bit for bit); with the
+/// brush alone it would not.
+#[test]
+fn subdividing_near_the_brush_with_symmetry_keeps_the_mesh_symmetric() {
+    use kelvin_sculpt::document::symmetry::{MirrorCenter, Symmetry};
+    let mirrored = |g: &Geometry| {
+        let all: HashSet<Key> = g.world_positions.iter().map(|&p| key(p)).collect();
+        g.world_positions
+            .iter()
+            .all(|p| all.contains(&key(Vec3::new(-p.x + 0.0, p.y, p.z))))
+    };
+    // a bumpy 8×8 grid over x, y in [-4, 4], each square's diagonal mirrored across x = 0, so
+    // that the triangles are mirror images too (the Box's are not)
+    let mut obj = String::new();
+    for j in -4..=4 {
+        for i in -4..=4 {
+            let z = 0.1 * ((i * i + 3 * j) % 5) as f32;
+            obj += &format!("v {i} {j} {z}\n");
+        }
+    }
+    let at_ij = |i: i32, j: i32| (j + 4) * 9 + (i + 4) + 1;
+    for j in -4..4 {
+        for i in -4..4 {
+            let (a, b, c, d) = (
+                at_ij(i, j),
+                at_ij(i + 1, j),
+                at_ij(i + 1, j + 1),
+                at_ij(i, j + 1),
+            );
+            if i >= 0 {
+                obj += &format!("f {a} {b} {c}\nf {a} {c} {d}\n");
+            } else {
+                obj += &format!("f {a} {b} {d}\nf {b} {c} {d}\n");
+            }
+        }
+    }
+    let doc = Document::from_bytes(
+        Path::new("grid.obj"),
+        kelvin_sculpt::document::Format::Obj,
+        obj.into_bytes(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let mut s = Session::new(doc);
+    assert!(mirrored(&s.document.geometry), "the grid is symmetric in x");
+    let at = Vec3::new(1.3, 0.4, 0.2);
+    let symmetry = Symmetry {
+        axes: [true, false, false],
+        center: MirrorCenter::Origin,
+    };
+    let mut centers = vec![at];
+    centers.extend(s.mirror_images(&symmetry, 0, at));
+    assert_eq!(centers.len(), 2);
+    s.subdivide_near(&centers, 0.8, 2).unwrap();
+    assert!(
+        mirrored(&s.document.geometry),
+        "still symmetric, bit for bit"
+    );
+    assert!(s.undo());
+    s.subdivide_near(&[at], 0.8, 2).unwrap();
+    assert!(!mirrored(&s.document.geometry), "one side alone is not");
 }
