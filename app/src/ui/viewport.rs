@@ -419,7 +419,8 @@ fn small_brush_hint(end: StrokeEnd, eps: f64) -> Option<String> {
     (fraction < FOLLOWS_TOO_LITTLE).then(|| {
         format!(
             "no vertex moved more than {:.0}% of the drag: the brush (ε = {}) is small for \
-             the faces here; enlarge it with F or the ε slider",
+             the faces here; enlarge it with F or the ε slider, or add vertices with \
+             \"Subdivide near the brush\"",
             (fraction * 100.0).floor(),
             four_significant_digits(eps)
         )
