@@ -811,6 +811,7 @@ impl Stroke {
             step: Step {
                 deltas,
                 masks: Vec::new(),
+                topology: None,
             },
             runs,
             carried,

@@ -7,6 +7,7 @@ use super::recovery_prompt::{Outcome, Recovery};
 use super::retained_panel::RetainedPanel;
 use super::viewport::{FrontFaces, ViewOptions, Viewport, timed_drag};
 use crate::document::session::Session;
+use crate::document::stroke::FOLD_TOLERANCE;
 use crate::document::{ExportOptions, builtin};
 use crate::render::ViewportResources;
 use crate::render::backdrop::{Backdrop, BackdropResources};
@@ -36,6 +37,10 @@ pub fn run(file: Option<PathBuf>, recovery: Recovery) -> anyhow::Result<()> {
     )
     .map_err(|e| anyhow::anyhow!("could not open the window: {e}"))
 }
+
+/// The most world triangles the subdivide button makes (a round past it is refused): the
+/// viewport and the brushes slow down well before the index limits.
+const SUBDIVIDE_LIMIT: usize = 16 << 20;
 
 /// A line in the status bar.
 struct Message {
@@ -344,21 +349,95 @@ impl SculptApp {
 
     /// Undo (Ctrl+Z).
     pub fn undo(&mut self) {
-        if let Some(s) = &mut self.session
-            && s.undo()
-        {
-            self.viewport.vertices_changed();
-            self.viewport.mask_changed = true;
-        }
+        self.history_step(Session::undo);
     }
 
     /// Redo (Ctrl+Shift+Z, Ctrl+Y).
     pub fn redo(&mut self) {
-        if let Some(s) = &mut self.session
-            && s.redo()
-        {
-            self.viewport.vertices_changed();
+        self.history_step(Session::redo);
+    }
+
+    /// Undoes or redoes, and tells the viewport what changed: the vertices, or (a subdivision
+    /// undone or redone) the whole mesh.
+    fn history_step(&mut self, step: fn(&mut Session) -> bool) {
+        let Some(s) = &mut self.session else {
+            return;
+        };
+        let triangles = s.document.geometry.world_triangles.len();
+        if step(s) {
+            if s.document.geometry.world_triangles.len() == triangles {
+                self.viewport.vertices_changed();
+            } else {
+                self.viewport.topology_changed();
+            }
             self.viewport.mask_changed = true;
+        }
+    }
+
+    /// The "Subdivide for sculpting" button: one Loop round of the whole mesh, undoable.
+    fn subdivide_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(session) = &mut self.session else {
+            return;
+        };
+        let triangles = session.document.geometry.world_triangles.len();
+        let fits = triangles.saturating_mul(4) <= SUBDIVIDE_LIMIT;
+        let tip = format!(
+            "One round of Loop subdivision of the whole mesh ({triangles} triangles become {}), \
+             so that a small brush has vertices to move; texture coordinates are carried, \
+             normals recomputed, the mask carried.\n\nThis changes the topology: export then \
+             writes the new mesh (a glTF's subdivided primitives replace the old ones), the \
+             export as a morph target is no longer possible, and autosave pauses. Ctrl+Z \
+             undoes it.",
+            triangles.saturating_mul(4)
+        );
+        let button = ui
+            .add_enabled(fits, egui::Button::new("Subdivide for sculpting"))
+            .on_hover_text(tip)
+            .on_disabled_hover_text(format!(
+                "the mesh has {triangles} triangles: another round would pass {SUBDIVIDE_LIMIT}"
+            ));
+        let last = self.viewport.last_hover();
+        let reach = self
+            .settings
+            .tool(self.diagonal)
+            .influence_radius(FOLD_TOLERANCE)
+            .ok()
+            .map(|r| r as f32);
+        let near = ui
+            .add_enabled(
+                last.is_some() && reach.is_some(),
+                egui::Button::new("Subdivide near the brush"),
+            )
+            .on_hover_text(
+                "Splits the triangles within the brush's outer ring, where the brush last was \
+                 on the mesh, in four at their edge midpoints (their neighbours in two, so that \
+                 no crack can open); the surface stays where it is. Changes the topology, as \
+                 the whole-mesh subdivision does. Ctrl+Z undoes it.",
+            )
+            .on_disabled_hover_text("move the brush over the mesh first");
+        let done = if button.clicked() {
+            session.subdivide(1)
+        } else if let (true, Some(at), Some(radius)) = (near.clicked(), last, reach) {
+            // with symmetry, the mirror images too: the new vertices come in mirror pairs
+            let mut centers = vec![at.hit.point];
+            centers.extend(session.mirror_images(
+                &self.settings.symmetry,
+                at.instance,
+                at.hit.point,
+            ));
+            session.subdivide_near(&centers, radius, 1)
+        } else {
+            return;
+        };
+        match done {
+            Ok((vertices, triangles)) => {
+                self.viewport.topology_changed();
+                self.info(format!(
+                    "subdivided: {vertices} vertices, {triangles} triangles (the topology \
+                     changed: export writes the new mesh; Ctrl+Z undoes it)"
+                ));
+            }
+            Err(e) => self.error(format!("cannot subdivide: {e}")),
         }
     }
 
@@ -728,6 +807,7 @@ impl SculptApp {
         ui.separator();
         brush_panel_ui(ui, &mut self.settings, self.diagonal);
         self.mask_ui(ui);
+        self.subdivide_ui(ui);
         ui.separator();
         ui.horizontal(|ui| {
             ui.checkbox(&mut self.viewport.options.wireframe, "Wireframe");

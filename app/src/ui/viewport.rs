@@ -167,6 +167,9 @@ pub struct Viewport {
     pub options: ViewOptions,
     gesture: Gesture,
     hover: Option<Pick>,
+    /// Where the brush last was on the mesh: what "subdivide near the brush" refines once the
+    /// pointer has left the mesh for the panel.
+    last_hover: Option<Pick>,
     resize: Option<Resize>,
     pending: Pending,
     /// The vertices that may move changed (a stroke began, undo, redo): lay the triangles
@@ -221,6 +224,7 @@ impl Default for Viewport {
             options: ViewOptions::default(),
             gesture: Gesture::None,
             hover: None,
+            last_hover: None,
             resize: None,
             pending: Pending::Nothing,
             relayout: false,
@@ -415,7 +419,8 @@ fn small_brush_hint(end: StrokeEnd, eps: f64) -> Option<String> {
     (fraction < FOLLOWS_TOO_LITTLE).then(|| {
         format!(
             "no vertex moved more than {:.0}% of the drag: the brush (ε = {}) is small for \
-             the faces here; enlarge it with F or the ε slider",
+             the faces here; enlarge it with F or the ε slider, or add vertices with \
+             \"Subdivide near the brush\"",
             (fraction * 100.0).floor(),
             four_significant_digits(eps)
         )
@@ -423,8 +428,15 @@ fn small_brush_hint(end: StrokeEnd, eps: f64) -> Option<String> {
 }
 
 impl Viewport {
+    /// Where the brush last was on the mesh (see [`Self::hover`]), if it has been on it since
+    /// the mesh was opened.
+    pub fn last_hover(&self) -> Option<Pick> {
+        self.last_hover
+    }
+
     /// A new mesh: frame it from the default direction and upload everything.
     pub fn new_mesh(&mut self, session: &Session) {
+        self.last_hover = None;
         self.camera.reset_orientation();
         if let Some((lo, hi)) = session.document.geometry.bounds() {
             self.camera.frame(lo, hi);
@@ -457,6 +469,16 @@ impl Viewport {
             }
         }
         self.upload_mask(vec![MaskRun { first: 0, values }]);
+    }
+
+    /// The mesh's topology changed (subdivided, or that undone): upload it whole and lay out
+    /// its triangles again, keeping the camera where it is.
+    pub fn topology_changed(&mut self) {
+        self.gesture = Gesture::None;
+        self.pending = Pending::Mesh;
+        self.relayout = false;
+        self.precomputed = None;
+        self.mask_changed = true;
     }
 
     /// Every vertex may have moved (undo, redo).
@@ -666,6 +688,9 @@ impl Viewport {
                 }
                 _ => None,
             };
+            if self.hover.is_some() {
+                self.last_hover = self.hover;
+            }
         }
         if let Some(s) = session.as_deref() {
             self.push_uploads(s);

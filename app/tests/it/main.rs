@@ -16,6 +16,8 @@ mod panel;
 mod recovery;
 mod snapshots;
 mod strokes;
+mod subdiv;
+mod subdiv_window;
 mod symmetry;
 mod synthetic;
 mod window;
