@@ -357,3 +357,63 @@ fn profile_into_a_closed_pipe_ends_quietly() {
     );
     assert_eq!(stderr(&out), "", "no message for a closed pipe");
 }
+
+/// `bench --mesh … --json` prints one object per step with its median, the stroke variants
+/// with the vertices they reached, and the peak resident memory; `--reach` sets how many
+/// vertices the stroke reaches, and a fraction outside (0, 1] is refused.
+#[test]
+fn mesh_bench_json_reach_and_peak_memory() {
+    let reached = |reach: &str| {
+        let out = run(&[
+            "bench",
+            "--mesh",
+            "generated",
+            "--vertices",
+            "4000",
+            "--json",
+            "--reach",
+            reach,
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let lines: Vec<serde_json::Value> = stdout(&out)
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+            .collect();
+        let steps: Vec<&str> = lines
+            .iter()
+            .map(|v| v["step"].as_str().expect("a step"))
+            .collect();
+        for step in [
+            "import",
+            "bvh build",
+            "frame CPU (update+upload+faces)",
+            "export",
+        ] {
+            assert!(steps.contains(&step), "{steps:?}");
+        }
+        for v in &lines[..lines.len() - 1] {
+            assert!(v["ms_median"].as_f64().expect("ms") >= 0.0, "{v}");
+        }
+        let peak = lines.last().expect("lines");
+        assert_eq!(peak["step"], "peak_rss");
+        assert!(peak["bytes"].as_u64().expect("bytes") > 1 << 20);
+        lines
+            .iter()
+            .find(|v| v["step"] == "update, plain")
+            .and_then(|v| v["vertices_reached"].as_u64())
+            .expect("the plain stroke's reach")
+    };
+    let (tenth, half) = (reached("0.1"), reached("0.5"));
+    assert!((300..=500).contains(&tenth), "{tenth}");
+    assert!((1800..=2200).contains(&half), "{half}");
+    let out = run(&[
+        "bench",
+        "--mesh",
+        "generated",
+        "--vertices",
+        "4000",
+        "--reach",
+        "1.5",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -38,6 +38,10 @@ pub struct BenchArgs {
     /// Frames timed per case of `--render` (after two untimed ones).
     #[arg(long, default_value_t = 25, requires = "render")]
     pub frames: usize,
+    /// With `--mesh`: the fraction of the vertices the benchmarked stroke reaches (its
+    /// preview's radius is set so), in (0, 1].
+    #[arg(long, default_value_t = 0.1)]
+    pub reach: f64,
     /// The instruction set the passes run: `best` is the widest this processor has; a
     /// narrower one measures, say, the AVX2 passes on an AVX-512 machine (the tiers give the
     /// same bits).
@@ -194,7 +198,16 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     }
     if let Some(mesh) = &args.mesh {
         let mesh = (mesh.as_os_str() != "generated").then_some(mesh.as_path());
-        return super::mesh_bench::run(mesh, args.vertices, out);
+        if !(args.reach > 0.0 && args.reach <= 1.0) {
+            return Err(BadArguments(format!(
+                "--reach {}: the fraction of the vertices a stroke reaches is in (0, 1]",
+                args.reach
+            ))
+            .into());
+        }
+        Tier::force(Some(args.tier.tier()))
+            .map_err(|e| BadArguments(format!("--tier {}: {e}", args.tier.tier().name())))?;
+        return super::mesh_bench::run(mesh, args.vertices, args.reach, args.json, out);
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = match args.threads {

@@ -104,8 +104,23 @@ impl Drop for ScratchDir {
     }
 }
 
-/// Runs the pipeline benchmark and prints a table.
-pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result<()> {
+/// The process's peak resident memory so far, in bytes (Linux `VmHWM`; `None` elsewhere).
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Runs the pipeline benchmark with a stroke that reaches the fraction `reach` of the
+/// vertices, and prints a table (or with `json`, one object per step).
+pub fn run(
+    mesh: Option<&Path>,
+    vertices: usize,
+    reach: f64,
+    json: bool,
+    out: &mut impl Write,
+) -> Result<()> {
     let scratch_dir = ScratchDir::new()?;
     let scratch = &scratch_dir.0;
     let path: PathBuf = match mesh {
@@ -169,7 +184,7 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         .iter()
         .map(|p| (*p - grab).length())
         .collect();
-    let tenth = dists.len() / 10;
+    let tenth = ((dists.len() as f64 * reach) as usize).min(dists.len() - 1);
     dists.select_nth_unstable_by(tenth, f32::total_cmp);
     // a little beyond that vertex, so that it and any at the same distance (a box's corners
     // around a picked face centre) are inside, even on a mesh of a few dozen vertices
@@ -274,16 +289,7 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         r?;
     }
     let g = &doc.geometry;
-    writeln!(
-        out,
-        "{}: {} world vertices, {} triangles; stroke touches {affected} vertices ({:.1}%)",
-        path.display(),
-        g.num_world_vertices(),
-        g.world_triangles.len(),
-        100.0 * affected as f64 / g.num_world_vertices().max(1) as f64
-    )?;
-    writeln!(out, "{:<32} {:>10}", "step", "median ms")?;
-    for (name, v) in [
+    let steps = [
         ("import", median(import)),
         ("bvh build", median(build)),
         ("pick (one ray)", median(picks)),
@@ -293,7 +299,45 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
         ("frame CPU (update+upload+faces)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
         ("export", median(export)),
-    ] {
+    ];
+    let peak = peak_rss_bytes();
+    if json {
+        for (name, v) in steps {
+            writeln!(
+                out,
+                "{}",
+                serde_json::json!({ "step": name, "ms_median": v })
+            )?;
+        }
+        for &(name, update, end, reached) in &variants {
+            let update = serde_json::json!({
+                "step": format!("update, {name}"),
+                "ms_median": update,
+                "vertices_reached": reached,
+            });
+            writeln!(out, "{update}")?;
+            let end = serde_json::json!({ "step": format!("end, {name}"), "ms_median": end });
+            writeln!(out, "{end}")?;
+        }
+        if let Some(bytes) = peak {
+            writeln!(
+                out,
+                "{}",
+                serde_json::json!({ "step": "peak_rss", "bytes": bytes })
+            )?;
+        }
+        return Ok(());
+    }
+    writeln!(
+        out,
+        "{}: {} world vertices, {} triangles; stroke touches {affected} vertices ({:.1}%)",
+        path.display(),
+        g.num_world_vertices(),
+        g.world_triangles.len(),
+        100.0 * affected as f64 / g.num_world_vertices().max(1) as f64
+    )?;
+    writeln!(out, "{:<32} {:>10}", "step", "median ms")?;
+    for (name, v) in steps {
         writeln!(out, "{name:<32} {v:>10.3}")?;
     }
     let (_, plain_update, plain_end, plain_reached) = variants[0];
@@ -310,6 +354,15 @@ pub fn run(mesh: Option<&Path>, vertices: usize, out: &mut impl Write) -> Result
             "{:<32} {end:>10.3}   ({:.2}x the plain stroke's {plain_end:.3})",
             format!("end, {name}"),
             end / plain_end
+        )?;
+    }
+    if let Some(bytes) = peak {
+        let per_vertex = bytes as f64 / g.num_world_vertices().max(1) as f64;
+        writeln!(
+            out,
+            "{:<32} {:>10.1}   ({per_vertex:.0} bytes per world vertex)",
+            "peak resident memory (MiB)",
+            bytes as f64 / (1u64 << 20) as f64
         )?;
     }
     Ok(())
