@@ -372,8 +372,9 @@ pub fn displace_linear_on(
     Ok(())
 }
 
-/// The points within `radius` of any of `centers`, in order.
-fn near(points: &[Vec3], centers: &[Vec3], radius: f32) -> Vec<u32> {
+/// The points within `radius` of any of `centers`, in order (a preview's vertex set, or one
+/// brush's part of it).
+pub fn near(points: &[Vec3], centers: &[Vec3], radius: f32) -> Vec<u32> {
     let r2 = radius * radius;
     (0..points.len() as u32)
         .into_par_iter()

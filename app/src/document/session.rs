@@ -127,21 +127,11 @@ impl Session {
         if !symmetry.is_on() {
             return None;
         }
-        let sets: Vec<usize> = (0..g.sets.len())
-            .filter(|&s| {
-                g.instances
-                    .iter()
-                    .any(|i| i.set == s && i.world_from_local == frame)
-            })
-            .collect();
-        let originals: Vec<&[Vec3]> = sets
-            .iter()
-            .map(|&s| g.sets[s].original.as_slice())
-            .collect();
-        let flips = symmetry::flips_for(symmetry, &originals);
+        let flips = symmetry::frame_flips(g, symmetry, frame);
         Some(
-            sets.iter()
-                .map(|&s| self.pairings.get(s, &g.sets[s].original, &flips).unpaired())
+            symmetry::sets_in_frame(g, frame)
+                .into_iter()
+                .map(|s| self.pairings.get(s, &g.sets[s].original, &flips).unpaired())
                 .sum(),
         )
     }
@@ -154,13 +144,7 @@ impl Session {
             return Vec::new();
         };
         let frame = inst.world_from_local;
-        let originals: Vec<&[Vec3]> = g
-            .instances
-            .iter()
-            .filter(|i| i.world_from_local == frame)
-            .map(|i| g.sets[i.set].original.as_slice())
-            .collect();
-        symmetry::flips_for(symmetry, &originals)
+        symmetry::frame_flips(g, symmetry, frame)
             .iter()
             .map(|f| WorldMirror::new(f, frame))
             .collect()

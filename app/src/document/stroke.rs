@@ -241,18 +241,6 @@ pub struct Finished {
     pub carried: Vec<Vec3>,
 }
 
-/// The vertices among `world` within `radius` of any of `centers`, in order.
-fn near_any(world: &[Vec3], centers: &[Vec3], radius: f32) -> Vec<u32> {
-    let r2 = radius * radius;
-    (0..world.len() as u32)
-        .into_par_iter()
-        .filter(|&v| {
-            let p = world[v as usize];
-            centers.iter().any(|c| (p - *c).length_squared() <= r2)
-        })
-        .collect()
-}
-
 impl Stroke {
     /// Starts a linear grab at `center` (world space) with `shape`, evaluated from the
     /// stroke-start pose at every update: the paper's closed form (see [`Stroke::start`]).
@@ -341,11 +329,7 @@ impl Stroke {
                 .filter(|&&(_, i)| geometry.instances[i].world_from_local == frame)
                 .map(|&(s, _)| s)
                 .collect();
-            let originals: Vec<&[Vec3]> = same_frame
-                .iter()
-                .map(|&s| geometry.sets[s].original.as_slice())
-                .collect();
-            let flips = symmetry::flips_for(&tool.symmetry, &originals);
+            let flips = symmetry::frame_flips(geometry, &tool.symmetry, frame);
             for flip in &flips {
                 let mirror = WorldMirror::new(flip, frame);
                 for u in 0..users {
@@ -411,7 +395,7 @@ impl Stroke {
             let world = &geometry.world_positions[off..off + n];
             let old = self.sets.iter().find(|p| p.set == s);
             let mut slot: Vec<Option<usize>> = Vec::new();
-            let mut indices = near_any(world, &self.covered, self.radius);
+            let mut indices = field::near(world, &self.covered, self.radius);
             if let Some(old) = old {
                 slot = vec![None; n];
                 for (k, &v) in old.indices.iter().enumerate() {
@@ -444,7 +428,7 @@ impl Stroke {
             let weights = self.weights[s]
                 .as_ref()
                 .map(|w| indices.iter().map(|&v| w[v as usize]).collect());
-            let near = near_any(world, &self.covered, self.fold_radius);
+            let near = field::near(world, &self.covered, self.fold_radius);
             fold_runs.extend(geometry.world_runs(s, &near, 0));
             let normals = geometry.sets[s].normal_region(&indices);
             let near_brush = if self.centers.len() > 1 {

@@ -179,6 +179,33 @@ pub fn flips_for(symmetry: &Symmetry, positions: &[&[Vec3]]) -> Vec<Flip> {
         .collect()
 }
 
+/// The flips of `symmetry` in the frame `world_from_local`: about the origin, or about the
+/// centre of the loaded bounding box of every vertex set placed in that frame. What the
+/// strokes, the mirrored rings and the mask dabs all mirror by.
+pub fn frame_flips(
+    geometry: &super::Geometry,
+    symmetry: &Symmetry,
+    world_from_local: Mat4,
+) -> Vec<Flip> {
+    let originals: Vec<&[Vec3]> = sets_in_frame(geometry, world_from_local)
+        .into_iter()
+        .map(|s| geometry.sets[s].original.as_slice())
+        .collect();
+    flips_for(symmetry, &originals)
+}
+
+/// The vertex sets with an instance placed by `world_from_local`.
+pub fn sets_in_frame(geometry: &super::Geometry, world_from_local: Mat4) -> Vec<usize> {
+    (0..geometry.sets.len())
+        .filter(|&s| {
+            geometry
+                .instances
+                .iter()
+                .any(|i| i.set == s && i.world_from_local == world_from_local)
+        })
+        .collect()
+}
+
 /// A mirror image in world space: where a brush's image is placed, and how its load turns.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WorldMirror {
