@@ -175,7 +175,7 @@ impl Out<'_> {
 }
 
 /// Appends `item` to the top-level array `key` (created if missing); returns its index.
-fn push(json: &mut Value, key: &str, item: Value) -> usize {
+pub(super) fn push(json: &mut Value, key: &str, item: Value) -> usize {
     let Some(top) = json.as_object_mut() else {
         return 0;
     };

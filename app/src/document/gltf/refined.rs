@@ -10,6 +10,7 @@
 //! animations count). The old accessors stay in the file, unused (the validator notes that as
 //! information, not an error).
 
+use super::morph::push;
 use super::{GltfSource, accessor, array, get_u64};
 use crate::document::geometry::Geometry;
 use crate::document::refine::{CornerChannel, Topology};
@@ -203,22 +204,6 @@ impl Out<'_> {
         }
         push(self.json, "accessors", acc)
     }
-}
-
-/// Appends `item` to the top-level array `key` (created if missing); returns its index.
-fn push(json: &mut Value, key: &str, item: Value) -> usize {
-    let Some(top) = json.as_object_mut() else {
-        return 0;
-    };
-    let entry = top.entry(key).or_insert_with(|| Value::Array(Vec::new()));
-    if !entry.is_array() {
-        *entry = Value::Array(Vec::new());
-    }
-    let Some(items) = entry.as_array_mut() else {
-        return 0;
-    };
-    items.push(item);
-    items.len() - 1
 }
 
 /// Replaces the data of every primitive drawn from a subdivided set with the set's new
