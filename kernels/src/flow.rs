@@ -14,6 +14,7 @@
 
 use crate::brush::{BrushShape, Factors, with_factors};
 use crate::eval::{self, Args, CHUNK, Pass, check_indices, check_lengths};
+use crate::layout::Layout;
 use crate::material::ParamError;
 use glam::{DVec3, Vec3};
 
@@ -134,16 +135,12 @@ fn integrate<V: Velocity>(v: &V, n: usize, p: &mut [[f32; BLOCK]; 3]) {
 
 /// `out[i]` = `rest[i]` carried through `n` sub-steps.
 #[inline(always)]
-fn flow_all<V: Velocity>(v: &V, n: usize, rest: &[Vec3], out: &mut [Vec3]) {
+fn flow_all<V: Velocity, L: Layout>(v: &V, n: usize, rest: &[Vec3], out: &mut [Vec3]) {
     let mut p = [[0.0f32; BLOCK]; 3];
     for (rest, out) in rest.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
-        for (k, q) in rest.iter().enumerate() {
-            (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
-        }
+        L::split(rest, &mut p);
         integrate(v, n, &mut p);
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = Vec3::new(p[0][k], p[1][k], p[2][k]);
-        }
+        L::join(&p, out);
     }
 }
 
@@ -179,9 +176,9 @@ pub(crate) struct FlowPass<V> {
 
 impl<V: Velocity> Pass for FlowPass<V> {
     #[inline(always)]
-    fn apply(&self, rest: &[Vec3], a: Args<'_>) {
+    fn apply<L: Layout>(&self, rest: &[Vec3], a: Args<'_>) {
         match a {
-            Args::All(out) => flow_all(&self.v, self.n, rest, out),
+            Args::All(out) => flow_all::<V, L>(&self.v, self.n, rest, out),
             Args::Indexed(indices, out, offset) => {
                 flow_indexed(&self.v, self.n, rest, indices, out, offset)
             }
@@ -444,9 +441,9 @@ mod tests {
                     with_factors!(&shape.plan32, e => {
                         let p = FlowPass { v: GrabVelocity::new(&e, from, to, n), n };
                         eval::run_on(tier, &p, &rest, Args::All(&mut wide));
-                        p.apply(&rest, Args::All(&mut base));
+                        p.apply::<crate::layout::Interleaved>(&rest, Args::All(&mut base));
                         eval::run_on(tier, &p, &rest, Args::Indexed(&indices, &mut wide_sparse, 0));
-                        p.apply(&rest, Args::Indexed(&indices, &mut base_sparse, 0));
+                        p.apply::<crate::layout::Interleaved>(&rest, Args::Indexed(&indices, &mut base_sparse, 0));
                     });
                     assert_eq!(bits(&wide), bits(&base), "{tier:?} {falloff:?} n {n}");
                     assert_eq!(

@@ -146,6 +146,7 @@ mod brush;
 mod eval;
 mod flow;
 pub mod kernels;
+mod layout;
 mod material;
 mod real;
 pub mod workload;

@@ -1,0 +1,38 @@
+//! Runs one standard pass over and over on this thread, for a profiler to look at:
+//! `cargo run --release -p kelvinlets --example hot_pass -- kelvinlet [seconds]`, then
+//! `perf record`/`perf annotate` on the binary. Names as in `kelvin-sculpt bench`.
+
+use glam::Vec3;
+use kelvinlets::workload::{point_cloud, standard_affine_brushes, standard_brushes};
+use std::time::{Duration, Instant};
+
+/// One pass over the point cloud into the given output.
+type PassFn = Box<dyn FnMut(&mut [Vec3])>;
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let name = args.next().unwrap_or_else(|| "kelvinlet".to_owned());
+    let seconds: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(3.0);
+    let rest = point_cloud(1_000_000);
+    let mut out = vec![Vec3::ZERO; rest.len()];
+    let grab = standard_brushes().into_iter().find(|c| c.name == name);
+    let affine = standard_affine_brushes()
+        .into_iter()
+        .find(|c| c.name == name);
+    let mut pass: PassFn = match (grab, affine) {
+        (Some(c), _) => Box::new(move |out| c.brush.deform(&rest, out).expect("same lengths")),
+        (_, Some(c)) => Box::new(move |out| c.brush.deform(&rest, out).expect("same lengths")),
+        _ => {
+            eprintln!("no standard brush named {name}");
+            std::process::exit(2);
+        }
+    };
+    let start = Instant::now();
+    let mut runs = 0u32;
+    while start.elapsed() < Duration::from_secs_f64(seconds) {
+        pass(&mut out);
+        runs += 1;
+    }
+    let ms = start.elapsed().as_secs_f64() * 1e3 / f64::from(runs);
+    println!("{name}: {runs} passes, {ms:.3} ms a pass on one thread");
+}

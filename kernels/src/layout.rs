@@ -1,0 +1,210 @@
+//! Moving points between the interleaved `x y z x y z …` arrays the passes read and write and
+//! the coordinate blocks (`[x…], [y…], [z…]`) their vector loops compute on.
+//!
+//! The compiler's own de-interleaving of a `Vec3` loop is the cost that dominates the AVX2
+//! grab passes: measured on a Zen 3 EPYC (one thread, 1M points), the plain Kelvinlet took
+//! 2.1 ns a point as one loop over `Vec3`s, against 0.9 ns for the same arithmetic over three
+//! separate coordinate arrays. An explicit 8-point transpose (six 128-bit loads, five
+//! shuffles; the inverse the same) costs about a memcpy of the points. Transposes only move
+//! bits, so a pass that goes through blocks gives exactly the bits of one that does not.
+
+use crate::eval::BLOCK;
+use glam::Vec3;
+
+/// A block of points as coordinate arrays.
+pub(crate) type Coords = [[f32; BLOCK]; 3];
+
+/// How a tier's passes move points in and out of [`Coords`].
+pub(crate) trait Layout {
+    /// Whether the dense passes compute through coordinate blocks (split, evaluate, join)
+    /// rather than in one loop over the interleaved points.
+    const BLOCKS: bool;
+
+    /// `rest` (at most [`BLOCK`] points) into the first `rest.len()` lanes of `p`.
+    fn split(rest: &[Vec3], p: &mut Coords);
+
+    /// The first `out.len()` (at most [`BLOCK`]) lanes of `o` into `out`.
+    fn join(o: &Coords, out: &mut [Vec3]);
+}
+
+/// Point by point: the baseline and AVX-512 builds, whose single loops over `Vec3`s the
+/// compiler vectorises well (AVX-512 has two-source shuffles for the stride-3 loads).
+pub(crate) struct Interleaved;
+
+impl Layout for Interleaved {
+    const BLOCKS: bool = false;
+
+    #[inline(always)]
+    fn split(rest: &[Vec3], p: &mut Coords) {
+        for (k, q) in rest.iter().enumerate().take(BLOCK) {
+            (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
+        }
+    }
+
+    #[inline(always)]
+    fn join(o: &Coords, out: &mut [Vec3]) {
+        for (k, v) in out.iter_mut().enumerate().take(BLOCK) {
+            *v = Vec3::new(o[0][k], o[1][k], o[2][k]);
+        }
+    }
+}
+
+/// Eight points at a time with AVX shuffles: the AVX2 build. Only instantiated inside
+/// `eval::run_on`'s AVX2 entry point, which runs after checking that the processor has AVX2.
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Avx2Blocks;
+
+#[cfg(target_arch = "x86_64")]
+impl Layout for Avx2Blocks {
+    const BLOCKS: bool = true;
+
+    #[inline(always)]
+    fn split(rest: &[Vec3], p: &mut Coords) {
+        let groups = rest.len().min(BLOCK) / 8;
+        for g in 0..groups {
+            let points = &rest[8 * g..8 * g + 8];
+            // SAFETY: this layout is used only by code compiled for AVX2 and run after the
+            // processor was found to have it (see the type's doc); `points` holds 8 points.
+            #[allow(unsafe_code)]
+            let [x, y, z] = unsafe { avx2::split8(points) };
+            p[0][8 * g..8 * g + 8].copy_from_slice(&x);
+            p[1][8 * g..8 * g + 8].copy_from_slice(&y);
+            p[2][8 * g..8 * g + 8].copy_from_slice(&z);
+        }
+        Interleaved::split_from(rest, p, 8 * groups);
+    }
+
+    #[inline(always)]
+    fn join(o: &Coords, out: &mut [Vec3]) {
+        let groups = out.len().min(BLOCK) / 8;
+        for g in 0..groups {
+            let lanes = |c: usize| -> [f32; 8] {
+                let mut v = [0.0; 8];
+                v.copy_from_slice(&o[c][8 * g..8 * g + 8]);
+                v
+            };
+            let (x, y, z) = (lanes(0), lanes(1), lanes(2));
+            // SAFETY: as in `split`; `out[8g..8g + 8]` holds 8 points.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx2::join8([x, y, z], &mut out[8 * g..8 * g + 8])
+            };
+        }
+        Interleaved::join_from(o, out, 8 * groups);
+    }
+}
+
+impl Interleaved {
+    /// [`Layout::split`] of the points from `start` on.
+    #[inline(always)]
+    fn split_from(rest: &[Vec3], p: &mut Coords, start: usize) {
+        for k in start..rest.len().min(BLOCK) {
+            let q = rest[k];
+            (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
+        }
+    }
+
+    /// [`Layout::join`] of the points from `start` on.
+    #[inline(always)]
+    fn join_from(o: &Coords, out: &mut [Vec3], start: usize) {
+        for k in start..out.len().min(BLOCK) {
+            out[k] = Vec3::new(o[0][k], o[1][k], o[2][k]);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx2 {
+    use glam::Vec3;
+    use std::arch::x86_64::*;
+
+    /// Eight interleaved points as x, y and z lanes. With the 24 floats in 128-bit quarters
+    /// q0…q5, the 256-bit registers (q0|q3), (q1|q4), (q2|q5) hold in each half the same
+    /// pattern x y z x | y z x y | z x y z of four points, which three in-lane shuffles sort.
+    ///
+    /// # Safety
+    /// The processor must support AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) unsafe fn split8(points: &[Vec3]) -> [[f32; 8]; 3] {
+        assert_eq!(points.len(), 8);
+        let m = points.as_ptr().cast::<f32>();
+        // SAFETY: `points` is 8 `Vec3`s, 24 contiguous floats; every load lies inside them.
+        unsafe {
+            let q = |k: usize| _mm_loadu_ps(m.add(4 * k));
+            let m03 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(q(0)), q(3));
+            let m14 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(q(1)), q(4));
+            let m25 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(q(2)), q(5));
+            let xy = _mm256_shuffle_ps::<0b10_01_11_10>(m14, m25);
+            let yz = _mm256_shuffle_ps::<0b01_00_10_01>(m03, m14);
+            let x = _mm256_shuffle_ps::<0b10_00_11_00>(m03, xy);
+            let y = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy);
+            let z = _mm256_shuffle_ps::<0b11_00_11_01>(yz, m25);
+            let lanes = |v: __m256| -> [f32; 8] { std::mem::transmute(v) };
+            [lanes(x), lanes(y), lanes(z)]
+        }
+    }
+
+    /// The inverse of [`split8`]: x, y and z lanes into eight interleaved points.
+    ///
+    /// # Safety
+    /// The processor must support AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) unsafe fn join8(c: [[f32; 8]; 3], out: &mut [Vec3]) {
+        assert_eq!(out.len(), 8);
+        let d = out.as_mut_ptr().cast::<f32>();
+        // SAFETY: `out` is 8 `Vec3`s, 24 contiguous floats; every store lies inside them.
+        unsafe {
+            let [x, y, z] = c.map(|v| _mm256_loadu_ps(v.as_ptr()));
+            let xy = _mm256_shuffle_ps::<0b10_00_10_00>(x, y);
+            let yz = _mm256_shuffle_ps::<0b11_01_11_01>(y, z);
+            let zx = _mm256_shuffle_ps::<0b11_01_10_00>(z, x);
+            let m03 = _mm256_shuffle_ps::<0b10_00_10_00>(xy, zx);
+            let m14 = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy);
+            let m25 = _mm256_shuffle_ps::<0b11_01_11_01>(zx, yz);
+            for (k, v) in [m03, m14, m25].into_iter().enumerate() {
+                _mm_storeu_ps(d.add(4 * k), _mm256_castps256_ps128(v));
+                _mm_storeu_ps(d.add(4 * k + 12), _mm256_extractf128_ps::<1>(v));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn points(n: usize) -> Vec<Vec3> {
+        (0..n)
+            .map(|i| Vec3::new(i as f32, 1000.0 + i as f32, -(i as f32) - 0.5))
+            .collect()
+    }
+
+    /// Every layout puts point k's coordinates in lane k and back, for every block length.
+    #[test]
+    fn layouts_split_and_join_every_length() {
+        for n in 0..=BLOCK {
+            let rest = points(n);
+            let mut p = [[f32::NAN; BLOCK]; 3];
+            Interleaved::split(&rest, &mut p);
+            for (k, q) in rest.iter().enumerate() {
+                assert_eq!([p[0][k], p[1][k], p[2][k]], q.to_array(), "n {n} lane {k}");
+            }
+            let mut out = vec![Vec3::ZERO; n];
+            Interleaved::join(&p, &mut out);
+            assert_eq!(out, rest);
+            #[cfg(target_arch = "x86_64")]
+            if crate::Tier::Avx2.supported() {
+                let mut wide = [[f32::NAN; BLOCK]; 3];
+                Avx2Blocks::split(&rest, &mut wide);
+                let lanes = |c: &Coords| c.map(|v| v.map(f32::to_bits)[..n].to_vec());
+                assert_eq!(lanes(&wide), lanes(&p), "n {n}");
+                let mut out = vec![Vec3::ONE; n];
+                Avx2Blocks::join(&p, &mut out);
+                assert_eq!(out, rest, "n {n}");
+            }
+        }
+    }
+}
