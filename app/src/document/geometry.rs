@@ -446,14 +446,41 @@ impl Geometry {
 
     /// Refreshes every instance of `set` at `vertices` (once per distinct world copy).
     pub fn refresh_set(&mut self, set: usize, vertices: &[u32]) {
+        self.refresh_set_at(set, Some(vertices));
+    }
+
+    /// Refreshes every instance of `set` at `vertices`, or at all of them with `None`.
+    pub fn refresh_set_at(&mut self, set: usize, vertices: Option<&[u32]>) {
         let mut done = Vec::new();
         for i in 0..self.instances.len() {
             let inst = &self.instances[i];
             if inst.set == set && !done.contains(&inst.world_offset) {
                 done.push(inst.world_offset);
-                self.refresh_instance(i, Some(vertices));
+                self.refresh_instance(i, vertices);
             }
         }
+    }
+
+    /// The world vertices of every instance of `set`, as sorted runs (one per distinct copy,
+    /// adjacent ones merged).
+    pub fn world_runs_all(&self, set: usize) -> Vec<Range<u32>> {
+        let n = self.sets[set].positions.len() as u32;
+        let mut runs: Vec<Range<u32>> = self
+            .instances
+            .iter()
+            .filter(|inst| inst.set == set)
+            .map(|inst| inst.world_offset..inst.world_offset + n)
+            .collect();
+        runs.sort_unstable_by_key(|r| r.start);
+        runs.dedup();
+        let mut merged: Vec<Range<u32>> = Vec::with_capacity(runs.len());
+        for r in runs {
+            match merged.last_mut() {
+                Some(last) if r.start <= last.end => last.end = last.end.max(r.end),
+                _ => merged.push(r),
+            }
+        }
+        merged
     }
 
     /// World positions as loaded (each instance's set's `original`, placed): what the

@@ -383,3 +383,38 @@ fn a_finished_stroke_matches_the_f64_field_on_every_vertex() {
         );
     }
 }
+
+/// A stroke's end leaves every normal as a fresh computation from the final positions would,
+/// both where its far field moved most of the mesh (all normals recomputed at once) and where
+/// a compact brush moved a few vertices (the region around them).
+#[test]
+fn the_end_leaves_the_normals_of_the_final_positions_far_field_or_local() {
+    for (eps, locality, most) in [(0.2, 0.0, true), (0.02, 2.0, false)] {
+        let mut doc = spot();
+        let g = &mut doc.geometry;
+        let center = g.world_positions[100];
+        let before = g.world_positions.clone();
+        let mut stroke = Stroke::begin(g, shape(eps, 0.0, locality), center, Some(0)).unwrap();
+        stroke.update(g, Vec3::new(0.01, 0.04, -0.02)).unwrap();
+        let previewed = g.world_positions.clone();
+        let (_, runs) = stroke.finish(g);
+        let moved = (0..before.len())
+            .filter(|&i| before[i] != g.world_positions[i])
+            .count();
+        assert_eq!(moved * 4 >= before.len(), most, "ε {eps}: {moved} moved");
+        let mut fresh = g.sets[0].clone();
+        fresh.recompute_all_normals();
+        let bits = |v: &[Vec3]| -> Vec<[u32; 3]> {
+            v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+        };
+        assert_eq!(bits(&g.sets[0].normals), bits(&fresh.normals), "ε {eps}");
+        // the world copy (identity instance) follows, and the runs cover what the end changed
+        // beyond the preview
+        assert_eq!(bits(&g.world_normals), bits(&fresh.normals), "ε {eps}");
+        for (i, (a, b)) in previewed.iter().zip(&g.world_positions).enumerate() {
+            if a != b {
+                assert!(runs.iter().any(|r| r.contains(&(i as u32))), "vertex {i}");
+            }
+        }
+    }
+}
