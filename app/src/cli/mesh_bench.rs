@@ -1,6 +1,7 @@
 //! `kelvin-sculpt bench --mesh FILE` (or a generated 1M-vertex sphere): the document pipeline's
-//! medians: import, BVH build, pick, one stroke update at ~10% influence, the copy of the vertex
-//! runs the window uploads after it, dropping back faces for the next draw, stroke end, export.
+//! medians: import, BVH build, pick, the stroke's start (the window's triangle layout and back
+//! faces, once a stroke), one stroke update at the `--reach` fraction, the copy of the vertex
+//! runs the window uploads after it, stroke end, export.
 
 use crate::document::Document;
 use crate::document::bvh::Bvh;
@@ -139,6 +140,8 @@ pub fn run(
     let mut import = Vec::new();
     let mut doc = None;
     for _ in 0..3 {
+        // the last load let go first: the window holds one document, not two
+        drop(doc.take());
         let mut loaded = None;
         import.push(time_ms(|| {
             loaded = Some(Document::open(&path, &mut |_| {}))
@@ -190,18 +193,31 @@ pub fn run(
     // around a picked face centre) are inside, even on a mesh of a few dozen vertices
     let eps = dists[tenth] as f64 * 1.01 / reach_per_eps;
     let shape = BrushShape::new(eps, Material::default(), Falloff::default())?;
-    let (mut updates, mut uploads, mut facings, mut frames, mut ends) =
+    let (mut updates, mut uploads, mut starts, mut frames, mut ends) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    // the viewport's triangles with nothing touched, seen from where the picks came from; the
-    // drag thread drops their back faces on one core
+    // the viewport's triangle order, seen from where the picks came from
     let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
-    let (triangles, draws) = order.layout(&vec![false; g.world_positions.len()]);
     let eye = center + Vec3::new(1.0, 0.3, 0.0) * size * 2.0;
     let mut history = History::default();
     let mut affected = 0;
     for s in 0..5 {
         let mut stroke = Stroke::begin(g, shape.clone(), grab, None)?;
         affected = stroke.num_affected();
+        // as the window does at a stroke's start: the triangles around every vertex the
+        // stroke's updates rewrite laid out two-sided, the back faces of the others dropped
+        // once, in parallel; they then stay right for the whole drag (no pass per frame)
+        let mut kept = 0;
+        starts.push(time_ms(|| {
+            let mut touched = vec![false; g.world_positions.len()];
+            for run in stroke.world_runs() {
+                touched[run.start as usize..run.end as usize].fill(true);
+            }
+            let (triangles, draws) = order.layout(&touched);
+            kept = drop_back_faces(&g.world_positions, &triangles, &draws, eye, true)
+                .0
+                .len();
+        }));
+        std::hint::black_box(kept);
         for k in 1..=6 {
             let d = Vec3::new(0.0, 0.01 * k as f32, 0.005 * s as f32) * size;
             let mut r = Ok(());
@@ -211,17 +227,9 @@ pub fn run(
             let mut bytes = 0;
             let upload = time_ms(|| bytes = MeshUpload::runs(g, stroke.world_runs()).num_bytes());
             std::hint::black_box(bytes);
-            let mut kept = 0;
-            let facing = time_ms(|| {
-                kept = drop_back_faces(&g.world_positions, &triangles, &draws, eye, false)
-                    .0
-                    .len()
-            });
-            std::hint::black_box(kept);
             updates.push(update);
             uploads.push(upload);
-            facings.push(facing);
-            frames.push(update + upload + facing);
+            frames.push(update + upload);
         }
         ends.push(time_ms(|| {
             history.push(stroke.finish(g).0);
@@ -295,8 +303,8 @@ pub fn run(
         ("pick (one ray)", median(picks)),
         ("stroke update (deform+normals)", median(updates)),
         ("upload runs (copy)", median(uploads)),
-        ("drop back faces (one thread)", median(facings)),
-        ("frame CPU (update+upload+faces)", median(frames)),
+        ("stroke start (layout+faces)", median(starts)),
+        ("frame CPU (update+upload)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
         ("export", median(export)),
     ];

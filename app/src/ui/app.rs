@@ -643,9 +643,9 @@ impl SculptApp {
         let Some(session) = self.session.take() else {
             return;
         };
+        let facing = self.viewport.drag_facing_request(&session);
         let slot = Arc::new(Mutex::new(Some(session)));
         let held = Arc::clone(&slot);
-        let facing = self.viewport.facing_request();
         let spawned = std::thread::Builder::new()
             .name("kelvin-drag".into())
             .spawn(move || {
@@ -658,7 +658,7 @@ impl SculptApp {
                         // the next frame's triangles too, while this one is still drawn (on
                         // this thread alone: llvmpipe's rasterisers want the other cores)
                         let positions = &session.document.geometry.world_positions;
-                        let front = ok.then(|| facing.run(positions, false));
+                        let front = facing.filter(|_| ok).map(|f| f.run(positions, false));
                         (ok, seconds, front)
                     }))
                     .unwrap_or((false, 0.0, None))

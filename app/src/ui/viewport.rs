@@ -183,6 +183,10 @@ pub struct Viewport {
     /// What the uploaded triangles had their back faces dropped for; `None` once the
     /// vertices or the layout changed since.
     facing_for: Option<FacingKey>,
+    /// The stroke generation the layout was laid out for: its two-sided draws then hold every
+    /// triangle of every vertex the stroke's updates rewrite, so the culled draws do not move
+    /// and their dropped back faces stay right for the whole drag (see [`Self::touched`]).
+    layout_for_stroke: Option<u32>,
     /// Every edge of the mesh, for the wireframe (see [`facing::edges_on`]).
     edges: Arc<Vec<[u32; 2]>>,
     /// Back faces dropped on the drag thread, for the vertices its drag left.
@@ -232,6 +236,7 @@ impl Default for Viewport {
             order: TriangleOrder::default(),
             layout: Arc::default(),
             facing_for: None,
+            layout_for_stroke: None,
             edges: Arc::default(),
             precomputed: None,
             rest: Arc::default(),
@@ -535,6 +540,23 @@ impl Viewport {
     /// frame need not (the camera does not move during a grab; if it did, the frame drops
     /// them again itself).
     pub fn facing_request(&self) -> FacingRequest {
+        self.new_facing_request()
+    }
+
+    /// What the drag thread should drop back faces for after its update, if anything: nothing
+    /// while the layout covers the stroke (the faces dropped at its start stay right).
+    pub fn drag_facing_request(&self, session: &Session) -> Option<FacingRequest> {
+        (!self.layout_covers_stroke(session)).then(|| self.new_facing_request())
+    }
+
+    /// Whether the layout was laid out for the stroke in progress as it is now (see
+    /// [`Self::layout_for_stroke`]).
+    fn layout_covers_stroke(&self, session: &Session) -> bool {
+        let generation = session.stroke().map(|s| s.generation());
+        generation.is_some() && self.layout_for_stroke == generation
+    }
+
+    fn new_facing_request(&self) -> FacingRequest {
         FacingRequest {
             layout: Arc::clone(&self.layout),
             eye: self.camera.eye(),
@@ -1224,7 +1246,10 @@ impl Viewport {
         let start = Instant::now();
         let from_drag = matches!(self.pending, Pending::Runs(_));
         let g = &session.document.geometry;
-        if self.pending != Pending::Nothing {
+        // a drag's runs lie in the layout's two-sided draws when it was laid out for the
+        // stroke: the dropped back faces stay (no culling pass, no index upload per frame)
+        let faces_stay = from_drag && !self.relayout && self.layout_covers_stroke(session);
+        if self.pending != Pending::Nothing && !faces_stay {
             self.facing_for = None;
         }
         let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
@@ -1235,6 +1260,7 @@ impl Viewport {
                 self.relayout = false;
                 let data = MeshData::new(g, &self.order).textured(g, &session.document.appearance);
                 self.layout = Arc::new((data.triangles.clone(), data.draws.clone()));
+                self.layout_for_stroke = None;
                 self.edges = Arc::new(data.edges.clone());
                 self.rest = Arc::new(data.rest.clone());
                 self.max_displacement = max_distance(&g.world_positions, &self.rest);
@@ -1263,6 +1289,7 @@ impl Viewport {
         }
         if std::mem::take(&mut self.relayout) && self.order.len() == g.world_triangles.len() {
             self.layout = Arc::new(self.order.layout(&self.touched(session)));
+            self.layout_for_stroke = session.stroke().map(|s| s.generation());
             self.facing_for = None;
         }
         if self.facing_for != Some(key) && self.layout.0.len() == g.world_triangles.len() {
@@ -1286,9 +1313,11 @@ impl Viewport {
         }
     }
 
-    /// Per world vertex: whether it may sit in a fold. That is, the stroke in progress may
-    /// move it by more than [`FOLD_TOLERANCE`] of its drag, or it has moved from where it was
-    /// loaded by more than that fraction of the largest move so far.
+    /// Per world vertex: whether its triangles are drawn two-sided. That is, it may sit in a
+    /// fold (the stroke in progress may move it by more than [`FOLD_TOLERANCE`] of its drag,
+    /// or it has moved from where it was loaded by more than that fraction of the largest
+    /// move so far), or the stroke's updates may rewrite it at all: then no culled draw moves
+    /// during the stroke, and the back faces dropped at its start stay right.
     fn touched(&self, session: &Session) -> Vec<bool> {
         let g = &session.document.geometry;
         let moved = (FOLD_TOLERANCE as f32 * self.max_displacement).powi(2);
@@ -1302,7 +1331,13 @@ impl Viewport {
                     .is_none_or(|r| r.distance_squared(*p) > moved)
             })
             .collect();
-        for run in session.stroke_fold_runs().unwrap_or_default() {
+        let stroke_runs = session.stroke().map(|s| s.world_runs()).unwrap_or_default();
+        for run in session
+            .stroke_fold_runs()
+            .unwrap_or_default()
+            .iter()
+            .chain(stroke_runs)
+        {
             let r = run.start as usize..(run.end as usize).min(touched.len());
             touched[r].fill(true);
         }
@@ -1418,6 +1453,57 @@ mod tests {
         v.push_uploads(&session);
         let seen = uploaded_triangles(&v).expect("a new layout, new triangles");
         assert_eq!(sorted(seen), sorted(front_faces(&session, v.camera.eye())));
+    }
+
+    /// During a drag, the triangles around what the stroke moves are drawn two-sided, so the
+    /// back faces dropped at the stroke's start stay right: no culling pass and no index
+    /// upload per frame, and what is drawn equals a fresh drop for the moved positions.
+    #[test]
+    fn a_drag_keeps_the_faces_dropped_at_the_stroke_start() {
+        use crate::document::field::{Integrator, Tool};
+        use kelvinlets::{BrushShape, Falloff, Material};
+        let mut session = Session::new(crate::document::builtin::spot().expect("built in"));
+        let mut v = Viewport::default();
+        v.new_mesh(&session);
+        v.push_uploads(&session);
+        v.uploads.take();
+        let at = session.document.geometry.world_positions[1000];
+        let shape = BrushShape::new(0.08, Material::default(), Falloff::default()).unwrap();
+        let mut tool = Tool::grab(shape);
+        tool.integrator = Integrator::Linear;
+        session.begin_tool_stroke(at, Some(0), tool, &[]).unwrap();
+        v.relayout = true;
+        v.stroke_generation = session.stroke().map(|s| s.generation());
+        v.push_uploads(&session);
+        let started = uploaded_triangles(&v).expect("the stroke's layout goes up");
+        for k in 1..=3 {
+            assert!(v.drag_facing_request(&session).is_none(), "frame {k}");
+            session.drag(Vec3::new(0.0, 0.03 * k as f32, 0.01)).unwrap();
+            v.drag_applied(&session, true, 1e-3, None);
+            v.push_uploads(&session);
+            let queued = v.uploads.take();
+            assert!(
+                queued.iter().any(|u| matches!(u, MeshUpload::Runs(_))),
+                "frame {k}"
+            );
+            assert!(
+                !queued
+                    .iter()
+                    .any(|u| matches!(u, MeshUpload::Triangles(..))),
+                "frame {k} uploaded triangles"
+            );
+            let positions = &session.document.geometry.world_positions;
+            let fresh = v.facing_request().run(positions, false).triangles;
+            assert_eq!(sorted(fresh), sorted(started.clone()), "frame {k}");
+        }
+        // the vertices did move, and their triangles were among the two-sided ones
+        let g = &session.document.geometry;
+        assert!(g.world_positions[1000].distance(at) > 0.05);
+        // the stroke's end moves the far field too: the faces are dropped anew
+        session.end_stroke();
+        v.vertices_changed();
+        v.push_uploads(&session);
+        assert!(uploaded_triangles(&v).is_some(), "after the stroke");
     }
 
     #[test]
