@@ -286,6 +286,20 @@ pub fn run(
     for set in &mut g.sets {
         set.mask.clear();
     }
+    // undo and redo of the last strokes, with the refit the session does after them
+    let (mut undos, mut redos) = (Vec::new(), Vec::new());
+    for _ in 0..3 {
+        undos.push(time_ms(|| {
+            history.undo(&mut doc);
+            bvh.refit(&doc.geometry.world_positions, &doc.geometry.world_triangles);
+        }));
+    }
+    for _ in 0..3 {
+        redos.push(time_ms(|| {
+            history.redo(&mut doc);
+            bvh.refit(&doc.geometry.world_positions, &doc.geometry.world_triangles);
+        }));
+    }
     let ext = path
         .extension()
         .map_or_else(|| "glb".into(), |e| e.to_string_lossy().into_owned());
@@ -306,6 +320,8 @@ pub fn run(
         ("stroke start (layout+faces)", median(starts)),
         ("frame CPU (update+upload)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
+        ("undo (+refit)", median(undos)),
+        ("redo (+refit)", median(redos)),
         ("export", median(export)),
     ];
     let peak = peak_rss_bytes();

@@ -10,22 +10,55 @@ use super::refine::Snapshot;
 use glam::Vec3;
 use std::collections::VecDeque;
 
-/// The vertices of one set that a step moved, before and after.
+/// The vertices of one set that a step moved, as the bitwise difference of their positions
+/// before and after it: applying it to either side gives the other, bit for bit, so one array
+/// serves undo and redo (16 bytes a moved vertex, not 28 for both sides; a stroke's far field
+/// moves every vertex of a large mesh, so this halves what the budget holds per step).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Delta {
     /// Which vertex set.
     pub set: usize,
     /// Local vertex indices, increasing.
     pub indices: Vec<u32>,
-    /// Their positions before the step.
-    pub before: Vec<Vec3>,
-    /// Their positions after it.
-    pub after: Vec<Vec3>,
+    /// Per listed vertex, the bits of its position before the step XOR those after it.
+    pub flips: Vec<[u32; 3]>,
+}
+
+fn bits(p: Vec3) -> [u32; 3] {
+    p.to_array().map(f32::to_bits)
 }
 
 impl Delta {
+    /// The vertices of set `set` whose positions differ, bit for bit, between `before` and
+    /// `after` (of one length).
+    pub fn between(set: usize, before: &[Vec3], after: &[Vec3]) -> Delta {
+        let mut delta = Delta {
+            set,
+            indices: Vec::new(),
+            flips: Vec::new(),
+        };
+        for (v, (&b, &a)) in before.iter().zip(after).enumerate() {
+            let (b, a) = (bits(b), bits(a));
+            if a != b {
+                delta.indices.push(v as u32);
+                delta.flips.push([b[0] ^ a[0], b[1] ^ a[1], b[2] ^ a[2]]);
+            }
+        }
+        delta
+    }
+
+    /// Moves the listed vertices of `positions` to the other side of the step.
+    fn toggle(&self, positions: &mut [Vec3]) {
+        for (&i, f) in self.indices.iter().zip(&self.flips) {
+            if let Some(p) = positions.get_mut(i as usize) {
+                let b = bits(*p);
+                *p = Vec3::from_array([b[0] ^ f[0], b[1] ^ f[1], b[2] ^ f[2]].map(f32::from_bits));
+            }
+        }
+    }
+
     fn bytes(&self) -> usize {
-        self.indices.len() * (4 + 2 * 12) + size_of::<Self>()
+        self.indices.len() * (4 + 12) + size_of::<Self>()
     }
 }
 
@@ -117,13 +150,9 @@ fn apply(doc: &mut Document, step: &mut Step, forward: bool) {
     }
     let geometry = &mut doc.geometry;
     for d in &step.deltas {
-        let values = if forward { &d.after } else { &d.before };
-        let set = &mut geometry.sets[d.set];
-        for (&i, &p) in d.indices.iter().zip(values) {
-            set.positions[i as usize] = p;
-        }
-        let rewritten = set.update_normals(&d.indices);
-        geometry.refresh_set(d.set, &rewritten);
+        // the step is on the other side of `forward`: toggling gives this side
+        d.toggle(&mut geometry.sets[d.set].positions);
+        geometry.update_set_normals(d.set, &d.indices, 0);
     }
     for m in &step.masks {
         if let Some(set) = geometry.sets.get_mut(m.set) {
@@ -214,5 +243,39 @@ impl History {
     /// Memory held by the undo stack.
     pub fn used_bytes(&self) -> usize {
         self.used_bytes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A delta lists exactly the vertices whose bits differ (signed zeros and NaN payloads
+    /// included) and toggles either side into the other, bit for bit.
+    #[test]
+    fn a_delta_toggles_between_the_two_sides_bit_for_bit() {
+        let nan = f32::from_bits(0x7fc0_1234);
+        let before = vec![
+            Vec3::new(1.0, 2.0, 3.0),
+            Vec3::new(0.0, -1.5, 7.0),
+            Vec3::new(nan, 0.25, -0.0),
+            Vec3::new(1e-40, 5.0, 6.0),
+        ];
+        let mut after = before.clone();
+        after[1].x = -0.0;
+        after[2].x = f32::from_bits(0x7fc0_0001);
+        after[3] = Vec3::new(-1e-40, 5.0, f32::MAX);
+        let delta = Delta::between(4, &before, &after);
+        assert_eq!(
+            (delta.set, delta.indices.as_slice()),
+            (4, &[1u32, 2, 3][..])
+        );
+        let as_bits = |v: &[Vec3]| v.iter().map(|&p| bits(p)).collect::<Vec<_>>();
+        let mut state = before.clone();
+        delta.toggle(&mut state);
+        assert_eq!(as_bits(&state), as_bits(&after));
+        delta.toggle(&mut state);
+        assert_eq!(as_bits(&state), as_bits(&before));
+        assert_eq!(delta.bytes() - size_of::<Delta>(), 3 * 16);
     }
 }

@@ -31,10 +31,6 @@ pub const CULL_TOLERANCE: f64 = 1e-4;
 /// inside, it can, and the viewport draws those triangles two-sided.
 pub const FOLD_TOLERANCE: f64 = 1e-2;
 
-/// A stroke's end that moved at least 1/`DENSE_FRACTION` of a set's vertices recomputes all
-/// its normals instead of the region around them.
-const DENSE_FRACTION: usize = 4;
-
 #[derive(Debug, Clone)]
 struct SetStroke {
     set: usize,
@@ -767,33 +763,8 @@ impl Stroke {
                     beyond.push(v as u32);
                 }
             }
-            if !beyond.is_empty() && beyond.len() >= n / DENSE_FRACTION {
-                // Most of the set moved (a slowly decaying kernel's far field moves every
-                // vertex a little): all normals at once, in parallel, which gives the region's
-                // bits without building a region of the whole mesh (measured at 1M vertices:
-                // 100 ms for the region against ~15 ms for all).
-                set.recompute_all_normals();
-                geometry.refresh_set_at(s, None);
-                runs.extend(geometry.world_runs_all(s));
-            } else if !beyond.is_empty() {
-                let region = set.normal_region(&beyond);
-                set.update_normals_in(&region);
-                geometry.refresh_set(s, &region.vertices);
-                runs.extend(geometry.world_runs(s, &region.vertices, RUN_GAP));
-            }
-            let mut delta = Delta {
-                set: s,
-                indices: Vec::new(),
-                before: Vec::new(),
-                after: Vec::new(),
-            };
-            for (v, (b, a)) in before.iter().zip(&after).enumerate() {
-                if bits(*a) != bits(*b) {
-                    delta.indices.push(v as u32);
-                    delta.before.push(*b);
-                    delta.after.push(*a);
-                }
-            }
+            runs.extend(geometry.update_set_normals(s, &beyond, RUN_GAP));
+            let delta = Delta::between(s, &before, &after);
             if !delta.indices.is_empty() {
                 deltas.push(delta);
             }
