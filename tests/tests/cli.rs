@@ -262,9 +262,11 @@ fn mesh_bench_reports_every_step() {
         "pick (one ray)",
         "stroke update (deform+normals)",
         "upload runs (copy)",
-        "drop back faces (one thread)",
-        "frame CPU (update+upload+faces)",
+        "stroke start (layout+faces)",
+        "frame CPU (update+upload)",
         "stroke end (refit+history)",
+        "undo (+refit)",
+        "redo (+refit)",
         "export",
     ] {
         let line = text
@@ -386,7 +388,8 @@ fn mesh_bench_json_reach_and_peak_memory() {
         for step in [
             "import",
             "bvh build",
-            "frame CPU (update+upload+faces)",
+            "frame CPU (update+upload)",
+            "undo (+refit)",
             "export",
         ] {
             assert!(steps.contains(&step), "{steps:?}");
