@@ -5,6 +5,7 @@
 //! the egui [`ui`], which only turns input into calls on the document.
 
 pub mod cli;
+pub mod compare;
 pub mod document;
 pub mod fuzzing;
 pub mod render;
