@@ -76,10 +76,11 @@ pub fn decay_label(k: u32) -> String {
 /// The far-field decay of the profile P, |P| = O(r⁻ᵏ): the brush's, except for the
 /// tri-scale preset at ν = 0, whose P decays two orders faster than its field.
 ///
-/// A Kelvinlet's profile is P = a/r_ε + (a/2 − b)·ε²/r_ε³ = a/r − b·ε²/r³ + (3b/2 − 3a/8)·ε⁴/r⁵
-/// + O(r⁻⁷). The tri-scale weights cancel the 1/r and ε²/r³ terms (Σw = Σwε² = 0), leaving
-/// (3b/2 − 3a/8)·Σwε⁴/r⁵, which vanishes at b = a/4, that is ν = 0. The field across the pull,
-/// A alone, keeps its 1/r⁵ term at every ν, so the brush's reach is still O(r⁻⁵).
+/// A Kelvinlet's profile is P = a/r_ε + (a/2 − b)·ε²/r_ε³, which far away is
+/// a/r − b·ε²/r³ + (3b/2 − 3a/8)·ε⁴/r⁵ plus O(r⁻⁷). The tri-scale weights cancel the 1/r
+/// and ε²/r³ terms (Σw = Σwε² = 0), leaving (3b/2 − 3a/8)·Σwε⁴/r⁵, which vanishes at
+/// b = a/4, that is ν = 0. The field across the pull, A alone, keeps its 1/r⁵ term at every
+/// ν, so the brush's reach is still O(r⁻⁵).
 pub fn profile_decay(shape: &BrushShape) -> u32 {
     let decay = shape.far_field_decay();
     if shape.falloff() == Falloff::TriScale && shape.material().poisson_ratio() == 0.0 {

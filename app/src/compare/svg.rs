@@ -25,6 +25,9 @@ fn hex([r, g, b]: [u8; 3]) -> String {
     format!("#{r:02x}{g:02x}{b:02x}")
 }
 
+/// Tick positions along an axis and their text.
+type Ticks = [(f64, String)];
+
 /// One plot's frame: data ranges and where they land.
 struct Frame {
     x: (f64, f64),
@@ -49,7 +52,7 @@ fn plot(
     id: &str,
     frame: &Frame,
     curves: &[(&Curve, &[[f64; 2]])],
-    ticks: (&[(f64, String)], &[(f64, String)]),
+    ticks: (&Ticks, &Ticks),
     labels: (&str, &str, &str),
 ) {
     let (l, t) = (frame.left, frame.top);
