@@ -417,3 +417,122 @@ fn mesh_bench_json_reach_and_peak_memory() {
     ]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// `figure` renders through wgpu; where no adapter exists the output says so (and with
+/// `KELVIN_REQUIRE_TOOLS=1` that is a failure).
+fn figure_ran(out: &std::process::Output) -> bool {
+    if !out.status.success() && stderr(out).contains("no wgpu adapter") {
+        assert!(
+            std::env::var("KELVIN_REQUIRE_TOOLS").as_deref() != Ok("1"),
+            "a wgpu adapter is required (KELVIN_REQUIRE_TOOLS=1): {}",
+            stderr(out)
+        );
+        println!("skipped: no wgpu adapter (apt-get install mesa-vulkan-drivers)");
+        return false;
+    }
+    true
+}
+
+/// Issue 17: `figure` writes a PNG of the asked size and the SVG of the same brushes, and
+/// refuses to replace either without --force (exit 1, naming the file, leaving it as it was).
+#[test]
+fn figure_writes_png_and_svg_and_keeps_existing_files() {
+    let dir = kelvin_e2e::scratch("figure");
+    let png = dir.join("fig.png");
+    let svg = dir.join("plot.svg");
+    let (png_arg, svg_arg) = (png.to_str().unwrap(), svg.to_str().unwrap());
+    let args = [
+        "figure",
+        "-o",
+        png_arg,
+        "--brushes",
+        "kelvinlet,Cusped Bi-Laplacian,s=0.5,l=1.5",
+        "--size",
+        "480x200",
+        "--colorbar",
+        "--profile-svg",
+        svg_arg,
+    ];
+    let out = run(&args);
+    if !figure_ran(&out) {
+        return;
+    }
+    assert!(out.status.success(), "{}", stderr(&out));
+    let bytes = std::fs::read(&png).expect("the PNG");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: width and height, big-endian, at bytes 16..24
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 480);
+    assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 200);
+    let text = std::fs::read_to_string(&svg).expect("the SVG");
+    for label in [
+        "Kelvinlet",
+        "Cusped Bi-Laplacian",
+        "s=0.5, l=1.5",
+        "O(1/r⁹)",
+    ] {
+        assert!(text.contains(label), "{label} missing from the SVG");
+    }
+    // again: both exist, nothing is replaced
+    std::fs::write(&png, b"mine").unwrap();
+    let again = run(&args);
+    assert_eq!(again.status.code(), Some(1), "{}", stderr(&again));
+    assert!(
+        stderr(&again).contains("fig.png") && stderr(&again).contains("--force"),
+        "{}",
+        stderr(&again)
+    );
+    assert_eq!(std::fs::read(&png).unwrap(), b"mine");
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    let out = run(&forced);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        std::fs::read(&png).unwrap(),
+        bytes,
+        "the same command, the same PNG"
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+/// Bad arguments exit with 2 and write nothing; a mesh that cannot be read exits with 1 and
+/// names it.
+#[test]
+fn figure_exit_codes() {
+    let dir = kelvin_e2e::scratch("figure-codes");
+    let png = dir.join("fig.png");
+    let png_arg = png.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["--nu", "0.7"], "Poisson"),
+        (vec!["--eps", "0"], "--eps"),
+        (vec!["--brushes", "gaussian"], "unknown brush"),
+        (vec!["--brushes", "s=2,l=1"], "sharpness"),
+        (vec!["--size", "10x10"], "pixels"),
+        (vec!["--grab", "1,2:3"], "cx,cy,cz"),
+    ] {
+        let mut all = vec!["figure", "-o", png_arg];
+        all.extend(&args);
+        let out = run(&all);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
+        assert!(!png.exists(), "{args:?} wrote a file");
+    }
+    let txt = dir.join("fig.txt");
+    let out = run(&["figure", "-o", txt.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let out = run(&["figure", "-o", png_arg, "--profile-svg", "p.png"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let missing = dir.join("no-such-mesh.obj");
+    let out = run(&["figure", "-o", png_arg, "--mesh", missing.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("no-such-mesh.obj"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!png.exists());
+}

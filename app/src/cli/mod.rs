@@ -1,10 +1,11 @@
-//! The command line: `profile`, `bench`, `info` and `apply`.
+//! The command line: `profile`, `bench`, `info`, `apply` and `figure`.
 //!
 //! Parsing is clap's (bad arguments: a message and exit status 2); each command returns
 //! `anyhow::Result` and `main` prints `error: {err:#}` once.
 
-mod apply;
+pub mod apply;
 mod bench;
+pub mod figure;
 mod info;
 mod mesh_bench;
 mod profile;
@@ -40,6 +41,9 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Apply grabs to a mesh and write the result (headless sculpting).
     Apply(apply::ApplyArgs),
+    /// Render brushes side by side under the same grab, coloured by displacement on one
+    /// scale (the paper's Figure 11), to a PNG.
+    Figure(figure::FigureArgs),
 }
 
 /// Exit status for arguments that parse but make no sense (as clap uses for bad syntax).
@@ -71,6 +75,7 @@ pub fn main() -> ExitCode {
             Command::Bench(args) => bench::run(&args, &mut stdout),
             Command::Info(args) => info::run(&args, &mut stdout),
             Command::Apply(args) => apply::run(&args, &mut stdout),
+            Command::Figure(args) => figure::run(&args, &mut stdout),
         },
     };
     match result {

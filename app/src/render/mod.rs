@@ -9,6 +9,8 @@
 pub mod backdrop;
 pub mod blit;
 pub mod facing;
+pub mod figure;
+pub mod heat;
 pub mod mesh;
 pub mod offscreen;
 pub mod order;

@@ -6,6 +6,7 @@
 mod builtin;
 mod document;
 mod export_dialog;
+mod figure;
 mod fixtures;
 mod flows;
 mod fuzz_corpus;
