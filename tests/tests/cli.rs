@@ -512,7 +512,7 @@ fn figure_exit_codes() {
         (vec!["--brushes", "gaussian"], "unknown brush"),
         (vec!["--brushes", "s=2,l=1"], "sharpness"),
         (vec!["--size", "10x10"], "pixels"),
-        (vec!["--grab", "1,2:3"], "cx,cy,cz"),
+        (vec!["--grab", "1,2:3"], "three comma-separated"),
     ] {
         let mut all = vec!["figure", "-o", png_arg];
         all.extend(&args);
