@@ -1,10 +1,10 @@
 //! The brush panel: sliders for ε, ν, sharpness and locality, the presets, and a live plot of
 //! the brush's profile.
 
+use super::{plot_export, profile_plot};
 use crate::document::field::{BrushKind, Integrator, Tool};
 use crate::document::symmetry::{MirrorCenter, Symmetry};
 use crate::render::backdrop::Backdrop;
-use egui_plot::{Line, Plot, PlotPoints};
 use kelvinlets::{BrushShape, Falloff, Material};
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +42,8 @@ pub struct BrushSettings {
     /// Move only the connected parts under the brush (set on loading a file: on where the file
     /// has several parts).
     pub connected_only: bool,
+    /// The presets pinned to the profile plot: bit i for preset i of [`PRESETS`].
+    pub pinned: u8,
 }
 
 /// What the brush's size follows.
@@ -71,19 +73,12 @@ impl Default for BrushSettings {
             radius_unit: RadiusUnit::World,
             radius_px: 60.0,
             connected_only: false,
+            pinned: 0,
         }
     }
 }
 
-/// A named preset: (label, sharpness, locality, tri-scale).
-pub const PRESETS: [(&str, f64, f64, bool); 6] = [
-    ("Kelvinlet", 0.0, 0.0, false),
-    ("Cusped", 1.0, 0.0, false),
-    ("Laplacian", 0.0, 1.0, false),
-    ("Bi-Laplacian", 0.0, 2.0, false),
-    ("Cusped Bi-Laplacian", 1.0, 2.0, false),
-    ("Tri-scale (2017)", 0.0, 0.0, true),
-];
+pub use crate::compare::brushes::PRESETS;
 
 impl BrushSettings {
     /// The range of ε as a fraction of the mesh's diagonal (slider and F-key resize).
@@ -139,6 +134,28 @@ impl BrushSettings {
             }
             self.triscale = tri;
         }
+    }
+
+    /// Whether preset `i` is pinned to the plot.
+    pub fn is_pinned(&self, i: usize) -> bool {
+        i < PRESETS.len() && self.pinned & (1 << i) != 0
+    }
+
+    /// Pins preset `i` to the plot, or unpins it.
+    pub fn set_pinned(&mut self, i: usize, on: bool) {
+        if i < PRESETS.len() {
+            if on {
+                self.pinned |= 1 << i;
+            } else {
+                self.pinned &= !(1 << i);
+            }
+        }
+    }
+
+    /// The pinned presets, in the presets' order.
+    pub fn pinned_presets(&self) -> impl Iterator<Item = usize> + use<> {
+        let pinned = *self;
+        (0..PRESETS.len()).filter(move |&i| pinned.is_pinned(i))
     }
 
     /// Which preset the settings match, if any.
@@ -280,17 +297,6 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
         }
     });
     ui.separator();
-    ui.horizontal(|ui| {
-        ui.label(if affine {
-            "Profile |u|/max |u|"
-        } else {
-            "Profile P(x)/P(0)"
-        });
-        ui.checkbox(
-            &mut settings.log_plot,
-            if affine { "log-log" } else { "log-log |P|" },
-        );
-    });
     profile_plot_ui(ui, settings, diagonal);
     *settings != before
 }
@@ -335,50 +341,26 @@ fn symmetry_ui(ui: &mut egui::Ui, settings: &mut BrushSettings) {
     });
 }
 
-fn profile_plot_ui(ui: &mut egui::Ui, settings: &BrushSettings, diagonal: f64) {
-    let shape = settings.shape(diagonal);
-    let eps = shape.eps();
-    let tool = settings.tool(diagonal);
-    // an affine brush's field along a ray, relative to its largest: 0 at the centre
-    let profile = |x: f64| match (settings.kind.affine(), &tool.affine) {
-        (Some(kind), Ok(affine)) => affine.profile(kind, x.abs()),
-        _ => shape.profile(x),
-    };
-    // about two pixels a segment: each is a few thin triangles, which software rasterisers pay
-    // for by the block; x = 0 is a sample, so a cusp keeps its point
-    let points: Vec<[f64; 2]> = if settings.log_plot {
-        (0..=120)
-            .map(|i| {
-                let x = eps * 10f64.powf(-2.0 + 5.0 * i as f64 / 120.0);
-                [(x / eps).log10(), profile(x).abs().max(1e-30).log10()]
-            })
-            .collect()
-    } else {
-        (0..=160)
-            .map(|i| {
-                let x = eps * (-5.0 + 10.0 * i as f64 / 160.0);
-                [x / eps, profile(x)]
-            })
-            .collect()
-    };
-    let (x_label, y_label) = match (settings.log_plot, settings.kind.is_affine()) {
-        (true, false) => ("log₁₀ x/ε", "log₁₀ |P|"),
-        (false, false) => ("x/ε", "P/P(0)"),
-        (true, true) => ("log₁₀ x/ε", "log₁₀ |u|/max"),
-        (false, true) => ("x/ε", "|u|/max"),
-    };
+/// The profile plot with the presets pinned to it, the numbers under it, and its export.
+pub fn profile_plot_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) {
+    let affine = settings.kind.is_affine();
+    ui.horizontal(|ui| {
+        ui.label(if affine {
+            "Profile |u|/max |u|"
+        } else {
+            "Profile P(x)/P(0)"
+        });
+        ui.checkbox(
+            &mut settings.log_plot,
+            if affine { "log-log" } else { "log-log |P|" },
+        );
+        profile_plot::pin_menu_ui(ui, settings);
+    });
+    let curves = profile_plot::profile_curves(settings, diagonal);
     // the plot's background is an opaque backdrop (see render::backdrop), its outline egui's
     let under = ui.painter().add(egui::Shape::Noop);
-    let plot = Plot::new("profile")
-        .height(180.0)
-        .x_axis_label(x_label)
-        .y_axis_label(y_label)
-        .allow_scroll(false)
-        .show_background(false)
-        .show(ui, |plot| {
-            plot.line(Line::new("profile", PlotPoints::from(points)))
-        });
-    let rect = plot.response.rect;
+    let response = profile_plot::plot_ui(ui, "profile", &curves, settings.log_plot, affine, 180.0);
+    let rect = response.rect;
     let visuals = ui.visuals();
     ui.painter().set(
         under,
@@ -392,6 +374,8 @@ fn profile_plot_ui(ui: &mut egui::Ui, settings: &BrushSettings, diagonal: f64) {
             ),
         ]),
     );
+    profile_plot::facts_ui(ui, &curves);
+    plot_export::export_ui(ui, &curves);
 }
 
 #[cfg(test)]

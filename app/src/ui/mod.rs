@@ -5,6 +5,8 @@ pub mod app;
 pub mod brush_panel;
 pub mod camera;
 pub mod files;
+pub mod plot_export;
+pub mod profile_plot;
 pub mod recovery_prompt;
 pub mod retained_panel;
 pub mod viewport;

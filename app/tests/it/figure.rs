@@ -144,3 +144,39 @@ fn cusped_panels_have_sharper_peaks_than_smooth_ones() {
         );
     }
 }
+
+/// The brush panel's *Export PNG*: the plots side by side with their table, rendered
+/// offscreen; it refuses to replace a file unless told to.
+#[test]
+fn the_profile_plot_exports_as_png() {
+    use kelvin_sculpt::ui::brush_panel::BrushSettings;
+    use kelvin_sculpt::ui::plot_export::{PNG_SIZE, PlotFormat, export};
+    use kelvin_sculpt::ui::profile_plot::profile_curves;
+    if !gpu_available() {
+        return;
+    }
+    let mut settings = BrushSettings::default();
+    settings.set_pinned(1, true);
+    settings.set_pinned(3, true);
+    let curves = profile_curves(&settings, 2.0);
+    let dir = std::env::temp_dir().join(format!("kelvin-plot-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("plot.png");
+    let _ = std::fs::remove_file(&path);
+    export(&path, PlotFormat::Png, &curves, false).unwrap();
+    let image = image::open(&path).unwrap().to_rgba8();
+    assert_eq!(image.dimensions(), (PNG_SIZE[0], PNG_SIZE[1]));
+    // the curves' colours are in it: the brush's blue and the pinned presets' own
+    for curve in &curves {
+        let [r, g, b] = curve.color;
+        let found = image.pixels().any(|p| {
+            (i32::from(p.0[0]) - i32::from(r)).abs() < 12
+                && (i32::from(p.0[1]) - i32::from(g)).abs() < 12
+                && (i32::from(p.0[2]) - i32::from(b)).abs() < 12
+        });
+        assert!(found, "no pixel of {}'s colour", curve.label);
+    }
+    let err = export(&path, PlotFormat::Png, &curves, false).unwrap_err();
+    assert!(format!("{err:#}").contains("already exists"), "{err:#}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -23,6 +23,17 @@ impl eframe::App for PanelOnly {
     }
 }
 
+/// The profile plot alone (with its pins, table and export row).
+struct PlotOnly(BrushSettings);
+
+impl eframe::App for PlotOnly {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        egui::CentralPanel::default().show(ui, |ui| {
+            kelvin_sculpt::ui::brush_panel::profile_plot_ui(ui, &mut self.0, 2.0);
+        });
+    }
+}
+
 /// Up to 1% of a `width`×`height` image's pixels may differ beyond the colour threshold.
 fn options(width: usize, height: usize) -> SnapshotOptions {
     SnapshotOptions::new()
@@ -88,6 +99,31 @@ fn snapshot_profile_plot() {
         });
     harness.run();
     harness.snapshot_options("brush_panel_cusped", &options(300, 480));
+}
+
+/// Issue 17: two presets pinned to the log-log plot, each in its colour with the legend and
+/// its far-field slope at the end of its curve, and the table of slopes, radii and tips.
+#[test]
+fn snapshot_pinned_presets_log_log() {
+    if !gpu_available() {
+        return;
+    }
+    let mut settings = BrushSettings::default();
+    settings.apply_preset(1); // cusped Kelvinlet
+    settings.log_plot = true;
+    settings.set_pinned(3, true); // bi-Laplacian
+    settings.set_pinned(4, true); // cusped bi-Laplacian
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(300.0, 360.0))
+        .wgpu()
+        .build_eframe(|cc| {
+            if let Some(rs) = &cc.wgpu_render_state {
+                BackdropResources::install(rs);
+            }
+            PlotOnly(settings)
+        });
+    harness.run();
+    harness.snapshot_options("profile_plot_pinned_log_log", &options(300, 360));
 }
 
 /// An affine brush: sharpness, the cusped presets and tri-scale greyed out (the settings keep
