@@ -84,6 +84,9 @@ pub fn export(
 /// What the export row remembers between frames.
 #[derive(Debug, Clone, Default)]
 struct ExportState {
+    /// The path row is shown (only then: a text field in the panel would take the keyboard
+    /// and the window's other dialogs' place as the one text field).
+    open: bool,
     typed: String,
     /// A target that exists, waiting for Replace or Cancel.
     asking: Option<(PathBuf, PlotFormat)>,
@@ -91,7 +94,8 @@ struct ExportState {
     status: Option<Result<String, String>>,
 }
 
-/// The export row: a path, SVG and PNG buttons, the replace question, the outcome.
+/// The export row: *Export plot…* opens a path, SVG and PNG buttons; then the replace
+/// question and the outcome.
 pub fn export_ui(ui: &mut egui::Ui, curves: &[Curve]) {
     let id = ui.scope_id().with("plot export");
     let mut state: ExportState = ui
@@ -100,38 +104,56 @@ pub fn export_ui(ui: &mut egui::Ui, curves: &[Curve]) {
             typed: "brush-profile".into(),
             ..ExportState::default()
         });
+    // a written file closes the row; a failure keeps it open to fix the path
     let write = |state: &mut ExportState, path: PathBuf, format, overwrite| {
         state.asking = None;
-        state.status = Some(match export(&path, format, curves, overwrite) {
+        let outcome = export(&path, format, curves, overwrite);
+        state.open = outcome.is_err();
+        state.status = Some(match outcome {
             Ok(()) => Ok(format!("wrote {}", path.display())),
             Err(e) => Err(format!("{e:#}")),
         });
     };
-    ui.horizontal(|ui| {
-        ui.label("Export plot to");
-        ui.add(
-            egui::TextEdit::singleline(&mut state.typed)
-                .desired_width(ui.available_width())
-                .hint_text("file name"),
-        )
-        .on_hover_text(
-            "where to write: a path (~ is the home folder); the extension follows the button",
-        );
-    });
-    ui.horizontal(|ui| {
-        for format in [PlotFormat::Svg, PlotFormat::Png] {
-            let label = format!("Export {}", format.extension().to_uppercase());
-            if ui.button(label).clicked() {
-                let path = target(&state.typed, format);
-                if path.exists() {
-                    state.asking = Some((path, format));
-                    state.status = None;
-                } else {
-                    write(&mut state, path, format, false);
+    if !state.open {
+        if ui
+            .button("Export plot…")
+            .on_hover_text("Write this plot (linear and log-log, with the table) as SVG or PNG")
+            .clicked()
+        {
+            state.open = true;
+            state.status = None;
+        }
+    } else {
+        ui.horizontal(|ui| {
+            ui.label("Export plot to");
+            ui.add(
+                egui::TextEdit::singleline(&mut state.typed)
+                    .desired_width(ui.available_width())
+                    .hint_text("file name"),
+            )
+            .on_hover_text(
+                "where to write: a path (~ is the home folder); the extension follows the button",
+            );
+        });
+        ui.horizontal(|ui| {
+            for format in [PlotFormat::Svg, PlotFormat::Png] {
+                let label = format!("Export {}", format.extension().to_uppercase());
+                if ui.button(label).clicked() {
+                    let path = target(&state.typed, format);
+                    if path.exists() {
+                        state.asking = Some((path, format));
+                        state.status = None;
+                    } else {
+                        write(&mut state, path, format, false);
+                    }
                 }
             }
-        }
-    });
+            if ui.button("Close").clicked() {
+                state.open = false;
+                state.asking = None;
+            }
+        });
+    }
     if let Some((path, format)) = state.asking.clone() {
         ui.horizontal(|ui| {
             let name = path.file_name().map_or_else(

@@ -154,6 +154,10 @@ fn the_plot_exports_as_svg_and_asks_before_replacing() {
     settings.set_pinned(0, true);
     let mut harness = panel_harness(settings);
     harness.run();
+    // no text field until asked for (the window's dialogs find theirs as the only one)
+    assert_eq!(harness.query_all_by_role(Role::TextInput).count(), 0);
+    harness.get_by_label("Export plot…").click();
+    harness.run();
     let field = harness
         .get_all_by_role(Role::TextInput)
         .last()
@@ -172,8 +176,15 @@ fn the_plot_exports_as_svg_and_asks_before_replacing() {
     harness.run();
     let text = std::fs::read_to_string(&svg).expect("the SVG was written");
     assert!(text.contains("this brush") && text.contains("Kelvinlet"));
+    assert!(
+        harness
+            .query_by_label(&format!("wrote {}", svg.display()))
+            .is_some()
+    );
     // again: it asks; Cancel keeps the file as it was
     std::fs::write(&svg, "mine").unwrap();
+    harness.get_by_label("Export plot…").click();
+    harness.run();
     harness.get_by_label("Export SVG").click();
     harness.run();
     assert!(
