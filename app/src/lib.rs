@@ -4,6 +4,7 @@
 //! picking, strokes, history), the headless command line ([`cli`]), the wgpu [`render`]er and
 //! the egui [`ui`], which only turns input into calls on the document.
 
+pub mod canvas2d;
 pub mod cli;
 pub mod compare;
 pub mod document;
