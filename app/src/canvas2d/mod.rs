@@ -78,7 +78,7 @@ impl Grid {
             .collect()
     }
 
-    /// Two triangles a cell, counter-clockwise on screen (y down).
+    /// Two triangles a cell, each of positive signed area in canvas coordinates (y down).
     pub fn triangles(&self) -> Vec<[u32; 3]> {
         let mut out = Vec::with_capacity(2 * (self.num_x - 1) * (self.num_y - 1));
         for j in 0..self.num_y - 1 {
