@@ -2,6 +2,7 @@
 //! [`Session`] that does the work.
 
 use super::brush_panel::{BrushSettings, brush_panel_ui};
+use super::canvas_panel::{CANVAS_DIAGONAL, CanvasPanel};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
 use super::recovery_prompt::{Outcome, Recovery};
 use super::retained_panel::RetainedPanel;
@@ -123,6 +124,20 @@ pub struct SculptApp {
     pub retained_panel: RetainedPanel,
     /// Autosave, and the start-up question about unsaved work.
     pub recovery: Recovery,
+    /// The 3D view or the 2D canvas.
+    pub mode: Mode,
+    /// The 2D canvas (kept while the 3D view is shown).
+    pub canvas: CanvasPanel,
+}
+
+/// What the central area shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// The mesh, sculpted with the 3D kernels.
+    #[default]
+    Sculpt,
+    /// A planar grid deformed with the 2D kernels of the paper's appendix A.
+    Canvas2d,
 }
 
 /// A drag update on its thread: the session it holds, and the brush's verdict with the seconds
@@ -195,6 +210,8 @@ impl SculptApp {
             drag_job: None,
             retained_panel: RetainedPanel::default(),
             recovery: Recovery::off(),
+            mode: Mode::Sculpt,
+            canvas: CanvasPanel::default(),
         }
     }
 
@@ -444,6 +461,10 @@ impl SculptApp {
     fn shortcuts(&mut self, ctx: &egui::Context) {
         // a dialog, or a text field being edited (a slider's number), keeps its own keys
         if self.dialog.is_some() || ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        if self.mode == Mode::Canvas2d {
+            self.canvas.shortcuts(ctx);
             return;
         }
         let command_shift = Modifiers::COMMAND | Modifiers::SHIFT;
@@ -772,6 +793,18 @@ impl SculptApp {
 
     fn side_panel_ui(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
+            ui.selectable_value(&mut self.mode, Mode::Sculpt, "3D")
+                .on_hover_text("sculpt the mesh");
+            ui.selectable_value(&mut self.mode, Mode::Canvas2d, "2D")
+                .on_hover_text("a planar grid deformed by the 2D kernels");
+        });
+        if self.mode == Mode::Canvas2d {
+            self.canvas.controls_ui(ui);
+            ui.separator();
+            brush_panel_ui(ui, &mut self.settings, CANVAS_DIAGONAL);
+            return;
+        }
+        ui.horizontal(|ui| {
             if ui.button("Open…").on_hover_text("Ctrl+O").clicked() {
                 self.dialog = Some(Dialog::Open {
                     path: self.last_open.clone(),
@@ -894,6 +927,10 @@ impl eframe::App for SculptApp {
             .set(under_status, Backdrop::shape(status.response.rect, fill));
         let was_grabbing = self.viewport.is_grabbing();
         egui::CentralPanel::no_frame().show(ui, |ui| {
+            if self.mode == Mode::Canvas2d {
+                self.canvas.canvas_ui(ui, &self.settings);
+                return;
+            }
             let rect = ui.available_rect_before_wrap();
             self.viewport
                 .ui(ui, self.session.as_mut(), &mut self.settings, self.diagonal);

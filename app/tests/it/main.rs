@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod builtin;
+mod canvas2d;
 mod document;
 mod export_dialog;
 mod figure;
