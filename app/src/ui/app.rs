@@ -1,7 +1,7 @@
 //! The `eframe::App`: side panel, status bar, viewport, shortcuts and the file dialogs, over a
 //! [`Session`] that does the work.
 
-use super::brush_panel::{BrushSettings, brush_panel_ui};
+use super::brush_panel::{BrushSettings, brush_panel_2d_ui, brush_panel_ui};
 use super::canvas_panel::{CANVAS_DIAGONAL, CanvasPanel};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
 use super::recovery_prompt::{Outcome, Recovery};
@@ -801,7 +801,9 @@ impl SculptApp {
         if self.mode == Mode::Canvas2d {
             self.canvas.controls_ui(ui);
             ui.separator();
-            brush_panel_ui(ui, &mut self.settings, CANVAS_DIAGONAL);
+            brush_panel_2d_ui(ui, &mut self.settings, CANVAS_DIAGONAL);
+            ui.separator();
+            CanvasPanel::profile_ui(ui, &self.settings);
             return;
         }
         ui.horizontal(|ui| {

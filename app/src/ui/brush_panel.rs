@@ -341,6 +341,47 @@ fn symmetry_ui(ui: &mut egui::Ui, settings: &mut BrushSettings) {
     });
 }
 
+/// The brush panel of the 2D canvas: the same settings as [`brush_panel_ui`], less what has
+/// no 2D form (the twist, scale and pinch, the flow, the px radius, symmetry, the tri-scale
+/// preset). ε is a length on the canvas, a fraction of its `diagonal`. Returns whether a
+/// setting changed.
+pub fn brush_panel_2d_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) -> bool {
+    let before = *settings;
+    ui.heading("Brush (2D grab)");
+    ui.add(egui::Slider::new(&mut settings.strength, 0.0..=1.0).text("strength"))
+        .on_hover_text("the grabbed point follows this fraction of the pointer's motion");
+    let mut eps_canvas = settings.eps(diagonal);
+    let (lo, hi) = BrushSettings::EPS_FRACTION_RANGE;
+    ui.add(
+        egui::Slider::new(&mut eps_canvas, diagonal * lo..=diagonal * hi)
+            .logarithmic(true)
+            .custom_formatter(|v, _| four_significant_digits(v))
+            .text("scale ε"),
+    )
+    .on_hover_text("in canvas units: the canvas is 2 units wide");
+    settings.eps_fraction = eps_canvas / diagonal.max(1e-9);
+    ui.add(egui::Slider::new(&mut settings.nu, 0.0..=0.5).text("Poisson ν"));
+    ui.add(egui::Slider::new(&mut settings.sharpness, 0.0..=1.0).text("sharpness"));
+    ui.add(egui::Slider::new(&mut settings.locality, 0.0..=2.0).text("locality"));
+    ui.label("sharpness: smooth to cusped; locality: Kelvinlet, Laplacian, bi-Laplacian");
+    ui.label("Presets");
+    ui.horizontal_wrapped(|ui| {
+        let current = settings.preset();
+        for (i, &(name, _, _, tri)) in PRESETS.iter().enumerate() {
+            if tri {
+                continue; // the 2017 multi-scale brushes are 3D only here
+            }
+            if ui
+                .add(egui::Button::selectable(current == Some(i), name))
+                .clicked()
+            {
+                settings.apply_preset(i);
+            }
+        }
+    });
+    *settings != before
+}
+
 /// The profile plot with the presets pinned to it, the numbers under it, and its export.
 pub fn profile_plot_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) {
     let affine = settings.kind.is_affine();

@@ -196,10 +196,7 @@ impl CanvasPanel {
                 self.canvas.reset();
             }
         });
-        ui.label(
-            "2D: the grab only, with the sharp blend of the sharpness and locality sliders; ε is \
-             a fraction of the canvas' diagonal (the canvas is 2 units wide at any window size).",
-        );
+        ui.label("Drag on the canvas to grab; the canvas is 2 units wide at any window size.");
         ui.separator();
         ui.horizontal(|ui| {
             let label = ui.label("Image");
@@ -244,6 +241,54 @@ impl CanvasPanel {
         if let Some(m) = &self.message {
             ui.label(m);
         }
+    }
+
+    /// The paper's Figure 12 for the canvas: the profile P(x)/P(0) of the 2D Kelvinlet,
+    /// Laplacian and bi-Laplacian at the panel's ε and ν, and of the brush's own blend.
+    pub fn profile_ui(ui: &mut egui::Ui, settings: &BrushSettings) {
+        use egui_plot::{Legend, Line, Plot, PlotPoints};
+        const SAMPLES: usize = 200;
+        const X_MAX: f64 = 5.0;
+        let brush = Self::brush(settings);
+        let eps = brush.eps();
+        let curve = |b: &Brush2d| -> Vec<[f64; 2]> {
+            (0..=SAMPLES)
+                .map(|k| {
+                    let x = X_MAX * k as f64 / SAMPLES as f64;
+                    [x, b.profile(x * eps)]
+                })
+                .collect()
+        };
+        let material = Material::new(1.0, settings.nu.clamp(0.0, 0.5)).unwrap_or_default();
+        let pure: Vec<(&str, Vec<[f64; 2]>)> = [
+            ("Kelvinlet", 0.0),
+            ("Laplacian", 1.0),
+            ("bi-Laplacian", 2.0),
+        ]
+        .into_iter()
+        .filter_map(|(name, locality)| {
+            Brush2d::new(eps, material, 0.0, locality)
+                .ok()
+                .map(|b| (name, curve(&b)))
+        })
+        .collect();
+        ui.label("2D profiles (Figure 12), x in units of ε");
+        Plot::new("canvas2d profile")
+            .height(180.0)
+            .x_axis_label("x/ε")
+            .y_axis_label("P/P(0)")
+            .allow_scroll(false)
+            .legend(Legend::default().position(egui_plot::Corner::RightTop))
+            .show(ui, |plot| {
+                for (name, points) in pure {
+                    plot.line(Line::new(name, PlotPoints::from(points)).width(1.0));
+                }
+                plot.line(
+                    Line::new("brush", PlotPoints::from(curve(&brush)))
+                        .width(2.5)
+                        .color(Color32::from_rgb(255, 180, 60)),
+                );
+            });
     }
 
     /// Decodes a PNG or JPEG and puts it on the grid.
