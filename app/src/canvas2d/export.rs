@@ -182,6 +182,10 @@ mod tests {
             };
             assert!((p(t[1]) - p(t[0])).perp_dot(p(t[2]) - p(t[0])) > 0.0);
         }
+        // and it opens as a sculpting document, like any other OBJ
+        let doc = crate::document::Document::open(&path, &mut |_| {}).unwrap();
+        assert_eq!(doc.geometry.num_world_vertices(), 121);
+        assert_eq!(doc.geometry.world_triangles.len(), 200);
         // never overwrites without being asked
         let err = save_obj(&c.grid, &path, false).unwrap_err();
         assert!(matches!(err.kind, SaveErrorKind::Exists));

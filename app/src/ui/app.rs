@@ -738,6 +738,16 @@ impl SculptApp {
                 ui.add(egui::Label::new(egui::RichText::new(&m.text).color(color)).truncate())
                     .on_hover_text(m.detail.as_ref().unwrap_or(&m.text));
             }
+            if self.mode == Mode::Canvas2d {
+                let c = &self.canvas.canvas;
+                ui.label(format!(
+                    "2D canvas: {} × {} vertices, {} undo steps",
+                    c.grid.num_x(),
+                    c.grid.num_y(),
+                    c.undo_len()
+                ));
+                return;
+            }
             if let Some(s) = &self.session {
                 let g = &s.document.geometry;
                 ui.label(format!(

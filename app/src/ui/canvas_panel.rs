@@ -344,3 +344,41 @@ impl CanvasPanel {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_loaded_image_is_what_the_png_export_samples_and_a_second_export_asks_first() {
+        let dir = std::env::temp_dir().join(format!("canvas-panel-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let source = dir.join("red.png");
+        RgbaImage::from_pixel(8, 8, image::Rgba([200, 10, 10, 255]))
+            .save(&source)
+            .unwrap();
+        let ctx = egui::Context::default();
+        let mut panel = CanvasPanel::default();
+        panel.load_image(&ctx, &source);
+        assert!(panel.image.is_some(), "{:?}", panel.message);
+        panel.export_path = dir.join("out.png").display().to_string();
+        panel.export(ExportKind::Png, false);
+        let out = image::open(dir.join("out.png")).unwrap().to_rgba8();
+        assert_eq!(out.dimensions(), (EXPORT_SIDE_PX, EXPORT_SIDE_PX));
+        assert_eq!(out.get_pixel(500, 500).0, [200, 10, 10, 255]);
+        // the target exists now: nothing is written until "Replace"
+        panel.image = None;
+        panel.export(ExportKind::Png, false);
+        assert!(panel.replace.is_some());
+        let kept = image::open(dir.join("out.png")).unwrap().to_rgba8();
+        assert_eq!(kept.get_pixel(500, 500).0, [200, 10, 10, 255]);
+        panel.export(ExportKind::Png, true);
+        assert!(panel.replace.is_none());
+        let replaced = image::open(dir.join("out.png")).unwrap().to_rgba8();
+        assert_ne!(replaced.get_pixel(500, 500).0, [200, 10, 10, 255]);
+        // a file that is not an image is refused with a message naming it
+        panel.load_image(&ctx, &dir.join("out.obj"));
+        assert!(panel.message.as_deref().unwrap_or("").contains("out.obj"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
