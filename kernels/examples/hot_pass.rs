@@ -3,7 +3,7 @@
 //! `perf record`/`perf annotate` on the binary. Names as in `kelvin-sculpt bench`.
 
 use glam::Vec3;
-use kelvinlets::workload::{point_cloud, standard_affine_brushes, standard_brushes};
+use kelvinlets::workload::{ball_indices, point_cloud, standard_affine_brushes, standard_brushes};
 use std::time::{Duration, Instant};
 
 /// One pass over the point cloud into the given output.
@@ -15,6 +15,26 @@ fn main() {
     let seconds: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(3.0);
     let rest = point_cloud(1_000_000);
     let mut out = vec![Vec3::ZERO; rest.len()];
+    // `sparse`: the blended brush over the points of a ball, as `bench`'s sparse row
+    if name == "sparse" {
+        let blended = standard_brushes().into_iter().find(|c| c.name == "blended");
+        let brush = blended.expect("the standard set has a blended brush").brush;
+        let indices = ball_indices(&rest, brush.center(), 0.1);
+        let start = Instant::now();
+        let mut runs = 0u32;
+        while start.elapsed() < Duration::from_secs_f64(seconds) {
+            brush
+                .deform_sparse(&rest, &indices, &mut out)
+                .expect("sorted indices");
+            runs += 1;
+        }
+        let ns = start.elapsed().as_secs_f64() * 1e9 / f64::from(runs) / indices.len() as f64;
+        println!(
+            "sparse: {runs} passes over {} points, {ns:.3} ns a point",
+            indices.len()
+        );
+        return;
+    }
     let grab = standard_brushes().into_iter().find(|c| c.name == name);
     let affine = standard_affine_brushes()
         .into_iter()
