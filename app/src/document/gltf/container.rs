@@ -183,15 +183,26 @@ pub fn merge_buffers(
     buffers: Vec<Vec<u8>>,
     _origins: &[BufferOrigin],
 ) -> (Value, Vec<u8>) {
-    let mut bin = Vec::new();
+    // each buffer at the next multiple of 8; a lone buffer is moved, not copied (a large
+    // mesh's is hundreds of MB), and several are copied once into a buffer of their total size
     let mut bases = Vec::with_capacity(buffers.len());
+    let mut end: usize = 0;
     for b in &buffers {
-        while bin.len() % 8 != 0 {
-            bin.push(0);
-        }
-        bases.push(bin.len());
-        bin.extend_from_slice(b);
+        end = end.next_multiple_of(8);
+        bases.push(end);
+        end += b.len();
     }
+    let bin = if buffers.len() == 1 {
+        buffers.into_iter().next().unwrap_or_default()
+    } else {
+        let mut bin = Vec::with_capacity(end);
+        for (b, &base) in buffers.iter().zip(&bases) {
+            bin.resize(base, 0);
+            bin.extend_from_slice(b);
+        }
+        bin
+    };
+    let buffers_len = bases.len();
     if let Some(views) = json.get_mut("bufferViews").and_then(Value::as_array_mut) {
         for v in views {
             let b = v.get("buffer").and_then(Value::as_u64).unwrap_or(0) as usize;
@@ -203,7 +214,7 @@ pub fn merge_buffers(
             }
         }
     }
-    if !buffers.is_empty() {
+    if buffers_len > 0 {
         let mut first = json["buffers"][0].clone();
         if let Some(o) = first.as_object_mut() {
             o.remove("uri");
@@ -230,16 +241,15 @@ pub fn write_glb_chunks(
     while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
-    let mut bin_bytes = bin.to_vec();
-    while !bin_bytes.len().is_multiple_of(4) {
-        bin_bytes.push(0);
-    }
+    // the BIN chunk padded with zeros to 4 bytes, written from `bin` itself (not a copy of it)
+    let bin_padding = bin.len().next_multiple_of(4) - bin.len();
+    let bin_chunk_len = bin.len() + bin_padding;
     let has_bin = !bin.is_empty()
         || json
             .get("buffers")
             .and_then(Value::as_array)
             .is_some_and(|b| !b.is_empty());
-    let total = 12 + 8 + json_bytes.len() + if has_bin { 8 + bin_bytes.len() } else { 0 };
+    let total = 12 + 8 + json_bytes.len() + if has_bin { 8 + bin_chunk_len } else { 0 };
     let total = u32::try_from(total)
         .map_err(|_| "the scene is larger than 4 GiB, which GLB cannot hold".to_string())?;
     let mut out = Vec::with_capacity(total as usize);
@@ -250,9 +260,10 @@ pub fn write_glb_chunks(
     out.extend_from_slice(b"JSON");
     out.extend_from_slice(&json_bytes);
     if has_bin {
-        out.extend_from_slice(&(bin_bytes.len() as u32).to_le_bytes());
+        out.extend_from_slice(&(bin_chunk_len as u32).to_le_bytes());
         out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(&bin_bytes);
+        out.extend_from_slice(bin);
+        out.resize(out.len() + bin_padding, 0);
     }
     Ok(out)
 }
