@@ -445,44 +445,25 @@ impl BrushShape {
                 sharpness,
                 locality,
             } => {
-                if !(sharpness.is_finite() && (0.0..=1.0).contains(&sharpness)) {
-                    return Err(ParamError::Sharpness(sharpness));
-                }
-                if !(locality.is_finite() && (0.0..=2.0).contains(&locality)) {
-                    return Err(ParamError::Locality(locality));
-                }
-                let k = (locality.floor() as usize).min(2);
-                let t = locality - k as f64;
                 let inv_eps2 = 1.0 / (eps * eps);
                 let (mut poly, mut compact) = (Poly::default(), Poly::default());
                 let (mut smooth_mask, mut cusp_mask) = (0u8, 0u8);
                 let mut slowest = 2;
-                for (order, w_order) in [(k, 1.0 - t), (k + 1, t)] {
-                    for (cusped, w_sharp) in [(false, 1.0 - sharpness), (true, sharpness)] {
-                        let w = w_order * w_sharp;
-                        if w == 0.0 || order > 2 {
-                            continue;
-                        }
-                        let kernel = if cusped {
-                            Kernel::cusped(order)
-                        } else {
-                            Kernel::smooth(order)
-                        };
-                        let Some(kernel) = kernel else { continue };
-                        let c = w / a_at_origin(kernel, &material);
-                        let weight = Weight {
-                            ka: c * a,
-                            kb: c * b,
-                        };
-                        slowest = slowest.min(order);
-                        let index = order + if cusped { 3 } else { 0 };
-                        poly.add(index, f64::COMPACT_BRUSH, weight, inv_eps2);
-                        compact.add(index, f32::COMPACT_BRUSH, weight, inv_eps2);
-                        if cusped {
-                            cusp_mask |= 1 << order;
-                        } else {
-                            smooth_mask |= 1 << order;
-                        }
+                for (kernel, w) in sharp_blend(sharpness, locality)? {
+                    let (order, cusped) = (kernel.order(), kernel.is_cusped());
+                    let c = w / a_at_origin(kernel, &material);
+                    let weight = Weight {
+                        ka: c * a,
+                        kb: c * b,
+                    };
+                    slowest = slowest.min(order);
+                    let index = order + if cusped { 3 } else { 0 };
+                    poly.add(index, f64::COMPACT_BRUSH, weight, inv_eps2);
+                    compact.add(index, f32::COMPACT_BRUSH, weight, inv_eps2);
+                    if cusped {
+                        cusp_mask |= 1 << order;
+                    } else {
+                        smooth_mask |= 1 << order;
                     }
                 }
                 let plan64 = Plan::Sharp {
@@ -640,6 +621,37 @@ impl Plan<f64> {
             },
         }
     }
+}
+
+/// The kernels a sharp falloff blends and their weights (before each is normalised by its
+/// A(0)): with k = ⌊ℓ⌋ and t = ℓ − k, (1−s)(1−t) and (1−s)t on the smooth kernels of order k
+/// and k+1, s(1−t) and st on the cusped ones; zero weights and orders past the bi-Laplacian
+/// left out. Refuses a sharpness outside [0, 1] or a locality outside [0, 2]. The same blend
+/// serves the 3D brush and any other dimension's (the app's 2D canvas).
+pub fn sharp_blend(sharpness: f64, locality: f64) -> Result<Vec<(Kernel, f64)>, ParamError> {
+    if !(sharpness.is_finite() && (0.0..=1.0).contains(&sharpness)) {
+        return Err(ParamError::Sharpness(sharpness));
+    }
+    if !(locality.is_finite() && (0.0..=2.0).contains(&locality)) {
+        return Err(ParamError::Locality(locality));
+    }
+    let k = (locality.floor() as usize).min(2);
+    let t = locality - k as f64;
+    let mut terms = Vec::with_capacity(4);
+    for (order, w_order) in [(k, 1.0 - t), (k + 1, t)] {
+        for (cusped, w_sharp) in [(false, 1.0 - sharpness), (true, sharpness)] {
+            let w = w_order * w_sharp;
+            let kernel = if cusped {
+                Kernel::cusped(order)
+            } else {
+                Kernel::smooth(order)
+            };
+            if let Some(kernel) = kernel.filter(|_| w != 0.0) {
+                terms.push((kernel, w));
+            }
+        }
+    }
+    Ok(terms)
 }
 
 /// R² clamped to [`Real::HUGE_RADIUS`]².

@@ -152,7 +152,7 @@ mod real;
 pub mod workload;
 
 pub use affine::{AffineBrush, AffineKind, AffineShape};
-pub use brush::{BrushShape, Falloff, GrabBrush, MULTISCALE_RATIO};
+pub use brush::{BrushShape, Falloff, GrabBrush, MULTISCALE_RATIO, sharp_blend};
 pub use eval::{CHUNK, Tier, translate, translate_par};
 pub use flow::{GrabFlow, substeps_for};
 pub use kernels::{Dimension, Kernel, Parts, Radial, RadialKernel};

@@ -2,7 +2,7 @@
 //! locality exactly as the 3D [`kelvinlets::BrushShape`] blends the 3D ones.
 
 use glam::DVec2;
-use kelvinlets::{Dimension, Kernel, Material, ParamError, RadialKernel};
+use kelvinlets::{Dimension, Material, ParamError, RadialKernel, sharp_blend};
 
 /// A validated 2D grab brush: K = Σ wᵢ·Kᵢ/Aᵢ(0) over at most four kernels, so u(c) = d.
 ///
@@ -35,33 +35,14 @@ impl Brush2d {
         if !(eps.is_finite() && eps > 0.0 && eps <= Self::MAX_EPS) {
             return Err(ParamError::Scale(eps));
         }
-        if !(sharpness.is_finite() && (0.0..=1.0).contains(&sharpness)) {
-            return Err(ParamError::Sharpness(sharpness));
-        }
-        if !(locality.is_finite() && (0.0..=2.0).contains(&locality)) {
-            return Err(ParamError::Locality(locality));
-        }
-        let k = (locality.floor() as usize).min(2);
-        let t = locality - k as f64;
         let mut terms = Vec::with_capacity(4);
-        for (order, w_order) in [(k, 1.0 - t), (k + 1, t)] {
-            for (cusped, w_sharp) in [(false, 1.0 - sharpness), (true, sharpness)] {
-                let w = w_order * w_sharp;
-                let kernel = if cusped {
-                    Kernel::cusped(order)
-                } else {
-                    Kernel::smooth(order)
-                };
-                let Some(kernel) = kernel.filter(|_| w != 0.0) else {
-                    continue;
-                };
-                let radial = RadialKernel::new(Dimension::Two, kernel, material, eps)?;
-                let a0 = radial.eval(0.0f64).a;
-                if !(a0.is_finite() && a0 > 0.0) {
-                    return Err(ParamError::Scale(eps));
-                }
-                terms.push((radial, w / a0));
+        for (kernel, w) in sharp_blend(sharpness, locality)? {
+            let radial = RadialKernel::new(Dimension::Two, kernel, material, eps)?;
+            let a0 = radial.eval(0.0f64).a;
+            if !(a0.is_finite() && a0 > 0.0) {
+                return Err(ParamError::Scale(eps));
             }
+            terms.push((radial, w / a0));
         }
         Ok(Self { terms, eps })
     }

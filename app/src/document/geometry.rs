@@ -52,6 +52,11 @@ impl Csr {
     }
 }
 
+/// A point's bits, for exact comparisons (−0 and 0 differ, as they do in a file).
+pub(crate) fn bits(p: Vec3) -> [u32; 3] {
+    p.to_array().map(f32::to_bits)
+}
+
 /// [`Geometry::update_set_normals`] recomputes every normal of a set once at least
 /// 1/`DENSE_FRACTION` of its vertices moved.
 const DENSE_FRACTION: usize = 4;
@@ -487,8 +492,8 @@ impl Geometry {
         }
     }
 
-    /// The world vertices of every instance of `set`, as sorted runs (one per distinct copy,
-    /// adjacent ones merged).
+    /// The world vertices of every instance of `set`, as sorted runs: one per distinct world
+    /// copy (instances sharing a copy share its offset; copies never overlap).
     pub fn world_runs_all(&self, set: usize) -> Vec<Range<u32>> {
         let n = self.sets[set].positions.len() as u32;
         let mut runs: Vec<Range<u32>> = self
@@ -499,14 +504,7 @@ impl Geometry {
             .collect();
         runs.sort_unstable_by_key(|r| r.start);
         runs.dedup();
-        let mut merged: Vec<Range<u32>> = Vec::with_capacity(runs.len());
-        for r in runs {
-            match merged.last_mut() {
-                Some(last) if r.start <= last.end => last.end = last.end.max(r.end),
-                _ => merged.push(r),
-            }
-        }
-        merged
+        runs
     }
 
     /// World positions as loaded (each instance's set's `original`, placed): what the

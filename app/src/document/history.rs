@@ -6,6 +6,7 @@
 //! its step holds the whole other state ([`Snapshot`]) and undo and redo swap it in.
 
 use super::Document;
+use super::geometry::bits;
 use super::refine::Snapshot;
 use glam::Vec3;
 use std::collections::VecDeque;
@@ -22,10 +23,6 @@ pub struct Delta {
     pub indices: Vec<u32>,
     /// Per listed vertex, the bits of its position before the step XOR those after it.
     pub flips: Vec<[u32; 3]>,
-}
-
-fn bits(p: Vec3) -> [u32; 3] {
-    p.to_array().map(f32::to_bits)
 }
 
 impl Delta {

@@ -12,7 +12,7 @@
 //! one whose surface is nearest the brush) and the others follow as linked duplicates.
 
 use super::field::{self, Integrator, Load, Placed, Segment, Tool};
-use super::geometry::{Geometry, NormalRegion};
+use super::geometry::{Geometry, NormalRegion, bits};
 use super::history::{Delta, Step};
 use super::mask;
 use super::symmetry::{self, Pairing, PairingCache, WorldMirror};
@@ -784,9 +784,4 @@ impl Stroke {
             carried,
         }
     }
-}
-
-/// A point's bits, for exact comparisons (−0 and 0 differ, as they do in a file).
-fn bits(p: Vec3) -> [u32; 3] {
-    p.to_array().map(f32::to_bits)
 }

@@ -17,6 +17,7 @@
 //! close gets the mirrored displacement, so a nearly symmetric mesh keeps its small asymmetry
 //! and nothing far from the brush is snapped.
 
+use super::geometry::bits;
 use glam::{DMat3, DMat4, DVec3, Mat3, Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -336,10 +337,6 @@ fn comes_first(positions: &[Vec3], a: usize, b: usize) -> bool {
         }
     }
     a < b
-}
-
-fn bits(p: Vec3) -> [u32; 3] {
-    p.to_array().map(f32::to_bits)
 }
 
 impl Pairing {

@@ -540,13 +540,17 @@ impl Viewport {
     /// frame need not (the camera does not move during a grab; if it did, the frame drops
     /// them again itself).
     pub fn facing_request(&self) -> FacingRequest {
-        self.new_facing_request()
+        FacingRequest {
+            layout: Arc::clone(&self.layout),
+            eye: self.camera.eye(),
+            edges: self.options.wireframe.then(|| Arc::clone(&self.edges)),
+        }
     }
 
     /// What the drag thread should drop back faces for after its update, if anything: nothing
     /// while the layout covers the stroke (the faces dropped at its start stay right).
     pub fn drag_facing_request(&self, session: &Session) -> Option<FacingRequest> {
-        (!self.layout_covers_stroke(session)).then(|| self.new_facing_request())
+        (!self.layout_covers_stroke(session)).then(|| self.facing_request())
     }
 
     /// Whether the layout was laid out for the stroke in progress as it is now (see
@@ -554,14 +558,6 @@ impl Viewport {
     fn layout_covers_stroke(&self, session: &Session) -> bool {
         let generation = session.stroke().map(|s| s.generation());
         generation.is_some() && self.layout_for_stroke == generation
-    }
-
-    fn new_facing_request(&self) -> FacingRequest {
-        FacingRequest {
-            layout: Arc::clone(&self.layout),
-            eye: self.camera.eye(),
-            edges: self.options.wireframe.then(|| Arc::clone(&self.edges)),
-        }
     }
 
     /// A drag update finished (`ok`: the brush accepted it) after `seconds`: upload its runs,
