@@ -382,7 +382,7 @@ pub fn run(args: &ApplyArgs, out: &mut impl Write) -> Result<()> {
         let loads: Vec<Load> = ops.iter().map(|o| o.load.scaled(args.strength)).collect();
         stroke.update_loads(&mut doc.geometry, &loads)?;
         let (step, _) = stroke.finish(&mut doc.geometry);
-        let moved = step.deltas.iter().map(|d| d.indices.len()).sum();
+        let moved = step.deltas.iter().map(|d| d.len()).sum();
         history.push(step);
         Ok(moved)
     };

@@ -232,8 +232,9 @@ pub fn run(
             frames.push(update + upload);
         }
         ends.push(time_ms(|| {
-            history.push(stroke.finish(g).0);
-            bvh.refit(&g.world_positions, &g.world_triangles);
+            let end = stroke.finish_all(g);
+            history.push(end.step);
+            bvh.follow(&g.world_positions, &g.world_triangles, end.refit);
         }));
     }
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
@@ -277,8 +278,9 @@ pub fn run(
                 r?;
             }
             end.push(time_ms(|| {
-                history.push(stroke.finish(g).0);
-                bvh.refit(&g.world_positions, &g.world_triangles);
+                let finished = stroke.finish_all(g);
+                history.push(finished.step);
+                bvh.follow(&g.world_positions, &g.world_triangles, finished.refit);
             }));
         }
         variants.push((variant, median(up), median(end), reached));

@@ -9,8 +9,10 @@
 use glam::{DVec3, Vec3, Vec3A};
 use rayon::prelude::*;
 
-/// Largest number of triangles in a leaf.
-const MAX_LEAF: usize = 4;
+/// Largest number of triangles in a leaf. Eight, not four: half the nodes (0.33 a triangle
+/// instead of 0.64, 24 bytes a vertex less at 10M vertices), and neither the build, the refit
+/// (dominated by the triangles' own boxes) nor a pick (microseconds) measurably slower.
+const MAX_LEAF: usize = 8;
 /// SAH bins along a node's longest axis.
 const BINS: usize = 16;
 /// Past this depth splits switch from SAH to object median, which halves the
@@ -22,6 +24,9 @@ const INTERLEAVE_MIN: usize = 256;
 const PAR_BUILD: usize = 16 * 1024;
 /// Subtrees with more nodes than this are refitted on separate rayon tasks.
 const PAR_REFIT: usize = 8 * 1024;
+/// The most a tree's summed [`Bvh::refit_region`] slack may grow, relative to the size of its
+/// root box, before a full refit: looser boxes make picks visit more nodes.
+pub const MAX_SLACK: f32 = 1e-4;
 /// Traversal stack size; the depth bound above keeps trees well below it.
 const STACK: usize = 128;
 /// Multiple of the rounding-error bound by which a barycentric may be negative.
@@ -38,6 +43,9 @@ const BOX_SLACK: f32 = 1e-3;
 pub struct Bvh {
     nodes: Vec<Node>,
     order: Vec<u32>,
+    /// How far any triangle may reach outside its leaf's box (and so every box's), per
+    /// coordinate: what [`Bvh::refit_region`] left unrefitted. Ray tests grow every box by it.
+    slack: f32,
 }
 
 /// The nearest surface point along a ray, with what a brush needs to act on it.
@@ -56,6 +64,43 @@ pub struct Hit {
     /// Unit geometric normal facing the ray origin, so brushes push the side
     /// the user sees.
     pub normal: Vec3,
+}
+
+/// What an edit moved, for the tree's refit ([`Bvh::follow`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Refit {
+    /// Refit everything (a mirrored stroke, a set drawn more than once, a non-finite vertex).
+    All,
+    /// Every world vertex outside the preview moved by at most `drift` in each coordinate;
+    /// those of the preview were inside `region` (min, max) at the stroke's start.
+    Region {
+        /// The preview's vertices' box at the stroke's start, in world space.
+        region: (Vec3, Vec3),
+        /// The largest per-coordinate motion of any other world vertex.
+        drift: f32,
+    },
+}
+
+impl Refit {
+    /// Both strokes' refits as one (what moved in either).
+    pub fn merge(self, other: Refit) -> Refit {
+        match (self, other) {
+            (
+                Refit::Region {
+                    region: a,
+                    drift: x,
+                },
+                Refit::Region {
+                    region: b,
+                    drift: y,
+                },
+            ) => Refit::Region {
+                region: (a.0.min(b.0), a.1.max(b.1)),
+                drift: x.max(y),
+            },
+            _ => Refit::All,
+        }
+    }
 }
 
 /// One 32-byte tree node: two fit a cache line.
@@ -451,6 +496,48 @@ fn build_tree(prims: &mut [Prim], first: u32) -> Vec<Vec<Node>> {
     task.build_par()
 }
 
+/// [`refit_nodes`] restricted to the subtrees whose boxes, grown by `slack`, meet `region`;
+/// returns the subtree's box either way.
+fn refit_region_nodes(
+    nodes: &mut [Node],
+    order: &[u32],
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    region: Aabb,
+    slack: f32,
+) -> Aabb {
+    let Some((head, rest)) = nodes.split_first_mut() else {
+        return Aabb::EMPTY;
+    };
+    let old = Aabb {
+        min: head.min.into(),
+        max: head.max.into(),
+    };
+    let reaches =
+        old.min.cmple(region.max + slack).all() && old.max.cmpge(region.min - slack).all();
+    // an empty box (a subtree of unusable triangles) may hold any of them now
+    if !reaches && !old.is_empty() {
+        return old;
+    }
+    if head.count > 0 {
+        return refit_nodes(std::slice::from_mut(head), order, positions, triangles);
+    }
+    let split = (head.index as usize).saturating_sub(1).min(rest.len());
+    let parallel = rest.len() > PAR_REFIT;
+    let (l, r) = rest.split_at_mut(split);
+    let side =
+        |nodes: &mut [Node]| refit_region_nodes(nodes, order, positions, triangles, region, slack);
+    let (a, b) = if parallel {
+        rayon::join(|| side(l), || side(r))
+    } else {
+        (side(l), side(r))
+    };
+    let bounds = a.union(b);
+    head.min = bounds.min.into();
+    head.max = bounds.max.into();
+    bounds
+}
+
 /// Recomputes boxes of the subtree rooted at `nodes[0]`, which spans the
 /// whole slice; splitting the slice lets rayon refit siblings safely.
 fn refit_nodes(
@@ -545,8 +632,8 @@ impl Ray {
     }
 
     /// Entry parameter if the box overlaps `[0, limit]` along the ray.
-    fn enter(&self, node: &Node, limit: f32) -> Option<f32> {
-        let (near, far) = self.interval(node.min, node.max);
+    fn enter(&self, node: &Node, limit: f32, slack: f32) -> Option<f32> {
+        let (near, far) = self.interval(node.min - slack, node.max + slack);
         (near <= far && near <= limit && far >= 0.0).then_some(near)
     }
 }
@@ -735,9 +822,21 @@ impl Bvh {
             let root = vec![Node::new(root_box, 1 + left_len as u32, 0)];
             std::iter::once(root).chain(left).chain(right).collect()
         };
-        let nodes = chunks.concat();
+        // the build records (28 bytes a triangle) let go before the nodes are joined: the
+        // peak is the chunks and their concatenation, not those plus the records
         let order = prims.par_iter().map(|p| p.index).collect();
-        Bvh { nodes, order }
+        drop(prims);
+        let nodes = chunks.concat();
+        Bvh {
+            nodes,
+            order,
+            slack: 0.0,
+        }
+    }
+
+    /// Nodes in the tree (for memory reports).
+    pub fn num_nodes(&self) -> usize {
+        self.nodes.len()
     }
 
     /// Updates boxes for moved vertices in parallel, keeping the topology:
@@ -746,6 +845,73 @@ impl Bvh {
     /// `triangles` must be the slice the tree was built with.
     pub fn refit(&mut self, positions: &[Vec3], triangles: &[[u32; 3]]) {
         refit_nodes(&mut self.nodes, &self.order, positions, triangles);
+        self.slack = 0.0;
+    }
+
+    /// Follows an edit: [`Refit::All`] refits everything, [`Refit::Region`] what it names.
+    pub fn follow(&mut self, positions: &[Vec3], triangles: &[[u32; 3]], refit: Refit) {
+        match refit {
+            Refit::All => self.refit(positions, triangles),
+            Refit::Region { region, drift } => {
+                self.refit_region(positions, triangles, region, drift)
+            }
+        }
+    }
+
+    /// A refit of only the part of the tree a local edit moved: every leaf whose box meets
+    /// `region` (and the nodes above it) gets exact boxes; every other box is left as it was
+    /// and ray tests grow all boxes by the `drift` of what it did not refit, summed over such
+    /// refits (past [`MAX_SLACK`] of the tree's size a full refit runs instead).
+    ///
+    /// The caller's promise: since the last refit, every vertex that moved by more than
+    /// `drift` in some coordinate was, before it moved, inside `region`, and no other moved
+    /// further than `drift`. Then a triangle that moved further has a vertex in `region`, so
+    /// its leaf box (which held that vertex, up to the earlier slack) meets it and is refitted,
+    /// and every other triangle lies within the summed slack of its old box: the tree stays
+    /// conservative and hits stay identical to [`raycast_brute_force`]. A stroke's far field
+    /// moves every vertex of a large mesh by a few units in the last place; this refits the
+    /// brush's neighbourhood instead of the whole tree (10M vertices: a full refit reads
+    /// 20M triangles' corners, ~200 ms).
+    pub fn refit_region(
+        &mut self,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        region: (Vec3, Vec3),
+        drift: f32,
+    ) {
+        let (lo, hi) = self.bounds();
+        let size = (hi - lo)
+            .abs()
+            .max_element()
+            .max(lo.abs().max_element())
+            .max(hi.abs().max_element());
+        // the drift as measured, widened for the rounding of the box arithmetic
+        let drift = drift * (1.0 + 1e-3) + 4.0 * f32::EPSILON * size;
+        let slack = self.slack + drift;
+        // an inverted box (nothing listed) reaches no node; any other non-finite corner is
+        // no promise at all
+        let empty = region.0.cmpgt(region.1).any() && !region.0.is_nan() && !region.1.is_nan();
+        let finite = region.0.is_finite() && region.1.is_finite();
+        // (a NaN drift or size fails the first test too)
+        let within = slack <= MAX_SLACK * size;
+        if !within || !(finite || empty) {
+            self.refit(positions, triangles);
+            return;
+        }
+        let region = Aabb {
+            min: region.0.into(),
+            max: region.1.into(),
+        };
+        let grown = self.slack;
+        refit_region_nodes(
+            &mut self.nodes,
+            &self.order,
+            positions,
+            triangles,
+            region,
+            grown,
+        );
+        self.slack = slack;
     }
 
     /// Nearest hit with `0 <= distance <= max_distance`, identical to
@@ -761,7 +927,7 @@ impl Bvh {
         let ray = Ray::new(origin, direction, max_distance)?;
         let mut nearest = Nearest::new(max_distance);
         let root = self.nodes.first()?;
-        ray.enter(root, nearest.limit)?;
+        ray.enter(root, nearest.limit, self.slack)?;
         // Far children waiting to be visited, with their entry parameter so
         // they can be dropped once a closer hit is known.
         let mut stack = [(0u32, 0.0f32); STACK];
@@ -776,8 +942,8 @@ impl Bvh {
                 }
             } else {
                 let (l, r) = (current + 1, current + node.index as usize);
-                let hit_l = ray.enter(&self.nodes[l], nearest.limit);
-                let hit_r = ray.enter(&self.nodes[r], nearest.limit);
+                let hit_l = ray.enter(&self.nodes[l], nearest.limit, self.slack);
+                let hit_r = ray.enter(&self.nodes[r], nearest.limit, self.slack);
                 match (hit_l, hit_r) {
                     (Some(tl), Some(tr)) => {
                         let (near, far, t_far) = if tl <= tr { (l, r, tr) } else { (r, l, tl) };
@@ -1049,6 +1215,119 @@ mod tests {
             let d = Vec3::new(1.0, rng.range(-0.3, 0.3), rng.range(-0.05, 0.05));
             agree(&bvh, &terrain, o, d, f32::INFINITY);
         }
+    }
+
+    /// Strokes as the document makes them: a neighbourhood moved far, every other vertex by
+    /// at most a small drift. Refitting only the neighbourhood keeps every hit identical to the
+    /// brute force, stroke after stroke, with rays aimed at what moved; the summed slack
+    /// eventually forces a full refit, which clears it.
+    #[test]
+    fn a_region_refit_keeps_hits_exact_through_many_local_strokes() {
+        let mut rng = Rng(23);
+        let mut mesh = icosphere(4);
+        let mut bvh = Bvh::build(&mesh.0, &mesh.1);
+        let mut full_refits = 0;
+        for round in 0..60 {
+            let center = rng.dir();
+            let radius = rng.range(0.1, 0.4);
+            let pull = rng.vec(0.3);
+            // some strokes drift below, some above the full-refit limit
+            // (rays start close to the surface, where the boxes' relative widening along the
+            // ray is far smaller than the drift, so the slack is what keeps them conservative)
+            let drift = if round % 10 == 9 {
+                1e-3
+            } else {
+                rng.range(0.0, 3e-5)
+            };
+            let mut lo = Vec3::INFINITY;
+            let mut hi = Vec3::NEG_INFINITY;
+            let mut measured: f32 = 0.0;
+            for p in &mut mesh.0 {
+                let old = *p;
+                if old.distance(center) < radius {
+                    lo = lo.min(old);
+                    hi = hi.max(old);
+                    *p += pull * (1.0 - old.distance(center) / radius);
+                } else {
+                    *p += rng.vec(drift);
+                    measured = measured.max((*p - old).abs().max_element());
+                }
+            }
+            let before = bvh.slack;
+            bvh.refit_region(&mesh.0, &mesh.1, (lo, hi), measured);
+            if bvh.slack < before || (bvh.slack == 0.0 && measured > 0.0) {
+                full_refits += 1;
+            }
+            for _ in 0..150 {
+                let target = center + rng.vec(radius);
+                let o = target + rng.dir() * 3.0;
+                agree(&bvh, &mesh, o, target - o, f32::INFINITY);
+                let target = rng.dir();
+                let o = target * rng.range(1.001, 1.02);
+                agree(&bvh, &mesh, o, target * 0.9 - o, f32::INFINITY);
+            }
+        }
+        assert!(full_refits >= 3, "{full_refits} full refits");
+        assert!(bvh.slack <= MAX_SLACK * 3.0);
+    }
+
+    /// A drift the tree did not refit is what the ray tests grow the boxes by: a plane lifted
+    /// by δ is still hit by a ray from 2δ above the old plane that stops at 1.5δ, short of the
+    /// unrefitted boxes (at z = 0).
+    #[test]
+    fn the_drift_grows_every_box_in_the_ray_test() {
+        let mut mesh = grid(16, |_, _| 0.0);
+        let mut bvh = Bvh::build(&mesh.0, &mesh.1);
+        let lift = 5e-5;
+        for p in &mut mesh.0 {
+            p.z += lift;
+        }
+        let nothing = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        bvh.refit_region(&mesh.0, &mesh.1, nothing, lift);
+        assert!(bvh.slack >= lift && bvh.bounds().1.z == 0.0, "not refitted");
+        let mut rng = Rng(5);
+        for _ in 0..200 {
+            let o = Vec3::new(rng.range(-0.9, 0.9), rng.range(-0.9, 0.9), 2.0 * lift);
+            let hit = agree(&bvh, &mesh, o, -Vec3::Z, 1.5 * lift);
+            assert!(hit.is_some(), "missed from {o}");
+        }
+    }
+
+    /// The region refit leaves the boxes away from the region as they were (though a small
+    /// drift moved their triangles), and gives the leaves in it the boxes a full refit gives.
+    #[test]
+    fn a_region_refit_touches_only_the_region() {
+        let mut mesh = grid(64, |_, _| 0.0);
+        let mut bvh = Bvh::build(&mesh.0, &mesh.1);
+        let (lo, hi) = (Vec3::new(-0.2, -0.2, -1.0), Vec3::new(0.2, 0.2, 1.0));
+        for p in &mut mesh.0 {
+            if p.cmpge(lo).all() && p.cmple(hi).all() {
+                p.z += 0.1;
+            } else {
+                p.z += 1e-6;
+            }
+        }
+        let untouched = bvh.clone();
+        bvh.refit_region(&mesh.0, &mesh.1, (lo, hi), 1e-6);
+        let mut full = untouched.clone();
+        full.refit(&mesh.0, &mesh.1);
+        let (mut kept, mut refitted) = (0, 0);
+        for ((a, b), f) in bvh.nodes.iter().zip(&untouched.nodes).zip(&full.nodes) {
+            let meets = b.min.cmple(hi).all() && b.max.cmpge(lo).all();
+            if !meets {
+                assert_eq!((a.min, a.max), (b.min, b.max));
+                assert_ne!((a.min, a.max), (f.min, f.max));
+                kept += 1;
+            } else if a.count > 0 {
+                assert_eq!((a.min, a.max), (f.min, f.max));
+                refitted += 1;
+            }
+        }
+        assert!(
+            kept > refitted && refitted > 10,
+            "{kept} kept, {refitted} refitted"
+        );
+        assert!(bvh.slack >= 1e-6);
     }
 
     #[test]

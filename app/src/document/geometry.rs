@@ -52,6 +52,22 @@ impl Csr {
     }
 }
 
+/// The area-weighted normal of a group of vertices: the sum of its triangles' cross products,
+/// normalised (`None` when they cancel or degenerate).
+fn group_normal(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    group_triangles: &Csr,
+    group: usize,
+) -> Option<Vec3> {
+    let mut sum = Vec3::ZERO;
+    for &t in group_triangles.row(group) {
+        let [a, b, c] = triangles[t as usize].map(|v| positions[v as usize]);
+        sum += (b - a).cross(c - a);
+    }
+    sum.try_normalize()
+}
+
 /// A point's bits, for exact comparisons (−0 and 0 differ, as they do in a file).
 pub(crate) fn bits(p: Vec3) -> [u32; 3] {
     p.to_array().map(f32::to_bits)
@@ -145,28 +161,19 @@ impl VertexSet {
         (0..self.positions.len()).any(|v| self.is_edited(v))
     }
 
-    fn group_normal(&self, group: usize) -> Option<Vec3> {
-        let mut sum = Vec3::ZERO;
-        for &t in self.group_triangles.row(group) {
-            let [a, b, c] = self.triangles[t as usize].map(|v| self.positions[v as usize]);
-            sum += (b - a).cross(c - a);
-        }
-        sum.try_normalize()
-    }
-
-    /// Area-weighted normals of every vertex, in parallel.
+    /// Area-weighted normals of every vertex, in parallel and in place (each vertex sums its
+    /// group's triangles: the same sums as [`Self::update_normals_in`], so the same bits).
     pub fn recompute_all_normals(&mut self) {
-        let normals: Vec<Option<Vec3>> = (0..self.group_members.num_rows())
-            .into_par_iter()
-            .map(|g| self.group_normal(g))
-            .collect();
-        for (g, n) in normals.into_iter().enumerate() {
-            if let Some(n) = n {
-                for &v in self.group_members.row(g) {
-                    self.normals[v as usize] = n;
+        let (positions, triangles, adjacency) =
+            (&self.positions, &self.triangles, &self.group_triangles);
+        self.normals
+            .par_iter_mut()
+            .zip(self.group_of.par_iter())
+            .for_each(|(n, &g)| {
+                if let Some(sum) = group_normal(positions, triangles, adjacency, g as usize) {
+                    *n = sum;
                 }
-            }
-        }
+            });
     }
 
     /// The normals that depend on `moved` vertices: the groups of every triangle touching
@@ -463,16 +470,27 @@ impl Geometry {
         if moved.is_empty() {
             return Vec::new();
         }
-        let vertex_set = &mut self.sets[set];
-        if moved.len() >= vertex_set.positions.len() / DENSE_FRACTION {
-            vertex_set.recompute_all_normals();
-            self.refresh_set_at(set, None);
-            return self.world_runs_all(set);
+        if self.is_dense(set, moved.len()) {
+            return self.update_all_set_normals(set);
         }
+        let vertex_set = &mut self.sets[set];
         let region = vertex_set.normal_region(moved);
         vertex_set.update_normals_in(&region);
         self.refresh_set(set, &region.vertices);
         self.world_runs(set, &region.vertices, gap)
+    }
+
+    /// Whether `moved` vertices of `set` are enough to recompute all its normals at once
+    /// rather than a region's (see [`Self::update_set_normals`]).
+    pub fn is_dense(&self, set: usize, moved: usize) -> bool {
+        moved >= self.sets[set].positions.len() / DENSE_FRACTION
+    }
+
+    /// Recomputes every normal of `set` and refreshes its world copies; returns their runs.
+    pub fn update_all_set_normals(&mut self, set: usize) -> Vec<Range<u32>> {
+        self.sets[set].recompute_all_normals();
+        self.refresh_set_at(set, None);
+        self.world_runs_all(set)
     }
 
     /// Refreshes every instance of `set` at `vertices` (once per distinct world copy).

@@ -9,53 +9,179 @@ use super::Document;
 use super::geometry::bits;
 use super::refine::Snapshot;
 use glam::Vec3;
+use rayon::prelude::*;
 use std::collections::VecDeque;
 
-/// The vertices of one set that a step moved, as the bitwise difference of their positions
-/// before and after it: applying it to either side gives the other, bit for bit, so one array
-/// serves undo and redo (16 bytes a moved vertex, not 28 for both sides; a stroke's far field
-/// moves every vertex of a large mesh, so this halves what the budget holds per step).
-#[derive(Debug, Clone, PartialEq)]
+/// Vertices per piece of a [`Delta`]: pieces are encoded and applied on their own, in
+/// parallel, and a piece's scratch stays in cache.
+pub const PIECE: usize = 1 << 16;
+
+/// The vertices of one set that a step moved, as the difference of their positions' bits
+/// (after − before, wrapping, per coordinate): adding it gives the side after the step,
+/// subtracting it the side before, bit for bit (NaN payloads and signed zeros included).
+///
+/// A stroke's far field moves every vertex of a large mesh by a few units in the last place,
+/// so the differences are stored as zig-zag varints (one byte for a move of under 64 ulps)
+/// after a varint of the gap to the previous moved vertex: a far-field vertex takes 4 to 7
+/// bytes instead of the 28 of both positions, a vertex the brush carried far up to 16.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Delta {
     /// Which vertex set.
     pub set: usize,
-    /// Local vertex indices, increasing.
-    pub indices: Vec<u32>,
-    /// Per listed vertex, the bits of its position before the step XOR those after it.
-    pub flips: Vec<[u32; 3]>,
+    /// Per [`PIECE`] of the set's vertices that has a moved one: (piece number, its moved
+    /// vertices, their encoding).
+    pieces: Vec<(u32, u32, Vec<u8>)>,
+}
+
+/// Appends `x` as a LEB128 varint.
+fn put_varint(out: &mut Vec<u8>, mut x: u32) {
+    while x >= 0x80 {
+        out.push(x as u8 | 0x80);
+        x >>= 7;
+    }
+    out.push(x as u8);
+}
+
+/// Reads a varint written by [`put_varint`] at `*at`, advancing it (`None`: truncated).
+fn get_varint(bytes: &[u8], at: &mut usize) -> Option<u32> {
+    let mut x = 0u32;
+    for shift in (0..35).step_by(7) {
+        let b = *bytes.get(*at)?;
+        *at += 1;
+        x |= u32::from(b & 0x7f).checked_shl(shift).unwrap_or(0);
+        if b < 0x80 {
+            return Some(x);
+        }
+    }
+    None
+}
+
+fn zigzag(d: i32) -> u32 {
+    ((d << 1) ^ (d >> 31)) as u32
+}
+
+fn unzigzag(z: u32) -> i32 {
+    ((z >> 1) as i32) ^ -((z & 1) as i32)
+}
+
+/// One piece's moved vertices: `before` and `after` start at the piece's first vertex.
+fn encode_piece(before: &[Vec3], after: &[Vec3]) -> (u32, Vec<u8>) {
+    let mut out = Vec::new();
+    let (mut count, mut next) = (0u32, 0u32);
+    for (v, (&b, &a)) in before.iter().zip(after).enumerate() {
+        let (b, a) = (bits(b), bits(a));
+        if a != b {
+            put_varint(&mut out, v as u32 - next);
+            for k in 0..3 {
+                put_varint(&mut out, zigzag(a[k].wrapping_sub(b[k]) as i32));
+            }
+            next = v as u32 + 1;
+            count += 1;
+        }
+    }
+    // held for as long as the step is: no growth slack
+    out.shrink_to_fit();
+    (count, out)
+}
+
+/// Visits a piece's moved vertices: (offset in the piece, difference per coordinate).
+fn decode_piece(bytes: &[u8], mut visit: impl FnMut(usize, [u32; 3])) {
+    let (mut at, mut next) = (0usize, 0usize);
+    while at < bytes.len() {
+        let mut read = || get_varint(bytes, &mut at);
+        let (Some(gap), Some(x), Some(y), Some(z)) = (read(), read(), read(), read()) else {
+            return;
+        };
+        let v = next + gap as usize;
+        visit(v, [x, y, z].map(|z| unzigzag(z) as u32));
+        next = v + 1;
+    }
 }
 
 impl Delta {
     /// The vertices of set `set` whose positions differ, bit for bit, between `before` and
     /// `after` (of one length).
     pub fn between(set: usize, before: &[Vec3], after: &[Vec3]) -> Delta {
-        let mut delta = Delta {
-            set,
-            indices: Vec::new(),
-            flips: Vec::new(),
-        };
-        for (v, (&b, &a)) in before.iter().zip(after).enumerate() {
-            let (b, a) = (bits(b), bits(a));
-            if a != b {
-                delta.indices.push(v as u32);
-                delta.flips.push([b[0] ^ a[0], b[1] ^ a[1], b[2] ^ a[2]]);
-            }
-        }
-        delta
+        let pieces = before
+            .par_chunks(PIECE)
+            .zip(after.par_chunks(PIECE))
+            .enumerate()
+            .filter_map(|(k, (b, a))| {
+                let (count, bytes) = encode_piece(b, a);
+                (count > 0).then_some((k as u32, count, bytes))
+            })
+            .collect();
+        Delta { set, pieces }
     }
 
-    /// Moves the listed vertices of `positions` to the other side of the step.
-    fn toggle(&self, positions: &mut [Vec3]) {
-        for (&i, f) in self.indices.iter().zip(&self.flips) {
-            if let Some(p) = positions.get_mut(i as usize) {
-                let b = bits(*p);
-                *p = Vec3::from_array([b[0] ^ f[0], b[1] ^ f[1], b[2] ^ f[2]].map(f32::from_bits));
-            }
+    /// A delta of pieces encoded elsewhere ([`Delta::encode_piece`]), in increasing order.
+    pub fn from_pieces(set: usize, pieces: Vec<(u32, u32, Vec<u8>)>) -> Delta {
+        let pieces = pieces.into_iter().filter(|p| p.1 > 0).collect();
+        Delta { set, pieces }
+    }
+
+    /// Piece number `piece`'s part of a delta: `before` and `after` are its vertices (at most
+    /// [`PIECE`]); returns how many moved and their encoding.
+    pub fn encode_piece(before: &[Vec3], after: &[Vec3]) -> (u32, Vec<u8>) {
+        encode_piece(before, after)
+    }
+
+    /// How many vertices it moves.
+    pub fn len(&self) -> usize {
+        self.pieces.iter().map(|p| p.1 as usize).sum()
+    }
+
+    /// Whether it moves none.
+    pub fn is_empty(&self) -> bool {
+        self.pieces.is_empty()
+    }
+
+    /// The moved vertices' local indices, increasing.
+    pub fn indices(&self) -> Vec<u32> {
+        let mut out = Vec::with_capacity(self.len());
+        for (k, _, bytes) in &self.pieces {
+            let first = *k as usize * PIECE;
+            decode_piece(bytes, |v, _| out.push((first + v) as u32));
         }
+        out
+    }
+
+    /// Moves the listed vertices of `positions` to the side after the step (`forward`) or
+    /// before it.
+    fn apply(&self, positions: &mut [Vec3], forward: bool) {
+        let mut chunks: Vec<(usize, &mut [Vec3])> =
+            positions.chunks_mut(PIECE).enumerate().collect();
+        let jobs: Vec<_> = self
+            .pieces
+            .iter()
+            .filter_map(|(k, _, bytes)| {
+                let slot = chunks.get_mut(*k as usize)?;
+                Some((std::mem::take(&mut slot.1), bytes))
+            })
+            .collect();
+        jobs.into_par_iter().for_each(|(chunk, bytes)| {
+            decode_piece(bytes, |v, d| {
+                if let Some(p) = chunk.get_mut(v) {
+                    let b = bits(*p);
+                    let moved: [u32; 3] = std::array::from_fn(|k| {
+                        if forward {
+                            b[k].wrapping_add(d[k])
+                        } else {
+                            b[k].wrapping_sub(d[k])
+                        }
+                    });
+                    *p = Vec3::from_array(moved.map(f32::from_bits));
+                }
+            })
+        });
     }
 
     fn bytes(&self) -> usize {
-        self.indices.len() * (4 + 12) + size_of::<Self>()
+        self.pieces
+            .iter()
+            .map(|p| p.2.capacity() + 16)
+            .sum::<usize>()
+            + size_of::<Self>()
     }
 }
 
@@ -113,9 +239,7 @@ impl Step {
 
     /// Whether it changes nothing.
     pub fn is_empty(&self) -> bool {
-        self.deltas.iter().all(|d| d.indices.is_empty())
-            && self.masks.is_empty()
-            && self.topology.is_none()
+        self.deltas.iter().all(Delta::is_empty) && self.masks.is_empty() && self.topology.is_none()
     }
 }
 
@@ -147,9 +271,12 @@ fn apply(doc: &mut Document, step: &mut Step, forward: bool) {
     }
     let geometry = &mut doc.geometry;
     for d in &step.deltas {
-        // the step is on the other side of `forward`: toggling gives this side
-        d.toggle(&mut geometry.sets[d.set].positions);
-        geometry.update_set_normals(d.set, &d.indices, 0);
+        d.apply(&mut geometry.sets[d.set].positions, forward);
+        if geometry.is_dense(d.set, d.len()) {
+            geometry.update_all_set_normals(d.set);
+        } else {
+            geometry.update_set_normals(d.set, &d.indices(), 0);
+        }
     }
     for m in &step.masks {
         if let Some(set) = geometry.sets.get_mut(m.set) {
@@ -246,33 +373,101 @@ impl History {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
 
-    /// A delta lists exactly the vertices whose bits differ (signed zeros and NaN payloads
-    /// included) and toggles either side into the other, bit for bit.
+    fn as_bits(v: &[Vec3]) -> Vec<[u32; 3]> {
+        v.iter().map(|&p| bits(p)).collect()
+    }
+
+    /// A delta lists exactly the vertices whose bits differ (signed zeros, NaN payloads,
+    /// subnormals and sign flips included) and moves either side into the other, bit for bit.
     #[test]
-    fn a_delta_toggles_between_the_two_sides_bit_for_bit() {
+    fn a_delta_moves_between_the_two_sides_bit_for_bit() {
         let nan = f32::from_bits(0x7fc0_1234);
         let before = vec![
             Vec3::new(1.0, 2.0, 3.0),
             Vec3::new(0.0, -1.5, 7.0),
             Vec3::new(nan, 0.25, -0.0),
             Vec3::new(1e-40, 5.0, 6.0),
+            Vec3::new(4.0, 4.0, 4.0),
         ];
         let mut after = before.clone();
         after[1].x = -0.0;
         after[2].x = f32::from_bits(0x7fc0_0001);
-        after[3] = Vec3::new(-1e-40, 5.0, f32::MAX);
+        after[3] = Vec3::new(-1e-40, f32::from_bits(5.0f32.to_bits() + 1), f32::MAX);
         let delta = Delta::between(4, &before, &after);
-        assert_eq!(
-            (delta.set, delta.indices.as_slice()),
-            (4, &[1u32, 2, 3][..])
-        );
-        let as_bits = |v: &[Vec3]| v.iter().map(|&p| bits(p)).collect::<Vec<_>>();
+        assert_eq!((delta.set, delta.indices()), (4, vec![1, 2, 3]));
+        assert_eq!(delta.len(), 3);
         let mut state = before.clone();
-        delta.toggle(&mut state);
+        delta.apply(&mut state, true);
         assert_eq!(as_bits(&state), as_bits(&after));
-        delta.toggle(&mut state);
+        delta.apply(&mut state, false);
         assert_eq!(as_bits(&state), as_bits(&before));
-        assert_eq!(delta.bytes() - size_of::<Delta>(), 3 * 16);
+        assert!(Delta::between(0, &before, &before).is_empty());
+    }
+
+    /// A move of a few units in the last place, a far field's, takes a few bytes, not the 28
+    /// of both positions.
+    #[test]
+    fn a_far_field_delta_is_small() {
+        let before: Vec<Vec3> = (0..10_000)
+            .map(|i| Vec3::new(1.0 + i as f32 * 1e-4, -0.5, 0.75))
+            .collect();
+        let after: Vec<Vec3> = before
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let nudge = |x: f32, k: u32| f32::from_bits(x.to_bits().wrapping_add(k));
+                Vec3::new(nudge(p.x, 3), nudge(p.y, (i % 50) as u32), nudge(p.z, 1))
+            })
+            .collect();
+        let delta = Delta::between(0, &before, &after);
+        assert_eq!(delta.len(), 10_000);
+        let per_vertex = (delta.bytes() - size_of::<Delta>()) as f64 / 10_000.0;
+        assert!(per_vertex <= 5.0, "{per_vertex} bytes a vertex");
+    }
+
+    proptest! {
+        /// Any two arrays of the same length, in pieces of any alignment: the delta lists the
+        /// vertices that differ and applies exactly in both directions.
+        #[test]
+        fn deltas_are_exact_for_any_bits(
+            words in prop::collection::vec(any::<[u32; 3]>(), 0..300),
+            changes in prop::collection::vec((any::<prop::sample::Index>(), any::<[u32; 3]>()), 0..60),
+        ) {
+            let before: Vec<Vec3> = words.iter().map(|w| Vec3::from_array(w.map(f32::from_bits))).collect();
+            let mut after = before.clone();
+            if !before.is_empty() {
+                for (at, w) in &changes {
+                    after[at.index(before.len())] = Vec3::from_array(w.map(f32::from_bits));
+                }
+            }
+            let expected: Vec<u32> = (0..before.len() as u32)
+                .filter(|&v| bits(before[v as usize]) != bits(after[v as usize]))
+                .collect();
+            // small pieces, so that the piece boundaries are exercised too
+            let pieces: Vec<_> = before
+                .chunks(7)
+                .zip(after.chunks(7))
+                .map(|(b, a)| encode_piece(b, a))
+                .collect();
+            let by_small: Vec<u32> = pieces
+                .iter()
+                .enumerate()
+                .flat_map(|(k, (_, bytes))| {
+                    let mut v = Vec::new();
+                    decode_piece(bytes, |i, _| v.push((k * 7 + i) as u32));
+                    v
+                })
+                .collect();
+            prop_assert_eq!(&by_small, &expected);
+            let delta = Delta::between(1, &before, &after);
+            prop_assert_eq!(delta.indices(), expected);
+            let mut state = before.clone();
+            delta.apply(&mut state, true);
+            prop_assert_eq!(as_bits(&state), as_bits(&after));
+            delta.apply(&mut state, false);
+            prop_assert_eq!(as_bits(&state), as_bits(&before));
+        }
     }
 }

@@ -344,9 +344,11 @@ impl Session {
             step,
             runs: changed_runs,
             carried,
+            refit,
         } = stroke.finish_all(&mut self.document.geometry);
         let g = &self.document.geometry;
-        self.bvh.refit(&g.world_positions, &g.world_triangles);
+        self.bvh
+            .follow(&g.world_positions, &g.world_triangles, refit);
         self.history.push(step);
         Some(StrokeEnd {
             largest_move_fraction,

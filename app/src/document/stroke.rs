@@ -11,9 +11,10 @@
 //! A set used by several instances is deformed through one of them (the picked one, else the
 //! one whose surface is nearest the brush) and the others follow as linked duplicates.
 
+use super::bvh::Refit;
 use super::field::{self, Integrator, Load, Placed, Segment, Tool};
 use super::geometry::{Geometry, NormalRegion, bits};
-use super::history::{Delta, Step};
+use super::history::{Delta, PIECE, Step};
 use super::mask;
 use super::symmetry::{self, Pairing, PairingCache, WorldMirror};
 use glam::{Mat3, Mat4, Vec3};
@@ -239,6 +240,36 @@ pub struct Finished {
     pub runs: Vec<Range<u32>>,
     /// The carried points (the pins) where the stroke took them.
     pub carried: Vec<Vec3>,
+    /// How the picking tree must follow: see [`Refit`].
+    pub refit: Refit,
+}
+
+/// A piece's part of [`Refit`]: the preview's box, the others' largest motion, and whether
+/// anything non-finite moved.
+#[derive(Debug, Clone, Copy)]
+struct Motion {
+    lo: Vec3,
+    hi: Vec3,
+    drift: f32,
+    finite: bool,
+}
+
+impl Motion {
+    const NONE: Motion = Motion {
+        lo: Vec3::INFINITY,
+        hi: Vec3::NEG_INFINITY,
+        drift: 0.0,
+        finite: true,
+    };
+
+    fn merge(self, o: Motion) -> Motion {
+        Motion {
+            lo: self.lo.min(o.lo),
+            hi: self.hi.max(o.hi),
+            drift: self.drift.max(o.drift),
+            finite: self.finite && o.finite,
+        }
+    }
 }
 
 impl Stroke {
@@ -709,38 +740,50 @@ impl Stroke {
         (f.step, f.runs)
     }
 
-    /// Finishes the stroke: evaluates the field on every vertex of every set, with no cut
-    /// (the preview's [`CULL_TOLERANCE`] is for interactive frames, not for the state that
-    /// history and export keep), and returns the undo step (the vertices that moved, before
-    /// and after), the world vertices this rewrote beyond the preview's, as sorted runs, for
-    /// the viewport to upload, and the carried points moved.
-    pub fn finish_all(self, geometry: &mut Geometry) -> Finished {
-        let mut deltas = Vec::new();
-        let mut runs = Vec::new();
-        for &(s, instance) in &self.placements {
-            let preview = self.sets.iter().find(|p| p.set == s);
-            let n = geometry.sets[s].positions.len();
-            let inst = &geometry.instances[instance];
-            let off = inst.world_offset as usize;
-            let local_from_world = inst.local_from_world;
-            // the stroke-start pose, in world space and in the set's frame
-            let mut start_world = geometry.world_positions[off..off + n].to_vec();
-            let mut before = geometry.sets[s].positions.clone();
-            if let Some(p) = preview {
-                for (k, &v) in p.indices.iter().enumerate() {
-                    start_world[v as usize] = p.start_world[k];
-                    before[v as usize] = p.start_local[k];
+    /// The end of a set whose vertices move independently (no mirror pairing): one pass over
+    /// pieces of [`PIECE`] vertices, each evaluated, written and diffed while it is in cache
+    /// (at 10M vertices the whole-array copies this replaces cost more than the field). Returns
+    /// the step's delta and, per piece, the vertices it rewrote beyond the preview's.
+    fn finish_pointwise(
+        &self,
+        geometry: &mut Geometry,
+        s: usize,
+        instance: usize,
+    ) -> (Delta, Vec<Vec<u32>>, Refit) {
+        let inst = &geometry.instances[instance];
+        let off = inst.world_offset as usize;
+        let local_from_world = inst.local_from_world;
+        let world_from_local = inst.world_from_local;
+        let identity = local_from_world == Mat4::IDENTITY;
+        let preview = self.sets.iter().find(|p| p.set == s);
+        let (listed, start_world, start_local) = preview.map_or((&[][..], &[][..], &[][..]), |p| {
+            (&p.indices[..], &p.start_world[..], &p.start_local[..])
+        });
+        let weights = self.weights[s].as_deref().map(Vec::as_slice);
+        let n = geometry.sets[s].positions.len();
+        let world = &geometry.world_positions[off..off + n];
+        let pieces: Vec<_> = geometry.sets[s]
+            .positions
+            .par_chunks_mut(PIECE)
+            .enumerate()
+            .map(|(k, current)| {
+                let first = k * PIECE;
+                let end = first + current.len();
+                // the stroke-start pose of this piece, in world space and in the set's frame
+                let mut start = world[first..end].to_vec();
+                let mut before = current.to_vec();
+                let lo = listed.partition_point(|&v| (v as usize) < first);
+                let hi = listed.partition_point(|&v| (v as usize) < end);
+                for j in lo..hi {
+                    let v = listed[j] as usize - first;
+                    start[v] = start_world[j];
+                    before[v] = start_local[j];
                 }
-            }
-            let mut after = before.clone();
-            let mut moved = start_world.clone();
-            let weights = self.weights[s].as_deref().map(Vec::as_slice);
-            if self.carry(&mut moved, weights).is_ok() {
-                let identity = local_from_world == Mat4::IDENTITY;
-                after
-                    .par_iter_mut()
-                    .zip(moved.par_iter().zip(&start_world))
-                    .for_each(|(a, (m, w))| {
+                let mut after = before.clone();
+                let mut moved = start.clone();
+                let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
+                if self.carry(&mut moved, share).is_ok() {
+                    for ((a, m), w) in after.iter_mut().zip(&moved).zip(&start) {
                         // a vertex the field leaves where it was keeps its exact local
                         // position (local → world → local need not round-trip)
                         if bits(*m) != bits(*w) {
@@ -750,24 +793,142 @@ impl Stroke {
                                 local_from_world.transform_point3(*m)
                             };
                         }
-                    });
-                if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
-                    pairing.enforce(&before, &mut after, weights);
+                    }
                 }
-            }
-            let set = &mut geometry.sets[s];
-            let mut beyond = Vec::new();
-            for (v, (cur, new)) in set.positions.iter_mut().zip(&after).enumerate() {
-                if bits(*cur) != bits(*new) {
-                    *cur = *new;
-                    beyond.push(v as u32);
+                let mut beyond = Vec::new();
+                for (v, (cur, new)) in current.iter_mut().zip(&after).enumerate() {
+                    if bits(*cur) != bits(*new) {
+                        *cur = *new;
+                        beyond.push((first + v) as u32);
+                    }
                 }
+                // the preview's start box, and how far the others moved in the world (as
+                // the world copy will have them: the same transform as the refresh)
+                let mut motion = Motion::NONE;
+                for &p in &start_world[lo..hi] {
+                    motion.lo = motion.lo.min(p);
+                    motion.hi = motion.hi.max(p);
+                    motion.finite &= p.is_finite();
+                }
+                let mut next = lo;
+                for (v, (w, a)) in start.iter().zip(&after).enumerate() {
+                    if next < hi && listed[next] as usize == first + v {
+                        next += 1;
+                        continue;
+                    }
+                    let placed = if identity {
+                        *a
+                    } else {
+                        world_from_local.transform_point3(*a)
+                    };
+                    if bits(placed) != bits(*w) {
+                        motion.finite &= placed.is_finite() && w.is_finite();
+                        motion.drift = motion.drift.max((placed - *w).abs().max_element());
+                    }
+                }
+                let (count, bytes) = Delta::encode_piece(&before, &after);
+                ((k as u32, count, bytes), (beyond, motion))
+            })
+            .collect();
+        let (pieces, rest): (Vec<_>, Vec<_>) = pieces.into_iter().unzip();
+        let (beyond, motions): (Vec<_>, Vec<Motion>) = rest.into_iter().unzip();
+        let motion = motions.into_iter().fold(Motion::NONE, Motion::merge);
+        // other world copies of the set move by their own transforms: refit them all
+        let copies = geometry.world_runs_all(s).len();
+        let refit = if motion.finite && copies == 1 {
+            Refit::Region {
+                region: (motion.lo, motion.hi),
+                drift: motion.drift,
             }
-            runs.extend(geometry.update_set_normals(s, &beyond, RUN_GAP));
-            let delta = Delta::between(s, &before, &after);
-            if !delta.indices.is_empty() {
+        } else {
+            Refit::All
+        };
+        (Delta::from_pieces(s, pieces), beyond, refit)
+    }
+
+    /// The end of a set kept exactly symmetric: its mirror partners are enforced across the
+    /// whole set, so it is evaluated whole.
+    fn finish_paired(
+        &self,
+        geometry: &mut Geometry,
+        s: usize,
+        instance: usize,
+    ) -> (Delta, Vec<Vec<u32>>, Refit) {
+        let preview = self.sets.iter().find(|p| p.set == s);
+        let n = geometry.sets[s].positions.len();
+        let inst = &geometry.instances[instance];
+        let off = inst.world_offset as usize;
+        let local_from_world = inst.local_from_world;
+        // the stroke-start pose, in world space and in the set's frame
+        let mut start_world = geometry.world_positions[off..off + n].to_vec();
+        let mut before = geometry.sets[s].positions.clone();
+        if let Some(p) = preview {
+            for (k, &v) in p.indices.iter().enumerate() {
+                start_world[v as usize] = p.start_world[k];
+                before[v as usize] = p.start_local[k];
+            }
+        }
+        let mut after = before.clone();
+        let mut moved = start_world.clone();
+        let weights = self.weights[s].as_deref().map(Vec::as_slice);
+        if self.carry(&mut moved, weights).is_ok() {
+            let identity = local_from_world == Mat4::IDENTITY;
+            after
+                .par_iter_mut()
+                .zip(moved.par_iter().zip(&start_world))
+                .for_each(|(a, (m, w))| {
+                    if bits(*m) != bits(*w) {
+                        *a = if identity {
+                            *m
+                        } else {
+                            local_from_world.transform_point3(*m)
+                        };
+                    }
+                });
+            if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
+                pairing.enforce(&before, &mut after, weights);
+            }
+        }
+        let mut beyond = Vec::new();
+        for (v, (cur, new)) in geometry.sets[s]
+            .positions
+            .iter_mut()
+            .zip(&after)
+            .enumerate()
+        {
+            if bits(*cur) != bits(*new) {
+                *cur = *new;
+                beyond.push(v as u32);
+            }
+        }
+        (Delta::between(s, &before, &after), vec![beyond], Refit::All)
+    }
+
+    /// Finishes the stroke: evaluates the field on every vertex of every set, with no cut
+    /// (the preview's [`CULL_TOLERANCE`] is for interactive frames, not for the state that
+    /// history and export keep), and returns the undo step (the vertices that moved, before
+    /// and after), the world vertices this rewrote beyond the preview's, as sorted runs, for
+    /// the viewport to upload, and the carried points moved.
+    pub fn finish_all(self, geometry: &mut Geometry) -> Finished {
+        let mut deltas = Vec::new();
+        let mut runs = Vec::new();
+        let mut refit: Option<Refit> = None;
+        for &(s, instance) in &self.placements {
+            let (delta, beyond, set_refit) = if self.pairings.iter().any(|(p, _)| *p == s) {
+                self.finish_paired(geometry, s, instance)
+            } else {
+                self.finish_pointwise(geometry, s, instance)
+            };
+            let moved: usize = beyond.iter().map(Vec::len).sum();
+            runs.extend(if geometry.is_dense(s, moved) {
+                geometry.update_all_set_normals(s)
+            } else {
+                geometry.update_set_normals(s, &beyond.concat(), RUN_GAP)
+            });
+            if !delta.is_empty() {
                 deltas.push(delta);
             }
+            refit = Some(refit.map_or(set_refit, |r| r.merge(set_refit)));
         }
         runs.sort_unstable_by_key(|r| r.start);
         let mut carried = self.carried.clone();
@@ -782,6 +943,10 @@ impl Stroke {
             },
             runs,
             carried,
+            refit: refit.unwrap_or(Refit::Region {
+                region: (Vec3::INFINITY, Vec3::NEG_INFINITY),
+                drift: 0.0,
+            }),
         }
     }
 }

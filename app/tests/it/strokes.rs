@@ -47,7 +47,13 @@ fn the_grabbed_vertex_follows_the_drag_and_far_vertices_stay() {
     let changed: Vec<usize> = (0..before.len())
         .filter(|&i| before[i] != g.world_positions[i])
         .collect();
-    assert_eq!(step.deltas[0].indices.len(), changed.len());
+    assert_eq!(step.deltas[0].len(), changed.len());
+    let listed: Vec<usize> = step.deltas[0]
+        .indices()
+        .iter()
+        .map(|&v| v as usize)
+        .collect();
+    assert_eq!(listed, changed);
     // the exact end moves every vertex its field reaches in f32, but a local brush moves few
     // by more than the preview's tolerance
     let visible = (0..before.len())
@@ -417,4 +423,97 @@ fn the_end_leaves_the_normals_of_the_final_positions_far_field_or_local() {
             }
         }
     }
+}
+
+/// The end evaluates the mesh in pieces of 65,536 vertices: on a sphere of 160,000 placed by a
+/// scale and a translation, with the preview straddling a piece boundary, every vertex equals,
+/// bit for bit, one pass of the kernels over the whole stroke-start pose mapped back to the
+/// set's frame; undo and redo of the stored step give both sides back exactly.
+#[test]
+fn the_end_in_pieces_equals_one_pass_over_the_whole_mesh() {
+    let n = 400;
+    let mut positions = Vec::new();
+    for i in 0..n {
+        let theta = std::f32::consts::PI * (i as f32 + 0.5) / n as f32;
+        for j in 0..n {
+            let phi = std::f32::consts::TAU * j as f32 / n as f32;
+            positions.push(Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            ));
+        }
+    }
+    let mut triangles = Vec::new();
+    for i in 0..n - 1 {
+        for j in 0..n {
+            let a = (i * n + j) as u32;
+            let b = (i * n + (j + 1) % n) as u32;
+            let (c, d) = (a + n as u32, b + n as u32);
+            triangles.extend([[a, c, b], [b, c, d]]);
+        }
+    }
+    let count = triangles.len();
+    let world_from_local = glam::Mat4::from_scale_rotation_translation(
+        Vec3::splat(2.5),
+        glam::Quat::IDENTITY,
+        Vec3::new(0.5, -1.0, 3.0),
+    );
+    let set = kelvin_sculpt::document::VertexSet::new(positions, triangles, None);
+    let instance = kelvin_sculpt::document::Instance {
+        set: 0,
+        world_from_local,
+        local_from_world: world_from_local.inverse(),
+        triangles: 0..count,
+        world_offset: 0,
+        label: "sphere".into(),
+    };
+    let mut doc = spot();
+    doc.geometry = Geometry::new(vec![set], vec![instance]);
+    let g = &mut doc.geometry;
+    let start_local = g.sets[0].positions.clone();
+    let start_world = g.world_positions.clone();
+    // the vertex at the first piece boundary, and a brush whose preview reaches both sides
+    let center = start_world[65_536];
+    let brush_shape = shape(0.05, 0.5, 1.0);
+    let d = Vec3::new(0.02, 0.1, -0.03);
+    let mut stroke = Stroke::begin(g, brush_shape.clone(), center, Some(0)).unwrap();
+    stroke.update(g, d * 0.5).unwrap();
+    stroke.update(g, d).unwrap();
+    let (step, _) = stroke.finish(g);
+    let mut moved = vec![Vec3::ZERO; start_world.len()];
+    kelvinlets::GrabBrush::new(brush_shape, center, d)
+        .unwrap()
+        .deform_par(&start_world, &mut moved)
+        .unwrap();
+    let local_from_world = world_from_local.inverse();
+    let bits = |p: Vec3| p.to_array().map(f32::to_bits);
+    let mut beyond_first_piece = 0;
+    for (v, got) in g.sets[0].positions.iter().enumerate() {
+        let want = if bits(moved[v]) == bits(start_world[v]) {
+            start_local[v]
+        } else {
+            local_from_world.transform_point3(moved[v])
+        };
+        assert_eq!(bits(*got), bits(want), "vertex {v}");
+        beyond_first_piece += usize::from(v >= 65_536 && got != &start_local[v]);
+    }
+    assert!(beyond_first_piece > 1000, "{beyond_first_piece}");
+    let after: Vec<[u32; 3]> = g.sets[0].positions.iter().map(|&p| bits(p)).collect();
+    let mut history = History::default();
+    history.push(step);
+    assert!(history.undo(&mut doc));
+    let now = |doc: &Document| -> Vec<[u32; 3]> {
+        doc.geometry.sets[0]
+            .positions
+            .iter()
+            .map(|&p| bits(p))
+            .collect()
+    };
+    assert_eq!(
+        now(&doc),
+        start_local.iter().map(|&p| bits(p)).collect::<Vec<_>>()
+    );
+    assert!(history.redo(&mut doc));
+    assert_eq!(now(&doc), after);
 }
