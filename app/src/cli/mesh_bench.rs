@@ -293,13 +293,15 @@ pub fn run(
     for _ in 0..3 {
         undos.push(time_ms(|| {
             history.undo(&mut doc);
-            bvh.refit(&doc.geometry.world_positions, &doc.geometry.world_triangles);
+            let g = &doc.geometry;
+            bvh.follow(&g.world_positions, &g.world_triangles, history.refit());
         }));
     }
     for _ in 0..3 {
         redos.push(time_ms(|| {
             history.redo(&mut doc);
-            bvh.refit(&doc.geometry.world_positions, &doc.geometry.world_triangles);
+            let g = &doc.geometry;
+            bvh.follow(&g.world_positions, &g.world_triangles, history.refit());
         }));
     }
     let ext = path

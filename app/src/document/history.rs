@@ -6,6 +6,7 @@
 //! its step holds the whole other state ([`Snapshot`]) and undo and redo swap it in.
 
 use super::Document;
+use super::bvh::Refit;
 use super::geometry::bits;
 use super::refine::Snapshot;
 use glam::Vec3;
@@ -148,7 +149,10 @@ impl Delta {
 
     /// Moves the listed vertices of `positions` to the side after the step (`forward`) or
     /// before it.
-    fn apply(&self, positions: &mut [Vec3], forward: bool) {
+    /// Returns what moved, for the picking tree: the box (before) of the vertices that moved
+    /// by more than 2⁻¹⁶ of their largest coordinate, and the largest motion of the others (a
+    /// far field's units in the last place).
+    fn apply(&self, positions: &mut [Vec3], forward: bool) -> Refit {
         let mut chunks: Vec<(usize, &mut [Vec3])> =
             positions.chunks_mut(PIECE).enumerate().collect();
         let jobs: Vec<_> = self
@@ -159,21 +163,28 @@ impl Delta {
                 Some((std::mem::take(&mut slot.1), bytes))
             })
             .collect();
-        jobs.into_par_iter().for_each(|(chunk, bytes)| {
-            decode_piece(bytes, |v, d| {
-                if let Some(p) = chunk.get_mut(v) {
-                    let b = bits(*p);
-                    let moved: [u32; 3] = std::array::from_fn(|k| {
-                        if forward {
-                            b[k].wrapping_add(d[k])
-                        } else {
-                            b[k].wrapping_sub(d[k])
-                        }
-                    });
-                    *p = Vec3::from_array(moved.map(f32::from_bits));
-                }
+        jobs.into_par_iter()
+            .map(|(chunk, bytes)| {
+                let mut motion = Motion::default();
+                decode_piece(bytes, |v, d| {
+                    if let Some(p) = chunk.get_mut(v) {
+                        let b = bits(*p);
+                        let moved: [u32; 3] = std::array::from_fn(|k| {
+                            if forward {
+                                b[k].wrapping_add(d[k])
+                            } else {
+                                b[k].wrapping_sub(d[k])
+                            }
+                        });
+                        let old = *p;
+                        *p = Vec3::from_array(moved.map(f32::from_bits));
+                        motion.add(old, *p);
+                    }
+                });
+                motion
             })
-        });
+            .reduce(Motion::default, Motion::merge)
+            .refit()
     }
 
     fn bytes(&self) -> usize {
@@ -182,6 +193,62 @@ impl Delta {
             .map(|p| p.2.capacity() + 16)
             .sum::<usize>()
             + size_of::<Self>()
+    }
+}
+
+/// What a delta's vertices did, gathered while it is applied.
+#[derive(Debug, Clone, Copy)]
+struct Motion {
+    lo: Vec3,
+    hi: Vec3,
+    drift: f32,
+    finite: bool,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Motion {
+            lo: Vec3::INFINITY,
+            hi: Vec3::NEG_INFINITY,
+            drift: 0.0,
+            finite: true,
+        }
+    }
+}
+
+impl Motion {
+    fn add(&mut self, old: Vec3, new: Vec3) {
+        if !(old.is_finite() && new.is_finite()) {
+            self.finite = false;
+            return;
+        }
+        let moved = (new - old).abs().max_element();
+        if moved > old.abs().max_element() * (1.0 / 65536.0) {
+            self.lo = self.lo.min(old);
+            self.hi = self.hi.max(old);
+        } else {
+            self.drift = self.drift.max(moved);
+        }
+    }
+
+    fn merge(self, o: Motion) -> Motion {
+        Motion {
+            lo: self.lo.min(o.lo),
+            hi: self.hi.max(o.hi),
+            drift: self.drift.max(o.drift),
+            finite: self.finite && o.finite,
+        }
+    }
+
+    fn refit(self) -> Refit {
+        if self.finite {
+            Refit::Region {
+                region: (self.lo, self.hi),
+                drift: self.drift,
+            }
+        } else {
+            Refit::All
+        }
     }
 }
 
@@ -256,6 +323,8 @@ pub struct History {
     next_id: u64,
     budget_bytes: usize,
     used_bytes: usize,
+    /// What the last undo or redo moved (see [`History::refit`]).
+    refit: Refit,
 }
 
 impl Default for History {
@@ -265,13 +334,26 @@ impl Default for History {
 }
 
 /// Applies (`forward`) or reverts `step`; a topology step swaps its state with the document's.
-fn apply(doc: &mut Document, step: &mut Step, forward: bool) {
+/// Returns how the picking tree must follow.
+fn apply(doc: &mut Document, step: &mut Step, forward: bool) -> Refit {
+    let mut refit = Refit::Region {
+        region: (Vec3::INFINITY, Vec3::NEG_INFINITY),
+        drift: 0.0,
+    };
     if let Some(other) = &mut step.topology {
         doc.swap_state(other);
+        refit = Refit::All;
     }
     let geometry = &mut doc.geometry;
     for d in &step.deltas {
-        d.apply(&mut geometry.sets[d.set].positions, forward);
+        // world = local only for a set drawn once, in place
+        let mut copies = geometry.instances.iter().filter(|i| i.set == d.set);
+        let in_place = matches!(
+            (copies.next(), copies.next()),
+            (Some(i), None) if i.world_from_local == glam::Mat4::IDENTITY
+        );
+        let moved = d.apply(&mut geometry.sets[d.set].positions, forward);
+        refit = refit.merge(if in_place { moved } else { Refit::All });
         if geometry.is_dense(d.set, d.len()) {
             geometry.update_all_set_normals(d.set);
         } else {
@@ -284,6 +366,7 @@ fn apply(doc: &mut Document, step: &mut Step, forward: bool) {
                 .clone_from(if forward { &m.after } else { &m.before });
         }
     }
+    refit
 }
 
 impl History {
@@ -295,6 +378,7 @@ impl History {
             next_id: 1,
             budget_bytes,
             used_bytes: 0,
+            refit: Refit::All,
         }
     }
 
@@ -331,7 +415,7 @@ impl History {
         let Some((id, mut step, bytes)) = self.undo.pop_back() else {
             return false;
         };
-        apply(doc, &mut step, false);
+        self.refit = apply(doc, &mut step, false);
         self.used_bytes -= bytes;
         self.redo.push((id, step, bytes));
         true
@@ -342,7 +426,7 @@ impl History {
         let Some((id, mut step, bytes)) = self.redo.pop() else {
             return false;
         };
-        apply(doc, &mut step, true);
+        self.refit = apply(doc, &mut step, true);
         self.used_bytes += bytes;
         self.undo.push_back((id, step, bytes));
         true
@@ -362,6 +446,11 @@ impl History {
     /// ids mean equal geometry, whatever was undone and redone in between.
     pub fn state_id(&self) -> u64 {
         self.undo.back().map_or(0, |(id, _, _)| *id)
+    }
+
+    /// How the picking tree must follow the last undo or redo ([`super::bvh::Bvh::follow`]).
+    pub fn refit(&self) -> Refit {
+        self.refit
     }
 
     /// Memory held by the undo stack.

@@ -64,6 +64,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8], overwrite: bool) -> Result<(), Sa
 #[derive(Debug)]
 enum Content {
     Bytes(Vec<u8>),
+    /// Bytes in parts, in order.
+    Parts(Vec<Vec<u8>>),
     /// A file copied byte for byte.
     CopyOf(PathBuf),
 }
@@ -115,6 +117,12 @@ impl Transaction {
     /// Adds a file with these bytes.
     pub fn write(&mut self, path: PathBuf, bytes: Vec<u8>) {
         self.files.push((path, Content::Bytes(bytes)));
+    }
+
+    /// Adds a file of `parts`, written one after the other (a large file need not be one
+    /// array first).
+    pub fn write_parts(&mut self, path: PathBuf, parts: Vec<Vec<u8>>) {
+        self.files.push((path, Content::Parts(parts)));
     }
 
     /// Adds a byte-for-byte copy of `from`.
@@ -197,6 +205,11 @@ impl Transaction {
             steps.push(Step::Temp(tmp.clone()));
             match content {
                 Content::Bytes(bytes) => file.write_all(bytes).map_err(io)?,
+                Content::Parts(parts) => {
+                    for part in parts {
+                        file.write_all(part).map_err(io)?;
+                    }
+                }
                 Content::CopyOf(from) => {
                     let mut src = std::fs::File::open(from).map_err(|e| io(read_error(from, e)))?;
                     std::io::copy(&mut src, &mut file).map_err(|e| io(read_error(from, e)))?;

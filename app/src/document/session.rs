@@ -386,7 +386,10 @@ impl Session {
     /// always changes it) needs a new BVH and new mirror pairings, a stroke only a refit.
     fn after_history_step(&mut self, triangles_before: usize) {
         if self.document.geometry.world_triangles.len() == triangles_before {
-            self.refit();
+            let g = &self.document.geometry;
+            let refit = self.history.refit();
+            self.bvh
+                .follow(&g.world_positions, &g.world_triangles, refit);
         } else {
             self.topology_changed();
         }
@@ -450,11 +453,6 @@ impl Session {
     /// Whether the mesh was subdivided (its topology is no longer the file's).
     pub fn is_subdivided(&self) -> bool {
         self.document.topology.is_some()
-    }
-
-    fn refit(&mut self) {
-        let g = &self.document.geometry;
-        self.bvh.refit(&g.world_positions, &g.world_triangles);
     }
 
     /// Whether there are edits since the last save (or the load).

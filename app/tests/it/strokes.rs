@@ -517,3 +517,52 @@ fn the_end_in_pieces_equals_one_pass_over_the_whole_mesh() {
     assert!(history.redo(&mut doc));
     assert_eq!(now(&doc), after);
 }
+
+/// The session refits only what a stroke, an undo or a redo moved (the brush's neighbourhood,
+/// with the far field's drift as slack): after each, picks from every side equal a brute-force
+/// ray cast over the current mesh, where the surface moved and where it did not.
+#[test]
+fn picks_after_strokes_undo_and_redo_equal_the_brute_force() {
+    use kelvin_sculpt::document::bvh::raycast_brute_force;
+    use kelvin_sculpt::document::session::Session;
+    let mut s = Session::new(spot());
+    let check = |s: &Session, round: usize| {
+        let g = &s.document.geometry;
+        for k in 0..400 {
+            let a = k as f32 * 0.37 + round as f32;
+            let origin = Vec3::new(a.cos() * 2.5, 0.4 * (a * 1.3).sin(), a.sin() * 2.5);
+            let aim = Vec3::new(0.1 * (a * 2.1).cos(), 0.3 * (a * 0.7).sin(), 0.0);
+            let want = raycast_brute_force(
+                &g.world_positions,
+                &g.world_triangles,
+                origin,
+                aim - origin,
+                f32::INFINITY,
+            );
+            let got = s.pick(origin, aim - origin).map(|p| p.hit);
+            assert_eq!(got, want, "round {round}, ray {k}");
+        }
+    };
+    let origin = Vec3::new(0.0, 0.2, 3.0);
+    let mut round = 0;
+    // a far-reaching Kelvinlet (its far field moves the whole mesh a little) and a compact
+    // bi-Laplacian, each pulled far
+    for (eps, locality) in [(0.3, 0.0), (0.08, 2.0), (0.2, 1.0)] {
+        let pick = s.pick(origin, Vec3::new(0.0, 0.0, -1.0)).unwrap();
+        s.begin_stroke(pick, shape(eps, 0.5, locality)).unwrap();
+        s.drag(Vec3::new(0.05, 0.1, 0.2)).unwrap();
+        s.end_stroke();
+        check(&s, round);
+        round += 1;
+    }
+    for _ in 0..3 {
+        assert!(s.undo());
+        check(&s, round);
+        round += 1;
+    }
+    for _ in 0..2 {
+        assert!(s.redo());
+        check(&s, round);
+        round += 1;
+    }
+}

@@ -233,18 +233,34 @@ pub fn write_glb(json: &Value, bin: &[u8]) -> Result<Vec<u8>, String> {
 
 /// A GLB file from JSON bytes already serialised (padded with spaces to 4 bytes here), the
 /// JSON they encode, and the BIN bytes.
-pub fn write_glb_chunks(
+pub fn write_glb_chunks(json_bytes: Vec<u8>, json: &Value, bin: &[u8]) -> Result<Vec<u8>, String> {
+    let (head, tail) = glb_frame(json_bytes, json, bin.len())?;
+    let mut out = head;
+    out.extend_from_slice(bin);
+    out.extend_from_slice(&tail);
+    Ok(out)
+}
+
+/// [`write_glb_chunks`] as the parts of the file in order, the BIN bytes moved in as one of
+/// them: a large mesh's file is written without first being copied into one array.
+pub fn glb_parts(json_bytes: Vec<u8>, json: &Value, bin: Vec<u8>) -> Result<Vec<Vec<u8>>, String> {
+    let (head, tail) = glb_frame(json_bytes, json, bin.len())?;
+    Ok(vec![head, bin, tail])
+}
+
+/// What goes before and after the BIN bytes of a GLB: the header, the JSON chunk and the
+/// BIN chunk's header, then the BIN chunk's zero padding to 4 bytes.
+fn glb_frame(
     mut json_bytes: Vec<u8>,
     json: &Value,
-    bin: &[u8],
-) -> Result<Vec<u8>, String> {
+    bin_len: usize,
+) -> Result<(Vec<u8>, Vec<u8>), String> {
     while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
-    // the BIN chunk padded with zeros to 4 bytes, written from `bin` itself (not a copy of it)
-    let bin_padding = bin.len().next_multiple_of(4) - bin.len();
-    let bin_chunk_len = bin.len() + bin_padding;
-    let has_bin = !bin.is_empty()
+    let bin_padding = bin_len.next_multiple_of(4) - bin_len;
+    let bin_chunk_len = bin_len + bin_padding;
+    let has_bin = bin_len > 0
         || json
             .get("buffers")
             .and_then(Value::as_array)
@@ -252,20 +268,20 @@ pub fn write_glb_chunks(
     let total = 12 + 8 + json_bytes.len() + if has_bin { 8 + bin_chunk_len } else { 0 };
     let total = u32::try_from(total)
         .map_err(|_| "the scene is larger than 4 GiB, which GLB cannot hold".to_string())?;
-    let mut out = Vec::with_capacity(total as usize);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&total.to_le_bytes());
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json_bytes);
+    let mut head = Vec::with_capacity(28 + json_bytes.len());
+    head.extend_from_slice(b"glTF");
+    head.extend_from_slice(&2u32.to_le_bytes());
+    head.extend_from_slice(&total.to_le_bytes());
+    head.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+    head.extend_from_slice(b"JSON");
+    head.extend_from_slice(&json_bytes);
+    let mut tail = Vec::new();
     if has_bin {
-        out.extend_from_slice(&(bin_chunk_len as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(bin);
-        out.resize(out.len() + bin_padding, 0);
+        head.extend_from_slice(&(bin_chunk_len as u32).to_le_bytes());
+        head.extend_from_slice(b"BIN\0");
+        tail.resize(bin_padding, 0);
     }
-    Ok(out)
+    Ok((head, tail))
 }
 
 #[cfg(test)]

@@ -642,17 +642,18 @@ impl GltfSource {
                 continue;
             }
             let acc = self.set_accessors[s];
-            let data: Vec<[f32; 3]> = set.positions.iter().map(|p| p.to_array()).collect();
+            // the positions as they are (Vec3 is three f32s): no copy of a large mesh's
+            let data: &[[f32; 3]] = bytemuck::cast_slice(&set.positions);
             put(
                 &mut json,
                 &mut buffers,
                 &mut changed,
                 &mut rewrote_quantized,
                 acc,
-                &data,
+                data,
             )
             .map_err(fail)?;
-            accessor::set_bounds(&mut json, acc, &data);
+            accessor::set_bounds(&mut json, acc, data);
             for &(ns, na) in self.normal_links.iter().filter(|l| l.0 == s) {
                 let count = accessor::accessor(&json, na)
                     .ok()
@@ -660,11 +661,7 @@ impl GltfSource {
                 if count != Some(set.normals.len() as u64) {
                     continue;
                 }
-                let data: Vec<[f32; 3]> = geometry.sets[ns]
-                    .normals
-                    .iter()
-                    .map(|n| n.to_array())
-                    .collect();
+                let data: &[[f32; 3]] = bytemuck::cast_slice(&geometry.sets[ns].normals);
                 let had_bounds = json["accessors"][na].get("min").is_some();
                 put(
                     &mut json,
@@ -672,11 +669,11 @@ impl GltfSource {
                     &mut changed,
                     &mut rewrote_quantized,
                     na,
-                    &data,
+                    data,
                 )
                 .map_err(fail)?;
                 if had_bounds {
-                    accessor::set_bounds(&mut json, na, &data);
+                    accessor::set_bounds(&mut json, na, data);
                 }
             }
             for &(_, ta) in self.tangent_links.iter().filter(|l| l.0 == s) {
@@ -728,11 +725,11 @@ impl GltfSource {
             target_dir: Path::new(""),
         };
         container::place_images(&mut json, &mut plan, &mut tx, here);
-        let bytes = match kind {
+        let parts = match kind {
             OutputKind::Binary => {
                 let (json, bin) = container::merge_buffers(json, buffers, &self.origins);
                 let json_bytes = self.json_bytes(&json, false).map_err(fail)?;
-                container::write_glb_chunks(json_bytes, &json, &bin).map_err(fail)?
+                container::glb_parts(json_bytes, &json, bin).map_err(fail)?
             }
             OutputKind::Text => {
                 // unedited external buffers first, so the new files' names avoid theirs
@@ -778,10 +775,10 @@ impl GltfSource {
                     json["buffers"][0]["uri"] = container::percent_encode(&uri).into();
                     tx.write(plan.path(&file), std::mem::take(&mut buffers[0]));
                 }
-                self.json_bytes(&json, true).map_err(fail)?
+                vec![self.json_bytes(&json, true).map_err(fail)?]
             }
         };
-        tx.write(out.to_path_buf(), bytes);
+        tx.write_parts(out.to_path_buf(), parts);
         tx.commit()?;
         Ok(plan.into_warnings())
     }
