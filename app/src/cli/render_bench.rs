@@ -182,6 +182,7 @@ pub fn run(frames: usize, out: &mut impl Write) -> Result<()> {
             wireframe: case.wireframe,
             shading: case.shading,
             pre_rendered: false,
+            slot: 0,
         };
         let mut times = Vec::with_capacity(frames);
         for frame in 0..frames + 2 {

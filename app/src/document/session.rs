@@ -36,7 +36,10 @@ pub struct StrokeEnd {
 }
 
 /// See the module docs.
-#[derive(Debug)]
+///
+/// Clone: compare mode sculpts copies of one session side by side, each with the history it
+/// had (see `compare::panes`).
+#[derive(Debug, Clone)]
 pub struct Session {
     /// The open file.
     pub document: Document,

@@ -227,6 +227,7 @@ fn render_view(
         wireframe: false,
         shading: Shading::Material,
         pre_rendered: false,
+        slot: 0,
     };
     if !render_into(rs, &callback, &view) {
         bail!("the viewport's resources are missing");

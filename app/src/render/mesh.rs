@@ -46,11 +46,27 @@ pub struct MeshPipelines {
     texture_layout: wgpu::BindGroupLayout,
     target: wgpu::TextureFormat,
     wire: wgpu::RenderPipeline,
+    /// Group 0: the uniforms and the surface colours, one set per view.
+    bind_group_layout: wgpu::BindGroupLayout,
+    surface_stride: u32,
+}
+
+/// What one view draws with besides its mesh: its camera's uniforms and its mesh's surface
+/// colours. One set per view (the window's viewport, each compare pane), because every view's
+/// commands are encoded before any runs: views sharing one uniform buffer would all see the
+/// last view's camera.
+pub struct ViewBindings {
     bind_group: wgpu::BindGroup,
     uniforms: wgpu::Buffer,
     /// One colour per surface, each at its own dynamic offset.
     surfaces: wgpu::Buffer,
-    surface_stride: u32,
+}
+
+impl ViewBindings {
+    /// Writes this frame's camera and settings.
+    pub fn write_uniforms(&self, queue: &wgpu::Queue, uniforms: &Uniforms) {
+        queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(uniforms));
+    }
 }
 
 /// One uploaded mesh.
@@ -248,37 +264,7 @@ impl MeshPipelines {
             multiview_mask: None,
             cache: None,
         });
-        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("kelvin uniforms"),
-            size: size_of::<Uniforms>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
         let surface_stride = device.limits().min_uniform_buffer_offset_alignment.max(16);
-        let surfaces = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("kelvin surface colours"),
-            size: MAX_SURFACES as u64 * u64::from(surface_stride),
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("kelvin mesh bindings"),
-            layout: &bind_group_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: uniforms.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: &surfaces,
-                        offset: 0,
-                        size: wgpu::BufferSize::new(16),
-                    }),
-                },
-            ],
-        });
         let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("kelvin base colour texture"),
             entries: &[
@@ -314,20 +300,59 @@ impl MeshPipelines {
             texture_layout,
             target,
             wire,
-            bind_group,
-            uniforms,
-            surfaces,
+            bind_group_layout,
             surface_stride,
         }
     }
 
-    /// Writes this frame's camera and settings.
-    pub fn write_uniforms(&self, queue: &wgpu::Queue, uniforms: &Uniforms) {
-        queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(uniforms));
+    /// A view's uniforms and surface colours (see [`ViewBindings`]).
+    pub fn bindings(&self, device: &wgpu::Device) -> ViewBindings {
+        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("kelvin uniforms"),
+            size: size_of::<Uniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let surfaces = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("kelvin surface colours"),
+            size: MAX_SURFACES as u64 * u64::from(self.surface_stride),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("kelvin mesh bindings"),
+            layout: &self.bind_group_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: uniforms.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &surfaces,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(16),
+                    }),
+                },
+            ],
+        });
+        ViewBindings {
+            bind_group,
+            uniforms,
+            surfaces,
+        }
     }
 
-    /// Uploads a whole mesh (and its material colours and textures).
-    pub fn upload(&self, device: &wgpu::Device, queue: &wgpu::Queue, data: &MeshData) -> GpuMesh {
+    /// Uploads a whole mesh (and its material colours, into the view's `bindings`, and
+    /// textures).
+    pub fn upload(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        bindings: &ViewBindings,
+        data: &MeshData,
+    ) -> GpuMesh {
         let buffer = |label: &str, bytes: &[u8], usage: wgpu::BufferUsages| {
             let buffer = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -346,7 +371,7 @@ impl MeshPipelines {
         for (slot, c) in colors.chunks_exact_mut(stride).zip(&data.surface_colors) {
             slot[..4].copy_from_slice(c);
         }
-        queue.write_buffer(&self.surfaces, 0, bytemuck::cast_slice(&colors));
+        queue.write_buffer(&bindings.surfaces, 0, bytemuck::cast_slice(&colors));
         let uvs = data
             .textures
             .as_deref()
@@ -666,6 +691,7 @@ impl MeshPipelines {
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
+        bindings: &ViewBindings,
         mesh: &GpuMesh,
         heat_map: bool,
         shading: Shading,
@@ -674,7 +700,7 @@ impl MeshPipelines {
         pass.set_index_buffer(mesh.triangles.slice(..), wgpu::IndexFormat::Uint32);
         for draw in &mesh.draws {
             let slot = draw.surface % MAX_SURFACES as u32;
-            pass.set_bind_group(0, &self.bind_group, &[slot * self.surface_stride]);
+            pass.set_bind_group(0, &bindings.bind_group, &[slot * self.surface_stride]);
             let key = Self::key(mesh, draw, heat_map, shading);
             let pipeline = match self.pipeline(key) {
                 Some(p) => p,
@@ -692,7 +718,7 @@ impl MeshPipelines {
             pass.draw_indexed(draw.indices.clone(), 0, 0..1);
         }
         if wireframe && mesh.num_edge_indices > 0 {
-            pass.set_bind_group(0, &self.bind_group, &[0]);
+            pass.set_bind_group(0, &bindings.bind_group, &[0]);
             pass.set_pipeline(&self.wire);
             pass.set_vertex_buffer(0, mesh.positions.slice(..));
             pass.set_index_buffer(mesh.edges.slice(..), wgpu::IndexFormat::Uint32);

@@ -20,7 +20,7 @@ use crate::document::Geometry;
 use crate::document::texture::{Appearance, WorldUvs, world_uvs};
 use egui_wgpu::wgpu;
 use glam::{Mat4, Vec3};
-use mesh::{GpuMesh, MeshPipelines};
+use mesh::{GpuMesh, MeshPipelines, ViewBindings};
 use offscreen::Offscreen;
 use order::{Draw, TriangleOrder};
 use serde::{Deserialize, Serialize};
@@ -277,13 +277,26 @@ impl MeshUpload {
     }
 }
 
-/// Long-lived GPU state, stored in the renderer's callback resources.
+/// Long-lived GPU state, stored in the renderer's callback resources: the pipelines, and per
+/// view (the window's viewport is view 0, compare panes take the next ones) its mesh, its
+/// offscreen targets and its uniforms.
 pub struct ViewportResources {
     pipelines: MeshPipelines,
-    offscreen: Offscreen,
-    mesh: Option<GpuMesh>,
+    views: Vec<View>,
+    target: wgpu::TextureFormat,
+    srgb_view: bool,
     encode_srgb: bool,
 }
+
+/// One view's GPU state.
+struct View {
+    offscreen: Offscreen,
+    mesh: Option<GpuMesh>,
+    bindings: ViewBindings,
+}
+
+/// The most views drawn at once: the viewport and four compare panes, with room to spare.
+pub const MAX_VIEWS: usize = 8;
 
 impl ViewportResources {
     /// Builds the pipelines for a `target` colour format (see [`Offscreen::new`] for
@@ -291,12 +304,41 @@ impl ViewportResources {
     pub fn new(device: &wgpu::Device, target: wgpu::TextureFormat, srgb_view: bool) -> Self {
         let offscreen = Offscreen::new(device, target, srgb_view);
         let format = offscreen.render_format();
+        let pipelines = MeshPipelines::new(device, format);
+        let bindings = pipelines.bindings(device);
         Self {
-            pipelines: MeshPipelines::new(device, format),
-            offscreen,
-            mesh: None,
+            pipelines,
+            views: vec![View {
+                offscreen,
+                mesh: None,
+                bindings,
+            }],
+            target,
+            srgb_view,
             encode_srgb: !format.is_srgb(),
         }
+    }
+
+    /// View `slot` (made on first use; `None` past [`MAX_VIEWS`]), with the pipelines.
+    fn view_mut(
+        &mut self,
+        device: &wgpu::Device,
+        slot: usize,
+    ) -> Option<(&mut MeshPipelines, &mut View)> {
+        if slot >= MAX_VIEWS {
+            return None;
+        }
+        while self.views.len() <= slot {
+            let offscreen = Offscreen::new(device, self.target, self.srgb_view);
+            let bindings = self.pipelines.bindings(device);
+            self.views.push(View {
+                offscreen,
+                mesh: None,
+                bindings,
+            });
+        }
+        let view = self.views.get_mut(slot)?;
+        Some((&mut self.pipelines, view))
     }
 
     /// Registers the resources with an egui-wgpu render state (once, at start-up), with an
@@ -422,6 +464,8 @@ pub struct ViewportCallback {
     /// [`render_now`] drew this frame already: `prepare` draws again only if something
     /// changed since (an upload, a new size).
     pub pre_rendered: bool,
+    /// Which view's mesh and targets (0: the window's viewport; see [`ViewportResources`]).
+    pub slot: usize,
 }
 
 impl ViewportCallback {
@@ -434,37 +478,41 @@ impl ViewportCallback {
         encoder: &mut wgpu::CommandEncoder,
         res: &mut ViewportResources,
     ) -> bool {
+        let encode_srgb = res.encode_srgb;
+        let Some((pipelines, view)) = res.view_mut(device, self.slot) else {
+            return false;
+        };
         let uploads = self.uploads.take();
-        if self.pre_rendered && uploads.is_empty() && res.offscreen.has_size(self.size_px) {
+        if self.pre_rendered && uploads.is_empty() && view.offscreen.has_size(self.size_px) {
             return true;
         }
         for upload in uploads {
             match upload {
                 MeshUpload::Full(data) => {
-                    res.mesh = Some(res.pipelines.upload(device, queue, &data));
+                    view.mesh = Some(pipelines.upload(device, queue, &view.bindings, &data));
                 }
                 MeshUpload::Runs(runs) => {
-                    if let Some(mesh) = &res.mesh {
+                    if let Some(mesh) = &view.mesh {
                         mesh.write_runs(queue, &runs);
                     }
                 }
                 MeshUpload::Triangles(triangles, draws) => {
-                    if let Some(mesh) = &mut res.mesh {
+                    if let Some(mesh) = &mut view.mesh {
                         mesh.write_triangles(queue, &triangles, &draws);
                     }
                 }
                 MeshUpload::Edges(edges) => {
-                    if let Some(mesh) = &mut res.mesh {
+                    if let Some(mesh) = &mut view.mesh {
                         mesh.write_edges(queue, &edges);
                     }
                 }
                 MeshUpload::Mask(runs) => {
-                    if let Some(mesh) = &mut res.mesh {
+                    if let Some(mesh) = &mut view.mesh {
                         mesh.write_mask(device, queue, &runs);
                     }
                 }
                 MeshUpload::ClearMask => {
-                    if let Some(mesh) = &mut res.mesh {
+                    if let Some(mesh) = &mut view.mesh {
                         mesh.clear_mask();
                     }
                 }
@@ -473,20 +521,26 @@ impl ViewportCallback {
         let mut uniforms = self.uniforms;
         // an sRGB target blends in linear light, where the same lines need more opacity to
         // look as dark as gamma-space blending makes them
-        uniforms.wire_alpha = if res.encode_srgb { 0.22 } else { 0.4 };
-        res.pipelines.write_uniforms(queue, &uniforms);
-        res.offscreen.ensure(device, self.size_px);
+        uniforms.wire_alpha = if encode_srgb { 0.22 } else { 0.4 };
+        view.bindings.write_uniforms(queue, &uniforms);
+        view.offscreen.ensure(device, self.size_px);
         let heat_map = self.uniforms.heat_scale > 0.0;
-        if let Some(mesh) = &mut res.mesh {
+        if let Some(mesh) = &mut view.mesh {
             mesh.use_seam_copies(queue, self.shading == Shading::Texture && !heat_map);
-            res.pipelines.prepare(device, mesh, heat_map, self.shading);
+            pipelines.prepare(device, mesh, heat_map, self.shading);
         }
-        let Some(mut pass) = res.offscreen.begin(encoder, background(res.encode_srgb)) else {
+        let Some(mut pass) = view.offscreen.begin(encoder, background(encode_srgb)) else {
             return false;
         };
-        if let Some(mesh) = &res.mesh {
-            res.pipelines
-                .draw(&mut pass, mesh, heat_map, self.shading, self.wireframe);
+        if let Some(mesh) = &view.mesh {
+            pipelines.draw(
+                &mut pass,
+                &view.bindings,
+                mesh,
+                heat_map,
+                self.shading,
+                self.wireframe,
+            );
         }
         true
     }
@@ -525,9 +579,9 @@ fn submit(
         label: Some("kelvin viewport"),
     });
     let drawn = callback.render(device, queue, &mut encoder, res);
-    if let Some(target) = target {
+    if let (Some(target), Some(view)) = (target, res.views.get(callback.slot)) {
         let mut pass = colour_pass(&mut encoder, "kelvin frame", target, wgpu::Color::BLACK);
-        res.offscreen.blit(&mut pass);
+        view.offscreen.blit(&mut pass);
     }
     queue.submit([encoder.finish()]);
     drawn
@@ -574,8 +628,11 @@ impl egui_wgpu::CallbackTrait for ViewportCallback {
         pass: &mut wgpu::RenderPass<'static>,
         resources: &egui_wgpu::CallbackResources,
     ) {
-        if let Some(res) = resources.get::<ViewportResources>() {
-            res.offscreen.blit(pass);
+        if let Some(view) = resources
+            .get::<ViewportResources>()
+            .and_then(|res| res.views.get(self.slot))
+        {
+            view.offscreen.blit(pass);
         }
     }
 }

@@ -219,6 +219,71 @@ pub struct Viewport {
     pressure: Option<f32>,
     /// The masks changed: upload the mask shading.
     pub mask_changed: bool,
+    /// Which of the renderer's views this viewport draws into (0: the window's; compare
+    /// panes take their own, see [`crate::render::ViewportResources`]).
+    pub slot: usize,
+    /// The heat map's full-scale distance when several views share one scale (compare
+    /// mode); `None`: this mesh's own largest displacement.
+    pub shared_heat_scale: Option<f32>,
+    /// Where another view's brush is over the mesh: its rings are drawn here too, in this
+    /// view's own brush size, while the pointer is not over this view.
+    pub ghost_hover: Option<Pick>,
+    /// Record each brush stroke's input in world space (see [`StrokeInput`]).
+    pub record_strokes: bool,
+    recorded: Vec<StrokeInput>,
+}
+
+/// A brush stroke's input in world space, for views that repeat it with their own brushes
+/// (compare mode): where it began, each frame's pointer motion, its release.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StrokeInput {
+    /// A stroke began at `at` (world space; on `instance`), with the `pins` that move with it.
+    Begin {
+        /// The picked point (or the pin the drag started on).
+        at: Vec3,
+        /// The instance it was picked on.
+        instance: Option<usize>,
+        /// Every pin, when the drag started on one; else empty.
+        pins: Vec<Vec3>,
+    },
+    /// This frame's pointer, as a brush reads it.
+    Move(PointerMotion),
+    /// The stroke ended (released).
+    End,
+}
+
+/// A stroke's pointer motion in world space, whatever brush reads it (see [`brush_load`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointerMotion {
+    /// The grabbed point's motion in the view plane since the stroke began.
+    pub drag: Option<Vec3>,
+    /// The twist knob's angle so far.
+    pub angle: Option<f32>,
+    /// The view axis, towards the eye.
+    pub toward_eye: Vec3,
+    /// The view's up.
+    pub up: Vec3,
+    /// The pen's pressure in [0, 1] (1 without one), before the brush's own strength.
+    pub pressure: f32,
+}
+
+impl PointerMotion {
+    /// The load a brush of `settings` applies for this motion on a mesh of diagonal
+    /// `diagonal` (its own kind, ε and strength; `None` before there is a motion to read).
+    pub fn load(&self, settings: &BrushSettings, diagonal: f64) -> Option<Load> {
+        let eps = settings.eps(diagonal) as f32;
+        let pressure = if settings.pressure { self.pressure } else { 1.0 };
+        let strength = settings.strength.clamp(0.0, 1.0) * pressure;
+        brush_load(
+            settings.kind,
+            self.drag,
+            self.angle,
+            self.toward_eye,
+            self.up,
+            eps,
+        )
+        .map(|l| l.scaled(strength))
+    }
 }
 
 impl Default for Viewport {
@@ -253,6 +318,11 @@ impl Default for Viewport {
             diagonal: 1.0,
             pressure: None,
             mask_changed: false,
+            slot: 0,
+            shared_heat_scale: None,
+            ghost_hover: None,
+            record_strokes: false,
+            recorded: Vec::new(),
         }
     }
 }
@@ -439,6 +509,38 @@ impl Viewport {
         self.last_hover
     }
 
+    /// The largest distance a vertex moved from the mesh as loaded (as of the last upload):
+    /// this view's own heat-map scale.
+    pub fn max_displacement(&self) -> f32 {
+        self.max_displacement
+    }
+
+    /// The stroke inputs recorded since the last call (see [`Self::record_strokes`]).
+    pub fn take_stroke_inputs(&mut self) -> Vec<StrokeInput> {
+        std::mem::take(&mut self.recorded)
+    }
+
+    /// Another view's stroke was begun on `session` here: lay the triangles out for it, as
+    /// a stroke begun in this view does.
+    pub fn stroke_begun(&mut self, session: &Session) {
+        self.relayout = true;
+        self.stroke_generation = session.stroke().map(|s| s.generation());
+    }
+
+    /// A stroke ended on this view's session (`end`, from [`Session::end_stroke`]): upload
+    /// what its exact evaluation changed.
+    pub fn stroke_ended(&mut self, end: &StrokeEnd) {
+        if !end.changed_runs.is_empty() {
+            self.pending.add(Pending::Runs(end.changed_runs.clone()));
+        }
+    }
+
+    fn record(&mut self, input: StrokeInput) {
+        if self.record_strokes {
+            self.recorded.push(input);
+        }
+    }
+
     /// A new mesh: frame it from the default direction and upload everything.
     pub fn new_mesh(&mut self, session: &Session) {
         self.last_hover = None;
@@ -603,7 +705,9 @@ impl Viewport {
     /// pixels per point).
     fn callback(&self, rect: Rect, ppp: f32, diagonal: f64) -> ViewportCallback {
         let heat_scale = if self.options.heat_map {
-            self.max_displacement.max(1e-6 * diagonal as f32)
+            self.shared_heat_scale
+                .unwrap_or(self.max_displacement)
+                .max(1e-6 * diagonal as f32)
         } else {
             0.0
         };
@@ -624,6 +728,7 @@ impl Viewport {
             wireframe: self.options.wireframe,
             shading: self.options.shading,
             pre_rendered: false,
+            slot: self.slot,
         }
     }
 
@@ -890,7 +995,7 @@ impl Viewport {
                         session
                             .begin_tool_stroke(pin.point, Some(pin.instance), tool, &pins)
                             .is_ok()
-                            .then_some(pin.point)
+                            .then_some((pin.point, pin.instance, pins))
                     }
                     None => {
                         let ray = origin.map(|at| self.camera.ray(ndc(at), aspect));
@@ -898,11 +1003,19 @@ impl Viewport {
                             Some(pick) => session
                                 .begin_tool_stroke(pick.hit.point, Some(pick.instance), tool, &[])
                                 .is_ok()
-                                .then_some(pick.hit.point),
+                                .then_some((pick.hit.point, pick.instance, Vec::new())),
                             None => None,
                         }
                     }
                 };
+                let begun = begun.map(|(at, instance, pins)| {
+                    self.record(StrokeInput::Begin {
+                        at,
+                        instance: Some(instance),
+                        pins,
+                    });
+                    at
+                });
                 match begun {
                     Some(anchor) => {
                         self.relayout = true;
@@ -976,6 +1089,7 @@ impl Viewport {
                 1.0
             };
             let strength = settings.strength.clamp(0.0, 1.0) * pressure;
+            let raw_pressure = self.pressure.unwrap_or(1.0);
             match &mut self.gesture {
                 Gesture::Orbit => self.camera.orbit(Vec2::new(delta.x, delta.y) * 0.008),
                 Gesture::Pan => self.camera.pan(
@@ -1005,6 +1119,13 @@ impl Viewport {
                         let up = self.camera.up();
                         self.deferred_drag = brush_load(kind, drag, angle, plane_normal, up, eps)
                             .map(|l| l.scaled(strength));
+                        self.record(StrokeInput::Move(PointerMotion {
+                            drag,
+                            angle,
+                            toward_eye: plane_normal,
+                            up,
+                            pressure: raw_pressure,
+                        }));
                     }
                 }
                 Gesture::Mask { .. } | Gesture::None => {}
@@ -1015,6 +1136,7 @@ impl Viewport {
                 session.end_mask_stroke();
             }
             if self.is_grabbing() {
+                self.record(StrokeInput::End);
                 // the release frame's own motion first, or the stroke would end short of it
                 if let Some(d) = self.deferred_drag.take() {
                     self.apply_drag(session, d);
@@ -1147,7 +1269,7 @@ impl Viewport {
         rect: Rect,
         images: &[(Vec3, Vec3)],
     ) {
-        let (center, normal) = match (&self.resize, self.hover) {
+        let (center, normal) = match (&self.resize, self.hover.or(self.ghost_hover)) {
             (Some(r), _) => (r.center, r.normal),
             (None, Some(pick)) => (pick.hit.point, pick.hit.normal),
             (None, None) => return,
