@@ -52,21 +52,21 @@ pub struct Panes<B> {
 }
 
 impl<B: Clone> Panes<B> {
-    /// One pane per brush (at most [`MAX_PANES`]), each on a copy of `session` (the first
-    /// pane on `session` itself); the first is active. `None` without a brush.
-    pub fn new(session: Session, brushes: Vec<B>) -> Option<Self> {
-        let mut brushes = brushes.into_iter().take(MAX_PANES);
-        let first = brushes.next()?;
-        let mut panes: Vec<Pane<B>> = brushes
+    /// A pane with brush `first` on `session`, then one per brush of `others` (up to
+    /// [`MAX_PANES`] in all) on a copy of it; the first is active.
+    pub fn new(session: Session, first: B, others: Vec<B>) -> Self {
+        let mut panes: Vec<Pane<B>> = others
+            .into_iter()
+            .take(MAX_PANES - 1)
             .map(|brush| Pane::new(session.clone(), brush))
             .collect();
         panes.insert(0, Pane::new(session, first));
-        Some(Self {
+        Self {
             panes,
             active: 0,
             undo: Vec::new(),
             redo: Vec::new(),
-        })
+        }
     }
 
     /// How many panes there are.
@@ -254,7 +254,12 @@ pub fn pane_rects(n: usize, [x, y, w, h]: [f32; 4], gap: f32) -> Vec<[f32; 4]> {
     (0..n)
         .map(|i| {
             let (r, c) = ((i / cols) as f32, (i % cols) as f32);
-            [x + c * (cell_w + gap), y + r * (cell_h + gap), cell_w, cell_h]
+            [
+                x + c * (cell_w + gap),
+                y + r * (cell_h + gap),
+                cell_w,
+                cell_h,
+            ]
         })
         .collect()
 }
@@ -309,7 +314,7 @@ mod tests {
         let mut s = octahedron();
         grab(&mut s, Vec3::Y, Vec3::new(0.0, 0.3, 0.0), 1.0);
         let before = positions(&s);
-        let panes = Panes::new(s, vec!['a', 'b', 'c']).unwrap();
+        let panes = Panes::new(s, 'a', vec!['b', 'c']);
         assert_eq!(panes.len(), 3);
         assert_eq!(panes.active(), 0);
         for p in panes.panes() {
@@ -317,15 +322,15 @@ mod tests {
             assert_eq!(p.session.history.undo_len(), 1);
             assert!(p.session.is_modified());
         }
-        assert!(Panes::<char>::new(octahedron(), Vec::new()).is_none());
-        let many = Panes::new(octahedron(), vec![0; 9]).unwrap();
+        assert_eq!(Panes::new(octahedron(), 'a', Vec::new()).len(), 1);
+        let many = Panes::new(octahedron(), 0, vec![0; 9]);
         assert_eq!(many.len(), MAX_PANES);
     }
 
     #[test]
     fn undo_and_redo_act_on_every_pane_that_took_the_step() {
         // each pane's "brush" is the strength of its grab; the last one's is zero
-        let mut panes = Panes::new(octahedron(), vec![1.0, 0.5, 0.0]).unwrap();
+        let mut panes = Panes::new(octahedron(), 1.0, vec![0.5, 0.0]);
         let start = positions(&panes.panes()[0].session);
         // the same stroke in every pane, each with its brush: the zero one moves nothing,
         // and leaves no undo step
@@ -335,7 +340,11 @@ mod tests {
         }
         assert!(panes.record());
         assert!(!panes.record(), "nothing new since");
-        let after: Vec<_> = panes.panes().iter().map(|p| positions(&p.session)).collect();
+        let after: Vec<_> = panes
+            .panes()
+            .iter()
+            .map(|p| positions(&p.session))
+            .collect();
         assert_ne!(after[0], start);
         assert_ne!(after[1], start);
         assert_ne!(after[0], after[1], "each pane with its own brush");
@@ -351,7 +360,11 @@ mod tests {
         assert!(panes.undo().is_empty());
         assert!(panes.can_redo());
         assert_eq!(panes.redo(), vec![0, 1]);
-        let redone: Vec<_> = panes.panes().iter().map(|p| positions(&p.session)).collect();
+        let redone: Vec<_> = panes
+            .panes()
+            .iter()
+            .map(|p| positions(&p.session))
+            .collect();
         assert_eq!(redone, after, "redo restores every bit");
         assert!(!panes.can_redo());
     }
@@ -361,7 +374,7 @@ mod tests {
         let mut s = octahedron();
         let start = positions(&s);
         grab(&mut s, Vec3::Y, Vec3::new(0.0, 0.3, 0.0), 1.0);
-        let mut panes = Panes::new(s, vec![(), ()]).unwrap();
+        let mut panes = Panes::new(s, (), vec![()]);
         assert!(panes.can_undo());
         assert_eq!(panes.undo(), vec![0, 1]);
         for p in panes.panes() {
@@ -373,7 +386,7 @@ mod tests {
 
     #[test]
     fn an_added_pane_copies_the_active_one_and_undoes_with_it() {
-        let mut panes = Panes::new(octahedron(), vec![1.0, 2.0]).unwrap();
+        let mut panes = Panes::new(octahedron(), 1.0, vec![2.0]);
         let start = positions(&panes.panes()[0].session);
         let at = Vec3::new(0.0, 1.5, 0.0);
         for p in panes.panes_mut() {
@@ -405,7 +418,7 @@ mod tests {
 
     #[test]
     fn leaving_keeps_the_active_panes_session_and_brush() {
-        let mut panes = Panes::new(octahedron(), vec!['a', 'b', 'c']).unwrap();
+        let mut panes = Panes::new(octahedron(), 'a', vec!['b', 'c']);
         let at = Vec3::new(0.0, 1.5, 0.0);
         let eps = [0.5, 1.0, 2.0];
         for (p, e) in panes.panes_mut().iter_mut().zip(eps) {

@@ -284,6 +284,55 @@ fn fitted_text(
     painter.text(at, anchor, text, font, color);
 }
 
+/// The heat map's colour bar in `bar`: the ramp over a surface of colour `base` (linear),
+/// from no motion to `heat_scale` world units, with five ticks labelled in world units under
+/// it and its title on the left, in `ink` (outline and ticks in `grey`). The `figure` command
+/// and the window's compare mode draw the same bar.
+pub fn paint_colorbar(
+    painter: &egui::Painter,
+    bar: egui::Rect,
+    heat_scale: f32,
+    base: [f32; 3],
+    ink: egui::Color32,
+    grey: egui::Color32,
+) {
+    use egui::{Align2, Color32, FontId, Rect, pos2};
+    let steps = bar.width().max(1.0) as usize;
+    for k in 0..steps {
+        let t = (k as f32 + 0.5) / steps as f32;
+        let [r, g, b] = heat_albedo(t, base).map(srgb_byte);
+        let x = bar.left() + k as f32;
+        painter.rect_filled(
+            Rect::from_min_max(pos2(x, bar.top()), pos2(x + 1.0, bar.bottom())),
+            0,
+            Color32::from_rgb(r, g, b),
+        );
+    }
+    painter.rect_stroke(bar, 0, (1.0, grey), egui::StrokeKind::Outside);
+    for k in 0..=4 {
+        let t = k as f32 / 4.0;
+        let x = bar.left() + t * bar.width();
+        painter.line_segment(
+            [pos2(x, bar.bottom()), pos2(x, bar.bottom() + 4.0)],
+            (1.0, grey),
+        );
+        painter.text(
+            pos2(x, bar.bottom() + 5.0),
+            Align2::CENTER_TOP,
+            crate::compare::quantities::short(f64::from(t * heat_scale)),
+            FontId::proportional(12.0),
+            ink,
+        );
+    }
+    painter.text(
+        pos2(bar.left() - 10.0, bar.center().y),
+        Align2::RIGHT_CENTER,
+        "|u|, world units",
+        FontId::proportional(13.0),
+        ink,
+    );
+}
+
 /// Labels, panel images, colour bar and caption.
 fn draw_overlay(
     painter: &egui::Painter,
@@ -292,7 +341,7 @@ fn draw_overlay(
     textures: &[egui::TextureHandle],
     base: [f32; 3],
 ) {
-    use egui::{Align2, Color32, FontId, Rect, pos2, vec2};
+    use egui::{Align2, Color32, Rect, pos2, vec2};
     let rect = |[x, y, w, h]: [f32; 4]| Rect::from_min_size(pos2(x, y), vec2(w, h));
     let [w, h] = spec.size.map(|s| s as f32);
     painter.rect_filled(
@@ -341,40 +390,7 @@ fn draw_overlay(
             pos2(footer.center().x, footer.top() + 16.0),
             vec2((footer.width() * 0.6).round(), 14.0),
         );
-        let steps = bar.width() as usize;
-        for k in 0..steps {
-            let t = (k as f32 + 0.5) / steps as f32;
-            let [r, g, b] = heat_albedo(t, base).map(srgb_byte);
-            let x = bar.left() + k as f32;
-            painter.rect_filled(
-                Rect::from_min_max(pos2(x, bar.top()), pos2(x + 1.0, bar.bottom())),
-                0,
-                Color32::from_rgb(r, g, b),
-            );
-        }
-        painter.rect_stroke(bar, 0, (1.0, grey), egui::StrokeKind::Outside);
-        for k in 0..=4 {
-            let t = k as f32 / 4.0;
-            let x = bar.left() + t * bar.width();
-            painter.line_segment(
-                [pos2(x, bar.bottom()), pos2(x, bar.bottom() + 4.0)],
-                (1.0, grey),
-            );
-            painter.text(
-                pos2(x, bar.bottom() + 5.0),
-                Align2::CENTER_TOP,
-                crate::compare::quantities::short(f64::from(t * spec.heat_scale)),
-                FontId::proportional(12.0),
-                ink,
-            );
-        }
-        painter.text(
-            pos2(bar.left() - 10.0, bar.center().y),
-            Align2::RIGHT_CENTER,
-            "|u|, world units",
-            FontId::proportional(13.0),
-            ink,
-        );
+        paint_colorbar(painter, bar, spec.heat_scale, base, ink, grey);
     }
     fitted_text(
         painter,

@@ -3,6 +3,7 @@
 
 use super::brush_panel::{BrushSettings, brush_panel_2d_ui, brush_panel_ui};
 use super::canvas_panel::{CANVAS_DIAGONAL, CanvasPanel};
+use super::compare_view::{CompareView, pane_label, pane_letter};
 use super::files::{Browse, Dialog, Loading, Request, dialog_ui, suggested_export};
 use super::recovery_prompt::{Outcome, Recovery};
 use super::retained_panel::RetainedPanel;
@@ -92,6 +93,21 @@ fn opened_message(name: &str, warnings: &[String]) -> Message {
     }
 }
 
+/// What an export says in compare mode.
+const COMPARE_EXPORT: &str = "leave compare mode to export (the 3D tab, or \"Keep pane … and \
+     leave\"): it keeps the active pane's mesh as the document";
+
+/// The document's session: in compare mode the active pane's (what leaving keeps).
+fn current_session<'a>(
+    compare: &'a Option<CompareView>,
+    session: &'a Option<Session>,
+) -> Option<&'a Session> {
+    match compare {
+        Some(c) => Some(&c.panes.active_pane().session),
+        None => session.as_ref(),
+    }
+}
+
 /// The application state.
 pub struct SculptApp {
     session: Option<Session>,
@@ -128,6 +144,11 @@ pub struct SculptApp {
     pub mode: Mode,
     /// The 2D canvas (kept while the 3D view is shown).
     pub canvas: CanvasPanel,
+    /// Compare mode's panes, while it is on ([`Mode::Compare`]); the document's session is
+    /// then the active pane's (see [`Self::session`]).
+    pub compare: Option<CompareView>,
+    /// How many panes compare mode opens with.
+    pub compare_count: usize,
 }
 
 /// What the central area shows.
@@ -138,6 +159,9 @@ pub enum Mode {
     Sculpt,
     /// A planar grid deformed with the 2D kernels of the paper's appendix A.
     Canvas2d,
+    /// The mesh in 2 to 4 panes side by side, each sculpted with its own brush (see
+    /// [`CompareView`]); leaving keeps the active pane's mesh.
+    Compare,
 }
 
 /// A drag update on its thread: the session it holds, and the brush's verdict with the seconds
@@ -212,18 +236,76 @@ impl SculptApp {
             recovery: Recovery::off(),
             mode: Mode::Sculpt,
             canvas: CanvasPanel::default(),
+            compare: None,
+            compare_count: 3,
         }
     }
 
     /// The open session, to change it (tests; the window's own edits go through its input).
+    /// In compare mode, the active pane's.
     pub fn session_mut(&mut self) -> Option<&mut Session> {
-        self.session.as_mut()
+        match &mut self.compare {
+            Some(c) => Some(&mut c.panes.active_pane_mut().session),
+            None => self.session.as_mut(),
+        }
     }
 
-    /// The open session, if any. Between frames of a grab the session is away on its drag
-    /// update (see [`Viewport::take_deferred_drag`]); every frame takes it back first.
+    /// The open session, if any: in compare mode the active pane's, which leaving compare
+    /// mode keeps. Between frames of a grab the session is away on its drag update (see
+    /// [`Viewport::take_deferred_drag`]); every frame takes it back first.
     pub fn session(&self) -> Option<&Session> {
-        self.session.as_ref()
+        current_session(&self.compare, &self.session)
+    }
+
+    /// Enters compare mode with `count` panes (2 to 4), each on a copy of the open session
+    /// with its own brush; false (and a message) without a mesh.
+    pub fn enter_compare(&mut self, count: usize) -> bool {
+        if self.compare.is_some() {
+            self.mode = Mode::Compare;
+            return true;
+        }
+        let Some(mut session) = self.session.take() else {
+            self.error("open a mesh to compare brushes on it".into());
+            return false;
+        };
+        session.end_stroke();
+        session.end_mask_stroke();
+        self.compare_count = count;
+        self.compare = Some(CompareView::new(
+            session,
+            &self.settings,
+            count,
+            self.viewport.camera,
+        ));
+        self.mode = Mode::Compare;
+        self.frame_times.clear();
+        true
+    }
+
+    /// Leaves compare mode for the 3D view, keeping the active pane's mesh (with its undo
+    /// history and unexported-edits state) as the document and its brush as the brush; the
+    /// other panes are discarded.
+    pub fn leave_compare(&mut self) {
+        let Some(compare) = self.compare.take() else {
+            return;
+        };
+        let active = compare.panes.active();
+        let label = pane_label(active, &compare.panes.active_pane().brush, self.diagonal);
+        let (session, brush, camera) = compare.finish();
+        self.settings = brush;
+        self.viewport.camera = camera;
+        // a step from before compare mode may have been undone there (a subdivision): the
+        // mesh goes up whole
+        self.viewport.topology_changed();
+        self.session = Some(session);
+        if self.mode == Mode::Compare {
+            self.mode = Mode::Sculpt;
+        }
+        self.frame_times.clear();
+        self.info(format!(
+            "left compare mode: pane {}'s mesh ({label}) is the document, with its undo              history; the other panes were discarded",
+            pane_letter(active)
+        ));
     }
 
     /// The status bar's message, if any.
@@ -259,6 +341,10 @@ impl SculptApp {
             // the mesh is pulled)
             self.diagonal = f64::from((hi - lo).length()).max(1e-9);
         }
+        // another file replaces compare mode's panes too (after asking, where they had edits)
+        if self.compare.take().is_some() && self.mode == Mode::Compare {
+            self.mode = Mode::Sculpt;
+        }
         self.viewport.new_mesh(&session);
         // a file of several parts (a car and its wheels) is sculpted a part at a time
         self.settings.connected_only = session.num_parts() > 1;
@@ -282,7 +368,7 @@ impl SculptApp {
         match result {
             Ok(session) => {
                 let name = session.document.path.display().to_string();
-                if self.session.as_ref().is_some_and(Session::is_modified) {
+                if self.session().is_some_and(Session::is_modified) {
                     self.dialog = Some(Dialog::Replace(Box::new(session)));
                 } else {
                     let warnings = session.document.appearance.warnings.clone();
@@ -308,6 +394,9 @@ impl SculptApp {
         overwrite: bool,
         options: ExportOptions,
     ) -> Result<(), String> {
+        if self.compare.is_some() {
+            return Err(COMPARE_EXPORT.into());
+        }
         let Some(session) = &mut self.session else {
             return Err("nothing to export".into());
         };
@@ -345,6 +434,10 @@ impl SculptApp {
 
     /// Ctrl+Shift+S: ask where to export.
     pub fn export_as(&mut self, then_quit: bool) {
+        if self.compare.is_some() {
+            self.error(COMPARE_EXPORT.into());
+            return;
+        }
         let Some(session) = &self.session else { return };
         let path = self
             .last_export
@@ -364,18 +457,28 @@ impl SculptApp {
         });
     }
 
-    /// Undo (Ctrl+Z).
+    /// Undo (Ctrl+Z); in compare mode, in every pane that took the step.
     pub fn undo(&mut self) {
-        self.history_step(Session::undo);
+        match &mut self.compare {
+            Some(c) => {
+                c.undo();
+            }
+            None => self.history_step(Session::undo),
+        }
     }
 
-    /// Redo (Ctrl+Shift+Z, Ctrl+Y).
+    /// Redo (Ctrl+Shift+Z, Ctrl+Y); in compare mode, in every pane the step was undone in.
     pub fn redo(&mut self) {
-        self.history_step(Session::redo);
+        match &mut self.compare {
+            Some(c) => {
+                c.redo();
+            }
+            None => self.history_step(Session::redo),
+        }
     }
 
     /// Undoes or redoes, and tells the viewport what changed: the vertices, or (a subdivision
-    /// undone or redone) the whole mesh.
+    /// undone or redone) the whole mesh. In compare mode, in every pane that took the step.
     fn history_step(&mut self, step: fn(&mut Session) -> bool) {
         let Some(s) = &mut self.session else {
             return;
@@ -484,8 +587,12 @@ impl SculptApp {
         if redo {
             self.redo();
         }
-        if home && let Some(s) = &self.session {
-            self.viewport.frame(s);
+        if home {
+            match (&mut self.compare, &self.session) {
+                (Some(c), _) => c.frame(),
+                (None, Some(s)) => self.viewport.frame(s),
+                (None, None) => {}
+            }
         }
         if open {
             self.dialog = Some(Dialog::Open {
@@ -516,7 +623,7 @@ impl SculptApp {
 
     fn handle_close(&mut self, ctx: &egui::Context) {
         let closing = ctx.input(|i| i.viewport().close_requested());
-        if closing && !self.allow_close && self.session.as_ref().is_some_and(Session::is_modified) {
+        if closing && !self.allow_close && self.session().is_some_and(Session::is_modified) {
             ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
             self.dialog = Some(Dialog::Quit);
         }
@@ -598,7 +705,7 @@ impl SculptApp {
 
     /// The open mesh's edits were given up: its recovery file goes.
     fn discard_recovery(&mut self) {
-        if let Some(s) = &self.session
+        if let Some(s) = current_session(&self.compare, &self.session)
             && let Some(e) = self.recovery.autosave.discard(s)
         {
             self.error(e);
@@ -607,7 +714,10 @@ impl SculptApp {
 
     /// The start-up question, a recovery's load and the autosave (see [`Recovery::frame`]).
     fn recovery_frame(&mut self, ctx: &egui::Context) {
-        match self.recovery.frame(ctx, self.session.as_ref()) {
+        match self
+            .recovery
+            .frame(ctx, current_session(&self.compare, &self.session))
+        {
             Some(Outcome::Recovered(session, text)) => {
                 self.set_session(*session);
                 self.info(text);
@@ -619,7 +729,7 @@ impl SculptApp {
     }
 
     fn update_title(&mut self, ctx: &egui::Context) {
-        let title = match &self.session {
+        let title = match self.session() {
             Some(s) => {
                 let name = s
                     .document
@@ -748,6 +858,22 @@ impl SculptApp {
                 ));
                 return;
             }
+            if let Some(c) = &self.compare {
+                let g = &c.panes.active_pane().session.document.geometry;
+                ui.label(format!(
+                    "compare: {} panes × {} vertices",
+                    c.panes.len(),
+                    g.num_world_vertices()
+                ));
+                if c.deform_ms > 0.0 {
+                    ui.label(format!(
+                        "last drag: deform {:.2} ms (all panes) · frame {:.1} ms (median)",
+                        c.deform_ms,
+                        self.frame_ms()
+                    ));
+                }
+                return;
+            }
             if let Some(s) = &self.session {
                 let g = &s.document.geometry;
                 ui.label(format!(
@@ -766,6 +892,35 @@ impl SculptApp {
                 ));
             }
         });
+    }
+
+    /// The side panel in compare mode (see [`CompareView::panel_ui`]), then the view options.
+    fn compare_side_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(compare) = &mut self.compare else {
+            return;
+        };
+        ui.heading("Compare");
+        let leave = compare.panel_ui(ui, &self.settings, self.diagonal);
+        self.compare_count = compare.panes.len();
+        ui.separator();
+        self.view_options_ui(ui);
+        if leave {
+            self.leave_compare();
+        }
+    }
+
+    /// Wireframe, heat map and the surface menu.
+    fn view_options_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.checkbox(&mut self.viewport.options.wireframe, "Wireframe");
+            ui.checkbox(&mut self.viewport.options.heat_map, "Heat map")
+                .on_hover_text(if self.compare.is_some() {
+                    "colour by distance moved from the loaded mesh, on one scale for every pane"
+                } else {
+                    "colour by distance moved from the loaded mesh"
+                });
+        });
+        super::viewport::shading_ui(ui, &mut self.viewport.options.shading);
     }
 
     /// The mask's buttons; painting is in the viewport (Ctrl+drag).
@@ -802,12 +957,32 @@ impl SculptApp {
     }
 
     fn side_panel_ui(&mut self, ui: &mut egui::Ui) {
+        let before = self.mode;
         ui.horizontal(|ui| {
             ui.selectable_value(&mut self.mode, Mode::Sculpt, "3D")
                 .on_hover_text("sculpt the mesh");
             ui.selectable_value(&mut self.mode, Mode::Canvas2d, "2D")
                 .on_hover_text("a planar grid deformed by the 2D kernels");
+            ui.selectable_value(&mut self.mode, Mode::Compare, "Compare")
+                .on_hover_text(
+                    "the mesh in 2 to 4 panes, each with its own brush: a drag in one is \
+                     repeated in all. Leaving keeps the active pane's mesh as the document",
+                );
         });
+        if self.mode != before {
+            let to = self.mode;
+            self.mode = before;
+            if to == Mode::Compare {
+                self.enter_compare(self.compare_count);
+            } else {
+                self.leave_compare();
+                self.mode = to;
+            }
+        }
+        if self.mode == Mode::Compare {
+            self.compare_side_ui(ui);
+            return;
+        }
         if self.mode == Mode::Canvas2d {
             self.canvas.controls_ui(ui);
             ui.separator();
@@ -854,12 +1029,7 @@ impl SculptApp {
         self.mask_ui(ui);
         self.subdivide_ui(ui);
         ui.separator();
-        ui.horizontal(|ui| {
-            ui.checkbox(&mut self.viewport.options.wireframe, "Wireframe");
-            ui.checkbox(&mut self.viewport.options.heat_map, "Heat map")
-                .on_hover_text("colour by distance moved from the loaded mesh");
-        });
-        super::viewport::shading_ui(ui, &mut self.viewport.options.shading);
+        self.view_options_ui(ui);
         ui.horizontal(|ui| {
             let pins = self.viewport.pins.len();
             ui.label(match pins {
@@ -899,6 +1069,9 @@ impl eframe::App for SculptApp {
         self.settle_drag();
         if let (Some(rs), Some(s)) = (frame.wgpu_render_state(), &self.session) {
             self.viewport.render_early(rs, s);
+        }
+        if let (Some(rs), Some(c)) = (frame.wgpu_render_state(), &mut self.compare) {
+            c.render_early(rs);
         }
         self.poll_loading();
         self.handle_close(&ctx);
@@ -943,6 +1116,10 @@ impl eframe::App for SculptApp {
                 self.canvas.canvas_ui(ui, &self.settings);
                 return;
             }
+            if let Some(compare) = &mut self.compare {
+                compare.ui(ui, &self.viewport.options, self.diagonal);
+                return;
+            }
             let rect = ui.available_rect_before_wrap();
             self.viewport
                 .ui(ui, self.session.as_mut(), &mut self.settings, self.diagonal);
@@ -963,12 +1140,18 @@ impl eframe::App for SculptApp {
         if let Some(notice) = self.viewport.notice.take() {
             self.info(notice);
         }
-        self.continuous = self.viewport.is_grabbing();
+        let comparing = self
+            .compare
+            .as_ref()
+            .is_some_and(|c| c.is_grabbing() || c.is_resizing());
+        self.continuous = self.viewport.is_grabbing()
+            || self.compare.as_ref().is_some_and(CompareView::is_grabbing);
         self.start_drag();
         if self.loading.is_some()
             || self.browse.is_some()
             || self.viewport.is_grabbing()
             || self.viewport.is_resizing()
+            || comparing
         {
             ctx.request_repaint();
         }

@@ -2,6 +2,7 @@
 //! the brush's profile.
 
 use super::{plot_export, profile_plot};
+use crate::compare::curves::Curve;
 use crate::document::field::{BrushKind, Integrator, Tool};
 use crate::document::symmetry::{MirrorCenter, Symmetry};
 use crate::render::backdrop::Backdrop;
@@ -183,6 +184,15 @@ pub fn four_significant_digits(v: f64) -> String {
 
 /// The panel; returns true when a setting changed.
 pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) -> bool {
+    let changed = brush_controls_ui(ui, settings, diagonal);
+    ui.separator();
+    profile_plot_ui(ui, settings, diagonal);
+    changed
+}
+
+/// The panel without its plot (compare mode draws a plot of every pane instead); returns
+/// true when a setting changed.
+pub fn brush_controls_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal: f64) -> bool {
     let before = *settings;
     ui.heading("Brush");
     ui.horizontal(|ui| {
@@ -296,8 +306,6 @@ pub fn brush_panel_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal:
             }
         }
     });
-    ui.separator();
-    profile_plot_ui(ui, settings, diagonal);
     *settings != before
 }
 
@@ -398,9 +406,28 @@ pub fn profile_plot_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal
         profile_plot::pin_menu_ui(ui, settings);
     });
     let curves = profile_plot::profile_curves(settings, diagonal);
+    curves_plot_ui(ui, &curves, settings.log_plot, affine);
+}
+
+/// Compare mode's plot: every pane's profile in its colour (`curves`), linear or log-log as
+/// the active pane's `settings` say, with the numbers and the export under it.
+pub fn compare_plot_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, curves: &[Curve]) {
+    let affine = settings.kind.is_affine();
+    ui.horizontal(|ui| {
+        ui.label("Profiles of the panes");
+        ui.checkbox(
+            &mut settings.log_plot,
+            if affine { "log-log" } else { "log-log |P|" },
+        );
+    });
+    curves_plot_ui(ui, curves, settings.log_plot, affine);
+}
+
+/// The plot of `curves` on its backdrop, the numbers under it and its export.
+fn curves_plot_ui(ui: &mut egui::Ui, curves: &[Curve], log: bool, affine: bool) {
     // the plot's background is an opaque backdrop (see render::backdrop), its outline egui's
     let under = ui.painter().add(egui::Shape::Noop);
-    let response = profile_plot::plot_ui(ui, "profile", &curves, settings.log_plot, affine, 180.0);
+    let response = profile_plot::plot_ui(ui, "profile", curves, log, affine, 180.0);
     let rect = response.rect;
     let visuals = ui.visuals();
     ui.painter().set(
@@ -415,8 +442,8 @@ pub fn profile_plot_ui(ui: &mut egui::Ui, settings: &mut BrushSettings, diagonal
             ),
         ]),
     );
-    profile_plot::facts_ui(ui, &curves);
-    plot_export::export_ui(ui, &curves);
+    profile_plot::facts_ui(ui, curves);
+    plot_export::export_ui(ui, curves);
 }
 
 #[cfg(test)]

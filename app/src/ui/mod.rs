@@ -5,6 +5,7 @@ pub mod app;
 pub mod brush_panel;
 pub mod camera;
 pub mod canvas_panel;
+pub mod compare_view;
 pub mod files;
 pub mod plot_export;
 pub mod profile_plot;

@@ -14,13 +14,14 @@ pub fn pinned_color(i: usize) -> [u8; 3] {
     PALETTE[(1 + i) % PALETTE.len()]
 }
 
+/// Samples per curve, linear and log-log: about two pixels a segment (each is a few thin
+/// triangles, which software rasterisers pay for by the block).
+const SAMPLES: (usize, usize) = (160, 120);
+
 /// The curves the plot shows: the brush as set, then every pinned preset (in the presets'
 /// order) with the same ε and ν. For twist, scale and pinch each is the field's radial
 /// |u|/max |u|, and presets that brush has no form of (cusped, tri-scale) are left out.
 pub fn profile_curves(settings: &BrushSettings, diagonal: f64) -> Vec<Curve> {
-    // about two pixels a segment: each is a few thin triangles, which software rasterisers
-    // pay for by the block
-    const SAMPLES: (usize, usize) = (160, 120);
     let mut curves = vec![curve_of(
         "this brush",
         PALETTE[0],
@@ -47,6 +48,11 @@ pub fn profile_curves(settings: &BrushSettings, diagonal: f64) -> Vec<Curve> {
         }
     }
     curves
+}
+
+/// The profile of a compare pane's brush, labelled and coloured as its pane.
+pub fn pane_curve(label: &str, color: [u8; 3], settings: &BrushSettings, diagonal: f64) -> Curve {
+    curve_of(label, color, settings, diagonal, SAMPLES)
 }
 
 fn curve_of(

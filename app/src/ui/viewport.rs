@@ -272,7 +272,11 @@ impl PointerMotion {
     /// `diagonal` (its own kind, ε and strength; `None` before there is a motion to read).
     pub fn load(&self, settings: &BrushSettings, diagonal: f64) -> Option<Load> {
         let eps = settings.eps(diagonal) as f32;
-        let pressure = if settings.pressure { self.pressure } else { 1.0 };
+        let pressure = if settings.pressure {
+            self.pressure
+        } else {
+            1.0
+        };
         let strength = settings.strength.clamp(0.0, 1.0) * pressure;
         brush_load(
             settings.kind,
@@ -737,7 +741,15 @@ impl Viewport {
     /// work then runs while egui lays out and tessellates the rest of the frame, instead of
     /// after it; the frame's paint callback only copies the image.
     pub fn render_early(&mut self, render_state: &egui_wgpu::RenderState, session: &Session) {
-        if !self.is_grabbing() || self.rect == Rect::NOTHING {
+        if self.is_grabbing() {
+            self.render_ahead(render_state, session);
+        }
+    }
+
+    /// [`Self::render_early`] whether or not this view is grabbing: a compare pane that
+    /// repeats another pane's stroke.
+    pub fn render_ahead(&mut self, render_state: &egui_wgpu::RenderState, session: &Session) {
+        if self.rect == Rect::NOTHING {
             return;
         }
         self.push_uploads(session);

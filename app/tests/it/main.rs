@@ -5,6 +5,7 @@
 
 mod builtin;
 mod canvas2d;
+mod compare;
 mod document;
 mod export_dialog;
 mod figure;
