@@ -1,7 +1,7 @@
 //! Image snapshots rendered through wgpu (lavapipe in CI): the default mesh (also with the
 //! shader's own sRGB encoding), the mesh during
-//! and after a grab (the heat map on after), the brush panel's profile plot, and a multi-material
-//! OBJ with the wireframe. Compared to the PNGs in
+//! and after a grab (the heat map on after), the brush panel's profile plot, a multi-material
+//! OBJ with the wireframe, and compare mode's panes under one heat scale. Compared to the PNGs in
 //! `app/tests/snapshots` with a tolerance for rasteriser differences; after a deliberate
 //! change, `UPDATE_SNAPSHOTS=1 cargo test -p kelvin-sculpt --test it snapshot` rewrites them.
 
@@ -190,6 +190,32 @@ fn snapshot_during_a_grab() {
     harness.snapshot_options("during_grab", &options(800, 500));
     harness.drop_at(at + egui::vec2(70.0, -30.0));
     harness.run();
+}
+
+/// Compare mode after one grab in the middle pane, with the heat map on one scale for all
+/// three panes and its colour bar; the side panel with the panes' profiles overlaid.
+#[test]
+fn snapshot_compare_mode_heat_map() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness_sized(900.0, 560.0);
+    assert!(harness.state_mut().enter_compare(3));
+    harness.state_mut().viewport.options.heat_map = true;
+    harness.run();
+    harness.run();
+    let at = {
+        let c = harness.state().compare.as_ref().expect("compare mode");
+        let g = &c.panes.panes()[1].session.document.geometry;
+        let (lo, hi) = g.bounds().expect("bounds");
+        c.viewport(1)
+            .and_then(|v| v.screen_of((lo + hi) * 0.5))
+            .expect("in view")
+    };
+    drag(&mut harness, at, at + egui::vec2(0.0, -40.0));
+    harness.hover_at(egui::pos2(895.0, 5.0));
+    harness.run();
+    harness.snapshot_options("compare_heat_map", &options(900, 560));
 }
 
 /// A textured glTF (the milk truck: one JPEG in the GLB for the wheels and the body, the glass
