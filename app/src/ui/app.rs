@@ -1140,6 +1140,9 @@ impl eframe::App for SculptApp {
         if let Some(notice) = self.viewport.notice.take() {
             self.info(notice);
         }
+        if let Some(notice) = self.compare.as_mut().and_then(|c| c.notice.take()) {
+            self.info(notice);
+        }
         let comparing = self
             .compare
             .as_ref()

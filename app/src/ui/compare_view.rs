@@ -54,11 +54,14 @@ pub fn default_brush(base: &BrushSettings, i: usize) -> BrushSettings {
 /// locality. Twist, scale and pinch use the smooth kernels of their locality.
 pub fn blend_name(brush: &BrushSettings) -> String {
     if brush.kind.is_affine() {
-        return match brush.locality {
-            l if l == 0.0 => "Kelvinlet".into(),
-            l if l == 1.0 => "Laplacian".into(),
-            l if l == 2.0 => "Bi-Laplacian".into(),
-            l => format!("locality {l:.2}"),
+        let names = [
+            (0.0, "Kelvinlet"),
+            (1.0, "Laplacian"),
+            (2.0, "Bi-Laplacian"),
+        ];
+        return match names.iter().find(|(l, _)| *l == brush.locality) {
+            Some((_, name)) => (*name).into(),
+            None => format!("locality {:.2}", brush.locality),
         };
     }
     match brush.preset().and_then(|i| PRESETS.get(i)) {
@@ -105,6 +108,8 @@ pub struct CompareView {
     base_color: [f32; 3],
     /// Whether the camera was framed for the panes' shape yet (on their first frame).
     framed: bool,
+    /// Something a pane has to tell the user in the status bar (a hint after a stroke).
+    pub notice: Option<String>,
 }
 
 impl CompareView {
@@ -132,6 +137,7 @@ impl CompareView {
             deform_ms: 0.0,
             base_color,
             framed: false,
+            notice: None,
         };
         for i in 0..view.panes.len() {
             view.add_viewport(i);
@@ -449,6 +455,9 @@ impl CompareView {
             }
             if let Some(slot) = loads.get_mut(i) {
                 *slot = view.take_deferred_drag();
+            }
+            if let Some(notice) = view.notice.take() {
+                self.notice = Some(format!("pane {}: {notice}", pane_letter(i)));
             }
         }
         self.camera = camera;
