@@ -534,7 +534,16 @@ impl CompareView {
             .zip(loads)
             .map(|(pane, load)| load.map(|l| timed_drag(&mut pane.session, l)))
             .collect();
-        self.deform_ms = start.elapsed().as_secs_f64() * 1e3;
+        // a flow's update to the load it already had (the pointer held still) does nothing,
+        // and its time says nothing of the brushes' cost: keep the last real one, as the
+        // single view does (see `timed_drag`)
+        if results
+            .iter()
+            .flatten()
+            .any(|(_, seconds)| !seconds.is_nan())
+        {
+            self.deform_ms = start.elapsed().as_secs_f64() * 1e3;
+        }
         for ((view, pane), result) in self
             .viewports
             .iter_mut()
