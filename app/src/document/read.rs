@@ -61,12 +61,28 @@ mod tests {
     use super::*;
     use std::path::PathBuf;
 
-    /// A fresh folder under the system's temporary one, for one test.
-    fn scratch(name: &str) -> PathBuf {
+    /// A fresh folder under the system's temporary one, for one test, removed with what is
+    /// in it when the test ends.
+    struct Scratch(PathBuf);
+
+    impl std::ops::Deref for Scratch {
+        type Target = Path;
+        fn deref(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn scratch(name: &str) -> Scratch {
         let dir = std::env::temp_dir().join(format!("ks-read-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        dir
+        Scratch(dir)
     }
 
     #[test]

@@ -705,6 +705,7 @@ mod tests {
             "{}",
             missing.short
         );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
