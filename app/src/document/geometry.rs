@@ -93,7 +93,10 @@ pub struct VertexSet {
     pub mask: Vec<f32>,
     /// Vertices that share a position and a loaded normal share one normal (so UV seams stay
     /// smooth and hard edges stay hard): vertex → group.
+    /// Vertex → group; empty when every vertex is its own group (no two share a position
+    /// and a loaded normal: most meshes without seams), which saves 12 bytes a vertex.
     group_of: Vec<u32>,
+    /// Group → its vertices; empty in the same case.
     group_members: Csr,
     group_triangles: Csr,
 }
@@ -118,6 +121,7 @@ impl VertexSet {
             })
             .collect();
         let num_groups = groups.len();
+        drop(groups);
         let group_members =
             Csr::from_pairs(num_groups, (0..n as u32).map(|v| (group_of[v as usize], v)));
         let group_triangles = Csr::from_pairs(
@@ -135,6 +139,12 @@ impl VertexSet {
                     .map(|(_, pair)| pair)
             }),
         );
+        // groups are numbered in vertex order, so all singletons means the identity
+        let (group_of, group_members) = if num_groups == n {
+            (Vec::new(), Csr::from_pairs(0, std::iter::empty()))
+        } else {
+            (group_of, group_members)
+        };
         let fallback = loaded_normals.map(<[Vec3]>::to_vec);
         let mut set = Self {
             original: positions.clone(),
@@ -148,6 +158,30 @@ impl VertexSet {
         };
         set.recompute_all_normals();
         set
+    }
+
+    /// The normal group of vertex `v`.
+    fn group(&self, v: u32) -> u32 {
+        self.group_of.get(v as usize).copied().unwrap_or(v)
+    }
+
+    /// How many normal groups there are.
+    fn num_groups(&self) -> usize {
+        if self.group_of.is_empty() {
+            self.positions.len()
+        } else {
+            self.group_members.num_rows()
+        }
+    }
+
+    /// The vertices of group `g`.
+    fn members(&self, g: u32) -> impl Iterator<Item = u32> + '_ {
+        let (row, itself) = if self.group_of.is_empty() {
+            (&[][..], Some(g))
+        } else {
+            (self.group_members.row(g as usize), None)
+        };
+        row.iter().copied().chain(itself)
     }
 
     /// Whether a vertex differs (bitwise) from its loaded position.
@@ -166,36 +200,32 @@ impl VertexSet {
     pub fn recompute_all_normals(&mut self) {
         let (positions, triangles, adjacency) =
             (&self.positions, &self.triangles, &self.group_triangles);
-        self.normals
-            .par_iter_mut()
-            .zip(self.group_of.par_iter())
-            .for_each(|(n, &g)| {
-                if let Some(sum) = group_normal(positions, triangles, adjacency, g as usize) {
-                    *n = sum;
-                }
-            });
+        let group_of = &self.group_of;
+        self.normals.par_iter_mut().enumerate().for_each(|(v, n)| {
+            let g = group_of.get(v).map_or(v, |&g| g as usize);
+            if let Some(sum) = group_normal(positions, triangles, adjacency, g) {
+                *n = sum;
+            }
+        });
     }
 
     /// The normals that depend on `moved` vertices: the groups of every triangle touching
     /// them. A stroke computes this once and reuses it for every drag update.
     pub fn normal_region(&self, moved: &[u32]) -> NormalRegion {
-        let mut seen = vec![false; self.group_members.num_rows()];
+        let mut seen = vec![false; self.num_groups()];
         let mut groups = Vec::new();
         for &v in moved {
-            let g = self.group_of[v as usize] as usize;
+            let g = self.group(v) as usize;
             for &t in self.group_triangles.row(g) {
                 for w in self.triangles[t as usize] {
-                    let h = self.group_of[w as usize];
+                    let h = self.group(w);
                     if !std::mem::replace(&mut seen[h as usize], true) {
                         groups.push(h);
                     }
                 }
             }
         }
-        let vertices = groups
-            .iter()
-            .flat_map(|&g| self.group_members.row(g as usize).iter().copied())
-            .collect();
+        let vertices = groups.iter().flat_map(|&g| self.members(g)).collect();
         // each triangle around the region once, and per group where its triangles are
         let mut slot_of = vec![u32::MAX; self.triangles.len()];
         let mut triangles = Vec::new();
@@ -247,8 +277,12 @@ impl VertexSet {
             .collect();
         for (&g, n) in region.groups.iter().zip(normals) {
             if let Some(n) = n {
-                for &v in self.group_members.row(g as usize) {
-                    self.normals[v as usize] = n;
+                if self.group_of.is_empty() {
+                    self.normals[g as usize] = n;
+                } else {
+                    for &v in self.group_members.row(g as usize) {
+                        self.normals[v as usize] = n;
+                    }
                 }
             }
         }
@@ -628,6 +662,75 @@ mod tests {
         let mut full = set.clone();
         full.recompute_all_normals();
         assert_eq!(set.normals, full.normals);
+    }
+
+    /// Without shared vertices the groups are not stored at all, and the normals are still
+    /// each vertex's own area-weighted sum, computed here directly from the triangles; with
+    /// a seam (one vertex doubled) the map is kept and both copies get their joint sum.
+    #[test]
+    fn normals_without_stored_groups_are_the_area_weighted_sums() {
+        let n = 9u32;
+        let mut p = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                p.push(Vec3::new(
+                    i as f32,
+                    j as f32,
+                    ((i * 5 + j * 7) % 4) as f32 * 0.2,
+                ));
+            }
+        }
+        let mut t = Vec::new();
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let a = j * n + i;
+                t.push([a, a + 1, a + n + 1]);
+                t.push([a, a + n + 1, a + n]);
+            }
+        }
+        let direct = |p: &[Vec3], t: &[[u32; 3]], same: &dyn Fn(usize) -> Vec<usize>| {
+            (0..p.len())
+                .map(|v| {
+                    let mut sum = Vec3::ZERO;
+                    for tri in t {
+                        if tri.iter().any(|&c| same(v).contains(&(c as usize))) {
+                            let [a, b, c] = tri.map(|i| p[i as usize]);
+                            sum += (b - a).cross(c - a);
+                        }
+                    }
+                    sum.normalize()
+                })
+                .collect::<Vec<_>>()
+        };
+        let set = VertexSet::new(p.clone(), t.clone(), None);
+        assert!(set.group_of.is_empty() && set.num_groups() == p.len());
+        for (got, want) in set.normals.iter().zip(direct(&p, &t, &|v| vec![v])) {
+            assert!((*got - want).length() < 1e-6, "{got} vs {want}");
+        }
+        // a seam: vertex 40 doubled as a new last vertex, which the right half's triangles use
+        let mut p2 = p.clone();
+        p2.push(p[40]);
+        let last = p2.len() as u32 - 1;
+        let t2: Vec<[u32; 3]> = t
+            .iter()
+            .map(|tri| {
+                let right = tri.iter().all(|&c| c % n >= 4);
+                tri.map(|c| if c == 40 && right { last } else { c })
+            })
+            .collect();
+        let seam = VertexSet::new(p2.clone(), t2.clone(), None);
+        assert!(!seam.group_of.is_empty());
+        let both = |v: usize| {
+            if v == 40 || v == last as usize {
+                vec![40, last as usize]
+            } else {
+                vec![v]
+            }
+        };
+        for (got, want) in seam.normals.iter().zip(direct(&p2, &t2, &both)) {
+            assert!((*got - want).length() < 1e-6, "{got} vs {want}");
+        }
+        assert_eq!(seam.normals[40], seam.normals[last as usize]);
     }
 
     #[test]

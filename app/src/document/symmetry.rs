@@ -258,10 +258,15 @@ pub struct Pairing {
     tolerance: f32,
 }
 
-/// A uniform grid of cells of the pairing tolerance's size over the vertices.
+/// A uniform grid of cells of the pairing tolerance's size over the vertices, as sorted
+/// arrays (the occupied cells' keys, where each one's vertices start, the vertices): about
+/// 8 bytes a vertex, where a hash map of cells took 86 and was the benchmark's high-water
+/// mark at 1M vertices.
 struct Grid {
     cell: f32,
-    cells: HashMap<[i32; 3], Vec<u32>>,
+    keys: Vec<[i32; 3]>,
+    starts: Vec<u32>,
+    items: Vec<u32>,
 }
 
 impl Grid {
@@ -270,17 +275,45 @@ impl Grid {
     }
 
     fn new(positions: &[Vec3], cell: f32) -> Grid {
+        use rayon::prelude::*;
         let mut grid = Grid {
             cell,
-            cells: HashMap::with_capacity(positions.len()),
+            keys: Vec::new(),
+            starts: Vec::new(),
+            items: Vec::new(),
         };
-        for (v, p) in positions.iter().enumerate() {
-            if p.is_finite() {
-                let key = grid.key(*p);
-                grid.cells.entry(key).or_default().push(v as u32);
+        // (cell, vertex), sorted: each cell's vertices in index order
+        let mut placed: Vec<([i32; 3], u32)> = positions
+            .par_iter()
+            .enumerate()
+            .filter(|(_, p)| p.is_finite())
+            .map(|(v, p)| (grid.key(*p), v as u32))
+            .collect();
+        placed.par_sort_unstable();
+        grid.items = placed.iter().map(|&(_, v)| v).collect();
+        for (i, &(key, _)) in placed.iter().enumerate() {
+            if grid.keys.last() != Some(&key) {
+                grid.keys.push(key);
+                grid.starts.push(i as u32);
             }
         }
+        grid.starts.push(placed.len() as u32);
         grid
+    }
+
+    /// The vertices in the cell at `key` (none where it is empty).
+    fn cell(&self, key: [i32; 3]) -> &[u32] {
+        match self.keys.binary_search(&key) {
+            Ok(i) => &self.items[self.starts[i] as usize..self.starts[i + 1] as usize],
+            Err(_) => &[],
+        }
+    }
+
+    /// Every occupied cell's vertices.
+    fn cells(&self) -> impl Iterator<Item = &[u32]> {
+        self.starts
+            .windows(2)
+            .map(|w| &self.items[w[0] as usize..w[1] as usize])
     }
 
     /// The vertices at the position nearest `q` within `cell` (several where the mesh has
@@ -295,10 +328,7 @@ impl Grid {
         for x in lo[0]..=hi[0] {
             for y in lo[1]..=hi[1] {
                 for z in lo[2]..=hi[2] {
-                    let Some(cell) = self.cells.get(&[x, y, z]) else {
-                        continue;
-                    };
-                    for &v in cell {
+                    for &v in self.cell([x, y, z]) {
                         let p = positions[v as usize];
                         let d2 = (p - q).length_squared();
                         if d2 > r2 || d2 > best {
@@ -359,7 +389,7 @@ impl Pairing {
         // vertices pair one to one with their coincident images
         let rank: Vec<u32> = {
             let mut rank = vec![0u32; positions.len()];
-            for cell in grid.cells.values() {
+            for cell in grid.cells() {
                 for (i, &v) in cell.iter().enumerate() {
                     let p = positions[v as usize];
                     rank[v as usize] = cell[..i]

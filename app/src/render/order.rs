@@ -131,11 +131,15 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
                 .or_insert(v as u32)
         })
         .collect();
+    // what is no longer needed goes before the next array comes (at 10M vertices the
+    // transients of this function were the window's high-water mark)
+    drop(welded_id);
     let id = |v: u32| weld.get(v as usize).copied();
     let welded: Vec<Option<[u32; 3]>> = triangles
         .iter()
         .map(|t| Some([id(t[0])?, id(t[1])?, id(t[2])?]))
         .collect();
+    drop(weld);
     let point = |v: u32| positions[v as usize].as_dvec3();
     let face_normal = |t: usize| {
         welded[t].map_or(DVec3::ZERO, |[a, b, c]| {
@@ -161,26 +165,25 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
         }
     }
 
-    // directed edges (from, to) with their triangle, sorted
-    let mut edges: Vec<(u64, u32)> = welded
+    // directed edges [from, to, triangle], sorted (12 bytes an edge, not a padded 16)
+    let mut edges: Vec<[u32; 3]> = welded
         .iter()
         .enumerate()
-        .filter_map(|(t, tri)| Some((t, (*tri)?)))
-        .flat_map(|(t, [a, b, c])| [(a, b, t), (b, c, t), (c, a, t)])
-        .map(|(a, b, t)| ((u64::from(a) << 32) | u64::from(b), t as u32))
+        .filter_map(|(t, tri)| Some((t as u32, (*tri)?)))
+        .flat_map(|(t, [a, b, c])| [[a, b, t], [b, c, t], [c, a, t]])
         .collect();
     edges.sort_unstable();
     let mut open = vec![false; positions.len()];
     let mut folded = vec![false; triangles.len()];
     let cos_fold = (120f64).to_radians().cos();
-    for (k, &(e, t)) in edges.iter().enumerate() {
-        let (a, b) = ((e >> 32) as u32, e as u32);
-        let repeated = edges.get(k + 1).is_some_and(|n| n.0 == e) || (k > 0 && edges[k - 1].0 == e);
-        let twin = (u64::from(b) << 32) | u64::from(a);
-        let found = edges.binary_search_by_key(&twin, |&(key, _)| key).ok();
+    let same = |x: &[u32; 3], a: u32, b: u32| x[0] == a && x[1] == b;
+    for (k, &[a, b, t]) in edges.iter().enumerate() {
+        let repeated =
+            edges.get(k + 1).is_some_and(|n| same(n, a, b)) || (k > 0 && same(&edges[k - 1], a, b));
+        let found = edges.binary_search_by(|x| (x[0], x[1]).cmp(&(b, a))).ok();
         match found {
             Some(j) if !repeated => {
-                let (n, m) = (face_normal(t as usize), face_normal(edges[j].1 as usize));
+                let (n, m) = (face_normal(t as usize), face_normal(edges[j][2] as usize));
                 if n.dot(m) < cos_fold * n.length() * m.length() {
                     folded[t as usize] = true;
                 }
