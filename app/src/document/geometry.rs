@@ -68,6 +68,67 @@ fn group_normal(
     sum.try_normalize()
 }
 
+/// Numbers the vertices that share a position and a loaded normal (bit for bit) as one group,
+/// groups in the order of their first vertex; returns each vertex's group and the count.
+///
+/// By sorting, not hashing: the vertices ordered by a 64-bit hash of their bits (then index)
+/// in parallel, equal bits found within each run of equal hashes. A hash map of 10M keys was
+/// half of a 10M-vertex import (its probes miss the cache) and 400 MB while it lived.
+fn number_groups(positions: &[Vec3], normals: Option<&[Vec3]>) -> (Vec<u32>, usize) {
+    let n = positions.len();
+    let key = |v: usize| -> [u32; 6] {
+        let p = bits(positions[v]);
+        let m = normals
+            .and_then(|ns| ns.get(v))
+            .map_or([0; 3], |&m| bits(m));
+        [p[0], p[1], p[2], m[0], m[1], m[2]]
+    };
+    let hash = |k: [u32; 6]| {
+        k.iter().fold(0x243f_6a88_85a3_08d3u64, |h, &w| {
+            (h ^ u64::from(w))
+                .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+                .rotate_left(29)
+        })
+    };
+    let mut order: Vec<(u64, u32)> = (0..n)
+        .into_par_iter()
+        .map(|v| (hash(key(v)), v as u32))
+        .collect();
+    order.par_sort_unstable();
+    // each vertex's first vertex with the same bits (itself when it is the first)
+    let mut first: Vec<u32> = (0..n as u32).collect();
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && order[end].0 == order[start].0 {
+            end += 1;
+        }
+        // a run of one hash: usually one key (indices increasing), rarely a collision
+        for i in start + 1..end {
+            let v = order[i].1;
+            if let Some(&(_, u)) = order[start..i]
+                .iter()
+                .find(|&&(_, u)| key(u as usize) == key(v as usize))
+            {
+                first[v as usize] = first[u as usize];
+            }
+        }
+        start = end;
+    }
+    drop(order);
+    let mut count = 0u32;
+    for v in 0..n {
+        let f = first[v] as usize;
+        first[v] = if f == v {
+            count += 1;
+            count - 1
+        } else {
+            first[f]
+        };
+    }
+    (first, count as usize)
+}
+
 /// A point's bits, for exact comparisons (−0 and 0 differ, as they do in a file).
 pub(crate) fn bits(p: Vec3) -> [u32; 3] {
     p.to_array().map(f32::to_bits)
@@ -109,19 +170,7 @@ impl VertexSet {
         loaded_normals: Option<&[Vec3]>,
     ) -> Self {
         let n = positions.len();
-        let mut groups: HashMap<([u32; 3], [u32; 3]), u32> = HashMap::new();
-        let group_of: Vec<u32> = (0..n)
-            .map(|i| {
-                let p = positions[i].to_array().map(f32::to_bits);
-                let nrm = loaded_normals
-                    .and_then(|ns| ns.get(i))
-                    .map_or([0; 3], |v| v.to_array().map(f32::to_bits));
-                let next = groups.len() as u32;
-                *groups.entry((p, nrm)).or_insert(next)
-            })
-            .collect();
-        let num_groups = groups.len();
-        drop(groups);
+        let (group_of, num_groups) = number_groups(&positions, loaded_normals);
         let group_members =
             Csr::from_pairs(num_groups, (0..n as u32).map(|v| (group_of[v as usize], v)));
         let group_triangles = Csr::from_pairs(
@@ -731,6 +780,45 @@ mod tests {
             assert!((*got - want).length() < 1e-6, "{got} vs {want}");
         }
         assert_eq!(seam.normals[40], seam.normals[last as usize]);
+    }
+
+    /// The sort-based numbering gives exactly what numbering first occurrences in a hash map
+    /// of the bits gives: many coincident vertices, signed zeros and NaN payloads kept apart,
+    /// with and without loaded normals.
+    #[test]
+    fn groups_are_numbered_as_first_occurrences_of_the_bits() {
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            0.5,
+            f32::from_bits(0x7fc0_0001),
+            f32::from_bits(0x7fc0_0002),
+        ];
+        let mut seed = 12345u64;
+        let mut pick = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            values[(seed % values.len() as u64) as usize]
+        };
+        let positions: Vec<Vec3> = (0..3000)
+            .map(|_| Vec3::new(pick(), pick(), pick()))
+            .collect();
+        let normals: Vec<Vec3> = (0..3000).map(|_| Vec3::new(pick(), 0.0, 0.0)).collect();
+        for loaded in [None, Some(&normals[..])] {
+            let mut seen: HashMap<([u32; 3], [u32; 3]), u32> = HashMap::new();
+            let want: Vec<u32> = (0..positions.len())
+                .map(|v| {
+                    let m = loaded.map_or([0; 3], |ns| bits(ns[v]));
+                    let next = seen.len() as u32;
+                    *seen.entry((bits(positions[v]), m)).or_insert(next)
+                })
+                .collect();
+            let (got, count) = number_groups(&positions, loaded);
+            assert_eq!(count, seen.len());
+            assert_eq!(got, want);
+        }
     }
 
     #[test]
