@@ -277,17 +277,9 @@ pub fn shared_scale(displacements: impl IntoIterator<Item = f32>) -> Option<f32>
 mod tests {
     use super::*;
     use crate::document::field::Tool;
-    use crate::document::{Document, Format};
+    use crate::document::session::octahedron;
     use glam::Vec3;
     use kelvinlets::{BrushShape, Falloff, Material};
-
-    fn octahedron() -> Session {
-        let obj = "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n\
-                   f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n";
-        let path = std::path::Path::new("octahedron.obj");
-        let doc = Document::from_bytes(path, Format::Obj, obj.into(), &mut |_| {});
-        Session::new(doc.expect("the OBJ parses"))
-    }
 
     /// A grab of the top vertex by `d` with a brush of scale `eps` (a huge one reaches every
     /// vertex; a tiny one, far away, none).

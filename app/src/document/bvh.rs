@@ -82,7 +82,13 @@ pub enum Refit {
 }
 
 impl Refit {
-    /// Both strokes' refits as one (what moved in either).
+    /// Nothing moved.
+    pub const NOTHING: Refit = Refit::Region {
+        region: (Vec3::INFINITY, Vec3::NEG_INFINITY),
+        drift: 0.0,
+    };
+
+    /// Both edits' refits as one (what moved in either).
     pub fn merge(self, other: Refit) -> Refit {
         match (self, other) {
             (
@@ -99,6 +105,64 @@ impl Refit {
                 drift: x.max(y),
             },
             _ => Refit::All,
+        }
+    }
+}
+
+/// A [`Refit::Region`] gathered while an edit runs (in pieces, then merged): the box of the
+/// vertices the edit moved far, as they were, and the largest motion of the others.
+#[derive(Debug, Clone, Copy)]
+pub struct Motion {
+    lo: Vec3,
+    hi: Vec3,
+    drift: f32,
+    finite: bool,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Motion {
+            lo: Vec3::INFINITY,
+            hi: Vec3::NEG_INFINITY,
+            drift: 0.0,
+            finite: true,
+        }
+    }
+}
+
+impl Motion {
+    /// A vertex that moved far, from `before`: its leaf is refitted.
+    pub fn far(&mut self, before: Vec3) {
+        self.finite &= before.is_finite();
+        self.lo = self.lo.min(before);
+        self.hi = self.hi.max(before);
+    }
+
+    /// A vertex that moved a little, from `before` to `after`: the slack covers it.
+    pub fn near(&mut self, before: Vec3, after: Vec3) {
+        self.finite &= before.is_finite() && after.is_finite();
+        self.drift = self.drift.max((after - before).abs().max_element());
+    }
+
+    /// Both pieces' motion.
+    pub fn merge(self, o: Motion) -> Motion {
+        Motion {
+            lo: self.lo.min(o.lo),
+            hi: self.hi.max(o.hi),
+            drift: self.drift.max(o.drift),
+            finite: self.finite && o.finite,
+        }
+    }
+
+    /// The refit it calls for (everything when a position was not finite).
+    pub fn refit(self) -> Refit {
+        if self.finite {
+            Refit::Region {
+                region: (self.lo, self.hi),
+                drift: self.drift,
+            }
+        } else {
+            Refit::All
         }
     }
 }
@@ -834,11 +898,6 @@ impl Bvh {
         }
     }
 
-    /// Nodes in the tree (for memory reports).
-    pub fn num_nodes(&self) -> usize {
-        self.nodes.len()
-    }
-
     /// Updates boxes for moved vertices in parallel, keeping the topology:
     /// far cheaper than a rebuild during a stroke, at the cost of looser
     /// boxes as the shape drifts from the one the tree was built for.
@@ -880,13 +939,10 @@ impl Bvh {
         drift: f32,
     ) {
         let (lo, hi) = self.bounds();
-        let size = (hi - lo)
-            .abs()
-            .max_element()
-            .max(lo.abs().max_element())
-            .max(hi.abs().max_element());
+        let size = (hi - lo).max_element();
+        let magnitude = lo.abs().max(hi.abs()).max_element();
         // the drift as measured, widened for the rounding of the box arithmetic
-        let drift = drift * (1.0 + 1e-3) + 4.0 * f32::EPSILON * size;
+        let drift = drift * (1.0 + 1e-3) + 4.0 * f32::EPSILON * magnitude;
         let slack = self.slack + drift;
         // an inverted box (nothing listed) reaches no node; any other non-finite corner is
         // no promise at all

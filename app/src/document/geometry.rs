@@ -671,6 +671,25 @@ mod tests {
         )
     }
 
+    /// An `n` × `n` grid of vertices at heights `z(i, j)`, two triangles per cell.
+    fn bumpy_grid(n: u32, z: impl Fn(u32, u32) -> f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let mut p = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                p.push(Vec3::new(i as f32, j as f32, z(i, j)));
+            }
+        }
+        let mut t = Vec::new();
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let a = j * n + i;
+                t.push([a, a + 1, a + n + 1]);
+                t.push([a, a + n + 1, a + n]);
+            }
+        }
+        (p, t)
+    }
+
     #[test]
     fn normals_are_area_weighted_and_unit() {
         let (p, t) = quad();
@@ -682,26 +701,7 @@ mod tests {
 
     #[test]
     fn incremental_normals_match_a_full_recompute() {
-        // a bumpy grid
-        let n = 12;
-        let mut p = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                p.push(Vec3::new(
-                    i as f32,
-                    j as f32,
-                    ((i * 7 + j * 3) % 5) as f32 * 0.1,
-                ));
-            }
-        }
-        let mut t = Vec::new();
-        for j in 0..n - 1 {
-            for i in 0..n - 1 {
-                let a = (j * n + i) as u32;
-                t.push([a, a + 1, a + n as u32 + 1]);
-                t.push([a, a + n as u32 + 1, a + n as u32]);
-            }
-        }
+        let (p, t) = bumpy_grid(12, |i, j| ((i * 7 + j * 3) % 5) as f32 * 0.1);
         let mut set = VertexSet::new(p, t, None);
         let moved = [17u32, 18, 40];
         for &v in &moved {
@@ -719,24 +719,7 @@ mod tests {
     #[test]
     fn normals_without_stored_groups_are_the_area_weighted_sums() {
         let n = 9u32;
-        let mut p = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                p.push(Vec3::new(
-                    i as f32,
-                    j as f32,
-                    ((i * 5 + j * 7) % 4) as f32 * 0.2,
-                ));
-            }
-        }
-        let mut t = Vec::new();
-        for j in 0..n - 1 {
-            for i in 0..n - 1 {
-                let a = j * n + i;
-                t.push([a, a + 1, a + n + 1]);
-                t.push([a, a + n + 1, a + n]);
-            }
-        }
+        let (p, t) = bumpy_grid(n, |i, j| ((i * 5 + j * 7) % 4) as f32 * 0.2);
         let direct = |p: &[Vec3], t: &[[u32; 3]], same: &dyn Fn(usize) -> Vec<usize>| {
             (0..p.len())
                 .map(|v| {

@@ -6,7 +6,7 @@
 //! its step holds the whole other state ([`Snapshot`]) and undo and redo swap it in.
 
 use super::Document;
-use super::bvh::Refit;
+use super::bvh::{Motion, Refit};
 use super::geometry::bits;
 use super::refine::Snapshot;
 use glam::Vec3;
@@ -65,8 +65,9 @@ fn unzigzag(z: u32) -> i32 {
     ((z >> 1) as i32) ^ -((z & 1) as i32)
 }
 
-/// One piece's moved vertices: `before` and `after` start at the piece's first vertex.
-fn encode_piece(before: &[Vec3], after: &[Vec3]) -> (u32, Vec<u8>) {
+/// One piece's part of a delta ([`Delta::from_pieces`]): `before` and `after` are its
+/// vertices (at most [`PIECE`]); returns how many moved and their encoding.
+pub fn encode_piece(before: &[Vec3], after: &[Vec3]) -> (u32, Vec<u8>) {
     let mut out = Vec::new();
     let (mut count, mut next) = (0u32, 0u32);
     for (v, (&b, &a)) in before.iter().zip(after).enumerate() {
@@ -115,16 +116,10 @@ impl Delta {
         Delta { set, pieces }
     }
 
-    /// A delta of pieces encoded elsewhere ([`Delta::encode_piece`]), in increasing order.
+    /// A delta of pieces encoded elsewhere ([`encode_piece`]), in increasing order.
     pub fn from_pieces(set: usize, pieces: Vec<(u32, u32, Vec<u8>)>) -> Delta {
         let pieces = pieces.into_iter().filter(|p| p.1 > 0).collect();
         Delta { set, pieces }
-    }
-
-    /// Piece number `piece`'s part of a delta: `before` and `after` are its vertices (at most
-    /// [`PIECE`]); returns how many moved and their encoding.
-    pub fn encode_piece(before: &[Vec3], after: &[Vec3]) -> (u32, Vec<u8>) {
-        encode_piece(before, after)
     }
 
     /// How many vertices it moves.
@@ -178,7 +173,7 @@ impl Delta {
                         });
                         let old = *p;
                         *p = Vec3::from_array(moved.map(f32::from_bits));
-                        motion.add(old, *p);
+                        classify(&mut motion, old, *p);
                     }
                 });
                 motion
@@ -196,59 +191,15 @@ impl Delta {
     }
 }
 
-/// What a delta's vertices did, gathered while it is applied.
-#[derive(Debug, Clone, Copy)]
-struct Motion {
-    lo: Vec3,
-    hi: Vec3,
-    drift: f32,
-    finite: bool,
-}
-
-impl Default for Motion {
-    fn default() -> Self {
-        Motion {
-            lo: Vec3::INFINITY,
-            hi: Vec3::NEG_INFINITY,
-            drift: 0.0,
-            finite: true,
-        }
-    }
-}
-
-impl Motion {
-    fn add(&mut self, old: Vec3, new: Vec3) {
-        if !(old.is_finite() && new.is_finite()) {
-            self.finite = false;
-            return;
-        }
-        let moved = (new - old).abs().max_element();
-        if moved > old.abs().max_element() * (1.0 / 65536.0) {
-            self.lo = self.lo.min(old);
-            self.hi = self.hi.max(old);
-        } else {
-            self.drift = self.drift.max(moved);
-        }
-    }
-
-    fn merge(self, o: Motion) -> Motion {
-        Motion {
-            lo: self.lo.min(o.lo),
-            hi: self.hi.max(o.hi),
-            drift: self.drift.max(o.drift),
-            finite: self.finite && o.finite,
-        }
-    }
-
-    fn refit(self) -> Refit {
-        if self.finite {
-            Refit::Region {
-                region: (self.lo, self.hi),
-                drift: self.drift,
-            }
-        } else {
-            Refit::All
-        }
+/// Sorts a vertex an undo or redo moved into `motion`: far when it moved by more than 2⁻¹⁶ of
+/// its largest coordinate, near (a far field's units in the last place) otherwise.
+fn classify(motion: &mut Motion, old: Vec3, new: Vec3) {
+    let moved = (new - old).abs().max_element();
+    // (a non-finite side goes to `near`, which calls for a full refit)
+    if old.is_finite() && new.is_finite() && moved > old.abs().max_element() * (1.0 / 65536.0) {
+        motion.far(old);
+    } else {
+        motion.near(old, new);
     }
 }
 
@@ -336,10 +287,7 @@ impl Default for History {
 /// Applies (`forward`) or reverts `step`; a topology step swaps its state with the document's.
 /// Returns how the picking tree must follow.
 fn apply(doc: &mut Document, step: &mut Step, forward: bool) -> Refit {
-    let mut refit = Refit::Region {
-        region: (Vec3::INFINITY, Vec3::NEG_INFINITY),
-        drift: 0.0,
-    };
+    let mut refit = Refit::NOTHING;
     if let Some(other) = &mut step.topology {
         doc.swap_state(other);
         refit = Refit::All;

@@ -475,3 +475,14 @@ impl Session {
         self.saved_state = u64::MAX;
     }
 }
+
+/// A session on an octahedron read from OBJ text: closed, every triangle cullable, six
+/// vertices (for unit tests of what drives a session).
+#[cfg(test)]
+pub(crate) fn octahedron() -> Session {
+    let obj = "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n\
+               f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n";
+    let path = std::path::Path::new("octahedron.obj");
+    let doc = Document::from_bytes(path, super::Format::Obj, obj.into(), &mut |_| {});
+    Session::new(doc.expect("the OBJ parses"))
+}

@@ -11,10 +11,10 @@
 //! A set used by several instances is deformed through one of them (the picked one, else the
 //! one whose surface is nearest the brush) and the others follow as linked duplicates.
 
-use super::bvh::Refit;
+use super::bvh::{Motion, Refit};
 use super::field::{self, Integrator, Load, Placed, Segment, Tool};
 use super::geometry::{Geometry, NormalRegion, bits};
-use super::history::{Delta, PIECE, Step};
+use super::history::{self, Delta, PIECE, Step};
 use super::mask;
 use super::symmetry::{self, Pairing, PairingCache, WorldMirror};
 use glam::{Mat3, Mat4, Vec3};
@@ -242,34 +242,6 @@ pub struct Finished {
     pub carried: Vec<Vec3>,
     /// How the picking tree must follow: see [`Refit`].
     pub refit: Refit,
-}
-
-/// A piece's part of [`Refit`]: the preview's box, the others' largest motion, and whether
-/// anything non-finite moved.
-#[derive(Debug, Clone, Copy)]
-struct Motion {
-    lo: Vec3,
-    hi: Vec3,
-    drift: f32,
-    finite: bool,
-}
-
-impl Motion {
-    const NONE: Motion = Motion {
-        lo: Vec3::INFINITY,
-        hi: Vec3::NEG_INFINITY,
-        drift: 0.0,
-        finite: true,
-    };
-
-    fn merge(self, o: Motion) -> Motion {
-        Motion {
-            lo: self.lo.min(o.lo),
-            hi: self.hi.max(o.hi),
-            drift: self.drift.max(o.drift),
-            finite: self.finite && o.finite,
-        }
-    }
 }
 
 impl Stroke {
@@ -804,11 +776,9 @@ impl Stroke {
                 }
                 // the preview's start box, and how far the others moved in the world (as
                 // the world copy will have them: the same transform as the refresh)
-                let mut motion = Motion::NONE;
+                let mut motion = Motion::default();
                 for &p in &start_world[lo..hi] {
-                    motion.lo = motion.lo.min(p);
-                    motion.hi = motion.hi.max(p);
-                    motion.finite &= p.is_finite();
+                    motion.far(p);
                 }
                 let mut next = lo;
                 for (v, (w, a)) in start.iter().zip(&after).enumerate() {
@@ -822,24 +792,19 @@ impl Stroke {
                         world_from_local.transform_point3(*a)
                     };
                     if bits(placed) != bits(*w) {
-                        motion.finite &= placed.is_finite() && w.is_finite();
-                        motion.drift = motion.drift.max((placed - *w).abs().max_element());
+                        motion.near(*w, placed);
                     }
                 }
-                let (count, bytes) = Delta::encode_piece(&before, &after);
+                let (count, bytes) = history::encode_piece(&before, &after);
                 ((k as u32, count, bytes), (beyond, motion))
             })
             .collect();
         let (pieces, rest): (Vec<_>, Vec<_>) = pieces.into_iter().unzip();
         let (beyond, motions): (Vec<_>, Vec<Motion>) = rest.into_iter().unzip();
-        let motion = motions.into_iter().fold(Motion::NONE, Motion::merge);
+        let motion = motions.into_iter().fold(Motion::default(), Motion::merge);
         // other world copies of the set move by their own transforms: refit them all
-        let copies = geometry.world_runs_all(s).len();
-        let refit = if motion.finite && copies == 1 {
-            Refit::Region {
-                region: (motion.lo, motion.hi),
-                drift: motion.drift,
-            }
+        let refit = if geometry.world_runs_all(s).len() == 1 {
+            motion.refit()
         } else {
             Refit::All
         };
@@ -912,7 +877,7 @@ impl Stroke {
     pub fn finish_all(self, geometry: &mut Geometry) -> Finished {
         let mut deltas = Vec::new();
         let mut runs = Vec::new();
-        let mut refit: Option<Refit> = None;
+        let mut refit = Refit::NOTHING;
         for &(s, instance) in &self.placements {
             let (delta, beyond, set_refit) = if self.pairings.iter().any(|(p, _)| *p == s) {
                 self.finish_paired(geometry, s, instance)
@@ -928,7 +893,7 @@ impl Stroke {
             if !delta.is_empty() {
                 deltas.push(delta);
             }
-            refit = Some(refit.map_or(set_refit, |r| r.merge(set_refit)));
+            refit = refit.merge(set_refit);
         }
         runs.sort_unstable_by_key(|r| r.start);
         let mut carried = self.carried.clone();
@@ -943,10 +908,7 @@ impl Stroke {
             },
             runs,
             carried,
-            refit: refit.unwrap_or(Refit::Region {
-                region: (Vec3::INFINITY, Vec3::NEG_INFINITY),
-                drift: 0.0,
-            }),
+            refit,
         }
     }
 }

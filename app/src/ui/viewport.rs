@@ -1478,16 +1478,7 @@ impl Viewport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::document::{Document, Format};
-
-    /// An octahedron as an OBJ: closed, every triangle cullable.
-    fn octahedron() -> Session {
-        let obj = "v 1 0 0\nv -1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nv 0 0 -1\n\
-                   f 1 3 5\nf 3 2 5\nf 2 4 5\nf 4 1 5\nf 3 1 6\nf 2 3 6\nf 4 2 6\nf 1 4 6\n";
-        let path = std::path::Path::new("octahedron.obj");
-        let doc = Document::from_bytes(path, Format::Obj, obj.into(), &mut |_| {});
-        Session::new(doc.expect("the OBJ parses"))
-    }
+    use crate::document::session::octahedron;
 
     /// The triangles of the last triangle upload queued.
     fn uploaded_triangles(v: &Viewport) -> Option<Vec<[u32; 3]>> {

@@ -24,6 +24,32 @@ fn shape(eps: f64, sharpness: f64, locality: f64) -> BrushShape {
     .unwrap()
 }
 
+/// A unit UV sphere of `n` rings of `n` vertices (no poles), two triangles per quad.
+fn uv_sphere(n: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let mut positions = Vec::new();
+    for i in 0..n {
+        let theta = std::f32::consts::PI * (i as f32 + 0.5) / n as f32;
+        for j in 0..n {
+            let phi = std::f32::consts::TAU * j as f32 / n as f32;
+            positions.push(Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            ));
+        }
+    }
+    let mut triangles = Vec::new();
+    for i in 0..n - 1 {
+        for j in 0..n {
+            let a = (i * n + j) as u32;
+            let b = (i * n + (j + 1) % n) as u32;
+            let (c, d) = (a + n as u32, b + n as u32);
+            triangles.extend([[a, c, b], [b, c, d]]);
+        }
+    }
+    (positions, triangles)
+}
+
 fn snapshot(g: &Geometry) -> (Vec<[u32; 3]>, Vec<[u32; 3]>) {
     let b = |v: &[Vec3]| v.iter().map(|p| p.to_array().map(f32::to_bits)).collect();
     (b(&g.world_positions), b(&g.world_normals))
@@ -330,27 +356,7 @@ fn a_grab_at_a_world_point_moves_the_instance_whose_surface_is_there() {
 #[test]
 fn a_finished_stroke_matches_the_f64_field_on_every_vertex() {
     let n = 96;
-    let mut positions = Vec::new();
-    for i in 0..n {
-        let theta = std::f32::consts::PI * (i as f32 + 0.5) / n as f32;
-        for j in 0..n {
-            let phi = std::f32::consts::TAU * j as f32 / n as f32;
-            positions.push(Vec3::new(
-                theta.sin() * phi.cos(),
-                theta.cos(),
-                theta.sin() * phi.sin(),
-            ));
-        }
-    }
-    let mut triangles = Vec::new();
-    for i in 0..n - 1 {
-        for j in 0..n {
-            let a = (i * n + j) as u32;
-            let b = (i * n + (j + 1) % n) as u32;
-            let (c, d) = (a + n as u32, b + n as u32);
-            triangles.extend([[a, c, b], [b, c, d]]);
-        }
-    }
+    let (positions, triangles) = uv_sphere(n);
     let count = triangles.len();
     let set = kelvin_sculpt::document::VertexSet::new(positions.clone(), triangles, None);
     let instance = kelvin_sculpt::document::Instance {
@@ -431,28 +437,7 @@ fn the_end_leaves_the_normals_of_the_final_positions_far_field_or_local() {
 /// set's frame; undo and redo of the stored step give both sides back exactly.
 #[test]
 fn the_end_in_pieces_equals_one_pass_over_the_whole_mesh() {
-    let n = 400;
-    let mut positions = Vec::new();
-    for i in 0..n {
-        let theta = std::f32::consts::PI * (i as f32 + 0.5) / n as f32;
-        for j in 0..n {
-            let phi = std::f32::consts::TAU * j as f32 / n as f32;
-            positions.push(Vec3::new(
-                theta.sin() * phi.cos(),
-                theta.cos(),
-                theta.sin() * phi.sin(),
-            ));
-        }
-    }
-    let mut triangles = Vec::new();
-    for i in 0..n - 1 {
-        for j in 0..n {
-            let a = (i * n + j) as u32;
-            let b = (i * n + (j + 1) % n) as u32;
-            let (c, d) = (a + n as u32, b + n as u32);
-            triangles.extend([[a, c, b], [b, c, d]]);
-        }
-    }
+    let (positions, triangles) = uv_sphere(400);
     let count = triangles.len();
     let world_from_local = glam::Mat4::from_scale_rotation_translation(
         Vec3::splat(2.5),
