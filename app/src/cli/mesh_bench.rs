@@ -195,6 +195,7 @@ pub fn run(
     let shape = BrushShape::new(eps, Material::default(), Falloff::default())?;
     let (mut updates, mut uploads, mut starts, mut frames, mut ends) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut end_waits, mut end_workers) = (Vec::new(), Vec::new());
     // the viewport's triangle order, seen from where the picks came from
     let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
     let eye = center + Vec3::new(1.0, 0.3, 0.0) * size * 2.0;
@@ -231,11 +232,21 @@ pub fn run(
             uploads.push(upload);
             frames.push(update + upload);
         }
-        ends.push(time_ms(|| {
-            let end = stroke.finish_all(g);
-            history.push(end.step);
-            bvh.follow(&g.world_positions, &g.world_triangles, end.refit);
-        }));
+        // the window's end: the sets handed to a worker, the exact field there, then the
+        // sets settled back on the UI thread with the refit and the history step
+        let mut ending = None;
+        let release = time_ms(|| ending = Some(stroke.release(g)));
+        let mut ended = None;
+        let worker = time_ms(|| ended = ending.map(|e| e.run()));
+        let settle = time_ms(|| {
+            if let Some(end) = ended.map(|e| e.settle(g)) {
+                history.push(end.step);
+                bvh.follow(&g.world_positions, &g.world_triangles, end.refit);
+            }
+        });
+        ends.push(release + worker + settle);
+        end_waits.push(release + settle);
+        end_workers.push(worker);
     }
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
     let mut variants: Vec<(&str, f64, f64, usize)> = Vec::new();
@@ -324,6 +335,8 @@ pub fn run(
         ("stroke start (layout+faces)", median(starts)),
         ("frame CPU (update+upload)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
+        ("stroke end, UI thread waits", median(end_waits)),
+        ("stroke end, on its worker", median(end_workers)),
         ("undo (+refit)", median(undos)),
         ("redo (+refit)", median(redos)),
         ("export", median(export)),

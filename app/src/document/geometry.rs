@@ -337,6 +337,44 @@ impl VertexSet {
         }
     }
 
+    /// Recomputes the normals that depend on `moved` vertices (sorted): all at once past
+    /// 1/[`DENSE_FRACTION`] of the set (see [`Geometry::update_set_normals`]), else a region's.
+    pub fn update_normals_after(&mut self, moved: &[u32]) -> Rewritten {
+        if moved.is_empty() {
+            Rewritten::Nothing
+        } else if moved.len() >= self.positions.len() / DENSE_FRACTION {
+            self.recompute_all_normals();
+            Rewritten::All
+        } else {
+            let region = self.normal_region(moved);
+            self.update_normals_in(&region);
+            Rewritten::Vertices(region.vertices)
+        }
+    }
+
+    /// Moves out everything a stroke's end needs (positions, normals, triangles, normal
+    /// groups), leaving the loaded positions and the mask, which the window still reads while
+    /// the end runs on another thread. [`Self::put_back`] undoes it. No array is copied.
+    pub(crate) fn take_out(&mut self) -> VertexSet {
+        VertexSet {
+            positions: std::mem::take(&mut self.positions),
+            original: Vec::new(),
+            normals: std::mem::take(&mut self.normals),
+            triangles: std::mem::take(&mut self.triangles),
+            mask: Vec::new(),
+            group_of: std::mem::take(&mut self.group_of),
+            group_members: std::mem::take(&mut self.group_members),
+            group_triangles: std::mem::take(&mut self.group_triangles),
+        }
+    }
+
+    /// Puts back what [`Self::take_out`] took (with its changes).
+    pub(crate) fn put_back(&mut self, mut taken: VertexSet) {
+        taken.original = std::mem::take(&mut self.original);
+        taken.mask = std::mem::take(&mut self.mask);
+        *self = taken;
+    }
+
     /// Recomputes the normals that depend on `moved` vertices; returns the vertices whose
     /// normal may have changed.
     pub fn update_normals(&mut self, moved: &[u32]) -> Vec<u32> {
@@ -344,6 +382,17 @@ impl VertexSet {
         self.update_normals_in(&region);
         region.vertices
     }
+}
+
+/// Which normals of a set a change rewrote (see [`VertexSet::update_normals_after`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rewritten {
+    /// None.
+    Nothing,
+    /// Every one.
+    All,
+    /// Those of these vertices.
+    Vertices(Vec<u32>),
 }
 
 /// The normal groups (and their vertices) that a set of moved vertices affects.
@@ -550,17 +599,29 @@ impl Geometry {
     /// mesh costs several times the parallel pass over it (measured at 1M vertices: 100 ms
     /// against ~15 ms), which gives the same bits.
     pub fn update_set_normals(&mut self, set: usize, moved: &[u32], gap: u32) -> Vec<Range<u32>> {
-        if moved.is_empty() {
-            return Vec::new();
+        let rewritten = self.sets[set].update_normals_after(moved);
+        self.refresh_rewritten(set, &rewritten, gap)
+    }
+
+    /// Refreshes the world copies of `set` where its normals were `rewritten` (their
+    /// positions with them); returns the world vertices rewritten, as sorted runs.
+    pub fn refresh_rewritten(
+        &mut self,
+        set: usize,
+        rewritten: &Rewritten,
+        gap: u32,
+    ) -> Vec<Range<u32>> {
+        match rewritten {
+            Rewritten::Nothing => Vec::new(),
+            Rewritten::All => {
+                self.refresh_set_at(set, None);
+                self.world_runs_all(set)
+            }
+            Rewritten::Vertices(vertices) => {
+                self.refresh_set(set, vertices);
+                self.world_runs(set, vertices, gap)
+            }
         }
-        if self.is_dense(set, moved.len()) {
-            return self.update_all_set_normals(set);
-        }
-        let vertex_set = &mut self.sets[set];
-        let region = vertex_set.normal_region(moved);
-        vertex_set.update_normals_in(&region);
-        self.refresh_set(set, &region.vertices);
-        self.world_runs(set, &region.vertices, gap)
     }
 
     /// Whether `moved` vertices of `set` are enough to recompute all its normals at once

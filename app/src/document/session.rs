@@ -7,10 +7,12 @@ use super::field::{Load, Tool};
 use super::history::{History, MaskDelta, Step};
 use super::mask;
 use super::refine::Reach;
-use super::stroke::{Finished, Stroke};
+use super::stroke::{Ended, Ending, Finished, Stroke};
 use super::symmetry::{self, PairingCache, Symmetry, WorldMirror};
 use glam::Vec3;
 use kelvinlets::{BrushShape, ParamError};
+use std::ops::Range;
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// A hit on the world mesh, with the instance it belongs to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,8 +29,9 @@ pub struct StrokeEnd {
     /// See [`Stroke::largest_move_fraction`].
     pub largest_move_fraction: Option<f32>,
     /// World vertices the exact end rewrote beyond the preview's runs (see
-    /// [`Stroke::finish`]), as sorted runs: what the viewport must upload again.
-    pub changed_runs: Vec<std::ops::Range<u32>>,
+    /// [`Stroke::finish`]), as sorted runs: what the viewport must upload again. Empty from
+    /// [`Session::release_stroke`], whose runs come from [`Session::take_settled_runs`].
+    pub changed_runs: Vec<Range<u32>>,
     /// The points the stroke carried (the pins), where it took them.
     pub carried: Vec<Vec3>,
     /// With symmetry: how many vertices found no mirror partner.
@@ -53,6 +56,50 @@ pub struct Session {
     pairings: PairingCache,
     /// The masks as they were when the mask stroke in progress began.
     mask_stroke: Option<Vec<Vec<f32>>>,
+    /// The exact end of a released stroke while it runs on a worker.
+    ending: Option<EndJob>,
+    /// World vertices that settled ends rewrote, not yet taken by the viewport.
+    settled_runs: Vec<Range<u32>>,
+}
+
+/// The exact end of a released stroke (see [`Session::release_stroke`]): its worker, then its
+/// result. Copies of a session made meanwhile (compare mode clones sessions) share it, and
+/// each settles it into its own geometry.
+#[derive(Debug, Clone)]
+struct EndJob(Arc<Mutex<EndState>>);
+
+#[derive(Debug)]
+enum EndState {
+    Running(std::thread::JoinHandle<Ended>),
+    Done(Ended),
+    Taken,
+}
+
+impl EndJob {
+    fn is_finished(&self) -> bool {
+        match &*self.0.lock().unwrap_or_else(PoisonError::into_inner) {
+            EndState::Running(worker) => worker.is_finished(),
+            EndState::Done(_) | EndState::Taken => true,
+        }
+    }
+
+    /// Waits for the result; a copy stays for the other holders, if any.
+    fn wait(self) -> Ended {
+        let mut state = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        let ended = match std::mem::replace(&mut *state, EndState::Taken) {
+            // the worker catches the field's panics and hands the sets back; one that still
+            // got out is a bug, raised here as it would have been without the worker
+            EndState::Running(worker) => worker
+                .join()
+                .unwrap_or_else(|p| std::panic::resume_unwind(p)),
+            EndState::Done(ended) => ended,
+            EndState::Taken => unreachable!("the last holder takes the result"),
+        };
+        if Arc::strong_count(&self.0) > 1 {
+            *state = EndState::Done(ended.clone());
+        }
+        ended
+    }
 }
 
 impl Session {
@@ -68,6 +115,8 @@ impl Session {
             saved_state: 0,
             pairings: PairingCache::default(),
             mask_stroke: None,
+            ending: None,
+            settled_runs: Vec::new(),
         }
     }
 
@@ -323,42 +372,131 @@ impl Session {
     }
 
     /// The world vertices the stroke in progress rewrites (see [`Stroke::world_runs`]).
-    pub fn stroke_runs(&self) -> Option<&[std::ops::Range<u32>]> {
+    pub fn stroke_runs(&self) -> Option<&[Range<u32>]> {
         self.stroke.as_ref().map(Stroke::world_runs)
     }
 
     /// The world vertices the stroke in progress can fold (see [`Stroke::fold_runs`]).
-    pub fn stroke_fold_runs(&self) -> Option<&[std::ops::Range<u32>]> {
+    pub fn stroke_fold_runs(&self) -> Option<&[Range<u32>]> {
         self.stroke.as_ref().map(Stroke::fold_runs)
     }
 
-    /// Whether a stroke is in progress.
+    /// Whether a stroke is in progress, or its exact end (see [`Self::release_stroke`]).
     pub fn is_stroking(&self) -> bool {
-        self.stroke.is_some()
+        self.stroke.is_some() || self.ending.is_some()
+    }
+
+    /// Whether a released stroke's exact end is still to be settled.
+    pub fn is_ending(&self) -> bool {
+        self.ending.is_some()
     }
 
     /// Ends the stroke in progress: evaluates it exactly on every vertex, refits the BVH and
-    /// records one undo step. `None` when no stroke was in progress.
+    /// records one undo step, on this thread; settles a released stroke's end first. `None`
+    /// when no stroke was in progress.
     pub fn end_stroke(&mut self) -> Option<StrokeEnd> {
+        self.settle_end();
         let stroke = self.stroke.take()?;
-        let largest_move_fraction = stroke.largest_move_fraction();
-        let unpaired = stroke.unpaired();
+        let mut end = Self::end_of(&stroke);
+        let ended = stroke.release(&mut self.document.geometry).run();
+        self.apply_end(ended);
+        end.changed_runs = self.take_settled_runs();
+        Some(end)
+    }
+
+    /// Ends the stroke in progress and leaves its exact end (the field on every vertex, the
+    /// normals, the undo step: at 10M vertices a few hundred milliseconds) to a worker thread,
+    /// so that the window does not wait for it; the mesh meanwhile shows the stroke's last
+    /// preview, which differs only by the far field the preview cut. The worker's result is
+    /// settled by [`Self::poll_end`], or by whatever needs the mesh next (a stroke, undo,
+    /// a save: every method that reads or writes the vertex sets settles it first); until
+    /// then the vertex sets hold only their loaded positions and masks, and the world copies
+    /// (drawn, picked) the preview. `None` when no stroke was in progress.
+    pub fn release_stroke(&mut self) -> Option<StrokeEnd> {
+        self.settle_end();
+        let stroke = self.stroke.take()?;
+        let end = Self::end_of(&stroke);
+        let slot = Arc::new(Mutex::new(Some(
+            stroke.release(&mut self.document.geometry),
+        )));
+        let held = Arc::clone(&slot);
+        let spawned = std::thread::Builder::new()
+            .name("kelvin-stroke-end".into())
+            .spawn(move || {
+                // the slot is empty only if this thread never started (see below)
+                let ending = held.lock().unwrap_or_else(PoisonError::into_inner).take();
+                ending.map(Ending::run).unwrap_or_default()
+            });
+        match spawned {
+            Ok(worker) => {
+                self.ending = Some(EndJob(Arc::new(Mutex::new(EndState::Running(worker)))));
+            }
+            Err(_) => {
+                // no thread (and the sets not lost with it): the end runs here
+                let ending = slot.lock().unwrap_or_else(PoisonError::into_inner).take();
+                if let Some(ending) = ending {
+                    self.apply_end(ending.run());
+                }
+            }
+        }
+        Some(end)
+    }
+
+    /// What a stroke's end reports before its exact evaluation.
+    fn end_of(stroke: &Stroke) -> StrokeEnd {
+        StrokeEnd {
+            largest_move_fraction: stroke.largest_move_fraction(),
+            changed_runs: Vec::new(),
+            carried: stroke.carried_at_end(),
+            unpaired: stroke.unpaired(),
+        }
+    }
+
+    /// Settles a released stroke's end if its worker has finished; true when it did. The
+    /// window calls this every frame while [`Self::is_ending`].
+    pub fn poll_end(&mut self) -> bool {
+        if self.ending.as_ref().is_some_and(EndJob::is_finished) {
+            self.settle_end();
+            return true;
+        }
+        false
+    }
+
+    /// World vertices rewritten by the ends settled since the last call (sorted runs): what
+    /// the viewport must upload again.
+    pub fn take_settled_runs(&mut self) -> Vec<Range<u32>> {
+        let mut runs = std::mem::take(&mut self.settled_runs);
+        runs.sort_unstable_by_key(|r| r.start);
+        runs
+    }
+
+    /// Waits for a released stroke's end and settles it (nothing when there is none).
+    fn settle_end(&mut self) {
+        if let Some(job) = self.ending.take() {
+            self.apply_end(job.wait());
+        }
+    }
+
+    /// Puts an end's sets back, refits the BVH and records the undo step.
+    fn apply_end(&mut self, ended: Ended) {
         let Finished {
-            step,
-            runs: changed_runs,
-            carried,
-            refit,
-        } = stroke.finish_all(&mut self.document.geometry);
+            step, runs, refit, ..
+        } = ended.settle(&mut self.document.geometry);
         let g = &self.document.geometry;
         self.bvh
             .follow(&g.world_positions, &g.world_triangles, refit);
         self.history.push(step);
-        Some(StrokeEnd {
-            largest_move_fraction,
-            changed_runs,
-            carried,
-            unpaired,
-        })
+        self.settled_runs.extend(runs);
+    }
+
+    /// Whether there is a step to undo (a released stroke's end will be one).
+    pub fn can_undo(&self) -> bool {
+        self.history.undo_len() > 0 || self.ending.is_some()
+    }
+
+    /// Whether there is a step to redo (a released stroke's end will clear them).
+    pub fn can_redo(&self) -> bool {
+        self.history.redo_len() > 0 && self.ending.is_none()
     }
 
     /// Undoes the last stroke; false when there is nothing to undo.
@@ -460,11 +598,12 @@ impl Session {
 
     /// Whether there are edits since the last save (or the load).
     pub fn is_modified(&self) -> bool {
-        self.stroke.is_some() || self.history.state_id() != self.saved_state
+        self.is_stroking() || self.history.state_id() != self.saved_state
     }
 
     /// Marks the current state as saved.
     pub fn mark_saved(&mut self) {
+        self.settle_end();
         self.saved_state = self.history.state_id();
     }
 

@@ -217,7 +217,7 @@ impl SculptApp {
         Self {
             session: None,
             settings,
-            viewport: Viewport::default(),
+            viewport: Viewport::with_ends_on_a_worker(),
             loading: None,
             dialog: None,
             browse: None,
@@ -766,6 +766,20 @@ impl SculptApp {
         }
     }
 
+    /// Settles a released stroke's exact end once its worker is done (see
+    /// [`Session::release_stroke`]) and queues what it rewrote for upload; until then the
+    /// window keeps drawing, and looks again shortly.
+    fn settle_stroke_end(&mut self, ctx: &egui::Context) {
+        let Some(session) = &mut self.session else {
+            return;
+        };
+        session.poll_end();
+        self.viewport.runs_changed(session.take_settled_runs());
+        if session.is_ending() {
+            ctx.request_repaint_after(std::time::Duration::from_millis(15));
+        }
+    }
+
     /// Applies this frame's grab on another thread, overlapping the frame's drawing.
     fn start_drag(&mut self) {
         let Some(displacement) = self.viewport.take_deferred_drag() else {
@@ -1006,9 +1020,10 @@ impl SculptApp {
             {
                 self.export_as(false);
             }
-            let (can_undo, can_redo) = self.session.as_ref().map_or((false, false), |s| {
-                (s.history.undo_len() > 0, s.history.redo_len() > 0)
-            });
+            let (can_undo, can_redo) = self
+                .session
+                .as_ref()
+                .map_or((false, false), |s| (s.can_undo(), s.can_redo()));
             if ui
                 .add_enabled(can_undo, egui::Button::new("Undo"))
                 .on_hover_text("Ctrl+Z")
@@ -1067,6 +1082,7 @@ impl eframe::App for SculptApp {
         let ctx = ui.ctx().clone();
         let render_state = frame.wgpu_render_state().cloned();
         self.settle_drag();
+        self.settle_stroke_end(&ctx);
         if let (Some(rs), Some(s)) = (frame.wgpu_render_state(), &self.session) {
             self.viewport.render_early(rs, s);
         }

@@ -231,6 +231,9 @@ pub struct Viewport {
     /// Record each brush stroke's input in world space (see [`StrokeInput`]).
     pub record_strokes: bool,
     recorded: Vec<StrokeInput>,
+    /// Leave a stroke's exact end to a worker ([`Session::release_stroke`]; the owner polls
+    /// it and hands the runs to [`Self::runs_changed`]) instead of ending it on this thread.
+    pub end_on_worker: bool,
 }
 
 /// A brush stroke's input in world space, for views that repeat it with their own brushes
@@ -326,6 +329,7 @@ impl Default for Viewport {
             shared_heat_scale: None,
             ghost_hover: None,
             record_strokes: false,
+            end_on_worker: false,
             recorded: Vec::new(),
         }
     }
@@ -524,6 +528,14 @@ impl Viewport {
         std::mem::take(&mut self.recorded)
     }
 
+    /// A view whose strokes end on a worker (see [`Self::end_on_worker`]).
+    pub fn with_ends_on_a_worker() -> Self {
+        Self {
+            end_on_worker: true,
+            ..Self::default()
+        }
+    }
+
     /// Another view's stroke was begun on `session` here: lay the triangles out for it, as
     /// a stroke begun in this view does.
     pub fn stroke_begun(&mut self, session: &Session) {
@@ -534,8 +546,14 @@ impl Viewport {
     /// A stroke ended on this view's session (`end`, from [`Session::end_stroke`]): upload
     /// what its exact evaluation changed.
     pub fn stroke_ended(&mut self, end: &StrokeEnd) {
-        if !end.changed_runs.is_empty() {
-            self.pending.add(Pending::Runs(end.changed_runs.clone()));
+        self.runs_changed(end.changed_runs.clone());
+    }
+
+    /// The session rewrote these world vertices (sorted runs; a settled stroke end's, see
+    /// [`Session::take_settled_runs`]): upload them.
+    pub fn runs_changed(&mut self, runs: Vec<Range<u32>>) {
+        if !runs.is_empty() {
+            self.pending.add(Pending::Runs(runs));
         }
     }
 
@@ -1153,7 +1171,13 @@ impl Viewport {
                 if let Some(d) = self.deferred_drag.take() {
                     self.apply_drag(session, d);
                 }
-                if let Some(end) = session.end_stroke() {
+                let end = if self.end_on_worker {
+                    // its runs come through `runs_changed`
+                    session.release_stroke()
+                } else {
+                    session.end_stroke()
+                };
+                if let Some(end) = end {
                     if !end.changed_runs.is_empty() {
                         self.pending.add(Pending::Runs(end.changed_runs.clone()));
                     }

@@ -551,3 +551,187 @@ fn picks_after_strokes_undo_and_redo_equal_the_brute_force() {
         round += 1;
     }
 }
+
+/// A sphere of `n` × `n` vertices placed by a scale and a translation (so the end maps between
+/// the set's frame and the world), as a document.
+fn placed_sphere(n: usize) -> Document {
+    let (positions, triangles) = uv_sphere(n);
+    let count = triangles.len();
+    let world_from_local = glam::Mat4::from_scale_rotation_translation(
+        Vec3::splat(2.5),
+        glam::Quat::IDENTITY,
+        Vec3::new(0.5, -1.0, 3.0),
+    );
+    let set = kelvin_sculpt::document::VertexSet::new(positions, triangles, None);
+    let instance = kelvin_sculpt::document::Instance {
+        set: 0,
+        world_from_local,
+        local_from_world: world_from_local.inverse(),
+        triangles: 0..count,
+        world_offset: 0,
+        label: "sphere".into(),
+    };
+    let mut doc = spot();
+    doc.geometry = Geometry::new(vec![set], vec![instance]);
+    doc
+}
+
+/// Everything a settled end leaves behind, as bits: the set's positions and normals, the world
+/// copies, and how many steps there are to undo.
+fn settled_state(s: &kelvin_sculpt::document::session::Session) -> (Vec<[u32; 3]>, usize) {
+    let g = &s.document.geometry;
+    let set = &g.sets[0];
+    let bits = set
+        .positions
+        .iter()
+        .chain(&set.normals)
+        .chain(&g.world_positions)
+        .chain(&g.world_normals)
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect();
+    (bits, s.history.undo_len())
+}
+
+/// Polls a released end until it settles (a worker that never finishes fails the test after a
+/// minute instead of hanging it).
+fn settle(s: &mut kelvin_sculpt::document::session::Session) {
+    let start = std::time::Instant::now();
+    while !s.poll_end() {
+        assert!(start.elapsed().as_secs() < 60, "the end never settled");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+}
+
+/// A released stroke's exact end runs on a worker while the session stays usable, and settles
+/// to the bits of an end on the calling thread: positions, normals, world copies, the undo
+/// step (undo gives the same state back in both), the pins and the picks. Meanwhile what the
+/// window reads holds: the world copies show the last preview, the loaded positions and the
+/// mask are there, the session counts as modified and as having a step to undo.
+#[test]
+fn a_released_stroke_settles_to_the_bits_of_an_end_in_place() {
+    use kelvin_sculpt::document::session::Session;
+    let mut doc = placed_sphere(160);
+    doc.geometry.sets[0].mask = (0..doc.geometry.sets[0].positions.len())
+        .map(|v| if v % 3 == 0 { 0.5 } else { 0.0 })
+        .collect();
+    let mut in_place = Session::new(doc);
+    let loaded = settled_state(&in_place);
+    let center = in_place.document.geometry.world_positions[9_000];
+    let tool = {
+        // a Laplacian: its preview is cut within the mesh, and its far field still moves
+        // most vertices beyond the cut by a few ulps
+        let mut t = kelvin_sculpt::document::field::Tool::grab(shape(0.08, 0.0, 1.0));
+        t.integrator = kelvin_sculpt::document::field::Integrator::Linear;
+        t
+    };
+    in_place
+        .begin_tool_stroke(center, Some(0), tool, &[center + Vec3::X * 0.3])
+        .unwrap();
+    in_place.drag(Vec3::new(0.05, 0.2, -0.1)).unwrap();
+    in_place.drag(Vec3::new(0.1, 0.3, -0.1)).unwrap();
+    let mut released = in_place.clone();
+    let preview: Vec<Vec3> = released.document.geometry.world_positions.clone();
+    let original = released.document.geometry.sets[0].original.clone();
+    let mask = released.document.geometry.sets[0].mask.clone();
+    let end_in_place = in_place.end_stroke().unwrap();
+    let end_released = released.release_stroke().unwrap();
+    assert!(released.is_ending() && released.is_stroking() && released.is_modified());
+    assert!(released.can_undo() && !released.can_redo());
+    let g = &released.document.geometry;
+    assert_eq!(g.world_positions, preview, "the window draws the preview");
+    assert_eq!(g.sets[0].original, original);
+    assert_eq!(g.sets[0].mask, mask);
+    assert!(
+        released
+            .pick(
+                center * 3.0 - Vec3::new(1.0, -2.0, 6.0),
+                Vec3::new(0.5, -1.0, 3.0) - center
+            )
+            .is_some()
+    );
+    assert_eq!(end_released.carried, end_in_place.carried);
+    assert_eq!(
+        end_released.largest_move_fraction,
+        end_in_place.largest_move_fraction
+    );
+    assert!(end_released.changed_runs.is_empty());
+    settle(&mut released);
+    assert!(!released.is_ending() && !released.is_stroking());
+    let (state, steps) = settled_state(&in_place);
+    assert_eq!(settled_state(&released), (state.clone(), steps));
+    assert_ne!(state, loaded.0, "the stroke moved the mesh");
+    // the far field moved vertices beyond the preview's, and the runs say which
+    let runs = released.take_settled_runs();
+    assert_eq!(runs, end_in_place.changed_runs);
+    let covered: u32 = runs.iter().map(|r| r.end - r.start).sum();
+    assert!(covered > preview.len() as u32 / 2, "{covered}");
+    assert!(released.take_settled_runs().is_empty(), "taken once");
+    for k in 0..50 {
+        let a = k as f32 * 0.41;
+        let origin = Vec3::new(0.5, -1.0, 3.0) + Vec3::new(a.cos(), 0.3 * a.sin(), a.sin()) * 6.0;
+        let aim = Vec3::new(0.5, -1.0, 3.0) - origin;
+        assert_eq!(
+            released.pick(origin, aim),
+            in_place.pick(origin, aim),
+            "ray {k}"
+        );
+    }
+    assert!(released.undo() && in_place.undo());
+    assert_eq!(settled_state(&released), settled_state(&in_place));
+    assert_eq!(settled_state(&released), loaded);
+}
+
+/// Whatever needs the mesh settles a released end first, so nothing ever sees the sets while
+/// the worker has them: an undo right after the release undoes that stroke; a copy made
+/// meanwhile (compare mode) settles it too, to the same bits; `end_stroke` (what a save calls
+/// first) settles it; a new stroke keeps it as its own step.
+#[test]
+fn whatever_needs_the_mesh_settles_a_released_end_first() {
+    use kelvin_sculpt::document::session::Session;
+    let stroke = |s: &mut Session, d: Vec3| {
+        // a ray at vertex 4,000 from outside the sphere, towards its centre
+        let middle = Vec3::new(0.5, -1.0, 3.0);
+        let origin = middle + (s.document.geometry.world_positions[4_000] - middle) * 3.0;
+        let pick = s.pick(origin, middle - origin).unwrap();
+        s.begin_stroke(pick, shape(0.1, 0.5, 0.0)).unwrap();
+        s.drag(d).unwrap();
+    };
+    let mut reference = Session::new(placed_sphere(100));
+    let loaded = settled_state(&reference);
+    stroke(&mut reference, Vec3::new(0.0, 0.2, 0.1));
+    reference.end_stroke();
+    let after_one = settled_state(&reference);
+
+    // undo at once
+    let mut s = Session::new(placed_sphere(100));
+    stroke(&mut s, Vec3::new(0.0, 0.2, 0.1));
+    s.release_stroke();
+    assert!(s.undo());
+    assert_eq!(settled_state(&s).0, loaded.0);
+    assert!(s.redo());
+    assert_eq!(settled_state(&s), after_one);
+
+    // a copy while the worker runs: both settle, to the same bits
+    let mut s = Session::new(placed_sphere(100));
+    stroke(&mut s, Vec3::new(0.0, 0.2, 0.1));
+    s.release_stroke();
+    let mut copy = s.clone();
+    assert!(copy.is_ending());
+    assert!(copy.end_stroke().is_none(), "no stroke left, only its end");
+    assert!(!copy.is_ending());
+    assert_eq!(settled_state(&copy), after_one);
+    settle(&mut s);
+    assert_eq!(settled_state(&s), after_one);
+
+    // a new stroke after the release: two steps, the first exactly as ended in place
+    let mut s = Session::new(placed_sphere(100));
+    stroke(&mut s, Vec3::new(0.0, 0.2, 0.1));
+    s.release_stroke();
+    stroke(&mut s, Vec3::new(0.1, 0.0, 0.0));
+    assert!(!s.is_ending(), "the first end is settled");
+    s.release_stroke();
+    settle(&mut s);
+    assert_eq!(s.history.undo_len(), 2);
+    assert!(s.undo());
+    assert_eq!(settled_state(&s), after_one);
+}

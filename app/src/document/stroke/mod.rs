@@ -11,10 +11,12 @@
 //! A set used by several instances is deformed through one of them (the picked one, else the
 //! one whose surface is nearest the brush) and the others follow as linked duplicates.
 
-use super::bvh::{Motion, Refit};
+mod end;
+
+pub use end::{Ended, Ending, Finished};
+
 use super::field::{self, Integrator, Load, Placed, Segment, Tool};
-use super::geometry::{Geometry, NormalRegion, bits};
-use super::history::{self, Delta, PIECE, Step};
+use super::geometry::{Geometry, NormalRegion};
 use super::mask;
 use super::symmetry::{self, Pairing, PairingCache, WorldMirror};
 use glam::{Mat3, Mat4, Vec3};
@@ -229,19 +231,6 @@ fn take_share(from: &[Vec3], to: &mut [Vec3], weights: &[f32]) {
                 *t = *f + (*t - *f) * w;
             }
         });
-}
-
-/// What [`Stroke::finish_all`] did.
-#[derive(Debug, Clone)]
-pub struct Finished {
-    /// The undo step: the vertices that moved, before and after.
-    pub step: Step,
-    /// The world vertices the end rewrote beyond the preview's, as sorted runs.
-    pub runs: Vec<Range<u32>>,
-    /// The carried points (the pins) where the stroke took them.
-    pub carried: Vec<Vec3>,
-    /// How the picking tree must follow: see [`Refit`].
-    pub refit: Refit,
 }
 
 impl Stroke {
@@ -703,212 +692,6 @@ impl Stroke {
                 }
                 Ok(())
             }
-        }
-    }
-
-    /// Finishes the stroke: see [`Self::finish_all`]; returns the undo step and the runs.
-    pub fn finish(self, geometry: &mut Geometry) -> (Step, Vec<Range<u32>>) {
-        let f = self.finish_all(geometry);
-        (f.step, f.runs)
-    }
-
-    /// The end of a set whose vertices move independently (no mirror pairing): one pass over
-    /// pieces of [`PIECE`] vertices, each evaluated, written and diffed while it is in cache
-    /// (at 10M vertices the whole-array copies this replaces cost more than the field). Returns
-    /// the step's delta and, per piece, the vertices it rewrote beyond the preview's.
-    fn finish_pointwise(
-        &self,
-        geometry: &mut Geometry,
-        s: usize,
-        instance: usize,
-    ) -> (Delta, Vec<Vec<u32>>, Refit) {
-        let inst = &geometry.instances[instance];
-        let off = inst.world_offset as usize;
-        let local_from_world = inst.local_from_world;
-        let world_from_local = inst.world_from_local;
-        let identity = local_from_world == Mat4::IDENTITY;
-        let preview = self.sets.iter().find(|p| p.set == s);
-        let (listed, start_world, start_local) = preview.map_or((&[][..], &[][..], &[][..]), |p| {
-            (&p.indices[..], &p.start_world[..], &p.start_local[..])
-        });
-        let weights = self.weights[s].as_deref().map(Vec::as_slice);
-        let n = geometry.sets[s].positions.len();
-        let world = &geometry.world_positions[off..off + n];
-        let pieces: Vec<_> = geometry.sets[s]
-            .positions
-            .par_chunks_mut(PIECE)
-            .enumerate()
-            .map(|(k, current)| {
-                let first = k * PIECE;
-                let end = first + current.len();
-                // the stroke-start pose of this piece, in world space and in the set's frame
-                let mut start = world[first..end].to_vec();
-                let mut before = current.to_vec();
-                let lo = listed.partition_point(|&v| (v as usize) < first);
-                let hi = listed.partition_point(|&v| (v as usize) < end);
-                for j in lo..hi {
-                    let v = listed[j] as usize - first;
-                    start[v] = start_world[j];
-                    before[v] = start_local[j];
-                }
-                let mut after = before.clone();
-                let mut moved = start.clone();
-                let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
-                if self.carry(&mut moved, share).is_ok() {
-                    for ((a, m), w) in after.iter_mut().zip(&moved).zip(&start) {
-                        // a vertex the field leaves where it was keeps its exact local
-                        // position (local → world → local need not round-trip)
-                        if bits(*m) != bits(*w) {
-                            *a = if identity {
-                                *m
-                            } else {
-                                local_from_world.transform_point3(*m)
-                            };
-                        }
-                    }
-                }
-                let mut beyond = Vec::new();
-                for (v, (cur, new)) in current.iter_mut().zip(&after).enumerate() {
-                    if bits(*cur) != bits(*new) {
-                        *cur = *new;
-                        beyond.push((first + v) as u32);
-                    }
-                }
-                // the preview's start box, and how far the others moved in the world (as
-                // the world copy will have them: the same transform as the refresh)
-                let mut motion = Motion::default();
-                for &p in &start_world[lo..hi] {
-                    motion.far(p);
-                }
-                let mut next = lo;
-                for (v, (w, a)) in start.iter().zip(&after).enumerate() {
-                    if next < hi && listed[next] as usize == first + v {
-                        next += 1;
-                        continue;
-                    }
-                    let placed = if identity {
-                        *a
-                    } else {
-                        world_from_local.transform_point3(*a)
-                    };
-                    if bits(placed) != bits(*w) {
-                        motion.near(*w, placed);
-                    }
-                }
-                let (count, bytes) = history::encode_piece(&before, &after);
-                ((k as u32, count, bytes), (beyond, motion))
-            })
-            .collect();
-        let (pieces, rest): (Vec<_>, Vec<_>) = pieces.into_iter().unzip();
-        let (beyond, motions): (Vec<_>, Vec<Motion>) = rest.into_iter().unzip();
-        let motion = motions.into_iter().fold(Motion::default(), Motion::merge);
-        // other world copies of the set move by their own transforms: refit them all
-        let refit = if geometry.world_runs_all(s).len() == 1 {
-            motion.refit()
-        } else {
-            Refit::All
-        };
-        (Delta::from_pieces(s, pieces), beyond, refit)
-    }
-
-    /// The end of a set kept exactly symmetric: its mirror partners are enforced across the
-    /// whole set, so it is evaluated whole.
-    fn finish_paired(
-        &self,
-        geometry: &mut Geometry,
-        s: usize,
-        instance: usize,
-    ) -> (Delta, Vec<Vec<u32>>, Refit) {
-        let preview = self.sets.iter().find(|p| p.set == s);
-        let n = geometry.sets[s].positions.len();
-        let inst = &geometry.instances[instance];
-        let off = inst.world_offset as usize;
-        let local_from_world = inst.local_from_world;
-        // the stroke-start pose, in world space and in the set's frame
-        let mut start_world = geometry.world_positions[off..off + n].to_vec();
-        let mut before = geometry.sets[s].positions.clone();
-        if let Some(p) = preview {
-            for (k, &v) in p.indices.iter().enumerate() {
-                start_world[v as usize] = p.start_world[k];
-                before[v as usize] = p.start_local[k];
-            }
-        }
-        let mut after = before.clone();
-        let mut moved = start_world.clone();
-        let weights = self.weights[s].as_deref().map(Vec::as_slice);
-        if self.carry(&mut moved, weights).is_ok() {
-            let identity = local_from_world == Mat4::IDENTITY;
-            after
-                .par_iter_mut()
-                .zip(moved.par_iter().zip(&start_world))
-                .for_each(|(a, (m, w))| {
-                    if bits(*m) != bits(*w) {
-                        *a = if identity {
-                            *m
-                        } else {
-                            local_from_world.transform_point3(*m)
-                        };
-                    }
-                });
-            if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
-                pairing.enforce(&before, &mut after, weights);
-            }
-        }
-        let mut beyond = Vec::new();
-        for (v, (cur, new)) in geometry.sets[s]
-            .positions
-            .iter_mut()
-            .zip(&after)
-            .enumerate()
-        {
-            if bits(*cur) != bits(*new) {
-                *cur = *new;
-                beyond.push(v as u32);
-            }
-        }
-        (Delta::between(s, &before, &after), vec![beyond], Refit::All)
-    }
-
-    /// Finishes the stroke: evaluates the field on every vertex of every set, with no cut
-    /// (the preview's [`CULL_TOLERANCE`] is for interactive frames, not for the state that
-    /// history and export keep), and returns the undo step (the vertices that moved, before
-    /// and after), the world vertices this rewrote beyond the preview's, as sorted runs, for
-    /// the viewport to upload, and the carried points moved.
-    pub fn finish_all(self, geometry: &mut Geometry) -> Finished {
-        let mut deltas = Vec::new();
-        let mut runs = Vec::new();
-        let mut refit = Refit::NOTHING;
-        for &(s, instance) in &self.placements {
-            let (delta, beyond, set_refit) = if self.pairings.iter().any(|(p, _)| *p == s) {
-                self.finish_paired(geometry, s, instance)
-            } else {
-                self.finish_pointwise(geometry, s, instance)
-            };
-            let moved: usize = beyond.iter().map(Vec::len).sum();
-            runs.extend(if geometry.is_dense(s, moved) {
-                geometry.update_all_set_normals(s)
-            } else {
-                geometry.update_set_normals(s, &beyond.concat(), RUN_GAP)
-            });
-            if !delta.is_empty() {
-                deltas.push(delta);
-            }
-            refit = refit.merge(set_refit);
-        }
-        runs.sort_unstable_by_key(|r| r.start);
-        let mut carried = self.carried.clone();
-        if self.carry(&mut carried, None).is_err() {
-            carried.clone_from(&self.carried);
-        }
-        Finished {
-            step: Step {
-                deltas,
-                masks: Vec::new(),
-                topology: None,
-            },
-            runs,
-            carried,
-            refit,
         }
     }
 }

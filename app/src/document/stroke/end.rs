@@ -1,0 +1,355 @@
+//! The exact end of a stroke (see [`Stroke::finish_all`]), in three stages, so that its
+//! O(mesh) part can run on another thread while the window goes on drawing the preview:
+//!
+//! 1. [`Stroke::release`] moves the vertex sets the stroke may move out of the geometry (no
+//!    array is copied; the loaded positions and the masks stay, as do the world copies that
+//!    the window draws and picks on);
+//! 2. [`Ending::run`] evaluates the field on every vertex with no cut, diffs, encodes the undo
+//!    delta and recomputes the normals: the part that grows with the mesh (at 10M vertices
+//!    a few hundred milliseconds of memory traffic, since a Kelvinlet's far field moves every
+//!    vertex by a few ulps);
+//! 3. [`Ended::settle`] puts the sets back and refreshes their world copies.
+//!
+//! The result is the same to the bit whichever thread runs stage 2.
+
+use super::{RUN_GAP, Stroke};
+use crate::document::bvh::{Motion, Refit};
+use crate::document::geometry::{Geometry, Rewritten, VertexSet, bits};
+use crate::document::history::{self, Delta, PIECE, Step};
+use glam::{Mat4, Vec3};
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// What [`Stroke::finish_all`] did.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    /// The undo step: the vertices that moved, before and after.
+    pub step: Step,
+    /// The world vertices the end rewrote beyond the preview's, as sorted runs.
+    pub runs: Vec<Range<u32>>,
+    /// The carried points (the pins) where the stroke took them.
+    pub carried: Vec<Vec3>,
+    /// How the picking tree must follow: see [`Refit`].
+    pub refit: Refit,
+}
+
+/// How a set is placed in the world by the instance a stroke moves it through.
+#[derive(Debug, Clone, Copy)]
+struct Placement {
+    world_from_local: Mat4,
+    local_from_world: Mat4,
+    /// Whether the set has one world copy (instances sharing it included): only then does the
+    /// end's measured motion bound every moved world vertex.
+    one_copy: bool,
+}
+
+impl Placement {
+    fn identity(&self) -> bool {
+        self.local_from_world == Mat4::IDENTITY
+    }
+
+    /// A local position placed in the world exactly as the world copy holds it (the same
+    /// operations as [`Geometry::refresh_instance`]).
+    fn world(&self, p: Vec3) -> Vec3 {
+        if self.identity() {
+            p
+        } else {
+            self.world_from_local.transform_point3(p)
+        }
+    }
+}
+
+/// A set taken out of the geometry for the end.
+#[derive(Debug, Clone)]
+struct Taken {
+    set: usize,
+    placement: Placement,
+    vertices: VertexSet,
+}
+
+/// Stage 2's input: the stroke and the sets it may move (see the module docs). `Send`, so it
+/// can run on any thread; the geometry it came from must get [`Ended::settle`] before anything
+/// else reads or writes those sets.
+#[derive(Debug)]
+pub struct Ending {
+    stroke: Stroke,
+    sets: Vec<Taken>,
+}
+
+/// A set after stage 2.
+#[derive(Debug, Clone)]
+struct Done {
+    taken: Taken,
+    delta: Option<Delta>,
+    rewritten: Rewritten,
+    refit: Refit,
+}
+
+/// Stage 2's result, to [`Ended::settle`] into the geometry the sets came from.
+#[derive(Debug, Clone, Default)]
+pub struct Ended {
+    sets: Vec<Done>,
+    carried: Vec<Vec3>,
+}
+
+impl Stroke {
+    /// Finishes the stroke: see [`Self::finish_all`]; returns the undo step and the runs.
+    pub fn finish(self, geometry: &mut Geometry) -> (Step, Vec<Range<u32>>) {
+        let f = self.finish_all(geometry);
+        (f.step, f.runs)
+    }
+
+    /// Finishes the stroke: evaluates the field on every vertex of every set, with no cut
+    /// (the preview's [`super::CULL_TOLERANCE`] is for interactive frames, not for the state
+    /// that history and export keep), and returns the undo step (the vertices that moved,
+    /// before and after), the world vertices this rewrote beyond the preview's, as sorted
+    /// runs, for the viewport to upload, and the carried points moved. The three stages of
+    /// the module docs, on this thread.
+    pub fn finish_all(self, geometry: &mut Geometry) -> Finished {
+        self.release(geometry).run().settle(geometry)
+    }
+
+    /// The carried points (the pins) where the stroke takes them; where they were if the
+    /// field cannot be evaluated.
+    pub fn carried_at_end(&self) -> Vec<Vec3> {
+        let mut carried = self.carried.clone();
+        if self.carry(&mut carried, None).is_err() {
+            carried.clone_from(&self.carried);
+        }
+        carried
+    }
+
+    /// Stage 1: moves the sets the stroke may move out of `geometry` (see the module docs).
+    pub fn release(self, geometry: &mut Geometry) -> Ending {
+        let sets = self
+            .placements
+            .iter()
+            .map(|&(s, instance)| {
+                let inst = &geometry.instances[instance];
+                let placement = Placement {
+                    world_from_local: inst.world_from_local,
+                    local_from_world: inst.local_from_world,
+                    one_copy: geometry.world_runs_all(s).len() == 1,
+                };
+                Taken {
+                    set: s,
+                    placement,
+                    vertices: geometry.sets[s].take_out(),
+                }
+            })
+            .collect();
+        Ending { stroke: self, sets }
+    }
+
+    /// The end of a set whose vertices move independently (no mirror pairing): one pass over
+    /// pieces of [`PIECE`] vertices, each evaluated, written and diffed while it is in cache
+    /// (at 10M vertices the whole-array copies this replaces cost more than the field). Returns
+    /// the step's delta and, per piece, the vertices it rewrote beyond the preview's.
+    fn finish_pointwise(&self, taken: &mut Taken) -> (Delta, Vec<Vec<u32>>, Refit) {
+        let s = taken.set;
+        let placement = taken.placement;
+        let preview = self.sets.iter().find(|p| p.set == s);
+        let (listed, start_world, start_local) = preview.map_or((&[][..], &[][..], &[][..]), |p| {
+            (&p.indices[..], &p.start_world[..], &p.start_local[..])
+        });
+        let weights = self.weights[s].as_deref().map(Vec::as_slice);
+        let pieces: Vec<_> = taken
+            .vertices
+            .positions
+            .par_chunks_mut(PIECE)
+            .enumerate()
+            .map(|(k, current)| {
+                let first = k * PIECE;
+                let end = first + current.len();
+                // the stroke-start pose of this piece, in world space and in the set's frame:
+                // the preview's vertices as they were, the others where they are
+                let mut start: Vec<Vec3> = current.iter().map(|&p| placement.world(p)).collect();
+                let mut before = current.to_vec();
+                let lo = listed.partition_point(|&v| (v as usize) < first);
+                let hi = listed.partition_point(|&v| (v as usize) < end);
+                for j in lo..hi {
+                    let v = listed[j] as usize - first;
+                    start[v] = start_world[j];
+                    before[v] = start_local[j];
+                }
+                let mut after = before.clone();
+                let mut moved = start.clone();
+                let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
+                if self.carry(&mut moved, share).is_ok() {
+                    for ((a, m), w) in after.iter_mut().zip(&moved).zip(&start) {
+                        // a vertex the field leaves where it was keeps its exact local
+                        // position (local → world → local need not round-trip)
+                        if bits(*m) != bits(*w) {
+                            *a = if placement.identity() {
+                                *m
+                            } else {
+                                placement.local_from_world.transform_point3(*m)
+                            };
+                        }
+                    }
+                }
+                let mut beyond = Vec::new();
+                for (v, (cur, new)) in current.iter_mut().zip(&after).enumerate() {
+                    if bits(*cur) != bits(*new) {
+                        *cur = *new;
+                        beyond.push((first + v) as u32);
+                    }
+                }
+                // the preview's start box, and how far the others moved in the world (as
+                // the world copy will have them: the same transform as the refresh)
+                let mut motion = Motion::default();
+                for &p in &start_world[lo..hi] {
+                    motion.far(p);
+                }
+                let mut next = lo;
+                for (v, (w, a)) in start.iter().zip(&after).enumerate() {
+                    if next < hi && listed[next] as usize == first + v {
+                        next += 1;
+                        continue;
+                    }
+                    let placed = placement.world(*a);
+                    if bits(placed) != bits(*w) {
+                        motion.near(*w, placed);
+                    }
+                }
+                let (count, bytes) = history::encode_piece(&before, &after);
+                ((k as u32, count, bytes), (beyond, motion))
+            })
+            .collect();
+        let (pieces, rest): (Vec<_>, Vec<_>) = pieces.into_iter().unzip();
+        let (beyond, motions): (Vec<_>, Vec<Motion>) = rest.into_iter().unzip();
+        let motion = motions.into_iter().fold(Motion::default(), Motion::merge);
+        // other world copies of the set move by their own transforms: refit them all
+        let refit = if placement.one_copy {
+            motion.refit()
+        } else {
+            Refit::All
+        };
+        (Delta::from_pieces(s, pieces), beyond, refit)
+    }
+
+    /// The end of a set kept exactly symmetric: its mirror partners are enforced across the
+    /// whole set, so it is evaluated whole.
+    fn finish_paired(&self, taken: &mut Taken) -> (Delta, Vec<Vec<u32>>, Refit) {
+        let s = taken.set;
+        let placement = taken.placement;
+        let positions = &mut taken.vertices.positions;
+        let preview = self.sets.iter().find(|p| p.set == s);
+        // the stroke-start pose, in world space and in the set's frame
+        let mut start_world: Vec<Vec3> =
+            positions.par_iter().map(|&p| placement.world(p)).collect();
+        let mut before = positions.clone();
+        if let Some(p) = preview {
+            for (k, &v) in p.indices.iter().enumerate() {
+                start_world[v as usize] = p.start_world[k];
+                before[v as usize] = p.start_local[k];
+            }
+        }
+        let mut after = before.clone();
+        let mut moved = start_world.clone();
+        let weights = self.weights[s].as_deref().map(Vec::as_slice);
+        if self.carry(&mut moved, weights).is_ok() {
+            after
+                .par_iter_mut()
+                .zip(moved.par_iter().zip(&start_world))
+                .for_each(|(a, (m, w))| {
+                    if bits(*m) != bits(*w) {
+                        *a = if placement.identity() {
+                            *m
+                        } else {
+                            placement.local_from_world.transform_point3(*m)
+                        };
+                    }
+                });
+            if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
+                pairing.enforce(&before, &mut after, weights);
+            }
+        }
+        let mut beyond = Vec::new();
+        for (v, (cur, new)) in positions.iter_mut().zip(&after).enumerate() {
+            if bits(*cur) != bits(*new) {
+                *cur = *new;
+                beyond.push(v as u32);
+            }
+        }
+        (Delta::between(s, &before, &after), vec![beyond], Refit::All)
+    }
+}
+
+impl Ending {
+    /// Stage 2 (see the module docs). Should it panic (a bug), the sets still come back, as
+    /// far as it had moved them, with their normals recomputed and no undo step.
+    pub fn run(self) -> Ended {
+        let Ending { stroke, mut sets } = self;
+        let carried = stroke.carried_at_end();
+        let evaluated = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            sets.iter_mut()
+                .map(|taken| {
+                    let paired = stroke.pairings.iter().any(|(p, _)| *p == taken.set);
+                    let (delta, beyond, refit) = if paired {
+                        stroke.finish_paired(taken)
+                    } else {
+                        stroke.finish_pointwise(taken)
+                    };
+                    let rewritten = taken.vertices.update_normals_after(&beyond.concat());
+                    (delta, rewritten, refit)
+                })
+                .collect::<Vec<_>>()
+        }));
+        let sets = match evaluated {
+            Ok(done) => sets
+                .into_iter()
+                .zip(done)
+                .map(|(taken, (delta, rewritten, refit))| Done {
+                    taken,
+                    delta: (!delta.is_empty()).then_some(delta),
+                    rewritten,
+                    refit,
+                })
+                .collect(),
+            Err(_) => sets
+                .into_iter()
+                .map(|mut taken| {
+                    let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        taken.vertices.recompute_all_normals()
+                    }));
+                    Done {
+                        taken,
+                        delta: None,
+                        rewritten: Rewritten::All,
+                        refit: Refit::All,
+                    }
+                })
+                .collect(),
+        };
+        Ended { sets, carried }
+    }
+}
+
+impl Ended {
+    /// Stage 3: puts the sets back into the geometry [`Stroke::release`] took them from and
+    /// refreshes their world copies.
+    pub fn settle(self, geometry: &mut Geometry) -> Finished {
+        let mut deltas = Vec::new();
+        let mut runs = Vec::new();
+        let mut refit = Refit::NOTHING;
+        for done in self.sets {
+            let s = done.taken.set;
+            geometry.sets[s].put_back(done.taken.vertices);
+            runs.extend(geometry.refresh_rewritten(s, &done.rewritten, RUN_GAP));
+            deltas.extend(done.delta);
+            refit = refit.merge(done.refit);
+        }
+        runs.sort_unstable_by_key(|r| r.start);
+        Finished {
+            step: Step {
+                deltas,
+                masks: Vec::new(),
+                topology: None,
+            },
+            runs,
+            carried: self.carried,
+            refit,
+        }
+    }
+}
