@@ -9,5 +9,6 @@ pub mod cli;
 pub mod compare;
 pub mod document;
 pub mod fuzzing;
+pub mod memory;
 pub mod render;
 pub mod ui;

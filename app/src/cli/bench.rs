@@ -42,6 +42,10 @@ pub struct BenchArgs {
     /// preview's radius is set so), in (0, 1].
     #[arg(long, default_value_t = 0.1)]
     pub reach: f64,
+    /// With `--mesh`: print each phase's own peak resident memory to stderr as it ends (the
+    /// peak is reset before each phase; Linux only), to find where the run's peak is.
+    #[arg(long, requires = "mesh")]
+    pub memory_phases: bool,
     /// The instruction set the passes run: `best` is the widest this processor has; a
     /// narrower one measures, say, the AVX2 passes on an AVX-512 machine (the tiers give the
     /// same bits).
@@ -207,7 +211,14 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         }
         Tier::force(Some(args.tier.tier()))
             .map_err(|e| BadArguments(format!("--tier {}: {e}", args.tier.tier().name())))?;
-        return super::mesh_bench::run(mesh, args.vertices, args.reach, args.json, out);
+        return super::mesh_bench::run(
+            mesh,
+            args.vertices,
+            args.reach,
+            args.json,
+            args.memory_phases,
+            out,
+        );
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = match args.threads {

@@ -113,6 +113,53 @@ pub fn peak_rss_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// The process's resident memory now, in bytes (Linux `VmRSS`; `None` elsewhere).
+fn rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// `--memory-phases`: each phase's own peak, the peak (`VmHWM`) reset before it by writing 5
+/// to `/proc/self/clear_refs`; the run's peak is then the largest of them.
+struct PhasePeaks {
+    on: bool,
+    largest: u64,
+}
+
+impl PhasePeaks {
+    fn begin(&self) {
+        if self.on {
+            let _ = std::fs::write("/proc/self/clear_refs", "5");
+        }
+    }
+
+    fn end(&mut self, phase: &str) {
+        if !self.on {
+            return;
+        }
+        let (peak, now) = (peak_rss_bytes().unwrap_or(0), rss_bytes().unwrap_or(0));
+        self.largest = self.largest.max(peak);
+        let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+        eprintln!(
+            "memory: {phase:<28} peak {:>9.1} MiB, resident after {:>9.1} MiB",
+            mib(peak),
+            mib(now)
+        );
+    }
+
+    /// The run's peak: the largest phase peak when the peak was reset between them.
+    fn peak(&self) -> Option<u64> {
+        let hwm = peak_rss_bytes();
+        if self.on {
+            hwm.map(|h| h.max(self.largest))
+        } else {
+            hwm
+        }
+    }
+}
+
 /// Runs the pipeline benchmark with a stroke that reaches the fraction `reach` of the
 /// vertices, and prints a table (or with `json`, one object per step).
 pub fn run(
@@ -120,8 +167,13 @@ pub fn run(
     vertices: usize,
     reach: f64,
     json: bool,
+    memory_phases: bool,
     out: &mut impl Write,
 ) -> Result<()> {
+    let mut phases = PhasePeaks {
+        on: memory_phases,
+        largest: 0,
+    };
     let scratch_dir = ScratchDir::new()?;
     let scratch = &scratch_dir.0;
     let path: PathBuf = match mesh {
@@ -143,19 +195,23 @@ pub fn run(
         // the last load let go first: the window holds one document, not two
         drop(doc.take());
         let mut loaded = None;
+        phases.begin();
         import.push(time_ms(|| {
             loaded = Some(Document::open(&path, &mut |_| {}))
         }));
         doc = Some(loaded.context("loaded")??);
+        phases.end("import");
     }
     let mut doc = doc.context("loaded")?;
     let g = &mut doc.geometry;
     let mut build = Vec::new();
     let mut bvh = None;
     for _ in 0..5 {
+        phases.begin();
         build.push(time_ms(|| {
             bvh = Some(Bvh::build(&g.world_positions, &g.world_triangles))
         }));
+        phases.end("bvh build");
     }
     let mut bvh = bvh.context("built")?;
     let (lo, hi) = g.bounds().context("the mesh has no extent")?;
@@ -197,11 +253,14 @@ pub fn run(
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut end_waits, mut end_workers) = (Vec::new(), Vec::new());
     // the viewport's triangle order, seen from where the picks came from
+    phases.begin();
     let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
+    phases.end("viewport triangle order");
     let eye = center + Vec3::new(1.0, 0.3, 0.0) * size * 2.0;
     let mut history = History::default();
     let mut affected = 0;
     for s in 0..5 {
+        phases.begin();
         let mut stroke = Stroke::begin(g, shape.clone(), grab, None)?;
         affected = stroke.num_affected();
         // as the window does at a stroke's start: the triangles around every vertex the
@@ -247,6 +306,7 @@ pub fn run(
         ends.push(release + worker + settle);
         end_waits.push(release + settle);
         end_workers.push(worker);
+        phases.end("stroke");
     }
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
     let mut variants: Vec<(&str, f64, f64, usize)> = Vec::new();
@@ -276,6 +336,7 @@ pub fn run(
                 Vec::new()
             };
         }
+        phases.begin();
         let (mut up, mut end) = (Vec::new(), Vec::new());
         let mut reached = 0;
         for s in 0..3 {
@@ -295,11 +356,13 @@ pub fn run(
             }));
         }
         variants.push((variant, median(up), median(end), reached));
+        phases.end(&format!("strokes, {variant}"));
     }
     for set in &mut g.sets {
         set.mask.clear();
     }
     // undo and redo of the last strokes, with the refit the session does after them
+    phases.begin();
     let (mut undos, mut redos) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         undos.push(time_ms(|| {
@@ -315,6 +378,7 @@ pub fn run(
             bvh.follow(&g.world_positions, &g.world_triangles, history.refit());
         }));
     }
+    phases.end("undo and redo");
     let ext = path
         .extension()
         .map_or_else(|| "glb".into(), |e| e.to_string_lossy().into_owned());
@@ -322,8 +386,10 @@ pub fn run(
     for k in 0..3 {
         let target = scratch.join(format!("out{k}.{ext}"));
         let mut r = Ok(());
+        phases.begin();
         export.push(time_ms(|| r = doc.save(&target, true).map(drop)));
         r?;
+        phases.end("export");
     }
     let g = &doc.geometry;
     let steps = [
@@ -341,7 +407,7 @@ pub fn run(
         ("redo (+refit)", median(redos)),
         ("export", median(export)),
     ];
-    let peak = peak_rss_bytes();
+    let peak = phases.peak();
     if json {
         for (name, v) in steps {
             writeln!(
