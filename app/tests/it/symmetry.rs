@@ -398,3 +398,76 @@ fn a_mirrored_grab_is_the_sum_of_the_grab_and_its_image() {
         .fold(0.0, f32::max);
     assert!(worst < 1e-6, "{worst}");
 }
+
+/// The end of a mirrored stroke on a mesh of several of the end's pieces (over 65,536
+/// vertices; the field is evaluated piece by piece, the mirror partners enforced across
+/// pieces), its preview cut within the mesh: every vertex takes the superposed field of the
+/// grab and its image (to rounding), the mesh stays exactly symmetric, and undo gives back the
+/// loaded bits. Released to a worker, it settles to the same bits as ended in place.
+#[test]
+fn a_mirrored_end_over_several_pieces_is_the_superposed_field_and_stays_exact() {
+    let axes = [true, false, false];
+    let symmetry = Symmetry {
+        axes,
+        center: MirrorCenter::Origin,
+    };
+    let doc = load(symmetric_obj(120, None));
+    let original = doc.geometry.sets[0].positions.clone();
+    assert!(original.len() > 80_000, "{}", original.len());
+    let map = mirror_map(&original, axes);
+    let mut session = Session::new(doc);
+    let t = tool(BrushKind::Grab, Integrator::Linear, 0.03, symmetry);
+    // a vertex off the mirror plane, in the middle of the set
+    let at = *original
+        .iter()
+        .skip(original.len() / 2)
+        .find(|p| p.x > 0.3)
+        .unwrap();
+    let d = Vec3::new(-0.02, 0.03, 0.01);
+    session
+        .begin_tool_stroke(at, Some(0), t.clone(), &[])
+        .unwrap();
+    session.drag(d).unwrap();
+    let reached = session.stroke().unwrap().num_affected();
+    assert!(
+        reached < original.len() / 2,
+        "the preview is cut: {reached}"
+    );
+    let mut released = session.clone();
+    session.end_stroke();
+    released.release_stroke();
+    released.end_stroke();
+    let p = &session.document.geometry.sets[0].positions;
+    assert_eq!(p, &released.document.geometry.sets[0].positions);
+    let brushes = [
+        Placed {
+            center: at,
+            load: Load::Grab(d),
+        },
+        Placed {
+            center: flip(at, axes),
+            load: Load::Grab(flip(d, axes)),
+        },
+    ];
+    let mut expected = vec![Vec3::ZERO; original.len()];
+    field::displace_linear(&t, &brushes, &original, &mut expected).unwrap();
+    let worst = p
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f32::max);
+    assert!(worst < 1e-6, "{worst}");
+    let moved_far = p
+        .iter()
+        .zip(&original)
+        .skip(65_536)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(
+        moved_far > 1000,
+        "the pieces after the first moved: {moved_far}"
+    );
+    assert_eq!(asymmetric(p, &map, axes), 0);
+    assert!(session.undo());
+    assert_eq!(session.document.geometry.sets[0].positions, original);
+}

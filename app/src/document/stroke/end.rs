@@ -229,41 +229,59 @@ impl Stroke {
     }
 
     /// The end of a set kept exactly symmetric: its mirror partners are enforced across the
-    /// whole set, so it is evaluated whole.
+    /// whole set, so it keeps the stroke-start pose and the result whole (in the set's frame;
+    /// the field is evaluated in pieces, each piece's world pose in a scratch of its own).
     fn finish_paired(&self, taken: &mut Taken) -> (Delta, Vec<Vec<u32>>, Refit) {
         let s = taken.set;
         let placement = taken.placement;
         let positions = &mut taken.vertices.positions;
         let preview = self.sets.iter().find(|p| p.set == s);
-        // the stroke-start pose, in world space and in the set's frame
-        let mut start_world: Vec<Vec3> =
-            positions.par_iter().map(|&p| placement.world(p)).collect();
+        let (listed, start_world, start_local) = preview.map_or((&[][..], &[][..], &[][..]), |p| {
+            (&p.indices[..], &p.start_world[..], &p.start_local[..])
+        });
         let mut before = positions.clone();
-        if let Some(p) = preview {
-            for (k, &v) in p.indices.iter().enumerate() {
-                start_world[v as usize] = p.start_world[k];
-                before[v as usize] = p.start_local[k];
-            }
+        for (&v, &p) in listed.iter().zip(start_local) {
+            before[v as usize] = p;
         }
         let mut after = before.clone();
-        let mut moved = start_world.clone();
         let weights = self.weights[s].as_deref().map(Vec::as_slice);
-        if self.carry(&mut moved, weights).is_ok() {
-            after
-                .par_iter_mut()
-                .zip(moved.par_iter().zip(&start_world))
-                .for_each(|(a, (m, w))| {
-                    if bits(*m) != bits(*w) {
-                        *a = if placement.identity() {
-                            *m
-                        } else {
-                            placement.local_from_world.transform_point3(*m)
-                        };
+        let evaluated = after
+            .par_chunks_mut(PIECE)
+            .zip(positions.par_chunks(PIECE))
+            .enumerate()
+            .map(|(k, (after, current))| {
+                let first = k * PIECE;
+                let end = first + after.len();
+                let mut start: Vec<Vec3> = current.iter().map(|&p| placement.world(p)).collect();
+                let lo = listed.partition_point(|&v| (v as usize) < first);
+                let hi = listed.partition_point(|&v| (v as usize) < end);
+                for j in lo..hi {
+                    start[listed[j] as usize - first] = start_world[j];
+                }
+                let mut moved = start.clone();
+                let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
+                let ok = self.carry(&mut moved, share).is_ok();
+                if ok {
+                    for (a, (m, w)) in after.iter_mut().zip(moved.iter().zip(&start)) {
+                        if bits(*m) != bits(*w) {
+                            *a = if placement.identity() {
+                                *m
+                            } else {
+                                placement.local_from_world.transform_point3(*m)
+                            };
+                        }
                     }
-                });
+                }
+                ok
+            })
+            .collect::<Vec<bool>>();
+        if evaluated.iter().all(|&ok| ok) {
             if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
                 pairing.enforce(&before, &mut after, weights);
             }
+        } else {
+            // as if the field had not been evaluated at all
+            after.clone_from(&before);
         }
         let mut beyond = Vec::new();
         for (v, (cur, new)) in positions.iter_mut().zip(&after).enumerate() {
