@@ -11,6 +11,22 @@
 //! 0.01 --memory-phases`: peak 537 → 491 bytes a vertex, resident after the BVH builds 354 →
 //! 298 MiB.
 
+/// Hands the free pages of the allocator's heaps back to the system, after a pass that made
+/// and dropped many mid-sized temporaries (a BVH build's per-subtree node arrays, an import's
+/// parse): glibc keeps them resident otherwise, and the process's size stays at that pass's
+/// peak (10M vertices: 250 MiB after the BVH builds). A few milliseconds; nothing elsewhere.
+pub fn release_free_pages() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: `malloc_trim` only returns unused memory of the allocator's own arenas to the
+        // system (glibc locks each arena while it does); no allocation is touched.
+        #[allow(unsafe_code)]
+        unsafe {
+            libc::malloc_trim(0);
+        }
+    }
+}
+
 /// Applies the policy of the module docs (on Linux with glibc; elsewhere the allocators
 /// already return large blocks).
 pub fn return_large_arrays_to_the_system() {

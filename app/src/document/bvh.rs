@@ -891,6 +891,9 @@ impl Bvh {
         let order = prims.par_iter().map(|p| p.index).collect();
         drop(prims);
         let nodes = chunks.concat();
+        drop(chunks);
+        // the subtrees' node arrays were mid-sized heap blocks: give their pages back
+        crate::memory::release_free_pages();
         Bvh {
             nodes,
             order,

@@ -216,6 +216,7 @@ impl Document {
             let appearance = src.appearance(&doc.geometry, folder, &doc.file_name());
             doc.appearance = std::sync::Arc::new(appearance);
         }
+        crate::memory::release_free_pages();
         Ok(doc)
     }
 

@@ -53,6 +53,9 @@ impl TriangleOrder {
             })
             .collect();
         let closed = order.iter().map(|&t| closed_in[t as usize]).collect();
+        drop((closed_in, inward, order));
+        // the classification's edge sorts and maps were large temporaries: give them back
+        crate::memory::release_free_pages();
         Self {
             triangles,
             closed,
