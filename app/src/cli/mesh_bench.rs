@@ -254,7 +254,15 @@ pub fn run(
     let (mut end_waits, mut end_workers) = (Vec::new(), Vec::new());
     // the viewport's triangle order, seen from where the picks came from
     phases.begin();
-    let order = TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
+    let mut order = None;
+    let order_ms = time_ms(|| {
+        order = Some(TriangleOrder::new(
+            &g.world_positions,
+            &g.world_triangles,
+            &g.triangle_surface,
+        ))
+    });
+    let order = order.context("ordered")?;
     phases.end("viewport triangle order");
     let eye = center + Vec3::new(1.0, 0.3, 0.0) * size * 2.0;
     let mut history = History::default();
@@ -396,6 +404,7 @@ pub fn run(
         ("import", median(import)),
         ("bvh build", median(build)),
         ("pick (one ray)", median(picks)),
+        ("triangle order (once a mesh)", order_ms),
         ("stroke update (deform+normals)", median(updates)),
         ("upload runs (copy)", median(uploads)),
         ("stroke start (layout+faces)", median(starts)),

@@ -6,7 +6,8 @@
 //! triangles that a stroke moves, or has moved, are drawn two-sided, and only the untouched
 //! triangles of closed, consistently wound components are culled.
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
 
@@ -137,18 +138,27 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
     // what is no longer needed goes before the next array comes (at 10M vertices the
     // transients of this function were the window's high-water mark)
     drop(welded_id);
+    // a triangle naming a vertex out of range is left out of everything (it is never culled)
+    const LEFT_OUT: [u32; 3] = [u32::MAX; 3];
     let id = |v: u32| weld.get(v as usize).copied();
-    let welded: Vec<Option<[u32; 3]>> = triangles
+    let welded: Vec<[u32; 3]> = triangles
         .iter()
-        .map(|t| Some([id(t[0])?, id(t[1])?, id(t[2])?]))
+        .map(|t| match (id(t[0]), id(t[1]), id(t[2])) {
+            (Some(a), Some(b), Some(c)) => [a, b, c],
+            _ => LEFT_OUT,
+        })
         .collect();
     drop(weld);
+    let included = |t: usize| welded[t] != LEFT_OUT;
     let point = |v: u32| positions[v as usize].as_dvec3();
     let face_normal = |t: usize| {
-        welded[t].map_or(DVec3::ZERO, |[a, b, c]| {
-            (point(b) - point(a)).cross(point(c) - point(a))
-        })
+        let [a, b, c] = welded[t];
+        (point(b) - point(a)).cross(point(c) - point(a))
     };
+    // the half-edges below carry their triangle in 31 bits
+    if triangles.len() > (u32::MAX >> 1) as usize {
+        return (vec![false; triangles.len()], vec![false; triangles.len()]);
+    }
 
     let mut parent: Vec<u32> = (0..positions.len() as u32).collect();
     fn root(parent: &mut [u32], mut v: u32) -> u32 {
@@ -159,7 +169,8 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
         }
         v
     }
-    for [a, b, c] in welded.iter().flatten().copied() {
+    for t in (0..welded.len()).filter(|&t| included(t)) {
+        let [a, b, c] = welded[t];
         for (x, y) in [(a, b), (a, c)] {
             let (rx, ry) = (root(&mut parent, x), root(&mut parent, y));
             if rx != ry {
@@ -168,38 +179,48 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
         }
     }
 
-    // directed edges [from, to, triangle], sorted (12 bytes an edge, not a padded 16)
-    let mut edges: Vec<[u32; 3]> = welded
-        .iter()
-        .enumerate()
-        .filter_map(|(t, tri)| Some((t as u32, (*tri)?)))
-        .flat_map(|(t, [a, b, c])| [[a, b, t], [b, c, t], [c, a, t]])
+    // Half-edges keyed by their undirected edge, [low, high, triangle << 1 | reversed] (12
+    // bytes each), sorted in parallel: the two sides of an edge are then neighbours, with no
+    // search for the reverse. An edge is closed and consistently wound when it has exactly one
+    // half-edge each way; a degenerate one (both ends welded together) when it has one.
+    let mut edges: Vec<[u32; 3]> = (0..welded.len())
+        .into_par_iter()
+        .filter(|&t| included(t))
+        .flat_map_iter(|t| {
+            let [a, b, c] = welded[t];
+            let half =
+                move |(x, y): (u32, u32)| [x.min(y), x.max(y), (t as u32) << 1 | u32::from(x > y)];
+            [(a, b), (b, c), (c, a)].map(half)
+        })
         .collect();
-    edges.sort_unstable();
+    edges.par_sort_unstable();
     let mut open = vec![false; positions.len()];
     let mut folded = vec![false; triangles.len()];
     let cos_fold = (120f64).to_radians().cos();
-    let same = |x: &[u32; 3], a: u32, b: u32| x[0] == a && x[1] == b;
-    for (k, &[a, b, t]) in edges.iter().enumerate() {
-        let repeated =
-            edges.get(k + 1).is_some_and(|n| same(n, a, b)) || (k > 0 && same(&edges[k - 1], a, b));
-        let found = edges.binary_search_by(|x| (x[0], x[1]).cmp(&(b, a))).ok();
-        match found {
-            Some(j) if !repeated => {
-                let (n, m) = (face_normal(t as usize), face_normal(edges[j][2] as usize));
-                if n.dot(m) < cos_fold * n.length() * m.length() {
-                    folded[t as usize] = true;
-                }
-            }
-            _ => {
-                let r = root(&mut parent, a);
-                open[r as usize] = true;
+    for group in edges.chunk_by(|x, y| x[0] == y[0] && x[1] == y[1]) {
+        let [low, high, _] = group[0];
+        let closed = if low == high {
+            group.len() == 1
+        } else {
+            group.len() == 2 && (group[0][2] & 1) != (group[1][2] & 1)
+        };
+        if !closed {
+            let r = root(&mut parent, low);
+            open[r as usize] = true;
+        } else if low != high {
+            let (t, u) = ((group[0][2] >> 1) as usize, (group[1][2] >> 1) as usize);
+            let (n, m) = (face_normal(t), face_normal(u));
+            if n.dot(m) < cos_fold * n.length() * m.length() {
+                folded[t] = true;
+                folded[u] = true;
             }
         }
     }
+    drop(edges);
 
     let mut volume = vec![0.0f64; positions.len()];
-    for [a, b, c] in welded.iter().flatten().copied() {
+    for t in (0..welded.len()).filter(|&t| included(t)) {
+        let [a, b, c] = welded[t];
         let r = root(&mut parent, a);
         volume[r as usize] += point(a).dot(point(b).cross(point(c)));
     }
@@ -207,14 +228,13 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
     let has_volume = |v: f64| v.abs() > 0.0 && v.is_finite();
     let mut cullable = Vec::with_capacity(triangles.len());
     let mut inward = Vec::with_capacity(triangles.len());
-    for (t, tri) in welded.iter().enumerate() {
-        let (c, i) = match tri {
-            Some([a, ..]) => {
-                let r = root(&mut parent, *a) as usize;
-                let closed = !open[r] && has_volume(volume[r]);
-                (closed && !folded[t], closed && volume[r] < 0.0)
-            }
-            None => (false, false),
+    for t in 0..welded.len() {
+        let (c, i) = if included(t) {
+            let r = root(&mut parent, welded[t][0]) as usize;
+            let closed = !open[r] && has_volume(volume[r]);
+            (closed && !folded[t], closed && volume[r] < 0.0)
+        } else {
+            (false, false)
         };
         cullable.push(c);
         inward.push(i);
@@ -246,6 +266,40 @@ mod tests {
             [3, 7, 5], // x = 1
         ];
         (p, t)
+    }
+
+    /// A tetrahedron over the unit equilateral triangle in z = 0 with its apex at `apex`,
+    /// wound outwards.
+    fn tetrahedron(apex: Vec3) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let p = vec![
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::new(0.5, 0.75f32.sqrt(), 0.0),
+            apex,
+        ];
+        (p, vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]])
+    }
+
+    /// Neighbouring faces whose normals are more than 120° apart are folds, never culled: a
+    /// regular tetrahedron has none (its faces' normals are 109.5° apart), a nearly flat one
+    /// folds at every edge of its base.
+    #[test]
+    fn faces_turning_back_on_each_other_are_folds() {
+        let (p, t) = tetrahedron(Vec3::new(0.5, 0.75f32.sqrt() / 3.0, (2.0f32 / 3.0).sqrt()));
+        let (closed, inward) = cullable_triangles(&p, &t);
+        assert!(closed.iter().all(|&c| c), "{closed:?}");
+        assert!(inward.iter().all(|&i| !i));
+        let (p, t) = tetrahedron(Vec3::new(0.5, 0.3, 0.01));
+        let (closed, inward) = cullable_triangles(&p, &t);
+        assert!(closed.iter().all(|&c| !c), "{closed:?}");
+        assert!(
+            inward.iter().all(|&i| !i),
+            "closed and outward all the same"
+        );
+        // an edge with a third triangle on it is open, folded or not
+        let (p, mut t) = tetrahedron(Vec3::new(0.5, 0.75f32.sqrt() / 3.0, (2.0f32 / 3.0).sqrt()));
+        t.push([0, 1, 2]);
+        assert!(cullable_triangles(&p, &t).0.iter().all(|&c| !c));
     }
 
     #[test]
