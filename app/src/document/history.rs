@@ -2,16 +2,27 @@
 //!
 //! Undo and redo write stored positions back, so they are bit-exact; normals are recomputed
 //! from those positions by the same code that made them, so they come back bit-exact too. A
-//! memory budget drops the oldest steps. A topology change (subdivision) cannot be a delta:
-//! its step holds the whole other state ([`Snapshot`]) and undo and redo swap it in.
+//! topology change (subdivision) cannot be a delta: its step holds the whole other state
+//! ([`Snapshot`]) and undo and redo swap it in.
+//!
+//! On a large mesh every stroke's far field is a step of several bytes a vertex (40–70 MB at
+//! 10M vertices), so only the steps next to the current state stay in memory: older steps'
+//! deltas and masks go to a private scratch file ([`Spill`], [`super::scratch`]) and are read
+//! back, checked, when undo or redo reaches them. Topology steps stay in memory (a
+//! subdivision is rare, and its snapshot is a whole document state). Budgets drop the oldest
+//! steps: one for memory (what cannot spill), one for disk. Where the file cannot be made or
+//! written, the history carries on in memory alone, as it did before spilling existed.
 
 use super::Document;
 use super::bvh::{Motion, Refit};
 use super::geometry::bits;
 use super::refine::Snapshot;
+use super::scratch::{Record, Scratch};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Vertices per piece of a [`Delta`]: pieces are encoded and applied on their own, in
 /// parallel, and a piece's scratch stays in cache.
@@ -261,26 +272,180 @@ impl Step {
     }
 }
 
-/// Default memory budget: 1 GiB.
+/// Default budget of the steps held in memory: 1 GiB (with [`Spill`], what cannot go to disk
+/// counts here: topology steps; without, every step).
 pub const DEFAULT_BUDGET_BYTES: usize = 1 << 30;
 
-/// Undo and redo stacks under a memory budget.
+/// 64 MiB of older steps in memory: on meshes up to a few hundred thousand vertices (steps of
+/// a few hundred KB) over a hundred steps, so an ordinary session never makes the file; at 1M
+/// vertices about ten 5–7 MB strokes; at 10M, where a stroke's far field alone is 40–70 MB,
+/// the newest step and perhaps one more: about 7 bytes a vertex, not the 100 of 1 GiB.
+pub const DEFAULT_SPILL_RAM_BYTES: usize = 64 << 20;
+
+/// 4 GiB on disk: some 60 strokes at 10M vertices, hundreds at 1M.
+pub const DEFAULT_SPILL_DISK_BYTES: usize = 4 << 30;
+
+/// When and where older steps go to disk (a [`Scratch`] file).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Spill {
+    /// The scratch file's folder.
+    pub dir: PathBuf,
+    /// Step data kept in memory besides the two steps next to the current state (the next to
+    /// undo and the next to redo, which stay); older data goes to disk, oldest first.
+    pub ram_bytes: usize,
+    /// Step data kept on disk; beyond it the oldest steps are dropped.
+    pub disk_bytes: usize,
+}
+
+impl Default for Spill {
+    fn default() -> Self {
+        Self {
+            dir: std::env::temp_dir(),
+            ram_bytes: DEFAULT_SPILL_RAM_BYTES,
+            disk_bytes: DEFAULT_SPILL_DISK_BYTES,
+        }
+    }
+}
+
+/// A step on either stack.
+#[derive(Debug, Clone)]
+struct Entry {
+    id: u64,
+    /// While spilled: its deltas' pieces without their bytes, its masks empty.
+    step: Step,
+    /// What it is counted at (a topology step's size changes as undo and redo swap its state,
+    /// so it is counted once, at its larger side).
+    bytes: usize,
+    /// Of those, the deltas' and masks' bytes: what can go to disk.
+    payload: usize,
+    /// Those bytes on disk, once written; kept when they are read back, so that the step
+    /// spills again for free. Shared by a history's clones.
+    record: Option<Arc<Record>>,
+    /// Whether the payload is in memory.
+    resident: bool,
+}
+
+impl Entry {
+    fn ram(&self) -> usize {
+        if self.resident {
+            self.bytes
+        } else {
+            self.bytes - self.payload
+        }
+    }
+
+    fn disk(&self) -> usize {
+        self.record.as_ref().map_or(0, |r| r.len())
+    }
+
+    /// Writes the payload to `scratch` unless it is there already, and lets it go from
+    /// memory; returns the bytes written.
+    fn spill(&mut self, scratch: &Arc<Scratch>) -> std::io::Result<usize> {
+        let written = match &self.record {
+            Some(_) => 0,
+            None => {
+                let record = scratch.write(&payload_parts(&self.step))?;
+                let len = record.len();
+                self.record = Some(Arc::new(record));
+                len
+            }
+        };
+        for d in &mut self.step.deltas {
+            for p in &mut d.pieces {
+                p.2 = Vec::new();
+            }
+        }
+        for m in &mut self.step.masks {
+            m.before = Vec::new();
+            m.after = Vec::new();
+        }
+        self.resident = false;
+        Ok(written)
+    }
+
+    /// Reads the payload back; returns the bytes it now holds in memory.
+    fn load(&mut self) -> std::io::Result<usize> {
+        if self.resident {
+            return Ok(0);
+        }
+        let record = self
+            .record
+            .as_ref()
+            .ok_or_else(|| std::io::Error::other("a spilled step has no record"))?;
+        let mut lens = record.lens().iter().copied();
+        let mut next = || {
+            lens.next()
+                .ok_or_else(|| std::io::Error::other("the record has fewer parts than the step"))
+        };
+        for d in &mut self.step.deltas {
+            for p in &mut d.pieces {
+                p.2 = vec![0; next()?];
+            }
+        }
+        for m in &mut self.step.masks {
+            m.before = vec![0.0; next()? / 4];
+            m.after = vec![0.0; next()? / 4];
+        }
+        let pieces = self
+            .step
+            .deltas
+            .iter_mut()
+            .flat_map(|d| d.pieces.iter_mut().map(|p| &mut p.2[..]));
+        let masks = self.step.masks.iter_mut().flat_map(|m| {
+            [
+                bytemuck::cast_slice_mut(&mut m.before[..]),
+                bytemuck::cast_slice_mut(&mut m.after[..]),
+            ]
+        });
+        let mut parts: Vec<&mut [u8]> = pieces.chain(masks).collect();
+        record.read(&mut parts)?;
+        self.resident = true;
+        Ok(self.payload)
+    }
+}
+
+/// The payload of a step as the parts of its record: every delta's pieces, then every mask's
+/// two arrays (native byte order: the file never leaves the process).
+fn payload_parts(step: &Step) -> Vec<&[u8]> {
+    let pieces = step
+        .deltas
+        .iter()
+        .flat_map(|d| d.pieces.iter().map(|p| &p.2[..]));
+    let masks = step.masks.iter().flat_map(|m| {
+        [
+            bytemuck::cast_slice(&m.before[..]),
+            bytemuck::cast_slice(&m.after[..]),
+        ]
+    });
+    pieces.chain(masks).collect()
+}
+
+/// Undo and redo stacks under a memory budget, the older steps' data on disk (see [`Spill`]).
+///
+/// Clones share the records already on disk (read-only, freed with their last holder) and
+/// are otherwise independent.
 #[derive(Debug, Clone)]
 pub struct History {
-    /// Each step with its id and the bytes it was counted at (a topology step's size changes
-    /// as undo and redo swap its state, so it is counted once, at its larger side).
-    undo: VecDeque<(u64, Step, usize)>,
-    redo: Vec<(u64, Step, usize)>,
+    undo: VecDeque<Entry>,
+    redo: Vec<Entry>,
     next_id: u64,
+    /// The state before the oldest step kept: 0 until a step is dropped.
+    base_id: u64,
     budget_bytes: usize,
-    used_bytes: usize,
+    /// Where older steps go; `None`: memory only (not asked for, or the file failed).
+    spill: Option<Spill>,
+    /// The scratch file, from the first spill on.
+    scratch: Option<Arc<Scratch>>,
+    /// Memory and disk held by both stacks.
+    ram_bytes: usize,
+    disk_bytes: usize,
     /// What the last undo or redo moved (see [`History::refit`]).
     refit: Refit,
 }
 
 impl Default for History {
     fn default() -> Self {
-        Self::new(DEFAULT_BUDGET_BYTES)
+        Self::spilling(DEFAULT_BUDGET_BYTES, Spill::default())
     }
 }
 
@@ -318,15 +483,29 @@ fn apply(doc: &mut Document, step: &mut Step, forward: bool) -> Refit {
 }
 
 impl History {
-    /// An empty history that keeps at most `budget_bytes` of steps.
+    /// An empty history that keeps at most `budget_bytes` of steps, all in memory.
     pub fn new(budget_bytes: usize) -> Self {
         Self {
             undo: VecDeque::new(),
             redo: Vec::new(),
             next_id: 1,
+            base_id: 0,
             budget_bytes,
-            used_bytes: 0,
+            spill: None,
+            scratch: None,
+            ram_bytes: 0,
+            disk_bytes: 0,
             refit: Refit::All,
+        }
+    }
+
+    /// An empty history that keeps at most `budget_bytes` in memory and moves older steps'
+    /// data to disk as `spill` says. If the scratch file cannot be made or written, it goes
+    /// on as [`Self::new`] does.
+    pub fn spilling(budget_bytes: usize, spill: Spill) -> Self {
+        Self {
+            spill: Some(spill),
+            ..Self::new(budget_bytes)
         }
     }
 
@@ -347,36 +526,154 @@ impl History {
             return;
         }
         let bytes = bytes.max(step.bytes());
-        self.redo.clear();
-        self.used_bytes += bytes;
-        self.undo.push_back((self.next_id, step, bytes));
+        let payload = step.deltas.iter().map(Delta::bytes).sum::<usize>()
+            + step.masks.iter().map(MaskDelta::bytes).sum::<usize>();
+        while let Some(e) = self.redo.pop() {
+            self.forget(&e);
+        }
+        let entry = Entry {
+            id: self.next_id,
+            step,
+            bytes,
+            payload,
+            record: None,
+            resident: true,
+        };
+        self.ram_bytes += entry.ram();
+        self.undo.push_back(entry);
         self.next_id += 1;
-        while self.used_bytes > self.budget_bytes && self.undo.len() > 1 {
-            if let Some((_, _, old)) = self.undo.pop_front() {
-                self.used_bytes -= old;
+        self.spill_old();
+        let disk_budget = self.spill.as_ref().map_or(usize::MAX, |s| s.disk_bytes);
+        while self.undo.len() > 1
+            && (self.ram_bytes > self.budget_bytes || self.disk_bytes > disk_budget)
+        {
+            if let Some(old) = self.undo.pop_front() {
+                self.base_id = old.id;
+                self.forget(&old);
             }
         }
     }
 
-    /// Reverts the newest step; false when there is none.
+    fn forget(&mut self, e: &Entry) {
+        self.ram_bytes -= e.ram();
+        self.disk_bytes -= e.disk();
+    }
+
+    /// Moves the data of the steps away from the current state to disk, oldest first, until
+    /// no more than the spill's `ram_bytes` of it is in memory.
+    fn spill_old(&mut self) {
+        let Some(spill) = &self.spill else {
+            return;
+        };
+        let limit = spill.ram_bytes;
+        let near = |e: Option<&Entry>| e.filter(|e| e.resident).map_or(0, |e| e.payload);
+        let resident: usize = self
+            .undo
+            .iter()
+            .chain(&self.redo)
+            .map(|e| near(Some(e)))
+            .sum();
+        let mut over = resident - near(self.undo.back()) - near(self.redo.last());
+        if over <= limit {
+            return;
+        }
+        let scratch = match &self.scratch {
+            Some(s) => Arc::clone(s),
+            None => match Scratch::shared(&spill.dir) {
+                Ok(s) => self.scratch.insert(s).clone(),
+                Err(e) => return self.stop_spilling(&e),
+            },
+        };
+        let (undo_far, redo_far) = (
+            self.undo.len().saturating_sub(1),
+            self.redo.len().saturating_sub(1),
+        );
+        let far = self
+            .undo
+            .iter_mut()
+            .take(undo_far)
+            .chain(self.redo.iter_mut().take(redo_far));
+        let mut failed = None;
+        for e in far {
+            if over <= limit {
+                break;
+            }
+            if !e.resident || e.payload == 0 {
+                continue;
+            }
+            match e.spill(&scratch) {
+                Ok(written) => {
+                    self.ram_bytes -= e.payload;
+                    self.disk_bytes += written;
+                    over -= e.payload;
+                }
+                Err(err) => {
+                    failed = Some(err);
+                    break;
+                }
+            }
+        }
+        if let Some(err) = failed {
+            self.stop_spilling(&err);
+        }
+    }
+
+    /// Goes on in memory only, as [`Self::new`]: steps already on disk stay readable.
+    fn stop_spilling(&mut self, err: &std::io::Error) {
+        if let Some(spill) = self.spill.take() {
+            eprintln!(
+                "note: the undo history stays in memory from now on (its scratch file in {} \
+                 could not be used: {err})",
+                spill.dir.display()
+            );
+        }
+        self.scratch = None;
+    }
+
+    /// Reverts the newest step; false when there is none, or when its data could not be read
+    /// back (then it and the older steps are dropped, and the document is as it was).
     pub fn undo(&mut self, doc: &mut Document) -> bool {
-        let Some((id, mut step, bytes)) = self.undo.pop_back() else {
+        let Some(mut e) = self.undo.pop_back() else {
             return false;
         };
-        self.refit = apply(doc, &mut step, false);
-        self.used_bytes -= bytes;
-        self.redo.push((id, step, bytes));
+        match e.load() {
+            Ok(loaded) => self.ram_bytes += loaded,
+            Err(err) => {
+                eprintln!("note: an undo step could not be read back ({err}); older steps dropped");
+                self.base_id = e.id;
+                self.forget(&e);
+                while let Some(old) = self.undo.pop_back() {
+                    self.forget(&old);
+                }
+                return false;
+            }
+        }
+        self.refit = apply(doc, &mut e.step, false);
+        self.redo.push(e);
+        self.spill_old();
         true
     }
 
-    /// Re-applies the newest undone step; false when there is none.
+    /// Re-applies the newest undone step; false when there is none, or when its data could
+    /// not be read back (then the redo stack is dropped, and the document is as it was).
     pub fn redo(&mut self, doc: &mut Document) -> bool {
-        let Some((id, mut step, bytes)) = self.redo.pop() else {
+        let Some(mut e) = self.redo.pop() else {
             return false;
         };
-        self.refit = apply(doc, &mut step, true);
-        self.used_bytes += bytes;
-        self.undo.push_back((id, step, bytes));
+        match e.load() {
+            Ok(loaded) => self.ram_bytes += loaded,
+            Err(err) => {
+                eprintln!("note: a redo step could not be read back ({err}); redo dropped");
+                self.forget(&e);
+                while let Some(newer) = self.redo.pop() {
+                    self.forget(&newer);
+                }
+                return false;
+            }
+        }
+        self.refit = apply(doc, &mut e.step, true);
+        self.undo.push_back(e);
+        self.spill_old();
         true
     }
 
@@ -393,7 +690,7 @@ impl History {
     /// Identifies the current state: the id of the newest applied step (0 before any). Equal
     /// ids mean equal geometry, whatever was undone and redone in between.
     pub fn state_id(&self) -> u64 {
-        self.undo.back().map_or(0, |(id, _, _)| *id)
+        self.undo.back().map_or(self.base_id, |e| e.id)
     }
 
     /// How the picking tree must follow the last undo or redo ([`super::bvh::Bvh::follow`]).
@@ -401,15 +698,26 @@ impl History {
         self.refit
     }
 
-    /// Memory held by the undo stack.
-    pub fn used_bytes(&self) -> usize {
-        self.used_bytes
+    /// Memory held by both stacks.
+    pub fn ram_bytes(&self) -> usize {
+        self.ram_bytes
+    }
+
+    /// Disk held by both stacks' steps in the scratch file.
+    pub fn disk_bytes(&self) -> usize {
+        self.disk_bytes
+    }
+
+    /// Whether older steps still go to disk.
+    pub fn spills(&self) -> bool {
+        self.spill.is_some()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::document::scratch::test_dir::TestDir;
     use proptest::prelude::*;
 
     fn as_bits(v: &[Vec3]) -> Vec<[u32; 3]> {
@@ -505,6 +813,305 @@ mod tests {
             prop_assert_eq!(as_bits(&state), as_bits(&after));
             delta.apply(&mut state, false);
             prop_assert_eq!(as_bits(&state), as_bits(&before));
+        }
+    }
+
+    /// A grid of `n` × `n` vertices, as an OBJ read from memory.
+    fn grid(n: usize) -> Document {
+        let mut text = String::new();
+        for j in 0..n {
+            for i in 0..n {
+                text += &format!("v {i} {j} {}\n", (i * j) as f32 * 0.01);
+            }
+        }
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let a = j * n + i + 1;
+                text += &format!(
+                    "f {a} {} {}\nf {a} {} {}\n",
+                    a + 1,
+                    a + n + 1,
+                    a + n + 1,
+                    a + n
+                );
+            }
+        }
+        let path = std::path::Path::new("grid.obj");
+        Document::from_bytes(
+            path,
+            crate::document::Format::Obj,
+            text.into_bytes(),
+            &mut |_| {},
+        )
+        .unwrap()
+    }
+
+    fn state(doc: &Document) -> (Vec<[u32; 3]>, Vec<u32>) {
+        let set = &doc.geometry.sets[0];
+        (
+            as_bits(&set.positions),
+            set.mask.iter().map(|m| m.to_bits()).collect(),
+        )
+    }
+
+    /// Applies step `k` of a made-up session to `doc` and returns it: mostly strokes that move
+    /// every vertex by a few units in the last place and some by a lot, every fifth a mask
+    /// change.
+    fn act(doc: &mut Document, k: u32) -> Step {
+        let set = &mut doc.geometry.sets[0];
+        if k % 5 == 4 {
+            let before = set.mask.clone();
+            let n = set.positions.len();
+            set.mask = (0..n)
+                .map(|v| ((v as u32 * 7 + k) % 11) as f32 / 10.0)
+                .collect();
+            let masks = MaskDelta::between(0, &before, &set.mask)
+                .into_iter()
+                .collect();
+            return Step {
+                masks,
+                ..Step::default()
+            };
+        }
+        let before = set.positions.clone();
+        for (v, p) in set.positions.iter_mut().enumerate() {
+            let v = v as u32;
+            let nudge = |x: f32, by: u32| f32::from_bits(x.to_bits().wrapping_add(by));
+            *p = Vec3::new(nudge(p.x, (v ^ k) % 5), nudge(p.y, 1), p.z);
+            if (v + k).is_multiple_of(97) {
+                *p += Vec3::splat(0.5);
+            }
+        }
+        Step {
+            deltas: vec![Delta::between(0, &before, &set.positions)],
+            ..Step::default()
+        }
+    }
+
+    /// A spill that keeps about two of [`act`]'s strokes on a 30 × 30 grid in memory.
+    fn small_spill(dir: &std::path::Path) -> Spill {
+        Spill {
+            dir: dir.to_path_buf(),
+            ram_bytes: 8 << 10,
+            disk_bytes: 1 << 30,
+        }
+    }
+
+    /// The memory a history holds, counted from its steps as they are now.
+    fn recount(h: &History) -> usize {
+        h.undo.iter().chain(&h.redo).map(Entry::ram).sum()
+    }
+
+    #[test]
+    fn undo_and_redo_through_spilled_steps_give_every_bit_back() {
+        let dir = TestDir::new("history-exact");
+        let mut doc = grid(30);
+        let mut twin = doc.clone();
+        let mut spilled = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
+        let mut in_memory = History::new(DEFAULT_BUDGET_BYTES);
+        let mut states = vec![state(&doc)];
+        for k in 0..30 {
+            let step = act(&mut doc, k);
+            act(&mut twin, k);
+            in_memory.push(step.clone());
+            spilled.push(step);
+            states.push(state(&doc));
+        }
+        assert!(spilled.spills());
+        assert!(spilled.disk_bytes() > 0 && spilled.ram_bytes() < in_memory.ram_bytes() / 4);
+        for back in (0..30).rev() {
+            assert!(spilled.undo(&mut doc) && in_memory.undo(&mut twin));
+            assert_eq!(state(&doc), states[back], "undone to {back}");
+            assert_eq!(state(&doc), state(&twin));
+            assert_eq!(doc.geometry.sets[0].normals, twin.geometry.sets[0].normals);
+        }
+        assert!(!spilled.undo(&mut doc));
+        for (k, expected) in states.iter().enumerate().skip(1) {
+            assert!(spilled.redo(&mut doc));
+            assert_eq!(&state(&doc), expected, "redone to {k}");
+        }
+        // half way back, then a new step: the redo side goes, the rest still undoes exactly
+        for _ in 0..15 {
+            spilled.undo(&mut doc);
+        }
+        let step = act(&mut doc, 99);
+        spilled.push(step);
+        assert_eq!(spilled.redo_len(), 0);
+        for back in (0..=15).rev() {
+            assert!(spilled.undo(&mut doc));
+            assert_eq!(state(&doc), states[back]);
+        }
+        assert_eq!(spilled.ram_bytes(), recount(&spilled));
+    }
+
+    #[test]
+    fn clones_undo_independently_and_outlive_the_original() {
+        let dir = TestDir::new("history-clones");
+        let mut doc = grid(30);
+        let mut history = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
+        let mut states = vec![state(&doc)];
+        for k in 0..12 {
+            let step = act(&mut doc, k);
+            history.push(step);
+            states.push(state(&doc));
+        }
+        let (mut doc2, mut history2) = (doc.clone(), history.clone());
+        for _ in 0..4 {
+            history.undo(&mut doc);
+        }
+        assert_eq!(state(&doc), states[8]);
+        // the clone branches off with steps of its own, spilling into the same file
+        let mut branch = vec![state(&doc2)];
+        for k in 50..56 {
+            let step = act(&mut doc2, k);
+            history2.push(step);
+            branch.push(state(&doc2));
+        }
+        assert_eq!(history.redo_len(), 4, "the original's redo side is its own");
+        for k in (0..6).rev() {
+            history2.undo(&mut doc2);
+            assert_eq!(state(&doc2), branch[k]);
+        }
+        for _ in 0..4 {
+            history.redo(&mut doc);
+        }
+        assert_eq!(state(&doc), states[12]);
+        drop(history);
+        for k in (0..12).rev() {
+            assert!(history2.undo(&mut doc2));
+            assert_eq!(
+                state(&doc2),
+                states[k],
+                "the clone's own steps after the original went"
+            );
+        }
+    }
+
+    /// Descriptors of this process open on `path` (Linux names deleted files "… (deleted)").
+    #[cfg(target_os = "linux")]
+    fn open_on(path: &std::path::Path) -> usize {
+        std::fs::read_dir("/proc/self/fd")
+            .unwrap()
+            .filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+            .filter(|l| l.to_string_lossy().starts_with(&*path.to_string_lossy()))
+            .count()
+    }
+
+    #[test]
+    fn the_scratch_file_goes_with_the_last_history_that_uses_it() {
+        let dir = TestDir::new("history-drop");
+        let mut doc = grid(30);
+        let mut history = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
+        for k in 0..8 {
+            let step = act(&mut doc, k);
+            history.push(step);
+        }
+        let path = history
+            .scratch
+            .as_ref()
+            .map(|s| s.path().to_path_buf())
+            .unwrap();
+        assert!(path.starts_with(&dir.0));
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(name.starts_with("kelvin-sculpt-undo-"), "{name}");
+        #[cfg(target_os = "linux")]
+        assert_eq!(open_on(&path), 1);
+        #[cfg(unix)]
+        assert!(
+            !path.exists(),
+            "the name goes at once: a crash leaves nothing"
+        );
+        let clone = history.clone();
+        drop(history);
+        #[cfg(target_os = "linux")]
+        assert_eq!(open_on(&path), 1, "the clone still reads it");
+        drop(clone);
+        #[cfg(target_os = "linux")]
+        assert_eq!(open_on(&path), 0);
+        assert_eq!(std::fs::read_dir(&dir.0).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn a_scratch_folder_that_cannot_be_used_keeps_the_history_in_memory() {
+        let dir = TestDir::new("history-unusable");
+        let spill = Spill {
+            dir: dir.0.join("no such folder"),
+            ..small_spill(&dir.0)
+        };
+        let budget = 64 << 10;
+        let mut doc = grid(30);
+        let mut history = History::spilling(budget, spill);
+        let mut reference = History::new(budget);
+        let mut states = vec![state(&doc)];
+        for k in 0..30 {
+            let step = act(&mut doc, k);
+            reference.push(step.clone());
+            history.push(step);
+            states.push(state(&doc));
+        }
+        assert!(!history.spills() && history.disk_bytes() == 0);
+        // the old memory budget holds, as without spilling
+        assert_eq!(history.undo_len(), reference.undo_len());
+        assert!(history.undo_len() < 30 && history.ram_bytes() <= budget);
+        let kept = history.undo_len();
+        while history.undo(&mut doc) {}
+        assert_eq!(state(&doc), states[30 - kept]);
+        assert_ne!(
+            history.state_id(),
+            0,
+            "not the file's state: steps were dropped"
+        );
+    }
+
+    #[test]
+    fn memory_stays_under_the_ram_budget_and_disk_under_the_disk_budget() {
+        let dir = TestDir::new("history-budgets");
+        let spill = Spill {
+            disk_bytes: 40 << 10,
+            ..small_spill(&dir.0)
+        };
+        let mut doc = grid(30);
+        let mut history = History::spilling(DEFAULT_BUDGET_BYTES, spill.clone());
+        let near = |h: &History| {
+            h.undo.back().map_or(0, |e| e.bytes) + h.redo.last().map_or(0, |e| e.bytes)
+        };
+        // what each entry keeps in memory once spilled: its step's frame and piece headers
+        let frames = |h: &History| {
+            h.undo
+                .iter()
+                .chain(&h.redo)
+                .map(|e| e.bytes - e.payload)
+                .sum::<usize>()
+        };
+        // a push drops the oldest steps down to the disk budget; undo and redo drop nothing,
+        // so the steps they move away from the current state, written for the first time,
+        // can add up to the memory budget's worth on top
+        let check = |h: &History, slack: usize| {
+            assert_eq!(h.ram_bytes(), recount(h));
+            assert!(
+                h.ram_bytes() <= spill.ram_bytes + near(h) + frames(h),
+                "{} in memory",
+                h.ram_bytes()
+            );
+            let over = spill.disk_bytes + slack;
+            assert!(h.disk_bytes() <= over, "{} on disk", h.disk_bytes());
+        };
+        for k in 0..40 {
+            let step = act(&mut doc, k);
+            history.push(step);
+            check(&history, 0);
+        }
+        assert!(
+            history.undo_len() < 40,
+            "the disk budget dropped the oldest"
+        );
+        for _ in 0..10 {
+            history.undo(&mut doc);
+            check(&history, spill.ram_bytes + near(&history));
+        }
+        for _ in 0..5 {
+            history.redo(&mut doc);
+            check(&history, spill.ram_bytes + near(&history));
         }
     }
 }

@@ -28,6 +28,7 @@ pub mod refine;
 mod refine_export;
 pub mod refine_local;
 pub mod save;
+pub mod scratch;
 pub mod session;
 pub mod stroke;
 pub mod subdivide;

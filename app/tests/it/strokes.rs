@@ -187,7 +187,7 @@ fn the_memory_budget_drops_the_oldest_steps() {
         stroke.update(g, Vec3::Y * 0.01).unwrap();
         history.push(stroke.finish(g).0);
     }
-    assert!(history.used_bytes() <= 200_000 || history.undo_len() == 1);
+    assert!(history.ram_bytes() <= 200_000 || history.undo_len() == 1);
     assert!(history.undo_len() < 20);
     let kept = history.undo_len();
     let mut undone = 0;
