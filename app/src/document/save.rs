@@ -60,14 +60,27 @@ pub fn write_atomic(path: &Path, bytes: &[u8], overwrite: bool) -> Result<(), Sa
     result.map_err(io)
 }
 
+/// Writes a staged file's bytes as they are made (a large mesh's file need not be one array,
+/// nor a copy of its source, first).
+type Writer<'a> = Box<dyn Fn(&mut dyn Write) -> std::io::Result<()> + 'a>;
+
 /// What a staged file holds.
-#[derive(Debug)]
-enum Content {
+enum Content<'a> {
     Bytes(Vec<u8>),
-    /// Bytes in parts, in order.
-    Parts(Vec<Vec<u8>>),
+    /// What a writer writes.
+    Written(Writer<'a>),
     /// A file copied byte for byte.
     CopyOf(PathBuf),
+}
+
+impl std::fmt::Debug for Content<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Content::Bytes(b) => write!(f, "Bytes({} bytes)", b.len()),
+            Content::Written(_) => f.write_str("Written"),
+            Content::CopyOf(p) => f.debug_tuple("CopyOf").field(p).finish(),
+        }
+    }
 }
 
 /// One step already taken, undone in reverse order when a later one fails.
@@ -91,17 +104,17 @@ enum Step {
 /// temporaries and the folders made, and undoes the renames already done, restoring any file
 /// that was replaced: nothing new is left behind.
 #[derive(Debug)]
-pub struct Transaction {
+pub struct Transaction<'a> {
     overwrite: bool,
     /// Missing folders below this one are made; it must exist itself.
     root: PathBuf,
-    files: Vec<(PathBuf, Content)>,
+    files: Vec<(PathBuf, Content<'a>)>,
     /// Fails just before the rename of file N (tests of the undo).
     #[cfg(test)]
     fail_before_rename: Option<usize>,
 }
 
-impl Transaction {
+impl<'a> Transaction<'a> {
     /// A transaction writing into `root` (and folders below it, made as needed); existing
     /// files are replaced only when `overwrite`.
     pub fn new(root: &Path, overwrite: bool) -> Self {
@@ -119,10 +132,13 @@ impl Transaction {
         self.files.push((path, Content::Bytes(bytes)));
     }
 
-    /// Adds a file of `parts`, written one after the other (a large file need not be one
-    /// array first).
-    pub fn write_parts(&mut self, path: PathBuf, parts: Vec<Vec<u8>>) {
-        self.files.push((path, Content::Parts(parts)));
+    /// Adds a file of the bytes `writer` writes.
+    pub fn write_with(
+        &mut self,
+        path: PathBuf,
+        writer: impl Fn(&mut dyn Write) -> std::io::Result<()> + 'a,
+    ) {
+        self.files.push((path, Content::Written(Box::new(writer))));
     }
 
     /// Adds a byte-for-byte copy of `from`.
@@ -205,10 +221,11 @@ impl Transaction {
             steps.push(Step::Temp(tmp.clone()));
             match content {
                 Content::Bytes(bytes) => file.write_all(bytes).map_err(io)?,
-                Content::Parts(parts) => {
-                    for part in parts {
-                        file.write_all(part).map_err(io)?;
-                    }
+                Content::Written(writer) => {
+                    // whole megabytes to the file, however small the writer's pieces
+                    let mut out = std::io::BufWriter::with_capacity(1 << 20, &mut file);
+                    writer(&mut out).map_err(io)?;
+                    out.flush().map_err(io)?;
                 }
                 Content::CopyOf(from) => {
                     let mut src = std::fs::File::open(from).map_err(|e| io(read_error(from, e)))?;

@@ -413,9 +413,18 @@ fn runs(json: &Value, acc: &Value, buffer: u64, len: usize) -> Option<Vec<[usize
     Some(out)
 }
 
+/// The bytes a run `[start, stride, element size, count]` reaches: from its first element's
+/// first byte to its last element's last.
+fn run_span([start, stride, es, n]: [usize; 4]) -> std::ops::Range<usize> {
+    start..n.checked_sub(1).map_or(start, |k| start + k * stride + es)
+}
+
 /// Whether accessor `index`'s elements share a byte with anything else the file reads from
 /// its buffer (another accessor, a sparse part, an image's bufferView): writing it in place
 /// would then change that too. Interleaved attributes share a bufferView but no bytes.
+///
+/// Only data whose span meets the accessor's own is looked at, byte by byte and only over
+/// that span (a map of the whole buffer was as large as the buffer: 360 MB at 10M vertices).
 fn aliases_other_data(json: &Value, index: usize, acc: &Value) -> bool {
     let Some(buffer) = get_u64(acc, "bufferView")
         .and_then(|v| json.get("bufferViews")?.get(usize::try_from(v).ok()?))
@@ -431,19 +440,24 @@ fn aliases_other_data(json: &Value, index: usize, acc: &Value) -> bool {
     else {
         return true;
     };
-    let mut used = vec![false; len];
-    let mut mark = |[start, stride, es, n]: [usize; 4]| {
-        for k in 0..n {
-            used[start + k * stride..start + k * stride + es].fill(true);
-        }
+    let Some(own) = runs(json, acc, buffer, len) else {
+        return true;
     };
+    let lo = own.iter().map(|&r| run_span(r).start).min().unwrap_or(0);
+    let hi = own.iter().map(|&r| run_span(r).end).max().unwrap_or(0);
+    if lo >= hi {
+        return false;
+    }
+    let meets = |r: &[usize; 4]| {
+        let span = run_span(*r);
+        span.start < hi && span.end > lo
+    };
+    let mut others: Vec<[usize; 4]> = Vec::new();
     let accessors = json.get("accessors").and_then(Value::as_array);
     for (i, other) in accessors.into_iter().flatten().enumerate() {
         if i != index {
-            runs(json, other, buffer, len)
-                .into_iter()
-                .flatten()
-                .for_each(&mut mark);
+            let found = runs(json, other, buffer, len).unwrap_or_default();
+            others.extend(found.into_iter().filter(meets));
         }
     }
     let views = json.get("bufferViews").and_then(Value::as_array);
@@ -459,17 +473,36 @@ fn aliases_other_data(json: &Value, index: usize, acc: &Value) -> bool {
             let start = offset_field(bv, "byteOffset").unwrap_or(usize::MAX);
             let n = get_u64(bv, "byteLength").and_then(|l| usize::try_from(l).ok());
             match n.and_then(|n| start.checked_add(n)).filter(|&e| e <= len) {
-                Some(_) => mark([start, 1, 1, n.unwrap_or(0)]),
+                Some(end) if end > start => {
+                    others.extend(Some([start, end - start, end - start, 1]).filter(meets))
+                }
+                Some(_) => {}
                 None => return true,
             }
         }
     }
-    match runs(json, acc, buffer, len) {
-        Some(own) => own.iter().any(|&[start, stride, es, n]| {
-            (0..n).any(|k| used[start + k * stride..start + k * stride + es].contains(&true))
-        }),
-        None => true,
+    if others.is_empty() {
+        return false;
     }
+    // each element's bytes within lo..hi, as ranges of the map
+    let elements = |[start, stride, es, n]: [usize; 4]| {
+        let stride = stride.max(1);
+        let first = (lo + 1)
+            .checked_sub(start + es)
+            .map_or(0, |d| d.div_ceil(stride));
+        let past = hi.saturating_sub(start).div_ceil(stride).min(n);
+        (first..past).filter_map(move |k| {
+            let a = (start + k * stride).max(lo);
+            let b = (start + k * stride + es).min(hi);
+            (a < b).then(|| a - lo..b - lo)
+        })
+    };
+    let mut used = vec![false; hi - lo];
+    for r in others {
+        elements(r).for_each(|e| used[e].fill(true));
+    }
+    own.into_iter()
+        .any(|r| elements(r).any(|e| used[e].contains(&true)))
 }
 
 /// Whether accessor `index` can be overwritten in place with float32 data of N components:
@@ -489,6 +522,25 @@ pub fn writable_in_place<const N: usize>(json: &Value, index: usize) -> bool {
     })
 }
 
+/// Where `count` float32 elements of N components written over accessor `index` lie, checked
+/// as reading checks them: (buffer, first byte, stride).
+pub fn in_place_target<const N: usize>(
+    json: &Value,
+    buffers: &[Vec<u8>],
+    index: usize,
+    count: usize,
+) -> Result<(usize, usize, usize), AccessorError> {
+    let acc = accessor(json, index)?;
+    let bv_index = get_u64(acc, "bufferView").ok_or("no bufferView")?;
+    let bv = &json["bufferViews"][bv_index as usize];
+    let buffer = get_u64(bv, "buffer").ok_or("bufferView without a buffer")? as usize;
+    let acc_offset = get_u64(acc, "byteOffset").unwrap_or(0) as usize;
+    // the same bounds checks as reading
+    let stride = view(json, buffers, bv_index, acc_offset, 4 * N, count)?.stride;
+    let start = get_u64(bv, "byteOffset").unwrap_or(0) as usize + acc_offset;
+    Ok((buffer, start, stride))
+}
+
 /// Overwrites a plain float32 accessor's elements where they are (keeping the layout).
 pub fn write_in_place<const N: usize>(
     json: &Value,
@@ -496,15 +548,7 @@ pub fn write_in_place<const N: usize>(
     index: usize,
     data: &[[f32; N]],
 ) -> Result<usize, AccessorError> {
-    let acc = accessor(json, index)?;
-    let bv_index = get_u64(acc, "bufferView").ok_or("no bufferView")?;
-    let bv = &json["bufferViews"][bv_index as usize];
-    let buffer = get_u64(bv, "buffer").ok_or("bufferView without a buffer")? as usize;
-    let count = data.len();
-    let acc_offset = get_u64(acc, "byteOffset").unwrap_or(0) as usize;
-    // the same bounds checks as reading
-    let stride = view(json, buffers, bv_index, acc_offset, 4 * N, count)?.stride;
-    let start = get_u64(bv, "byteOffset").unwrap_or(0) as usize + acc_offset;
+    let (buffer, start, stride) = in_place_target::<N>(json, buffers, index, data.len())?;
     let bytes = &mut buffers[buffer];
     for (i, el) in data.iter().enumerate() {
         for (c, x) in el.iter().enumerate() {

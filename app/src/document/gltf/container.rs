@@ -1,7 +1,6 @@
 //! The glTF containers: GLB chunks, `data:` URIs, percent-encoded relative URIs (and the
 //! files they name, placed in the export), and moving buffers into a GLB's BIN chunk.
 
-use super::BufferOrigin;
 use crate::document::companions::{Companions, Referrer};
 use crate::document::paths::is_absolute_reference;
 use crate::document::save::Transaction;
@@ -176,33 +175,17 @@ pub fn place_images(
     }
 }
 
-/// Moves every buffer into buffer 0 (the BIN chunk): buffer views are re-pointed and offset,
-/// the other buffers removed. Returns the JSON and the BIN bytes.
-pub fn merge_buffers(
-    mut json: Value,
-    buffers: Vec<Vec<u8>>,
-    _origins: &[BufferOrigin],
-) -> (Value, Vec<u8>) {
-    // each buffer at the next multiple of 8; a lone buffer is moved, not copied (a large
-    // mesh's is hundreds of MB), and several are copied once into a buffer of their total size
-    let mut bases = Vec::with_capacity(buffers.len());
+/// Moves every buffer into buffer 0 (the BIN chunk), given their lengths: buffer views are
+/// re-pointed and offset, the other buffers removed. Returns the JSON, where each buffer
+/// starts in the BIN chunk (the next multiple of 8 after the one before) and its length.
+pub fn merge_layout(mut json: Value, lens: &[usize]) -> (Value, Vec<usize>, usize) {
+    let mut bases = Vec::with_capacity(lens.len());
     let mut end: usize = 0;
-    for b in &buffers {
+    for &len in lens {
         end = end.next_multiple_of(8);
         bases.push(end);
-        end += b.len();
+        end += len;
     }
-    let bin = if buffers.len() == 1 {
-        buffers.into_iter().next().unwrap_or_default()
-    } else {
-        let mut bin = Vec::with_capacity(end);
-        for (b, &base) in buffers.iter().zip(&bases) {
-            bin.resize(base, 0);
-            bin.extend_from_slice(b);
-        }
-        bin
-    };
-    let buffers_len = bases.len();
     if let Some(views) = json.get_mut("bufferViews").and_then(Value::as_array_mut) {
         for v in views {
             let b = v.get("buffer").and_then(Value::as_u64).unwrap_or(0) as usize;
@@ -214,15 +197,27 @@ pub fn merge_buffers(
             }
         }
     }
-    if buffers_len > 0 {
+    if !lens.is_empty() {
         let mut first = json["buffers"][0].clone();
         if let Some(o) = first.as_object_mut() {
             o.remove("uri");
-            o.insert("byteLength".into(), bin.len().into());
+            o.insert("byteLength".into(), end.into());
         }
         json["buffers"] = Value::Array(vec![first]);
     }
-    (json, bin)
+    (json, bases, end)
+}
+
+/// The BIN bytes of [`merge_layout`] as one array, each buffer copied to its base: how export
+/// built them before it wrote them straight from the source (kept as the tests' oracle).
+#[cfg(test)]
+pub fn merged_bytes(buffers: &[Vec<u8>], bases: &[usize]) -> Vec<u8> {
+    let mut bin = Vec::new();
+    for (b, &base) in buffers.iter().zip(bases) {
+        bin.resize(base, 0);
+        bin.extend_from_slice(b);
+    }
+    bin
 }
 
 /// A GLB file from JSON and BIN bytes (chunks padded as the spec requires).
@@ -241,16 +236,9 @@ pub fn write_glb_chunks(json_bytes: Vec<u8>, json: &Value, bin: &[u8]) -> Result
     Ok(out)
 }
 
-/// [`write_glb_chunks`] as the parts of the file in order, the BIN bytes moved in as one of
-/// them: a large mesh's file is written without first being copied into one array.
-pub fn glb_parts(json_bytes: Vec<u8>, json: &Value, bin: Vec<u8>) -> Result<Vec<Vec<u8>>, String> {
-    let (head, tail) = glb_frame(json_bytes, json, bin.len())?;
-    Ok(vec![head, bin, tail])
-}
-
 /// What goes before and after the BIN bytes of a GLB: the header, the JSON chunk and the
 /// BIN chunk's header, then the BIN chunk's zero padding to 4 bytes.
-fn glb_frame(
+pub fn glb_frame(
     mut json_bytes: Vec<u8>,
     json: &Value,
     bin_len: usize,

@@ -14,7 +14,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// Every `.gltf` and `.glb` under `assets/fixtures`, sorted.
-fn fixtures() -> Vec<PathBuf> {
+pub(super) fn fixtures() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/fixtures");
     let mut out = Vec::new();
     let mut dirs = vec![root];

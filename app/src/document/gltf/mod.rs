@@ -14,6 +14,7 @@ mod differential;
 pub mod fresh;
 pub mod morph;
 mod nodes;
+mod patched;
 mod refined;
 pub mod test_util;
 mod textures;
@@ -25,7 +26,9 @@ use super::geometry::{Geometry, Instance, Surface, VertexSet};
 use super::paths;
 use super::save::{Transaction, output_stem};
 use glam::{Vec3, Vec4};
+use patched::Buffers;
 use serde_json::Value;
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -75,6 +78,14 @@ pub struct GltfSource {
     instance_primitives: Vec<(usize, usize)>,
     /// Whether the file was a GLB.
     pub was_binary: bool,
+}
+
+/// How [`GltfSource::export_as`] writes.
+#[derive(Debug, Clone, Copy)]
+struct Export {
+    kind: OutputKind,
+    overwrite: bool,
+    copy_first: bool,
 }
 
 fn get_u64(v: &Value, key: &str) -> Option<u64> {
@@ -586,25 +597,65 @@ impl GltfSource {
         options: &ExportOptions,
         topology: Option<&crate::document::refine::Topology>,
     ) -> Result<Vec<String>, SaveError> {
+        let how = Export {
+            kind,
+            overwrite,
+            copy_first: false,
+        };
+        self.export_as(geometry, out, how, options, topology)
+    }
+
+    /// [`Self::export`]; with `how.copy_first` (tests), the way it was before the source's
+    /// buffers were written straight to the file: copied first, each attribute written into
+    /// the copy, a GLB's BIN chunk assembled as one array.
+    fn export_as(
+        &self,
+        geometry: &Geometry,
+        out: &Path,
+        how: Export,
+        options: &ExportOptions,
+        topology: Option<&crate::document::refine::Topology>,
+    ) -> Result<Vec<String>, SaveError> {
+        let Export {
+            kind,
+            overwrite,
+            copy_first,
+        } = how;
         let fail = |why: String| SaveError::new(out, SaveErrorKind::Unsupported(why));
         let mut json = self.json.clone();
-        let mut buffers = self.buffers.clone();
+        let mut buffers = Buffers::new(&self.buffers);
+        if copy_first {
+            buffers.owned();
+        }
         let mut changed = vec![false; buffers.len()];
         let mut rewrote_quantized = false;
-        fn put<const N: usize>(
+        /// Writes `data` over accessor `acc` where it lies if it can (while the buffers are the
+        /// source's, on the way to the file, borrowing `data`), else into a new view at the
+        /// end of buffer 0.
+        fn put<'a, const N: usize>(
             json: &mut Value,
-            buffers: &mut Vec<Vec<u8>>,
+            buffers: &mut Buffers<'a>,
             changed: &mut Vec<bool>,
             rewrote_quantized: &mut bool,
             acc: usize,
-            data: &[[f32; N]],
+            data: Cow<'a, [[f32; N]]>,
         ) -> Result<(), String> {
-            if accessor::writable_in_place::<N>(json, acc) {
-                let b = accessor::write_in_place(json, buffers, acc, data)?;
+            if accessor::writable_in_place::<N>(json, acc) && buffers.is_owned() {
+                let b = accessor::write_in_place(json, buffers.owned(), acc, &data)?;
+                changed[b] = true;
+            } else if accessor::writable_in_place::<N>(json, acc) {
+                let (b, start, stride) =
+                    accessor::in_place_target::<N>(json, buffers.current(), acc, data.len())?;
+                let values = match data {
+                    Cow::Borrowed(d) => Cow::Borrowed(d.as_flattened()),
+                    Cow::Owned(d) => Cow::Owned(d.into_flattened()),
+                };
+                buffers.write_f32(b, start, stride, N, values);
                 changed[b] = true;
             } else {
-                accessor::write_new_view(json, buffers, acc, data);
-                changed.resize(buffers.len(), false);
+                let owned = buffers.owned();
+                accessor::write_new_view(json, owned, acc, &data);
+                changed.resize(owned.len(), false);
                 changed[0] = true;
                 *rewrote_quantized = true;
             }
@@ -615,7 +666,7 @@ impl GltfSource {
         if let Some(name) = &options.morph_target {
             morph::add_target(
                 &mut json,
-                &mut buffers,
+                buffers.owned(),
                 &mut changed,
                 geometry,
                 &self.set_accessors,
@@ -629,7 +680,7 @@ impl GltfSource {
             refined::replace_primitives(
                 self,
                 &mut json,
-                &mut buffers,
+                buffers.owned(),
                 &mut changed,
                 geometry,
                 topology,
@@ -650,7 +701,7 @@ impl GltfSource {
                 &mut changed,
                 &mut rewrote_quantized,
                 acc,
-                data,
+                Cow::Borrowed(data),
             )
             .map_err(fail)?;
             accessor::set_bounds(&mut json, acc, data);
@@ -669,7 +720,7 @@ impl GltfSource {
                     &mut changed,
                     &mut rewrote_quantized,
                     na,
-                    data,
+                    Cow::Borrowed(data),
                 )
                 .map_err(fail)?;
                 if had_bounds {
@@ -700,18 +751,18 @@ impl GltfSource {
                     })
                     .collect();
                 let had_bounds = json["accessors"][ta].get("min").is_some();
+                if had_bounds {
+                    accessor::set_bounds(&mut json, ta, &data);
+                }
                 put(
                     &mut json,
                     &mut buffers,
                     &mut changed,
                     &mut rewrote_quantized,
                     ta,
-                    &data,
+                    Cow::Owned(data),
                 )
                 .map_err(fail)?;
-                if had_bounds {
-                    accessor::set_bounds(&mut json, ta, &data);
-                }
             }
         }
         if rewrote_quantized && !quantization_still_needed(&json) {
@@ -725,11 +776,26 @@ impl GltfSource {
             target_dir: Path::new(""),
         };
         container::place_images(&mut json, &mut plan, &mut tx, here);
-        let parts = match kind {
+        match kind {
             OutputKind::Binary => {
-                let (json, bin) = container::merge_buffers(json, buffers, &self.origins);
+                let lens: Vec<usize> = (0..buffers.len()).map(|i| buffers.byte_len(i)).collect();
+                let (json, bases, bin_len) = container::merge_layout(json, &lens);
                 let json_bytes = self.json_bytes(&json, false).map_err(fail)?;
-                container::glb_parts(json_bytes, &json, bin).map_err(fail)?
+                let (head, tail) =
+                    container::glb_frame(json_bytes, &json, bin_len).map_err(fail)?;
+                #[cfg(test)]
+                if copy_first {
+                    let bin = container::merged_bytes(buffers.current(), &bases);
+                    tx.write(out.to_path_buf(), [head, bin, tail].concat());
+                    tx.commit()?;
+                    return Ok(plan.into_warnings());
+                }
+                let buffers = &buffers;
+                tx.write_with(out.to_path_buf(), move |w| {
+                    w.write_all(&head)?;
+                    buffers.write_merged(&bases, w)?;
+                    w.write_all(&tail)
+                });
             }
             OutputKind::Text => {
                 // unedited external buffers first, so the new files' names avoid theirs
@@ -753,9 +819,10 @@ impl GltfSource {
                         BufferOrigin::DataUri => false,
                     };
                     if *origin == BufferOrigin::DataUri && changed[i] {
-                        json["buffers"][i]["uri"] = container::encode_data_uri(&buffers[i]).into();
+                        json["buffers"][i]["uri"] =
+                            container::encode_data_uri(&buffers.to_vec(i)).into();
                     }
-                    json["buffers"][i]["byteLength"] = buffers[i].len().into();
+                    json["buffers"][i]["byteLength"] = buffers.byte_len(i).into();
                     if needs_file {
                         let name = if i == 0 {
                             format!("{stem}.bin")
@@ -765,7 +832,8 @@ impl GltfSource {
                         let file = plan.generated(Path::new(""), &name);
                         let uri = paths::relative_name(Path::new(""), &file);
                         json["buffers"][i]["uri"] = container::percent_encode(&uri).into();
-                        tx.write(plan.path(&file), std::mem::take(&mut buffers[i]));
+                        let buffers = &buffers;
+                        tx.write_with(plan.path(&file), move |w| buffers.write_buffer(i, w));
                     }
                 }
                 // buffers added by export (no source buffer existed) go to the main companion
@@ -773,12 +841,15 @@ impl GltfSource {
                     let file = plan.generated(Path::new(""), &format!("{stem}.bin"));
                     let uri = paths::relative_name(Path::new(""), &file);
                     json["buffers"][0]["uri"] = container::percent_encode(&uri).into();
-                    tx.write(plan.path(&file), std::mem::take(&mut buffers[0]));
+                    let buffers = &buffers;
+                    tx.write_with(plan.path(&file), move |w| buffers.write_buffer(0, w));
                 }
-                vec![self.json_bytes(&json, true).map_err(fail)?]
+                tx.write(
+                    out.to_path_buf(),
+                    self.json_bytes(&json, true).map_err(fail)?,
+                );
             }
-        };
-        tx.write_parts(out.to_path_buf(), parts);
+        }
         tx.commit()?;
         Ok(plan.into_warnings())
     }
