@@ -1,6 +1,8 @@
 //! Runs one standard pass over and over on this thread, for a profiler to look at:
 //! `cargo run --release -p kelvinlets --example hot_pass -- kelvinlet [seconds]`, then
-//! `perf record`/`perf annotate` on the binary. Names as in `kelvin-sculpt bench`.
+//! `perf record`/`perf annotate` on the binary. Names as in `kelvin-sculpt bench`. A third
+//! argument sets the number of points (default 1M; e.g. 20000, whose 480 kB stay in L2, times
+//! the arithmetic without the memory).
 
 use glam::Vec3;
 use kelvinlets::workload::{ball_indices, point_cloud, standard_affine_brushes, standard_brushes};
@@ -13,7 +15,11 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let name = args.next().unwrap_or_else(|| "kelvinlet".to_owned());
     let seconds: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(3.0);
-    let rest = point_cloud(1_000_000);
+    let points: usize = args
+        .next()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1_000_000);
+    let rest = point_cloud(points);
     let mut out = vec![Vec3::ZERO; rest.len()];
     // `sparse`: the blended brush over the points of a ball, as `bench`'s sparse row
     if name == "sparse" {
@@ -53,6 +59,6 @@ fn main() {
         pass(&mut out);
         runs += 1;
     }
-    let ms = start.elapsed().as_secs_f64() * 1e3 / f64::from(runs);
-    println!("{name}: {runs} passes, {ms:.3} ms a pass on one thread");
+    let ns = start.elapsed().as_secs_f64() * 1e9 / f64::from(runs) / points as f64;
+    println!("{name}: {runs} passes over {points} points, {ns:.3} ns a point on one thread");
 }

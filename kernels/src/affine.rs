@@ -17,7 +17,7 @@
 use crate::Falloff;
 use crate::eval::{self, Args, BLOCK, Pass, length2};
 use crate::kernels::three_d::SmoothVars;
-use crate::layout::{Coords, Layout};
+use crate::layout::{Layout, PointMap};
 use crate::material::{Material, ParamError};
 use crate::real::Real;
 use glam::{DVec3, Mat3, Vec3};
@@ -434,25 +434,20 @@ pub(crate) struct FieldPass<E> {
     pub center: Vec3,
 }
 
+impl<E: AffineField> PointMap for FieldPass<E> {
+    #[inline(always)]
+    fn point(&self, p: Vec3) -> Vec3 {
+        p + self.field.displacement(p - self.center)
+    }
+}
+
 impl<E: AffineField> Pass for FieldPass<E> {
     #[inline(always)]
     fn apply<L: Layout>(&self, rest: &[Vec3], a: Args<'_>) {
         let (e, c) = (&self.field, self.center);
         match a {
-            Args::All(out) if L::BLOCKS => {
-                // Through coordinate blocks, as `eval`'s grab passes (see `layout`).
-                let mut p: Coords = [[0.0; BLOCK]; 3];
-                let mut o: Coords = [[0.0; BLOCK]; 3];
-                for (rest, out) in rest.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
-                    L::split(rest, &mut p);
-                    for k in 0..BLOCK {
-                        let q = Vec3::new(p[0][k], p[1][k], p[2][k]);
-                        let m = q + e.displacement(q - c);
-                        (o[0][k], o[1][k], o[2][k]) = (m.x, m.y, m.z);
-                    }
-                    L::join(&o, out);
-                }
-            }
+            // Through transposes into registers, as `eval`'s grab passes (see `layout`).
+            Args::All(out) if L::BLOCKS => L::map(self, rest, out),
             Args::All(out) => {
                 for (o, &p) in out.iter_mut().zip(rest) {
                     *o = p + e.displacement(p - c);

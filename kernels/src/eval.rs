@@ -4,7 +4,7 @@
 use crate::brush::{Factors, GrabBrush, with_factors};
 #[cfg(target_arch = "x86_64")]
 use crate::layout::Avx2Blocks;
-use crate::layout::{Coords, Interleaved, Layout};
+use crate::layout::{Interleaved, Layout, PointMap};
 use crate::material::ParamError;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -74,28 +74,19 @@ fn displace_all<E: Factors<f32>>(e: &E, center: Vec3, d: Vec3, rest: &[Vec3], ou
     }
 }
 
-/// [`displace_all`] through coordinate blocks: each block split by the layout, evaluated as
-/// one vector loop over the full block (its tail lanes hold stale points, not stored), joined.
-#[inline(always)]
-fn displace_blocks<E: Factors<f32>, L: Layout>(
-    e: &E,
+/// One grab evaluation as a [`PointMap`], for the layouts' own loops.
+struct Grab<'a, E> {
+    e: &'a E,
     center: Vec3,
     d: Vec3,
-    rest: &[Vec3],
-    out: &mut [Vec3],
-) {
-    let mut p: Coords = [[0.0; BLOCK]; 3];
-    let mut o: Coords = [[0.0; BLOCK]; 3];
-    for (rest, out) in rest.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
-        L::split(rest, &mut p);
-        for k in 0..BLOCK {
-            let q = Vec3::new(p[0][k], p[1][k], p[2][k]);
-            let r = q - center;
-            let (alpha, beta) = e.factors(length2(r));
-            let m = moved(q, r, d, alpha, beta);
-            (o[0][k], o[1][k], o[2][k]) = (m.x, m.y, m.z);
-        }
-        L::join(&o, out);
+}
+
+impl<E: Factors<f32>> PointMap for Grab<'_, E> {
+    #[inline(always)]
+    fn point(&self, p: Vec3) -> Vec3 {
+        let r = p - self.center;
+        let (alpha, beta) = self.e.factors(length2(r));
+        moved(p, r, self.d, alpha, beta)
     }
 }
 
@@ -265,9 +256,7 @@ impl<E: Factors<f32>> Pass for GrabPass<E> {
     fn apply<L: Layout>(&self, rest: &[Vec3], a: Args<'_>) {
         let (e, center, d) = (&self.e, self.center, self.d);
         match a {
-            Args::All(out) if E::FUSED && L::BLOCKS => {
-                displace_blocks::<E, L>(e, center, d, rest, out)
-            }
+            Args::All(out) if E::FUSED && L::BLOCKS => L::map(&Grab { e, center, d }, rest, out),
             Args::All(out) => displace_all(e, center, d, rest, out),
             Args::Indexed(indices, out, offset) => {
                 displace_indexed(e, center, d, rest, indices, out, offset)

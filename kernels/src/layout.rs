@@ -14,6 +14,13 @@ use glam::Vec3;
 /// A block of points as coordinate arrays.
 pub(crate) type Coords = [[f32; BLOCK]; 3];
 
+/// A per-point map `p ↦ f(p)`, for [`Layout::map`]. `point` must be `#[inline(always)]`, so
+/// that it is compiled into the tier's build that calls it.
+pub(crate) trait PointMap {
+    /// The image of one point.
+    fn point(&self, p: Vec3) -> Vec3;
+}
+
 /// How a tier's passes move points in and out of [`Coords`].
 pub(crate) trait Layout {
     /// Whether the dense passes compute through coordinate blocks (split, evaluate, join)
@@ -25,6 +32,10 @@ pub(crate) trait Layout {
 
     /// The first `out.len()` (at most [`BLOCK`]) lanes of `o` into `out`.
     fn join(o: &Coords, out: &mut [Vec3]);
+
+    /// `out[i] = m.point(rest[i])` for every point (one length), the way this layout moves
+    /// points: one loop over `Vec3`s, or eight points at a time transposed into registers.
+    fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]);
 }
 
 /// Point by point: the baseline and AVX-512 builds, whose single loops over `Vec3`s the
@@ -45,6 +56,13 @@ impl Layout for Interleaved {
     fn join(o: &Coords, out: &mut [Vec3]) {
         for (k, v) in out.iter_mut().enumerate().take(BLOCK) {
             *v = Vec3::new(o[0][k], o[1][k], o[2][k]);
+        }
+    }
+
+    #[inline(always)]
+    fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
+        for (o, &p) in out.iter_mut().zip(rest) {
+            *o = m.point(p);
         }
     }
 }
@@ -91,6 +109,66 @@ impl Layout for Avx2Blocks {
             };
         }
         Interleaved::join_from(o, out, 8 * groups);
+    }
+
+    /// Eight points at a time from transpose to transpose in registers: split into x, y, z
+    /// lanes, one 8-lane evaluation, joined and stored. The coordinate blocks of
+    /// `split`/`join` cost three stores and three loads of 8 lanes each way per 8 points, and
+    /// the loop is bound by issue, not latency, so the round trip through L1 was a fifth of
+    /// the plain Kelvinlet's time. A tail of fewer than 8 points is padded with copies of its
+    /// first point, whose results are not stored.
+    #[inline(always)]
+    fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
+        /// Points per group: two transposes. With 8, the loop below is too short for the
+        /// loop vectoriser, and the straight-line code left to the SLP vectoriser mixed
+        /// scalar and 128-bit lanes (measured: the plain Kelvinlet 2.5x slower).
+        const G: usize = 16;
+        #[inline(always)]
+        fn group<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
+            let mut p = [[0.0f32; G]; 3];
+            for h in 0..G / 8 {
+                // SAFETY: this layout is used only by code compiled for AVX2 and run after
+                // the processor was found to have it (see the type's doc); `rest` holds G
+                // points.
+                #[allow(unsafe_code)]
+                let c = unsafe { avx2::split8(&rest[8 * h..8 * h + 8]) };
+                for (p, c) in p.iter_mut().zip(c) {
+                    p[8 * h..8 * h + 8].copy_from_slice(&c);
+                }
+            }
+            let mut o = [[0.0f32; G]; 3];
+            for k in 0..G {
+                let v = m.point(Vec3::new(p[0][k], p[1][k], p[2][k]));
+                (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
+            }
+            for h in 0..G / 8 {
+                let lanes = |c: usize| -> [f32; 8] {
+                    let mut v = [0.0; 8];
+                    v.copy_from_slice(&o[c][8 * h..8 * h + 8]);
+                    v
+                };
+                // SAFETY: as above; `out` holds G points.
+                #[allow(unsafe_code)]
+                unsafe {
+                    avx2::join8([lanes(0), lanes(1), lanes(2)], &mut out[8 * h..8 * h + 8])
+                };
+            }
+        }
+        let n = rest.len().min(out.len());
+        let (rest, out) = (&rest[..n], &mut out[..n]);
+        let mut rc = rest.chunks_exact(G);
+        let mut oc = out.chunks_exact_mut(G);
+        for (r, o) in rc.by_ref().zip(oc.by_ref()) {
+            group(m, r, o);
+        }
+        let (r, o) = (rc.remainder(), oc.into_remainder());
+        if let Some(&first) = r.first() {
+            let mut pad = [first; G];
+            pad[..r.len()].copy_from_slice(r);
+            let mut res = [Vec3::ZERO; G];
+            group(m, &pad, &mut res);
+            o.copy_from_slice(&res[..r.len()]);
+        }
     }
 }
 
