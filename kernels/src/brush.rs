@@ -665,8 +665,9 @@ fn clamp_x<F: Real>(x: F) -> F {
 pub(crate) trait Factors<F: Real>: Sync {
     /// Evaluated inside the gather/scatter loop, where the de-interleaved coordinates stay in
     /// registers; otherwise over blocks of squared distances (see `eval::BLOCK`). Measured:
-    /// fused is faster for every sharp blend, blocked for the multi-scale sums, whose loop
-    /// over scales the compiler vectorises poorly inside the fused loop (twice as slow).
+    /// fused is faster for every evaluator here. (The multi-scale sums were once blocked: read
+    /// through a reference to their plan, their loop over scales vectorised poorly inside the
+    /// fused loop; they hold their coefficients by value now.)
     const FUSED: bool;
 
     fn factors(&self, r2: F) -> (F, F);
@@ -710,6 +711,16 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             let t = F::ONE / r.mul_add(r1, x);
             let s = r * t;
             (r1 * q2, q2, s, s * s, t, t + F::c(2.0))
+        } else if SMOOTH == 1 {
+            // The plain Kelvinlet has only q and q³, which amplify q²'s relative error at
+            // most twice, so it skips the Newton step of `SmoothVars::sum_and_q2` (three
+            // operations, on the path from the division to the square root), and takes the
+            // square root of 1 + x, in parallel with the division, not of q²: q = R₁·q².
+            // Measured: 2.1e-7·|d| worst against the `f64` brush along the test's rays, 1.5e-7
+            // with the Newton step.
+            let sum = F::ONE + x;
+            let q2 = F::ONE / sum;
+            (sum.sqrt() * q2, q2, F::ZERO, F::ZERO, F::ZERO, F::ZERO)
         } else {
             let v = SmoothVars::new(x);
             (v.q, v.q2, F::ZERO, F::ZERO, F::ZERO, F::ZERO)
@@ -768,34 +779,66 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
 }
 
 /// The multi-scale presets: a weighted sum of `N` Kelvinlets (N = 2 or 3, fixed at compile time
-/// so the per-point loop has no inner loop of unknown length).
-pub(crate) struct Multi<'a, F, const N: usize>(pub &'a Plan<F>);
+/// so the per-point loop has no inner loop of unknown length). It holds the plan's
+/// coefficients by value, as the passes hold their evaluators (see `eval::GrabPass`), so that
+/// it can be evaluated inside the passes' fused loops like the sharp plans.
+pub(crate) struct Multi<F, const N: usize> {
+    inv_eps2: [F; N],
+    a1: [F; N],
+    a3: [F; N],
+    k_b: [F; N],
+}
 
-impl<F: Real, const N: usize> Factors<F> for Multi<'_, F, N> {
-    const FUSED: bool = false;
-
+impl<F: Real, const N: usize> Multi<F, N> {
+    /// The evaluator of a [`Plan::Multi`] (the zero field for any other plan).
     #[inline(always)]
-    fn factors(&self, r2: F) -> (F, F) {
-        let Plan::Multi {
+    pub(crate) fn new(plan: &Plan<F>) -> Self {
+        let mut m = Self {
+            inv_eps2: [F::ZERO; N],
+            a1: [F::ZERO; N],
+            a3: [F::ZERO; N],
+            k_b: [F::ZERO; N],
+        };
+        if let Plan::Multi {
             inv_eps2,
             a1,
             a3,
             k_b,
             ..
-        } = self.0
-        else {
-            return (F::ZERO, F::ZERO);
-        };
+        } = plan
+        {
+            m.inv_eps2.copy_from_slice(&inv_eps2[..N]);
+            m.a1.copy_from_slice(&a1[..N]);
+            m.a3.copy_from_slice(&a3[..N]);
+            m.k_b.copy_from_slice(&k_b[..N]);
+        }
+        m
+    }
+}
+
+impl<F: Real, const N: usize> Factors<F> for Multi<F, N> {
+    const FUSED: bool = true;
+
+    #[inline(always)]
+    fn factors(&self, r2: F) -> (F, F) {
         // Each Kelvinlet is ka·q(1 + q²/2) − kb·q in A and k_b·q³ in B (eq. 3), so with the
-        // pre-combined weights a₁ = ka − kb and a₃ = ka/2 it is q·a₁ + q³·a₃.
+        // pre-combined weights a₁ = ka − kb and a₃ = ka/2 it is q·a₁ + q³·a₃. With only q and
+        // q³, q² needs no Newton step (`SmoothVars::sum_and_q2`), as for the plain Kelvinlet
+        // in `Sharp`: q² = 1/(1 + x) and q = R₁·q², the square root in parallel with the
+        // division. Measured against the `f64` brush along the test's rays: 1.2e-6·|d| worst
+        // for TriScale (8.2e-7 with the Newton step), whose scales cancel each other's far
+        // fields and so amplify each one's rounding; 7.4e-7 for BiScale (4.3e-7). Six
+        // operations fewer a point; the pass is bound by the number of vector operations.
         let mut alpha = F::ZERO;
         let mut beta = F::ZERO;
         for i in 0..N {
-            let x = clamp_x(r2 * inv_eps2[i]);
-            let v = SmoothVars::new(x);
-            let q3 = v.q * v.q2;
-            alpha = a3[i].mul_add(q3, a1[i].mul_add(v.q, alpha));
-            beta = k_b[i].mul_add(q3, beta);
+            let x = clamp_x(r2 * self.inv_eps2[i]);
+            let sum = F::ONE + x;
+            let q2 = F::ONE / sum;
+            let q = sum.sqrt() * q2;
+            let q3 = q * q2;
+            alpha = self.a3[i].mul_add(q3, self.a1[i].mul_add(q, alpha));
+            beta = self.k_b[i].mul_add(q3, beta);
         }
         (alpha, beta)
     }
@@ -879,11 +922,11 @@ macro_rules! with_factors {
                 }
             },
             Plan::Multi { count: 2, .. } => {
-                let $e = Multi::<_, 2>(plan);
+                let $e = Multi::<_, 2>::new(plan);
                 $body
             }
             Plan::Multi { .. } => {
-                let $e = Multi::<_, 3>(plan);
+                let $e = Multi::<_, 3>::new(plan);
                 $body
             }
         }

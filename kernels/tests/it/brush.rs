@@ -101,8 +101,10 @@ proptest! {
 
 /// The `f32` brush (with the compact cusped forms of `brush::COMPACT_TERMS`) stays within
 /// 1.5e-6·|d| of the `f64` one (the tail-exact forms, which the mpmath table checks) along rays
-/// from the centre out to 1000ε, for the corners and blends of every kernel, three ε and three
-/// ν. Measured worst: 9.6e-7·|d|. A wrong coefficient in either form is off by far more.
+/// from the centre out to 1000ε, for the corners and blends of every kernel and the two
+/// multi-scale presets, three ε and three ν. Measured worst: 1.16e-6·|d| (TriScale, whose
+/// `f32` q² has no Newton step; the sharp blends 8.6e-7). A wrong coefficient in either form
+/// is off by far more.
 #[test]
 fn f32_brush_stays_within_1_5e_6_of_f64_along_rays() {
     let center = Vec3::new(0.1, -0.2, 0.3);
@@ -123,14 +125,17 @@ fn f32_brush_stays_within_1_5e_6_of_f64_along_rays() {
         (0.3, 0.7),
         (0.7, 1.2),
     ];
+    let falloffs = settings
+        .map(|(sharpness, locality)| Falloff::Sharp {
+            sharpness,
+            locality,
+        })
+        .into_iter()
+        .chain([Falloff::BiScale, Falloff::TriScale]);
     let mut worst = (0.0f64, String::new());
     for nu in [0.0, 0.25, 0.5] {
         for eps in [1e-3, 0.1, 10.0] {
-            for (sharpness, locality) in settings {
-                let falloff = Falloff::Sharp {
-                    sharpness,
-                    locality,
-                };
+            for falloff in falloffs.clone() {
                 let material = Material::with_poisson_ratio(nu).unwrap();
                 let shape = BrushShape::new(eps, material, falloff).unwrap();
                 let brush = GrabBrush::new(shape, center, d).unwrap();
