@@ -328,9 +328,8 @@ pub(crate) trait AffineField: Sync {
 }
 
 /// The [`AffineField`] of one [`Form`] for the blend of kernel orders `O` (bit m = order m).
-/// It holds a copy of the plan, for the reason `brush::Sharp` holds one of its polynomial.
-pub(crate) struct Field<const FORM: u8, const O: u8> {
-    plan: AffinePlan<f32>,
+pub(crate) struct Field<'a, const FORM: u8, const O: u8> {
+    plan: &'a AffinePlan<f32>,
     omega: Vec3,
     tau: f32,
     s: Sym<f32>,
@@ -342,14 +341,14 @@ pub(crate) const SCALE: u8 = 1;
 pub(crate) const PINCH: u8 = 2;
 pub(crate) const GENERAL: u8 = 3;
 
-impl<const FORM: u8, const O: u8> Field<FORM, O> {
+impl<'a, const FORM: u8, const O: u8> Field<'a, FORM, O> {
     const MASKS: (u8, u8, u8) = masks(O);
 
     /// The evaluator of `plan` with the parts `p`.
     #[inline(always)]
-    pub(crate) fn new(plan: &AffinePlan<f32>, p: &Parts<f32>) -> Self {
+    pub(crate) fn new(plan: &'a AffinePlan<f32>, p: &Parts<f32>) -> Self {
         Self {
-            plan: plan.clone(),
+            plan,
             omega: Vec3::from_array(p.omega),
             tau: p.tau,
             s: p.s,
@@ -357,11 +356,11 @@ impl<const FORM: u8, const O: u8> Field<FORM, O> {
     }
 }
 
-impl<const FORM: u8, const O: u8> AffineField for Field<FORM, O> {
+impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
     #[inline(always)]
     fn displacement(&self, r: Vec3) -> Vec3 {
         let (mt, ms, mss) = Self::MASKS;
-        let c = &self.plan;
+        let c = self.plan;
         let (q, q2) = vars(c.inv_eps2, length2(r));
         match FORM {
             TWIST => factor(&c.t, mt, q, q2) * rotation(self.omega, r),

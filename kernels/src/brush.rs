@@ -675,37 +675,28 @@ pub(crate) trait Factors<F: Real>: Sync {
 
 /// A sharp plan specialised at compile time on which kernels it blends, so a single-kernel
 /// brush evaluates exactly one kernel and no cusp variables unless it needs them.
-///
-/// It holds a copy of the polynomial, not a reference to the plan's: the passes hold their
-/// evaluator by value (see `eval::GrabPass`) behind the one reference the optimiser treats as
-/// unaliased by the output, and coefficients behind a second reference were broadcast from
-/// memory again in every iteration of the vector loop (23 broadcasts per 16 points of the
-/// blended brush).
-pub(crate) struct Sharp<F, const SMOOTH: u8, const CUSP: u8> {
-    poly: Poly<F>,
+pub(crate) struct Sharp<'a, F, const SMOOTH: u8, const CUSP: u8> {
+    poly: &'a Poly<F>,
     inv_eps2: F,
 }
 
-impl<F: Real, const SMOOTH: u8, const CUSP: u8> Sharp<F, SMOOTH, CUSP> {
+impl<'a, F: Real, const SMOOTH: u8, const CUSP: u8> Sharp<'a, F, SMOOTH, CUSP> {
     const MASKS: Masks = masks(SMOOTH, CUSP, F::COMPACT_BRUSH);
 
     /// The evaluator of a [`Plan::Sharp`]'s fields.
     #[inline(always)]
-    pub(crate) fn new(poly: &Poly<F>, inv_eps2: F) -> Self {
-        Self {
-            poly: poly.clone(),
-            inv_eps2,
-        }
+    pub(crate) fn new(poly: &'a Poly<F>, inv_eps2: F) -> Self {
+        Self { poly, inv_eps2 }
     }
 }
 
-impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<F, SMOOTH, CUSP> {
+impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOOTH, CUSP> {
     const FUSED: bool = true;
 
     #[inline(always)]
     fn factors(&self, r2: F) -> (F, F) {
         let m = Self::MASKS;
-        let c = &self.poly;
+        let c = self.poly;
         let x = clamp_x(r2 * self.inv_eps2);
         // t = s/R = 1/(R(R + R₁)) = 1/(R·R₁ + x) from one division gives s = R·t and
         // u = t/s² = 1 + R₁/R, which is 2 + t since R₁² − R² = 1 (no cancellation: t ≥ 0).
