@@ -183,17 +183,22 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
     // bytes each), sorted in parallel: the two sides of an edge are then neighbours, with no
     // search for the reverse. An edge is closed and consistently wound when it has exactly one
     // half-edge each way; a degenerate one (both ends welded together) when it has one.
-    let mut edges: Vec<[u32; 3]> = (0..welded.len())
-        .into_par_iter()
-        .filter(|&t| included(t))
-        .flat_map_iter(|t| {
-            let [a, b, c] = welded[t];
-            let half =
-                move |(x, y): (u32, u32)| [x.min(y), x.max(y), (t as u32) << 1 | u32::from(x > y)];
-            [(a, b), (b, c), (c, a)].map(half)
-        })
-        .collect();
+    // (written in place, three a triangle, a left-out triangle's as sentinels that sort last:
+    // a collected flat map would hold its pieces and the joined array at once)
+    let mut edges = vec![[u32::MAX; 3]; 3 * welded.len()];
+    edges
+        .par_chunks_mut(3)
+        .zip(welded.par_iter())
+        .enumerate()
+        .filter(|(_, (_, tri))| **tri != LEFT_OUT)
+        .for_each(|(t, (out, &[a, b, c]))| {
+            for (e, (x, y)) in out.iter_mut().zip([(a, b), (b, c), (c, a)]) {
+                *e = [x.min(y), x.max(y), (t as u32) << 1 | u32::from(x > y)];
+            }
+        });
     edges.par_sort_unstable();
+    let left_out = edges.partition_point(|e| e[0] != u32::MAX);
+    edges.truncate(left_out);
     let mut open = vec![false; positions.len()];
     let mut folded = vec![false; triangles.len()];
     let cos_fold = (120f64).to_radians().cos();
@@ -296,6 +301,11 @@ mod tests {
             inward.iter().all(|&i| !i),
             "closed and outward all the same"
         );
+        // a triangle naming a vertex that does not exist is left out, and changes nothing else
+        let (p, mut t) = tetrahedron(Vec3::new(0.5, 0.75f32.sqrt() / 3.0, (2.0f32 / 3.0).sqrt()));
+        t.insert(1, [0, 1, 99]);
+        let (closed, _) = cullable_triangles(&p, &t);
+        assert_eq!(closed, [true, false, true, true, true]);
         // an edge with a third triangle on it is open, folded or not
         let (p, mut t) = tetrahedron(Vec3::new(0.5, 0.75f32.sqrt() / 3.0, (2.0f32 / 3.0).sqrt()));
         t.push([0, 1, 2]);
