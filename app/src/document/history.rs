@@ -719,6 +719,7 @@ mod tests {
     use super::*;
     use crate::document::scratch::test_dir::TestDir;
     use proptest::prelude::*;
+    use std::sync::atomic::Ordering;
 
     fn as_bits(v: &[Vec3]) -> Vec<[u32; 3]> {
         v.iter().map(|&p| bits(p)).collect()
@@ -1061,6 +1062,38 @@ mod tests {
             0,
             "not the file's state: steps were dropped"
         );
+    }
+
+    #[test]
+    fn a_disk_that_fills_up_mid_session_keeps_the_rest_in_memory() {
+        let dir = TestDir::new("history-full");
+        let mut doc = grid(30);
+        let mut history = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
+        let mut states = vec![state(&doc)];
+        for k in 0..20 {
+            if k == 10 {
+                let scratch = history.scratch.as_ref().unwrap();
+                scratch.fail_writes.store(true, Ordering::Relaxed);
+            }
+            let step = act(&mut doc, k);
+            history.push(step);
+            states.push(state(&doc));
+        }
+        assert!(
+            !history.spills(),
+            "it stopped spilling at the first failed write"
+        );
+        let on_disk = history.undo.iter().filter(|e| !e.resident).count();
+        assert!(
+            (5..10).contains(&on_disk),
+            "{on_disk} steps stay on disk, readable"
+        );
+        assert_eq!(history.undo_len(), 20);
+        for back in (0..20).rev() {
+            assert!(history.undo(&mut doc));
+            assert_eq!(state(&doc), states[back], "undone to {back}");
+        }
+        assert_eq!(history.ram_bytes(), recount(&history));
     }
 
     #[test]

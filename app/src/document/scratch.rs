@@ -32,6 +32,9 @@ struct Space {
 pub struct Scratch {
     path: PathBuf,
     space: Mutex<Space>,
+    /// Makes every later write fail, as a full disk would (tests).
+    #[cfg(test)]
+    pub fail_writes: std::sync::atomic::AtomicBool,
 }
 
 /// Bytes written to a [`Scratch`] as consecutive parts, freed when dropped.
@@ -84,6 +87,8 @@ impl Scratch {
                 end: 0,
                 free: BTreeMap::new(),
             }),
+            #[cfg(test)]
+            fail_writes: false.into(),
         })
     }
 
@@ -98,6 +103,10 @@ impl Scratch {
         let mut space = self.space.lock().unwrap_or_else(PoisonError::into_inner);
         let offset = space.allocate(len as u64);
         let written = (|| {
+            #[cfg(test)]
+            if self.fail_writes.load(Ordering::Relaxed) {
+                return Err(std::io::Error::other("no space left on device (injected)"));
+            }
             let file = space.file.as_mut().ok_or_else(closed)?;
             file.seek(SeekFrom::Start(offset))?;
             for p in parts {
