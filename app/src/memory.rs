@@ -1,20 +1,20 @@
-//! How the process hands large arrays' memory back.
+//! How the process hands freed memory back to the system.
 //!
-//! glibc's `malloc` raises its mmap threshold to the size of every mmapped block that is freed
-//! (up to 32 MiB): after a mesh's first 12 MB array is dropped, arrays of that size come from
-//! the heap, and their pages stay resident after they are freed too, so every pass that
-//! allocates a temporary array of the mesh (a BVH build, the viewport's triangle order, an
-//! export) leaves its size behind. A fixed threshold keeps large arrays mmapped, returned to the
-//! system when freed. 4 MiB is above the stroke end's per-piece scratch (under 1 MB a piece),
-//! which keeps reusing heap memory: a 128 KiB threshold made that end twice as slow (page
-//! faults on fresh pages). Measured with `bench --mesh generated --vertices 1000000 --reach
-//! 0.01 --memory-phases`: peak 537 → 491 bytes a vertex, resident after the BVH builds 354 →
-//! 298 MiB.
+//! glibc's `malloc` serves blocks under its mmap threshold (which it raises to the size of
+//! every mmapped block freed, up to 32 MiB) from its heaps, and keeps their pages resident after
+//! they are freed: a pass that makes and drops many mid-sized temporaries (a BVH build's
+//! per-subtree node arrays, an import's parse, the triangle order's classification) leaves
+//! the process at that pass's peak. [`release_free_pages`] after such a pass gives them back.
+//!
+//! A fixed, low mmap threshold was tried instead (`mallopt(M_MMAP_THRESHOLD, 4 MiB)`): it
+//! lowered the 1M-vertex benchmark's peak by ~36 bytes a vertex, but every stroke update's
+//! temporaries above 4 MiB were then mapped and faulted afresh each frame (`bench --mesh
+//! generated --vertices 1000000 --reach 0.1`: stroke update 2.7–5.2 → 5.2 ms, the end's worker
+//! 41 → 53 ms) and it did nothing at 10M vertices, whose arrays are above 32 MiB anyway.
 
-/// Hands the free pages of the allocator's heaps back to the system, after a pass that made
-/// and dropped many mid-sized temporaries (a BVH build's per-subtree node arrays, an import's
-/// parse): glibc keeps them resident otherwise, and the process's size stays at that pass's
-/// peak (10M vertices: 250 MiB after the BVH builds). A few milliseconds; nothing elsewhere.
+/// Hands the free pages of the allocator's heaps back to the system (on Linux with glibc;
+/// elsewhere a no-op). A few milliseconds; call it after a pass with large temporaries, not
+/// per frame.
 pub fn release_free_pages() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
@@ -23,21 +23,6 @@ pub fn release_free_pages() {
         #[allow(unsafe_code)]
         unsafe {
             libc::malloc_trim(0);
-        }
-    }
-}
-
-/// Applies the policy of the module docs (on Linux with glibc; elsewhere the allocators
-/// already return large blocks).
-pub fn return_large_arrays_to_the_system() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    {
-        // SAFETY: `mallopt` only changes a tuning parameter of the allocator; it is called
-        // before any thread of ours allocates concurrently (first thing in `main`), though
-        // glibc also takes its own lock for it.
-        #[allow(unsafe_code)]
-        unsafe {
-            libc::mallopt(libc::M_MMAP_THRESHOLD, 4 << 20);
         }
     }
 }

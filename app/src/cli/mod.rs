@@ -56,7 +56,6 @@ pub struct BadArguments(pub String);
 
 /// Parses the process arguments and runs the command.
 pub fn main() -> ExitCode {
-    crate::memory::return_large_arrays_to_the_system();
     let matches = Cli::command().get_matches();
     let mut cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     if let (Some(Command::Apply(args)), Some(("apply", m))) =

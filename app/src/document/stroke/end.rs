@@ -41,11 +41,13 @@ struct Placement {
     /// Whether the set has one world copy (instances sharing it included): only then does the
     /// end's measured motion bound every moved world vertex.
     one_copy: bool,
+    /// Whether the placement is the identity (decided once, not per vertex).
+    in_place: bool,
 }
 
 impl Placement {
     fn identity(&self) -> bool {
-        self.local_from_world == Mat4::IDENTITY
+        self.in_place
     }
 
     /// A local position placed in the world exactly as the world copy holds it (the same
@@ -130,6 +132,7 @@ impl Stroke {
                     world_from_local: inst.world_from_local,
                     local_from_world: inst.local_from_world,
                     one_copy: geometry.world_runs_all(s).len() == 1,
+                    in_place: inst.local_from_world == Mat4::IDENTITY,
                 };
                 Taken {
                     set: s,
