@@ -437,24 +437,8 @@ fn the_end_leaves_the_normals_of_the_final_positions_far_field_or_local() {
 /// set's frame; undo and redo of the stored step give both sides back exactly.
 #[test]
 fn the_end_in_pieces_equals_one_pass_over_the_whole_mesh() {
-    let (positions, triangles) = uv_sphere(400);
-    let count = triangles.len();
-    let world_from_local = glam::Mat4::from_scale_rotation_translation(
-        Vec3::splat(2.5),
-        glam::Quat::IDENTITY,
-        Vec3::new(0.5, -1.0, 3.0),
-    );
-    let set = kelvin_sculpt::document::VertexSet::new(positions, triangles, None);
-    let instance = kelvin_sculpt::document::Instance {
-        set: 0,
-        world_from_local,
-        local_from_world: world_from_local.inverse(),
-        triangles: 0..count,
-        world_offset: 0,
-        label: "sphere".into(),
-    };
-    let mut doc = spot();
-    doc.geometry = Geometry::new(vec![set], vec![instance]);
+    let mut doc = placed_sphere(400);
+    let world_from_local = doc.geometry.instances[0].world_from_local;
     let g = &mut doc.geometry;
     let start_local = g.sets[0].positions.clone();
     let start_world = g.world_positions.clone();

@@ -46,19 +46,35 @@ struct Placement {
 }
 
 impl Placement {
-    fn identity(&self) -> bool {
-        self.in_place
-    }
-
     /// A local position placed in the world exactly as the world copy holds it (the same
     /// operations as [`Geometry::refresh_instance`]).
     fn world(&self, p: Vec3) -> Vec3 {
-        if self.identity() {
+        if self.in_place {
             p
         } else {
             self.world_from_local.transform_point3(p)
         }
     }
+
+    /// A world position in the set's frame.
+    fn local(&self, p: Vec3) -> Vec3 {
+        if self.in_place {
+            p
+        } else {
+            self.local_from_world.transform_point3(p)
+        }
+    }
+}
+
+/// One piece of a set evaluated by [`Stroke::evaluate_piece`].
+struct Piece {
+    /// The piece's stroke-start pose in world space.
+    start: Vec<Vec3>,
+    /// The preview's vertices in the piece: `listed[lo..hi]`.
+    lo: usize,
+    hi: usize,
+    /// Whether the field could be evaluated (if not, `after` was left as it was).
+    evaluated: bool,
 }
 
 /// A set taken out of the geometry for the end.
@@ -144,6 +160,60 @@ impl Stroke {
         Ending { stroke: self, sets }
     }
 
+    /// The preview's vertices of set `s`: their indices and their stroke-start positions in
+    /// the world and in the set's frame.
+    fn preview_of(&self, s: usize) -> (&[u32], &[Vec3], &[Vec3]) {
+        self.sets
+            .iter()
+            .find(|p| p.set == s)
+            .map_or((&[], &[], &[]), |p| {
+                (&p.indices[..], &p.start_world[..], &p.start_local[..])
+            })
+    }
+
+    /// The field on the piece of set `s` that starts at vertex `first`: `current` is where its
+    /// vertices are (the preview's moved); `after`, a copy of it, gets the preview's vertices
+    /// back at their stroke-start positions and then takes the result, in the set's frame (a
+    /// vertex the field leaves where it was keeps its exact local position: local → world →
+    /// local need not round-trip).
+    fn evaluate_piece(
+        &self,
+        s: usize,
+        placement: &Placement,
+        first: usize,
+        current: &[Vec3],
+        after: &mut [Vec3],
+    ) -> Piece {
+        let (listed, start_world, start_local) = self.preview_of(s);
+        let end = first + current.len();
+        // the stroke-start pose: the preview's vertices as they were, the others where they are
+        let mut start: Vec<Vec3> = current.iter().map(|&p| placement.world(p)).collect();
+        let lo = listed.partition_point(|&v| (v as usize) < first);
+        let hi = listed.partition_point(|&v| (v as usize) < end);
+        for j in lo..hi {
+            let v = listed[j] as usize - first;
+            start[v] = start_world[j];
+            after[v] = start_local[j];
+        }
+        let mut moved = start.clone();
+        let weights = self.weights[s].as_deref().map(Vec::as_slice);
+        let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
+        let evaluated = self.carry(&mut moved, share).is_ok();
+        if evaluated {
+            for ((a, m), w) in after.iter_mut().zip(&moved).zip(&start) {
+                if bits(*m) != bits(*w) {
+                    *a = placement.local(*m);
+                }
+            }
+        }
+        Piece {
+            start,
+            lo,
+            hi,
+            evaluated,
+        }
+    }
+
     /// The end of a set whose vertices move independently (no mirror pairing): one pass over
     /// pieces of [`PIECE`] vertices, each evaluated, written and diffed while it is in cache
     /// (at 10M vertices the whole-array copies this replaces cost more than the field). Returns
@@ -151,11 +221,7 @@ impl Stroke {
     fn finish_pointwise(&self, taken: &mut Taken) -> (Delta, Vec<Vec<u32>>, Refit) {
         let s = taken.set;
         let placement = taken.placement;
-        let preview = self.sets.iter().find(|p| p.set == s);
-        let (listed, start_world, start_local) = preview.map_or((&[][..], &[][..], &[][..]), |p| {
-            (&p.indices[..], &p.start_world[..], &p.start_local[..])
-        });
-        let weights = self.weights[s].as_deref().map(Vec::as_slice);
+        let (listed, start_world, start_local) = self.preview_of(s);
         let pieces: Vec<_> = taken
             .vertices
             .positions
@@ -163,33 +229,13 @@ impl Stroke {
             .enumerate()
             .map(|(k, current)| {
                 let first = k * PIECE;
-                let end = first + current.len();
-                // the stroke-start pose of this piece, in world space and in the set's frame:
-                // the preview's vertices as they were, the others where they are
-                let mut start: Vec<Vec3> = current.iter().map(|&p| placement.world(p)).collect();
+                let mut after = current.to_vec();
+                let Piece { start, lo, hi, .. } =
+                    self.evaluate_piece(s, &placement, first, current, &mut after);
+                // the stroke-start pose of this piece in the set's frame
                 let mut before = current.to_vec();
-                let lo = listed.partition_point(|&v| (v as usize) < first);
-                let hi = listed.partition_point(|&v| (v as usize) < end);
                 for j in lo..hi {
-                    let v = listed[j] as usize - first;
-                    start[v] = start_world[j];
-                    before[v] = start_local[j];
-                }
-                let mut after = before.clone();
-                let mut moved = start.clone();
-                let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
-                if self.carry(&mut moved, share).is_ok() {
-                    for ((a, m), w) in after.iter_mut().zip(&moved).zip(&start) {
-                        // a vertex the field leaves where it was keeps its exact local
-                        // position (local → world → local need not round-trip)
-                        if bits(*m) != bits(*w) {
-                            *a = if placement.identity() {
-                                *m
-                            } else {
-                                placement.local_from_world.transform_point3(*m)
-                            };
-                        }
-                    }
+                    before[listed[j] as usize - first] = start_local[j];
                 }
                 let mut beyond = Vec::new();
                 for (v, (cur, new)) in current.iter_mut().zip(&after).enumerate() {
@@ -238,46 +284,22 @@ impl Stroke {
         let s = taken.set;
         let placement = taken.placement;
         let positions = &mut taken.vertices.positions;
-        let preview = self.sets.iter().find(|p| p.set == s);
-        let (listed, start_world, start_local) = preview.map_or((&[][..], &[][..], &[][..]), |p| {
-            (&p.indices[..], &p.start_world[..], &p.start_local[..])
-        });
+        let (listed, _, start_local) = self.preview_of(s);
         let mut before = positions.clone();
         for (&v, &p) in listed.iter().zip(start_local) {
             before[v as usize] = p;
         }
         let mut after = before.clone();
-        let weights = self.weights[s].as_deref().map(Vec::as_slice);
         let evaluated = after
             .par_chunks_mut(PIECE)
             .zip(positions.par_chunks(PIECE))
             .enumerate()
             .map(|(k, (after, current))| {
-                let first = k * PIECE;
-                let end = first + after.len();
-                let mut start: Vec<Vec3> = current.iter().map(|&p| placement.world(p)).collect();
-                let lo = listed.partition_point(|&v| (v as usize) < first);
-                let hi = listed.partition_point(|&v| (v as usize) < end);
-                for j in lo..hi {
-                    start[listed[j] as usize - first] = start_world[j];
-                }
-                let mut moved = start.clone();
-                let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
-                let ok = self.carry(&mut moved, share).is_ok();
-                if ok {
-                    for (a, (m, w)) in after.iter_mut().zip(moved.iter().zip(&start)) {
-                        if bits(*m) != bits(*w) {
-                            *a = if placement.identity() {
-                                *m
-                            } else {
-                                placement.local_from_world.transform_point3(*m)
-                            };
-                        }
-                    }
-                }
-                ok
+                self.evaluate_piece(s, &placement, k * PIECE, current, after)
+                    .evaluated
             })
             .collect::<Vec<bool>>();
+        let weights = self.weights[s].as_deref().map(Vec::as_slice);
         if evaluated.iter().all(|&ok| ok) {
             if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
                 pairing.enforce(&before, &mut after, weights);
