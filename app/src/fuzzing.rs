@@ -73,7 +73,7 @@ pub fn check_geometry(g: &Geometry) {
     assert!(
         g.triangle_surface
             .iter()
-            .all(|&s| (s as usize) < g.surfaces.len()),
+            .all(|s| (s as usize) < g.surfaces.len()),
         "surface indices in range"
     );
     for inst in &g.instances {
@@ -150,7 +150,7 @@ fn grab(session: &mut Session) -> Result<(), String> {
             point,
             normal: Vec3::Z,
         },
-        instance: g.triangle_instance[0] as usize,
+        instance: g.triangle_instance.get(0).unwrap_or(0) as usize,
     };
     let falloff = Falloff::default();
     let shape = BrushShape::new(0.05 * size as f64, Material::default(), falloff)

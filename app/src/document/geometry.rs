@@ -6,6 +6,8 @@
 //! instance's vertices, so linked duplicates share their set: editing one instance writes the
 //! set, and the others follow in their own frames.
 
+use super::per_triangle::PerTriangle;
+use super::shared::SharedArray;
 use glam::{Mat3, Mat4, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -143,12 +145,14 @@ const DENSE_FRACTION: usize = 4;
 pub struct VertexSet {
     /// Current positions (local frame).
     pub positions: Vec<Vec3>,
-    /// Positions as loaded: what "edited" and the displacement heat map compare against.
-    pub original: Vec<Vec3>,
+    /// Positions as loaded: what "edited" and the displacement heat map compare against
+    /// (never written: often a view of the source file's buffer, see [`SharedArray`]).
+    pub original: SharedArray<Vec3>,
     /// Current smooth vertex normals (local frame).
     pub normals: Vec<Vec3>,
-    /// Every triangle list drawn from this set, concatenated (indices into `positions`).
-    pub triangles: Vec<[u32; 3]>,
+    /// Every triangle list drawn from this set, concatenated (indices into `positions`; never
+    /// written, often shared with the world triangles and the source file's buffer).
+    pub triangles: SharedArray<[u32; 3]>,
     /// The painted mask, a value in [0, 1] per vertex (empty: nothing masked); see
     /// [`super::mask`]. Never written into a file.
     pub mask: Vec<f32>,
@@ -166,13 +170,23 @@ impl VertexSet {
     /// A set from its positions, its triangles and, if the file had them, its normals.
     pub fn new(
         positions: Vec<Vec3>,
-        triangles: Vec<[u32; 3]>,
+        triangles: impl Into<SharedArray<[u32; 3]>>,
+        loaded_normals: Option<&[Vec3]>,
+    ) -> Self {
+        let original = SharedArray::from(positions.clone());
+        Self::from_loaded(positions, original, triangles.into(), loaded_normals)
+    }
+
+    /// A set whose loaded positions and triangles are shared arrays (views of the file's
+    /// buffer, say); `positions` are the current ones, equal to `original` at a load.
+    pub fn from_loaded(
+        positions: Vec<Vec3>,
+        original: SharedArray<Vec3>,
+        triangles: SharedArray<[u32; 3]>,
         loaded_normals: Option<&[Vec3]>,
     ) -> Self {
         let n = positions.len();
         let (group_of, num_groups) = number_groups(&positions, loaded_normals);
-        let group_members =
-            Csr::from_pairs(num_groups, (0..n as u32).map(|v| (group_of[v as usize], v)));
         let group_triangles = Csr::from_pairs(
             num_groups,
             triangles.iter().enumerate().flat_map(|(t, tri)| {
@@ -190,13 +204,15 @@ impl VertexSet {
         );
         // groups are numbered in vertex order, so all singletons means the identity
         let (group_of, group_members) = if num_groups == n {
-            (Vec::new(), Csr::from_pairs(0, std::iter::empty()))
+            (Vec::new(), Csr::default())
         } else {
-            (group_of, group_members)
+            let members =
+                Csr::from_pairs(num_groups, (0..n as u32).map(|v| (group_of[v as usize], v)));
+            (group_of, members)
         };
         let fallback = loaded_normals.map(<[Vec3]>::to_vec);
         let mut set = Self {
-            original: positions.clone(),
+            original,
             normals: fallback.unwrap_or_else(|| vec![Vec3::Z; n]),
             positions,
             triangles,
@@ -358,7 +374,7 @@ impl VertexSet {
     pub(crate) fn take_out(&mut self) -> VertexSet {
         VertexSet {
             positions: std::mem::take(&mut self.positions),
-            original: Vec::new(),
+            original: SharedArray::default(),
             normals: std::mem::take(&mut self.normals),
             triangles: std::mem::take(&mut self.triangles),
             mask: Vec::new(),
@@ -478,14 +494,15 @@ pub struct Geometry {
     pub world_positions: Vec<Vec3>,
     /// World normals, same indexing.
     pub world_normals: Vec<Vec3>,
-    /// World triangles (indices into the world arrays).
-    pub world_triangles: Vec<[u32; 3]>,
+    /// World triangles (indices into the world arrays): the set's own array when the world
+    /// draws one set's triangles once, in order, at offset 0 (most files).
+    pub world_triangles: SharedArray<[u32; 3]>,
     /// Instance of each world triangle.
-    pub triangle_instance: Vec<u32>,
+    pub triangle_instance: PerTriangle,
     /// The materials (at least one).
     pub surfaces: Vec<Surface>,
     /// Surface of each world triangle (an index into `surfaces`).
-    pub triangle_surface: Vec<u32>,
+    pub triangle_surface: PerTriangle,
 }
 
 impl Geometry {
@@ -507,17 +524,15 @@ impl Geometry {
                 at
             });
         }
-        let mut world_triangles = Vec::new();
-        let mut triangle_instance = Vec::new();
-        for (i, inst) in instances.iter().enumerate() {
-            for tri in &sets[inst.set].triangles[inst.triangles.clone()] {
-                world_triangles.push(tri.map(|v| v + inst.world_offset));
-                triangle_instance.push(i as u32);
-            }
-        }
+        let triangle_instance = instances
+            .iter()
+            .enumerate()
+            .flat_map(|(i, inst)| std::iter::repeat_n(i as u32, inst.triangles.len()))
+            .collect();
+        let world_triangles = Self::lay_out_triangles(&sets, &instances);
         let mut geometry = Self {
             surfaces: vec![Surface::clay("")],
-            triangle_surface: vec![0; world_triangles.len()],
+            triangle_surface: PerTriangle::uniform(0, world_triangles.len()),
             world_positions: vec![Vec3::ZERO; offset as usize],
             world_normals: vec![Vec3::Z; offset as usize],
             sets,
@@ -531,6 +546,35 @@ impl Geometry {
         geometry
     }
 
+    /// The world triangles: each instance's triangles shifted to its world offset, in instance
+    /// order. When that is one set's whole list unchanged (its instances at offset 0 covering
+    /// it in order), the set's array itself.
+    fn lay_out_triangles(sets: &[VertexSet], instances: &[Instance]) -> SharedArray<[u32; 3]> {
+        if let Some(first) = instances.first() {
+            let list = &sets[first.set].triangles;
+            let mut next = 0;
+            let covers = instances.iter().all(|inst| {
+                let fits =
+                    inst.set == first.set && inst.world_offset == 0 && inst.triangles.start == next;
+                next = inst.triangles.end;
+                fits
+            }) && next == list.len();
+            if covers {
+                return list.clone();
+            }
+        }
+        let mut world = Vec::with_capacity(instances.iter().map(|i| i.triangles.len()).sum());
+        for inst in instances {
+            let shift = inst.world_offset;
+            world.extend(
+                sets[inst.set].triangles[inst.triangles.clone()]
+                    .iter()
+                    .map(|tri| tri.map(|v| v + shift)),
+            );
+        }
+        world.into()
+    }
+
     /// Sets the materials: `surface_of(instance, triangle of its set)` names each world
     /// triangle's surface. Out-of-range indices fall back to a clay surface appended here, so a
     /// bad material reference in a file never stops it from loading.
@@ -541,7 +585,7 @@ impl Geometry {
     ) {
         let fallback = surfaces.len() as u32;
         let mut used_fallback = false;
-        let mut out = Vec::with_capacity(self.world_triangles.len());
+        let mut out = Vec::new();
         for (i, inst) in self.instances.iter().enumerate() {
             for t in inst.triangles.clone() {
                 let s = surface_of(i, t).filter(|&s| (s as usize) < surfaces.len());
@@ -553,7 +597,7 @@ impl Geometry {
             surfaces.push(Surface::clay(""));
         }
         self.surfaces = surfaces;
-        self.triangle_surface = out;
+        self.triangle_surface = out.into_iter().collect();
     }
 
     /// Recomputes instance `i`'s world positions and normals from its set (all vertices, or

@@ -22,6 +22,7 @@ mod obj_differential;
 pub mod obj_fresh;
 pub mod obj_lines;
 pub mod paths;
+pub mod per_triangle;
 pub mod read;
 pub mod recovery;
 pub mod refine;
@@ -30,6 +31,7 @@ pub mod refine_local;
 pub mod save;
 pub mod scratch;
 pub mod session;
+pub mod shared;
 pub mod stroke;
 pub mod subdivide;
 pub mod symmetry;
@@ -236,7 +238,7 @@ impl Document {
                 (g, Source::Obj(Box::new(s)), Format::Obj)
             }
             Format::Gltf | Format::Glb => {
-                let (g, s) = gltf::load(path, &bytes, progress)?;
+                let (g, s) = gltf::load(path, bytes, progress)?;
                 let format = if s.was_binary {
                     Format::Glb
                 } else {

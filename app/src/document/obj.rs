@@ -429,8 +429,12 @@ impl ObjSource {
             geometry
                 .triangle_surface
                 .get(t)
-                .is_some_and(|&s| out.texture_of(s as usize).is_some())
+                .is_some_and(|s| out.texture_of(s as usize).is_some())
         };
+        if out.surfaces.iter().all(Option::is_none) {
+            out.corners = Vec::new();
+            return;
+        }
         out.corners = (0..geometry.world_triangles.len())
             .map(|t| {
                 if !textured(t) {
@@ -850,6 +854,11 @@ mod tests {
             "{w}"
         );
         assert_eq!(doc.geometry.surfaces[1].base_color, [0.5, 0.0, 0.0, 1.0]);
+        // with neither texture readable, no triangle has corners to hold
+        std::fs::remove_file(dir.join("lib/tex/wood.png")).unwrap();
+        let doc = super::super::Document::open(&dir.join("two.obj"), &mut |_| {}).unwrap();
+        assert_eq!(doc.appearance.surfaces, [None, None, None]);
+        assert!(doc.appearance.corners.is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

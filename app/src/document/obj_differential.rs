@@ -36,7 +36,7 @@ fn agree(name: &str, bytes: &[u8], libraries: Libraries<'_>) -> usize {
     // our material of a triangle: the surface of a `usemtl` name (the one after them is the
     // fallback of faces with none)
     let ours_material = |t: usize| {
-        let s = g.triangle_surface[t] as usize;
+        let s = g.triangle_surface.get(t).unwrap_or(0) as usize;
         (s < src.num_materials()).then(|| g.surfaces[s].name.clone())
     };
     let text = String::from_utf8_lossy(bytes);

@@ -45,13 +45,13 @@ pub fn export(g: &Geometry, uvs: &InstanceTexcoords<'_>) -> String {
     }
     let (mut instance, mut surface) = (u32::MAX, u32::MAX);
     for (t, tri) in g.world_triangles.iter().enumerate() {
-        if g.triangle_instance[t] != instance {
-            instance = g.triangle_instance[t];
+        if g.triangle_instance.get(t) != Some(instance) {
+            instance = g.triangle_instance.get(t).unwrap_or(instance);
             let label = &g.instances[instance as usize].label;
             let _ = writeln!(out, "g {}", label.replace(char::is_whitespace, "_"));
             surface = u32::MAX;
         }
-        if let Some(&s) = g.triangle_surface.get(t)
+        if let Some(s) = g.triangle_surface.get(t)
             && s != surface
         {
             surface = s;

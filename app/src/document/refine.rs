@@ -306,7 +306,7 @@ pub fn refine_set(
     }
     let at = |xs: &[Vec3]| -> Vec<Vec3> { out_welded.iter().map(|&w| xs[w as usize]).collect() };
     let mut new_set = VertexSet::new(at(&positions), out_triangles, None);
-    new_set.original = at(&originals);
+    new_set.original = at(&originals).into();
     if has_mask {
         new_set.mask = out_welded
             .iter()
@@ -486,14 +486,21 @@ impl Document {
             .collect();
         let mut geometry = Geometry::new(sets, instances);
         geometry.surfaces.clone_from(&g.surfaces);
-        geometry.triangle_surface =
-            expand_world(g, &g.triangle_surface, &splits, &starts, |block, round| {
+        geometry.triangle_surface = expand_world(
+            g,
+            &g.triangle_surface.to_vec(),
+            &splits,
+            &starts,
+            |block, round| {
                 block
                     .iter()
                     .zip(round)
                     .flat_map(|(&x, s)| std::iter::repeat_n(x, s.children()))
                     .collect()
-            });
+            },
+        )
+        .into_iter()
+        .collect();
         let mut appearance = (*self.appearance).clone();
         if !appearance.corners.is_empty() {
             let mut corners = std::mem::take(&mut appearance.corners);

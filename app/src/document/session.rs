@@ -130,7 +130,7 @@ impl Session {
             direction,
             f32::INFINITY,
         )?;
-        let instance = *g.triangle_instance.get(hit.triangle as usize)? as usize;
+        let instance = g.triangle_instance.get(hit.triangle as usize)? as usize;
         Some(Pick { hit, instance })
     }
 

@@ -243,7 +243,9 @@ pub struct Appearance {
     /// Per surface (index as in [`super::Geometry::surfaces`]): its texture, if it has one
     /// that could be loaded.
     pub surfaces: Vec<Option<SurfaceTexture>>,
-    /// Per world triangle: its corners' texture coordinates when its surface is textured.
+    /// Per world triangle: its corners' texture coordinates when its surface is textured;
+    /// empty when no surface is (28 bytes a triangle: 560 MB of `None` on an untextured
+    /// 10M-vertex mesh otherwise).
     pub corners: Vec<Option<[[f32; 2]; 3]>>,
     /// Textures that could not be shown, and why (each names its file).
     pub warnings: Vec<String>,

@@ -5,6 +5,7 @@
 use super::order::Draw;
 use super::{DEPTH_FORMAT, MaskRun, MeshData, Shading, Uniforms, VertexRun};
 use crate::document::morton;
+use crate::document::per_triangle::PerTriangle;
 use crate::document::texture::{Filter, Sampler, WorldUvs, Wrap};
 use egui_wgpu::wgpu;
 use glam::Vec3;
@@ -922,7 +923,7 @@ impl SeamRemap {
 pub fn group_by_surface(
     positions: &[Vec3],
     triangles: &[[u32; 3]],
-    triangle_surface: &[u32],
+    triangle_surface: &PerTriangle,
 ) -> (Vec<u32>, Vec<(u32, Range<usize>)>) {
     let centre = |t: &[u32; 3]| {
         t.iter()
@@ -931,11 +932,10 @@ pub fn group_by_surface(
             / 3.0
     };
     let morton = morton::codes(triangles.iter().map(centre));
-    let surface_of = |t: usize| triangle_surface.get(t).copied().unwrap_or(0);
-    let mut keyed: Vec<(u32, u32, u32)> = triangles
-        .iter()
-        .enumerate()
-        .map(|(t, _)| (surface_of(t), morton[t], t as u32))
+    let surfaces = triangle_surface.iter().chain(std::iter::repeat(0));
+    let mut keyed: Vec<(u32, u32, u32)> = (0..triangles.len())
+        .zip(surfaces)
+        .map(|(t, s)| (s, morton[t], t as u32))
         .collect();
     keyed.sort_unstable();
     let mut surfaces: Vec<(u32, Range<usize>)> = Vec::new();
@@ -983,7 +983,8 @@ mod tests {
             .map(|i| Vec3::new(i as f32, (i % 2) as f32, 0.0))
             .collect();
         let tris = [[2, 3, 4], [1, 2, 3], [0, 1, 2], [3, 4, 5]];
-        let (order, surfaces) = group_by_surface(&positions, &tris, &[1, 0, 1, 7]);
+        let (order, surfaces) =
+            group_by_surface(&positions, &tris, &[1, 0, 1, 7].into_iter().collect());
         assert_eq!(order, [1, 2, 0, 3]);
         assert_eq!(surfaces, [(0, 0..1), (1, 1..3), (7, 3..4)]);
     }

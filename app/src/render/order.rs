@@ -6,6 +6,7 @@
 //! triangles that a stroke moves, or has moved, are drawn two-sided, and only the untouched
 //! triangles of closed, consistently wound components are culled.
 
+use crate::document::per_triangle::PerTriangle;
 use glam::Vec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -38,7 +39,7 @@ pub struct TriangleOrder {
 impl TriangleOrder {
     /// Orders `triangles` (world vertex indices into `positions`, material per triangle in
     /// `triangle_surface`) and finds which lie on closed components.
-    pub fn new(positions: &[Vec3], triangles: &[[u32; 3]], triangle_surface: &[u32]) -> Self {
+    pub fn new(positions: &[Vec3], triangles: &[[u32; 3]], triangle_surface: &PerTriangle) -> Self {
         let (closed_in, inward) = cullable_triangles(positions, triangles);
         let (order, surfaces) =
             super::mesh::group_by_surface(positions, triangles, triangle_surface);
@@ -371,7 +372,7 @@ mod tests {
         t.push([8, 9, 10]);
         let mut surface = vec![0; 12];
         surface.push(1);
-        let order = TriangleOrder::new(&p, &t, &surface);
+        let order = TriangleOrder::new(&p, &t, &surface.into_iter().collect());
         let mut touched = vec![false; p.len()];
         let (tris, draws) = order.layout(&touched);
         assert_eq!(

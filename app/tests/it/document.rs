@@ -298,7 +298,7 @@ fn obj_materials_come_from_usemtl_and_the_mtl_library() {
     }
     assert_eq!(g.triangle_surface.len(), expected.len());
     for (t, want) in expected.iter().enumerate() {
-        let surface = &g.surfaces[g.triangle_surface[t] as usize];
+        let surface = &g.surfaces[g.triangle_surface.get(t).unwrap() as usize];
         assert_eq!(&surface.name, want, "triangle {t}");
         assert_eq!(surface.base_color, kd[want], "colour of {want}");
     }
@@ -337,7 +337,7 @@ fn obj_exported_elsewhere_keeps_its_materials() {
         let g = &d.geometry;
         g.triangle_surface
             .iter()
-            .map(|&s| g.surfaces[s as usize].base_color)
+            .map(|s| g.surfaces[s as usize].base_color)
             .collect()
     };
     assert_eq!(colours(&back), colours(&doc));
@@ -381,7 +381,7 @@ fn gltf_materials_carry_their_base_colour() {
         .iter()
         .map(|v| v.as_f64().unwrap() as f32)
         .collect();
-    assert!(g.triangle_surface.iter().all(|&s| s == 0));
+    assert!(g.triangle_surface.iter().all(|s| s == 0));
     assert_eq!(g.surfaces[0].name, "Red");
     assert_eq!(g.surfaces[0].base_color.to_vec(), factor);
 }
@@ -404,8 +404,8 @@ fn obj_as_glb_keeps_positions_triangles_and_colours() {
         let mut v: Vec<([[u32; 3]; 3], [u32; 4])> = g
             .world_triangles
             .iter()
-            .zip(&g.triangle_surface)
-            .map(|(t, &s)| {
+            .zip(g.triangle_surface.iter())
+            .map(|(t, s)| {
                 let corners = t.map(|c| g.world_positions[c as usize].to_array().map(f32::to_bits));
                 (corners, g.surfaces[s as usize].base_color.map(f32::to_bits))
             })

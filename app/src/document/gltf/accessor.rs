@@ -2,6 +2,7 @@
 //! interleaving (byteStride), sparse storage and `KHR_mesh_quantization`, with every offset
 //! bounds-checked so a corrupt file is an error, never a panic.
 
+use crate::document::shared::SharedBytes;
 use serde_json::Value;
 
 /// Component type codes of the glTF spec.
@@ -102,7 +103,7 @@ impl View<'_> {
 /// allocated from it.
 fn view<'a>(
     json: &Value,
-    buffers: &'a [Vec<u8>],
+    buffers: &'a [SharedBytes],
     view_index: u64,
     offset: usize,
     element_size: usize,
@@ -215,7 +216,7 @@ const ZEROS_FLOOR: usize = 1 << 20;
 
 fn dense<'a>(
     json: &Value,
-    buffers: &'a [Vec<u8>],
+    buffers: &'a [SharedBytes],
     index: usize,
     l: &Layout<'_>,
 ) -> Result<Option<View<'a>>, AccessorError> {
@@ -225,7 +226,11 @@ fn dense<'a>(
             view(json, buffers, bv, offset, l.element_size(), l.count).map(Some)
         }
         None => {
-            let held: usize = buffers.iter().map(Vec::len).sum::<usize>().max(ZEROS_FLOOR);
+            let held: usize = buffers
+                .iter()
+                .map(|b| b.len())
+                .sum::<usize>()
+                .max(ZEROS_FLOOR);
             match l.count.checked_mul(l.element_size()) {
                 Some(bytes) if bytes <= held => Ok(None),
                 _ => Err(format!(
@@ -242,7 +247,7 @@ fn dense<'a>(
 /// every one checked in range; empty when it is not sparse.
 fn sparse_entries<'a>(
     json: &Value,
-    buffers: &'a [Vec<u8>],
+    buffers: &'a [SharedBytes],
     l: &Layout<'_>,
 ) -> Result<Vec<(usize, &'a [u8])>, AccessorError> {
     let Some(sparse) = l.acc.get("sparse") else {
@@ -302,7 +307,7 @@ fn sparse_entries<'a>(
 /// Reads accessor `index` as `count × N` floats (dequantised, sparse applied).
 pub fn read_f32<const N: usize>(
     json: &Value,
-    buffers: &[Vec<u8>],
+    buffers: &[SharedBytes],
     index: usize,
 ) -> Result<Vec<[f32; N]>, AccessorError> {
     let l = layout(accessor(json, index)?)?;
@@ -334,10 +339,39 @@ pub fn read_f32<const N: usize>(
     Ok(out)
 }
 
+/// Where accessor `index`'s elements lie when they are stored as one tightly packed run
+/// (a bufferView, no stride gaps, not sparse), checked as reading checks them: its buffer and
+/// byte range. What the bytes mean (component type, normalisation) is not looked at.
+pub fn packed_range(
+    json: &Value,
+    buffers: &[SharedBytes],
+    index: usize,
+) -> Option<(usize, std::ops::Range<usize>)> {
+    let l = layout(accessor(json, index).ok()?).ok()?;
+    if l.acc.get("sparse").is_some() {
+        return None;
+    }
+    let bv_index = get_u64(l.acc, "bufferView")?;
+    let offset = offset_field(l.acc, "byteOffset").ok()?;
+    let v = view(json, buffers, bv_index, offset, l.element_size(), l.count).ok()?;
+    if v.stride != l.element_size() && l.count > 1 {
+        return None;
+    }
+    let bv = json
+        .get("bufferViews")?
+        .get(usize::try_from(bv_index).ok()?)?;
+    let buffer = usize::try_from(get_u64(bv, "buffer")?).ok()?;
+    let start = offset_field(bv, "byteOffset").ok()?.checked_add(offset)?;
+    Some((
+        buffer,
+        start..start.checked_add(l.count * l.element_size())?,
+    ))
+}
+
 /// Reads an index accessor (u8, u16 or u32 scalars), sparse substitutions applied.
 pub fn read_indices(
     json: &Value,
-    buffers: &[Vec<u8>],
+    buffers: &[SharedBytes],
     index: usize,
 ) -> Result<Vec<u32>, AccessorError> {
     let l = layout(accessor(json, index)?)?;
@@ -526,7 +560,7 @@ pub fn writable_in_place<const N: usize>(json: &Value, index: usize) -> bool {
 /// as reading checks them: (buffer, first byte, stride).
 pub fn in_place_target<const N: usize>(
     json: &Value,
-    buffers: &[Vec<u8>],
+    buffers: &[SharedBytes],
     index: usize,
     count: usize,
 ) -> Result<(usize, usize, usize), AccessorError> {
@@ -544,12 +578,12 @@ pub fn in_place_target<const N: usize>(
 /// Overwrites a plain float32 accessor's elements where they are (keeping the layout).
 pub fn write_in_place<const N: usize>(
     json: &Value,
-    buffers: &mut [Vec<u8>],
+    buffers: &mut [SharedBytes],
     index: usize,
     data: &[[f32; N]],
 ) -> Result<usize, AccessorError> {
     let (buffer, start, stride) = in_place_target::<N>(json, buffers, index, data.len())?;
-    let bytes = &mut buffers[buffer];
+    let bytes = std::sync::Arc::make_mut(&mut buffers[buffer]);
     for (i, el) in data.iter().enumerate() {
         for (c, x) in el.iter().enumerate() {
             let at = start + i * stride + c * 4;
@@ -563,15 +597,15 @@ pub fn write_in_place<const N: usize>(
 /// accessor `index` at it (dropping sparse storage and normalisation).
 pub fn write_new_view<const N: usize>(
     json: &mut Value,
-    buffers: &mut Vec<Vec<u8>>,
+    buffers: &mut Vec<SharedBytes>,
     index: usize,
     data: &[[f32; N]],
 ) {
     if buffers.is_empty() {
-        buffers.push(Vec::new());
+        buffers.push(SharedBytes::default());
         json["buffers"] = serde_json::json!([{ "byteLength": 0 }]);
     }
-    let bin = &mut buffers[0];
+    let bin = std::sync::Arc::make_mut(&mut buffers[0]);
     while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }

@@ -30,8 +30,36 @@ pub struct Parsed {
     pub was_binary: bool,
 }
 
-/// Splits a file into its JSON, its BIN chunk if it is a GLB, and whether it was one.
+/// Splits a file into its JSON, its BIN chunk if it is a GLB, and whether it was one. A GLB's
+/// BIN chunk is the file's own array with the header and JSON cut off the front (moved, not
+/// copied: a 10M-vertex file is 360 MB).
+pub fn parse_owned(mut bytes: Vec<u8>) -> Result<Parsed, String> {
+    let mut parsed = parse_glb_json(&bytes)?;
+    if let Some(bin) = parsed.bin_at.take() {
+        bytes.truncate(bin.end);
+        bytes.drain(..bin.start);
+        parsed.parsed.bin = Some(bytes);
+    }
+    Ok(parsed.parsed)
+}
+
+/// [`parse_owned`] of a borrowed file (its BIN chunk copied).
+#[cfg(test)]
 pub fn parse(bytes: &[u8]) -> Result<Parsed, String> {
+    let mut parsed = parse_glb_json(bytes)?;
+    if let Some(bin) = parsed.bin_at.take() {
+        parsed.parsed.bin = Some(bytes[bin].to_vec());
+    }
+    Ok(parsed.parsed)
+}
+
+/// What [`parse`] finds, the BIN chunk as where it lies in the file.
+struct Located {
+    parsed: Parsed,
+    bin_at: Option<std::ops::Range<usize>>,
+}
+
+fn parse_glb_json(bytes: &[u8]) -> Result<Located, String> {
     if bytes.starts_with(b"glTF") {
         // the gltf crate subtracts the 12-byte header from the length it states unchecked
         let stated = bytes
@@ -51,11 +79,25 @@ pub fn parse(bytes: &[u8]) -> Result<Parsed, String> {
             gltf::binary::Glb::from_slice(bytes).map_err(|e| format!("not a valid GLB: {e}"))?;
         let json = serde_json::from_slice(&glb.json)
             .map_err(|e| format!("the GLB's JSON chunk is invalid: {e}"))?;
-        Ok(Parsed {
-            json,
-            json_text: glb.json.into_owned(),
-            bin: glb.bin.map(|b| b.into_owned()),
-            was_binary: true,
+        // the chunk borrows from `bytes` (from_slice copies nothing): its place in them, or a
+        // copy should it ever not lie there
+        let mut bin = None;
+        let mut bin_at = None;
+        if let Some(b) = glb.bin.as_deref() {
+            let start = (b.as_ptr() as usize).wrapping_sub(bytes.as_ptr() as usize);
+            match bytes.get(start..start.saturating_add(b.len())) {
+                Some(inside) if std::ptr::eq(inside, b) => bin_at = Some(start..start + b.len()),
+                _ => bin = Some(b.to_vec()),
+            }
+        }
+        Ok(Located {
+            parsed: Parsed {
+                json,
+                json_text: glb.json.into_owned(),
+                bin,
+                was_binary: true,
+            },
+            bin_at,
         })
     } else {
         // say which of the two it is not, rather than report a binary file's JSON syntax
@@ -75,11 +117,14 @@ pub fn parse(bytes: &[u8]) -> Result<Parsed, String> {
         if !json.is_object() {
             return Err("not valid glTF JSON: the top level is not an object".into());
         }
-        Ok(Parsed {
-            json,
-            json_text: bytes.to_vec(),
-            bin: None,
-            was_binary: false,
+        Ok(Located {
+            parsed: Parsed {
+                json,
+                json_text: bytes.to_vec(),
+                bin: None,
+                was_binary: false,
+            },
+            bin_at: None,
         })
     }
 }
@@ -211,7 +256,7 @@ pub fn merge_layout(mut json: Value, lens: &[usize]) -> (Value, Vec<usize>, usiz
 /// The BIN bytes of [`merge_layout`] as one array, each buffer copied to its base: how export
 /// built them before it wrote them straight from the source (kept as the tests' oracle).
 #[cfg(test)]
-pub fn merged_bytes(buffers: &[Vec<u8>], bases: &[usize]) -> Vec<u8> {
+pub fn merged_bytes(buffers: &[crate::document::shared::SharedBytes], bases: &[usize]) -> Vec<u8> {
     let mut bin = Vec::new();
     for (b, &base) in buffers.iter().zip(bases) {
         bin.resize(base, 0);
@@ -275,6 +320,35 @@ pub fn glb_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_owned_glb_keeps_its_array_as_the_bin_chunk() {
+        let bin: Vec<u8> = (0..=255u8).cycle().take(4000).collect();
+        let json = serde_json::json!({ "asset": { "version": "2.0" },
+                                       "buffers": [{ "byteLength": bin.len() }] });
+        let file = write_glb(&json, &bin).unwrap();
+        let borrowed = parse(&file).unwrap();
+        let at = file.as_ptr();
+        let owned = parse_owned(file).unwrap();
+        assert_eq!(owned.bin.as_deref(), Some(&bin[..]));
+        assert_eq!(
+            owned.bin.as_ref().unwrap().as_ptr(),
+            at,
+            "moved, not copied"
+        );
+        assert_eq!(
+            (owned.json, owned.json_text, owned.bin, owned.was_binary),
+            (
+                borrowed.json,
+                borrowed.json_text,
+                borrowed.bin,
+                borrowed.was_binary
+            )
+        );
+        let text = br#"{"asset":{"version":"2.0"}}"#.to_vec();
+        let owned = parse_owned(text.clone()).unwrap();
+        assert_eq!((owned.json_text, owned.bin), (text, None));
+    }
 
     #[test]
     fn a_file_that_is_neither_glb_nor_json_says_so() {

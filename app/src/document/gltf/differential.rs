@@ -10,6 +10,7 @@
 
 use super::accessor;
 use super::test_util;
+use crate::document::shared::SharedBytes;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -60,7 +61,7 @@ struct Compared {
 fn compare(
     name: &str,
     json: &Value,
-    buffers: &[Vec<u8>],
+    buffers: &[SharedBytes],
     doc: &::gltf::Document,
     data: &[::gltf::buffer::Data],
 ) -> Compared {
@@ -136,7 +137,7 @@ fn every_fixture_decodes_as_the_gltf_crate_reads_it() {
         let name = path.display().to_string();
         let bytes = std::fs::read(path).unwrap();
         let theirs = ::gltf::import(path);
-        let ours = super::load(path, &bytes, &mut |_| {});
+        let ours = super::load(path, bytes.clone(), &mut |_| {});
         let required: Vec<String> = match &theirs {
             Ok((doc, _, _)) => doc.extensions_required().map(str::to_owned).collect(),
             Err(_) => {
@@ -183,7 +184,7 @@ fn the_synthetic_scene_decodes_as_the_gltf_crate_reads_it() {
     super::drop_extension(&mut json, "KHR_mesh_quantization");
     let glb = super::glb_bytes(&json, bin.as_deref().unwrap_or_default()).unwrap();
     let (doc, data, _) = ::gltf::import_slice(&glb).unwrap();
-    let (_, source) = super::load(Path::new("synthetic.glb"), &glb, &mut |_| {}).unwrap();
+    let (_, source) = super::load(Path::new("synthetic.glb"), glb.clone(), &mut |_| {}).unwrap();
     let done = compare("synthetic", &source.json, &source.buffers, &doc, &data);
     assert!(
         done.positions >= 2 && done.indices >= 2,

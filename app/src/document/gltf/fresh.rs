@@ -140,9 +140,9 @@ pub fn build(
         let (base_positions, base_normals, sculpted_normals) = match morph_target {
             Some(_) => {
                 let (before, after) = morph::normals_before_after(set);
-                (&set.original, before, Some(after))
+                (&set.original[..], before, Some(after))
             }
-            None => (&set.positions, set.normals.clone(), None),
+            None => (&set.positions[..], set.normals.clone(), None),
         };
         let gather =
             |of: &[Vec3]| -> Vec<Vec3> { source.iter().map(|&v| of[v as usize]).collect() };
@@ -189,11 +189,7 @@ pub fn build(
         world_triangle += inst.triangles.len();
         let mut by_surface: Vec<(u32, Vec<u32>)> = Vec::new();
         for (k, tri) in triangles[inst.triangles.clone()].iter().enumerate() {
-            let s = g
-                .triangle_surface
-                .get(first_world + k)
-                .copied()
-                .unwrap_or(0);
+            let s = g.triangle_surface.get(first_world + k).unwrap_or(0);
             match by_surface.iter_mut().find(|(t, _)| *t == s) {
                 Some((_, list)) => list.extend(tri),
                 None => by_surface.push((s, tri.to_vec())),

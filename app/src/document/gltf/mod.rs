@@ -25,6 +25,7 @@ use super::error::{LoadError, LoadErrorKind, SaveError, SaveErrorKind};
 use super::geometry::{Geometry, Instance, Surface, VertexSet};
 use super::paths;
 use super::save::{Transaction, output_stem};
+use crate::document::shared::{SharedArray, SharedBytes};
 use glam::{Vec3, Vec4};
 use patched::Buffers;
 use serde_json::Value;
@@ -63,7 +64,7 @@ pub struct GltfSource {
     json: Value,
     /// The JSON's bytes as loaded: what export writes while the JSON is unchanged.
     json_text: Vec<u8>,
-    buffers: Vec<Vec<u8>>,
+    buffers: Vec<SharedBytes>,
     origins: Vec<BufferOrigin>,
     base_dir: PathBuf,
     /// The POSITION accessor of each vertex set.
@@ -109,11 +110,14 @@ fn string_list(json: &Value, key: &str) -> Vec<String> {
 /// Triangles of a primitive (strips and fans converted); `None` for points and lines.
 fn primitive_triangles(mode: u64, indices: Vec<u32>) -> Option<Vec<[u32; 3]>> {
     match mode {
+        // the index array itself when it holds whole triangles (no 240 MB copy at 10M)
         4 => Some(
-            indices
-                .chunks_exact(3)
-                .map(|c| [c[0], c[1], c[2]])
-                .collect(),
+            bytemuck::try_cast_vec(indices).unwrap_or_else(|(_, indices)| {
+                indices
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect()
+            }),
         ),
         5 => Some(
             (2..indices.len())
@@ -135,7 +139,7 @@ fn primitive_triangles(mode: u64, indices: Vec<u32>) -> Option<Vec<[u32; 3]>> {
 /// Parses a glTF or GLB file's bytes; `progress` gets fractions in [0, 1].
 pub fn load(
     path: &Path,
-    bytes: &[u8],
+    bytes: Vec<u8>,
     progress: &mut dyn FnMut(f32),
 ) -> Result<(Geometry, GltfSource), LoadError> {
     let bad = |why: String| LoadError::malformed(path, why);
@@ -144,7 +148,7 @@ pub fn load(
         json_text,
         bin,
         was_binary,
-    } = container::parse(bytes).map_err(bad)?;
+    } = container::parse_owned(bytes).map_err(bad)?;
     progress(0.1);
     let required = string_list(&json, "extensionsRequired");
     for (ext, name) in COMPRESSION {
@@ -201,7 +205,7 @@ pub fn load(
                 data.len()
             )));
         }
-        buffers.push(data);
+        buffers.push(SharedBytes::new(data));
         origins.push(origin);
     }
     progress(0.4);
@@ -240,7 +244,7 @@ type PendingSet = (usize, Vec<[f32; 3]>, Vec<[u32; 3]>, Option<Vec<[f32; 3]>>);
 fn build_geometry(
     path: &Path,
     json: &Value,
-    buffers: &[Vec<u8>],
+    buffers: &[SharedBytes],
 ) -> Result<(Geometry, Links), LoadError> {
     let bad = |why: String| LoadError::malformed(path, why);
     let nodes = array(json, "nodes");
@@ -332,7 +336,11 @@ fn build_geometry(
                     let tris = primitive_triangles(mode, indices).unwrap_or_default();
                     let list = &mut sets[set].2;
                     let start = list.len();
-                    list.extend(tris);
+                    if list.is_empty() {
+                        *list = tris;
+                    } else {
+                        list.extend(tris);
+                    }
                     let r = start..list.len();
                     tri_lists.insert(key, r.clone());
                     r
@@ -372,14 +380,22 @@ fn build_geometry(
     tangent_links.retain(|l: &(usize, usize)| !set_accessors.contains(&l.1));
     let vertex_sets = sets
         .into_iter()
-        .map(|(_, p, t, n)| {
+        .enumerate()
+        .map(|(s, (pos, p, t, n))| {
             let normals: Option<Vec<Vec3>> =
                 n.map(|n| n.into_iter().map(Vec3::from_array).collect());
-            VertexSet::new(
-                p.into_iter().map(Vec3::from_array).collect(),
-                t,
-                normals.as_deref(),
-            )
+            let positions: Vec<Vec3> = p.into_iter().map(Vec3::from_array).collect();
+            // one list from one plain index accessor: the buffer may already hold it as is
+            let mut lists = tri_lists.iter().filter(|(key, _)| key.0 == s);
+            let index_accessor = match (lists.next(), lists.next()) {
+                (Some((&(_, Some(i), 4), _)), None) => Some(i as usize),
+                _ => None,
+            };
+            let original = view_of_buffer(json, buffers, Some(pos), &positions)
+                .unwrap_or_else(|| positions.clone().into());
+            let triangles =
+                view_of_buffer(json, buffers, index_accessor, &t).unwrap_or_else(|| t.into());
+            VertexSet::from_loaded(positions, original, triangles, normals.as_deref())
         })
         .collect();
     let mut geometry = Geometry::new(vertex_sets, instances);
@@ -394,6 +410,20 @@ fn build_geometry(
             instance_primitives,
         },
     ))
+}
+
+/// `values` as a view of the bytes of `accessor`, when they hold exactly those values (plain
+/// little-endian float32 positions, u32 triangle indices, tightly packed): the source keeps
+/// its buffers for export anyway, so the view saves a copy.
+fn view_of_buffer<T: bytemuck::Pod>(
+    json: &Value,
+    buffers: &[SharedBytes],
+    accessor: Option<usize>,
+    values: &[T],
+) -> Option<SharedArray<T>> {
+    let (b, range) = accessor::packed_range(json, buffers, accessor?)?;
+    let range = range.start..range.start.checked_add(size_of_val(values))?;
+    SharedArray::view_if_equal(buffers.get(b)?, range, values)
 }
 
 /// The file's materials with their `pbrMetallicRoughness.baseColorFactor` (white when absent,
@@ -852,5 +882,153 @@ impl GltfSource {
         }
         tx.commit()?;
         Ok(plan.into_warnings())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_util::{self, f32_bytes, glb};
+    use super::*;
+    use crate::document::{Document, Format, Source};
+    use serde_json::json;
+
+    const QUAD: [[f32; 3]; 4] = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.25],
+    ];
+
+    fn u32_bytes(xs: &[u32]) -> Vec<u8> {
+        xs.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    fn open(bytes: Vec<u8>) -> Document {
+        Document::from_bytes(Path::new("mem.glb"), Format::Glb, bytes, &mut |_| {}).unwrap()
+    }
+
+    fn source(doc: &Document) -> &GltfSource {
+        match &doc.source {
+            Source::Gltf(s) => s,
+            Source::Obj(_) => unreachable!("a glb"),
+        }
+    }
+
+    /// A quad whose float positions and u32 indices are packed in the BIN chunk.
+    fn packed_quad(index_lists: &[&[u32]]) -> Vec<u8> {
+        let mut bin = f32_bytes(QUAD.as_flattened());
+        let mut views = vec![json!({ "buffer": 0, "byteOffset": 0, "byteLength": 48 })];
+        let mut accessors =
+            vec![json!({ "bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3" })];
+        let mut primitives = Vec::new();
+        for list in index_lists {
+            let offset = bin.len();
+            bin.extend(u32_bytes(list));
+            views.push(json!({ "buffer": 0, "byteOffset": offset, "byteLength": 4 * list.len() }));
+            accessors.push(
+                json!({ "bufferView": views.len() - 1, "componentType": 5125,
+                                   "count": list.len(), "type": "SCALAR" }),
+            );
+            primitives
+                .push(json!({ "attributes": { "POSITION": 0 }, "indices": accessors.len() - 1 }));
+        }
+        glb(
+            json!({ "asset": { "version": "2.0" }, "scene": 0, "scenes": [{ "nodes": [0] }],
+                    "nodes": [{ "mesh": 0 }], "meshes": [{ "primitives": primitives }],
+                    "bufferViews": views, "accessors": accessors }),
+            &bin,
+        )
+    }
+
+    /// The loaded positions and triangles of a plain file are its buffer's bytes, the world
+    /// triangles are the set's, and an edit and its export leave all three as loaded.
+    #[test]
+    fn a_plain_files_positions_and_triangles_are_its_buffers_bytes() {
+        let mut doc = open(packed_quad(&[&[0, 1, 2, 0, 2, 3]]));
+        let want: Vec<Vec3> = QUAD.map(Vec3::from_array).to_vec();
+        let g = &doc.geometry;
+        let set = &g.sets[0];
+        assert!(set.original.is_view() && set.triangles.is_view());
+        assert_eq!(set.original, want);
+        assert_eq!(set.positions, want);
+        assert_eq!(set.triangles, [[0, 1, 2], [0, 2, 3]]);
+        assert!(g.world_triangles.shares_with(&set.triangles));
+        assert!(doc.appearance.corners.is_empty(), "no texture: no corners");
+        let bin = &source(&doc).buffers[0];
+        assert!(std::ptr::eq(
+            set.original.as_ptr().cast::<u8>(),
+            bin.as_ptr()
+        ));
+
+        doc.geometry.sets[0].positions[3].z = 2.0;
+        doc.geometry.refresh_set(0, &[3]);
+        let dir = crate::document::recovery::tests::temp_dir("shared-views");
+        let out = dir.join("edited.glb");
+        doc.save(&out, false).unwrap();
+        let edited = Document::open(&out, &mut |_| {}).unwrap();
+        assert_eq!(
+            edited.geometry.sets[0].positions[3],
+            Vec3::new(0.0, 1.0, 2.0)
+        );
+        assert_eq!(edited.geometry.sets[0].positions[..3], want[..3]);
+        // the export wrote a copy: what the document loaded is as it was
+        let set = &doc.geometry.sets[0];
+        assert_eq!(set.original, want);
+        let src = source(&doc);
+        assert_eq!(
+            accessor::read_f32::<3>(&src.json, &src.buffers, 0).unwrap(),
+            QUAD.to_vec()
+        );
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    /// Where the bytes are not the arrays (two index lists, u16 indices, interleaved or
+    /// sparse positions), the arrays are their own and read as the file says.
+    #[test]
+    fn arrays_the_buffer_does_not_hold_as_they_are_are_copies() {
+        // two primitives over one POSITION accessor: one set, its list the two concatenated;
+        // the world still shares the set's list (one copy at offset 0, in order)
+        let doc = open(packed_quad(&[&[0, 1, 2], &[0, 2, 3]]));
+        let g = &doc.geometry;
+        assert!(g.sets[0].original.is_view() && !g.sets[0].triangles.is_view());
+        assert_eq!(g.sets[0].triangles, [[0, 1, 2], [0, 2, 3]]);
+        assert!(g.world_triangles.shares_with(&g.sets[0].triangles));
+        assert_eq!(g.instances.len(), 2);
+
+        // positions interleaved with normals (stride 24), u16 indices
+        let mut bin = Vec::new();
+        for p in QUAD {
+            bin.extend(f32_bytes(&p));
+            bin.extend(f32_bytes(&[0.0, 0.0, 1.0]));
+        }
+        bin.extend([0u16, 1, 2, 0, 2, 3].iter().flat_map(|i| i.to_le_bytes()));
+        let doc = open(glb(
+            json!({ "asset": { "version": "2.0" }, "scene": 0, "scenes": [{ "nodes": [0] }],
+                    "nodes": [{ "mesh": 0 }],
+                    "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0, "NORMAL": 1 },
+                                                  "indices": 2 }] }],
+                    "bufferViews": [
+                        { "buffer": 0, "byteOffset": 0, "byteLength": 96, "byteStride": 24 },
+                        { "buffer": 0, "byteOffset": 96, "byteLength": 12 }],
+                    "accessors": [
+                        { "bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3" },
+                        { "bufferView": 0, "byteOffset": 12, "componentType": 5126, "count": 4,
+                          "type": "VEC3" },
+                        { "bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR" }] }),
+            &bin,
+        ));
+        let set = &doc.geometry.sets[0];
+        assert!(!set.original.is_view() && !set.triangles.is_view());
+        assert_eq!(set.original, QUAD.map(Vec3::from_array).to_vec());
+        assert_eq!(set.triangles, [[0, 1, 2], [0, 2, 3]]);
+
+        // the synthetic file: quantized and sparse positions, strips, fans, u8 indices
+        let synthetic = test_util::synthetic();
+        let doc = open(synthetic.glb);
+        let g = &doc.geometry;
+        for (set, want) in g.sets.iter().zip([synthetic.quantized, synthetic.sparse]) {
+            assert!(!set.original.is_view(), "decoded, not the buffer's bytes");
+            assert_eq!(set.original, want);
+        }
     }
 }

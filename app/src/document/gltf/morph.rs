@@ -12,6 +12,7 @@
 
 use super::accessor;
 use crate::document::geometry::{Geometry, VertexSet};
+use crate::document::shared::SharedBytes;
 use glam::Vec3;
 use serde_json::{Map, Value, json};
 use std::collections::{BTreeSet, HashMap};
@@ -37,7 +38,7 @@ fn list<'a>(v: &'a Value, key: &str) -> &'a [Value] {
 /// is the NORMAL delta, added to whatever normals the file has).
 pub fn normals_before_after(set: &VertexSet) -> (Vec<Vec3>, Vec<Vec3>) {
     let mut before = set.clone();
-    before.positions.clone_from(&set.original);
+    before.positions = set.original.to_vec();
     before.recompute_all_normals();
     let mut after = set.clone();
     after.recompute_all_normals();
@@ -85,7 +86,7 @@ fn floats(xs: &[f32]) -> Value {
 /// The output being built: the JSON and buffers, and which buffers changed.
 struct Out<'a> {
     json: &'a mut Value,
-    buffers: &'a mut Vec<Vec<u8>>,
+    buffers: &'a mut Vec<SharedBytes>,
     changed: &'a mut Vec<bool>,
 }
 
@@ -103,12 +104,12 @@ impl Out<'_> {
     /// Appends `bytes` to buffer 0 (4-byte aligned); returns a buffer view of them.
     fn append(&mut self, bytes: &[u8]) -> Value {
         if self.buffers.is_empty() {
-            self.buffers.push(Vec::new());
+            self.buffers.push(SharedBytes::default());
             self.json["buffers"] = json!([{ "byteLength": 0 }]);
         }
         self.changed.resize(self.buffers.len(), false);
         self.changed[0] = true;
-        let bin = &mut self.buffers[0];
+        let bin = std::sync::Arc::make_mut(&mut self.buffers[0]);
         while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
@@ -202,7 +203,7 @@ struct SetTarget {
 /// appends to in `changed`. Returns how many meshes gained the target (0: nothing was edited).
 pub fn add_target(
     json: &mut Value,
-    buffers: &mut Vec<Vec<u8>>,
+    buffers: &mut Vec<SharedBytes>,
     changed: &mut Vec<bool>,
     geometry: &Geometry,
     set_accessors: &[usize],
@@ -569,7 +570,7 @@ struct Extended {
 /// own component type where it is plainly stored, else decoded and written as float32.
 fn extended_output(
     json: &Value,
-    buffers: &[Vec<u8>],
+    buffers: &[SharedBytes],
     index: usize,
     old: usize,
 ) -> Result<Extended, String> {
@@ -724,7 +725,7 @@ mod tests {
             "accessors": b.accessors,
         });
         let glb = container::write_glb(&json, &b.bytes).expect("glb");
-        let (g, src) = load(Path::new("morphed.glb"), &glb, &mut |_| {}).expect("loads");
+        let (g, src) = load(Path::new("morphed.glb"), glb.clone(), &mut |_| {}).expect("loads");
         (src, g)
     }
 
@@ -733,7 +734,7 @@ mod tests {
         src: &GltfSource,
         g: &Geometry,
         name: &str,
-    ) -> Result<(Value, Vec<Vec<u8>>, usize), String> {
+    ) -> Result<(Value, Vec<SharedBytes>, usize), String> {
         let mut json = src.json.clone();
         let mut buffers = src.buffers.clone();
         let mut changed = vec![false; buffers.len()];
@@ -749,12 +750,12 @@ mod tests {
         Ok((json, buffers, n))
     }
 
-    fn read3(json: &Value, buffers: &[Vec<u8>], a: &Value) -> Vec<[f32; 3]> {
+    fn read3(json: &Value, buffers: &[SharedBytes], a: &Value) -> Vec<[f32; 3]> {
         accessor::read_f32::<3>(json, buffers, a.as_u64().expect("an index") as usize)
             .expect("reads")
     }
 
-    fn read1(json: &Value, buffers: &[Vec<u8>], a: &Value) -> Vec<f32> {
+    fn read1(json: &Value, buffers: &[SharedBytes], a: &Value) -> Vec<f32> {
         accessor::read_f32::<1>(json, buffers, a.as_u64().expect("an index") as usize)
             .expect("reads")
             .into_iter()
@@ -847,7 +848,7 @@ mod tests {
                     "values": { "bufferView": view(values) } }
             }],
         });
-        let ext = extended_output(&json, &[b.bytes.clone()], 0, 2).expect("reads");
+        let ext = extended_output(&json, &[b.bytes.clone().into()], 0, 2).expect("reads");
         assert_eq!(ext.component_type, accessor::FLOAT);
         let expect = [0.0, 0.0, 0.0, 0.7, 0.0, 0.0];
         assert_eq!(ext.decoded.as_deref(), Some(&expect[..]));

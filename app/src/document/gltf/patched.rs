@@ -7,6 +7,7 @@
 //! a subdivided primitive), the buffers are copied once, the writes so far applied, and from
 //! then on everything is written into the copy, as before.
 
+use crate::document::shared::SharedBytes;
 use std::borrow::Cow;
 use std::io::Write;
 
@@ -76,9 +77,9 @@ impl Patch<'_> {
 /// The buffers being exported (see the module docs).
 #[derive(Debug)]
 pub struct Buffers<'a> {
-    source: &'a [Vec<u8>],
+    source: &'a [SharedBytes],
     /// The copy, once one was needed.
-    owned: Option<Vec<Vec<u8>>>,
+    owned: Option<Vec<SharedBytes>>,
     /// The writes over `source`, in order (a later one wins where two meet).
     patches: Vec<Patch<'a>>,
 }
@@ -88,7 +89,7 @@ const BLOCK: usize = 1 << 20;
 
 impl<'a> Buffers<'a> {
     /// The source's buffers, unchanged.
-    pub fn new(source: &'a [Vec<u8>]) -> Self {
+    pub fn new(source: &'a [SharedBytes]) -> Self {
         Self {
             source,
             owned: None,
@@ -98,19 +99,19 @@ impl<'a> Buffers<'a> {
 
     /// The buffers as they read now, bytes written over them not included (those lie at the
     /// same places, so lengths and bounds are as checked here).
-    pub fn current(&self) -> &[Vec<u8>] {
+    pub fn current(&self) -> &[SharedBytes] {
         self.owned.as_deref().unwrap_or(self.source)
     }
 
     /// The buffers to change in place or to grow: copied from the source at the first call.
-    pub fn owned(&mut self) -> &mut Vec<Vec<u8>> {
+    pub fn owned(&mut self) -> &mut Vec<SharedBytes> {
         let patches = std::mem::take(&mut self.patches);
         let source = self.source;
         self.owned.get_or_insert_with(|| {
             let mut copy = source.to_vec();
             for p in &patches {
                 if let Some(b) = copy.get_mut(p.buffer) {
-                    p.write_into(b, 0);
+                    p.write_into(std::sync::Arc::make_mut(b).as_mut_slice(), 0);
                 }
             }
             copy
@@ -143,7 +144,7 @@ impl<'a> Buffers<'a> {
         match &mut self.owned {
             Some(owned) => {
                 if let Some(b) = owned.get_mut(buffer) {
-                    patch.write_into(b, 0);
+                    patch.write_into(std::sync::Arc::make_mut(b).as_mut_slice(), 0);
                 }
             }
             None => self.patches.push(patch),
@@ -162,7 +163,7 @@ impl<'a> Buffers<'a> {
 
     /// Buffer `i`'s length in bytes.
     pub fn byte_len(&self, i: usize) -> usize {
-        self.current().get(i).map_or(0, Vec::len)
+        self.current().get(i).map_or(0, |b| b.len())
     }
 
     /// Writes buffer `i`'s bytes to `out`: the source's, in blocks, with the patches that
@@ -258,7 +259,7 @@ mod tests {
         ];
         // (the packed patch lands on bytes of the interleaved ones: applied later, it wins)
         let expected = by_hand(&source, &patches);
-        let buffers = [source];
+        let buffers = [SharedBytes::new(source)];
         let mut b = Buffers::new(&buffers);
         for (start, stride, width, values) in &patches {
             b.write_f32(0, *start, *stride, *width, Cow::Owned(values.clone()));
@@ -267,13 +268,13 @@ mod tests {
         b.write_buffer(0, &mut streamed).unwrap();
         assert!(streamed == expected, "streamed");
         assert!(b.to_vec(0) == expected, "as one array");
-        assert!(b.owned()[0] == expected, "copied");
-        assert!(buffers[0] != expected, "the source is untouched");
+        assert!(*b.owned()[0] == expected, "copied");
+        assert!(*buffers[0] != expected, "the source is untouched");
     }
 
     #[test]
     fn merged_buffers_sit_at_their_bases() {
-        let buffers = [vec![1u8, 2, 3], vec![4u8; 5], vec![]];
+        let buffers = [vec![1u8, 2, 3], vec![4u8; 5], vec![]].map(SharedBytes::new);
         let mut b = Buffers::new(&buffers);
         b.write_f32(1, 0, 4, 1, Cow::Owned(vec![f32::from_bits(0x0908_0706)]));
         let mut out = Vec::new();

@@ -14,6 +14,7 @@ use super::morph::push;
 use super::{GltfSource, accessor, array, get_u64};
 use crate::document::geometry::Geometry;
 use crate::document::refine::{CornerChannel, Topology};
+use crate::document::shared::SharedBytes;
 use serde_json::{Map, Value, json};
 use std::collections::HashSet;
 
@@ -127,7 +128,7 @@ impl GltfSource {
 
 fn read4(
     json: &Value,
-    buffers: &[Vec<u8>],
+    buffers: &[SharedBytes],
     acc: usize,
     dims: usize,
 ) -> Result<Vec<[f32; 4]>, String> {
@@ -151,7 +152,7 @@ fn read4(
 /// The output being built (a copy of the source's JSON and buffers).
 struct Out<'a> {
     json: &'a mut Value,
-    buffers: &'a mut Vec<Vec<u8>>,
+    buffers: &'a mut Vec<SharedBytes>,
     changed: &'a mut Vec<bool>,
 }
 
@@ -159,12 +160,12 @@ impl Out<'_> {
     /// Appends `bytes` as a new buffer view at the end of buffer 0 (4-byte aligned).
     fn view(&mut self, bytes: &[u8], target: u64) -> usize {
         if self.buffers.is_empty() {
-            self.buffers.push(Vec::new());
+            self.buffers.push(SharedBytes::default());
             self.json["buffers"] = json!([{ "byteLength": 0 }]);
         }
         self.changed.resize(self.buffers.len(), false);
         self.changed[0] = true;
-        let bin = &mut self.buffers[0];
+        let bin = std::sync::Arc::make_mut(&mut self.buffers[0]);
         while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
@@ -212,7 +213,7 @@ impl Out<'_> {
 pub(super) fn replace_primitives(
     src: &GltfSource,
     json: &mut Value,
-    buffers: &mut Vec<Vec<u8>>,
+    buffers: &mut Vec<SharedBytes>,
     changed: &mut Vec<bool>,
     geometry: &Geometry,
     topology: &Topology,

@@ -143,6 +143,10 @@ impl GltfSource {
                 })
             })
             .collect();
+        if surfaces.iter().all(Option::is_none) {
+            out.surfaces = surfaces;
+            return out;
+        }
         // per triangle corner, each instance's coordinates of its surface's set
         let meshes = array(&self.json, "meshes");
         let mut read: HashMap<(usize, usize), Option<Vec<[f32; 2]>>> = HashMap::new();
@@ -150,7 +154,7 @@ impl GltfSource {
         let mut world_t = 0usize;
         for (i, inst) in geometry.instances.iter().enumerate() {
             let n = inst.triangles.len();
-            let surface = geometry.triangle_surface.get(world_t).copied();
+            let surface = geometry.triangle_surface.get(world_t);
             let texture = surface.and_then(|s| surfaces.get(s as usize).copied().flatten());
             let set = &geometry.sets[inst.set];
             let uvs = texture.and_then(|tex| {
