@@ -342,7 +342,7 @@ impl VertexSet {
     pub fn update_normals_after(&mut self, moved: &[u32]) -> Rewritten {
         if moved.is_empty() {
             Rewritten::Nothing
-        } else if moved.len() >= self.positions.len() / DENSE_FRACTION {
+        } else if self.is_dense(moved.len()) {
             self.recompute_all_normals();
             Rewritten::All
         } else {
@@ -350,6 +350,12 @@ impl VertexSet {
             self.update_normals_in(&region);
             Rewritten::Vertices(region.vertices)
         }
+    }
+
+    /// Whether `moved` vertices are enough to recompute all the normals at once rather than
+    /// a region's (see [`Geometry::update_set_normals`]).
+    pub fn is_dense(&self, moved: usize) -> bool {
+        moved >= self.positions.len() / DENSE_FRACTION
     }
 
     /// Moves out everything a stroke's end needs (positions, normals, triangles, normal
@@ -627,7 +633,7 @@ impl Geometry {
     /// Whether `moved` vertices of `set` are enough to recompute all its normals at once
     /// rather than a region's (see [`Self::update_set_normals`]).
     pub fn is_dense(&self, set: usize, moved: usize) -> bool {
-        moved >= self.sets[set].positions.len() / DENSE_FRACTION
+        self.sets[set].is_dense(moved)
     }
 
     /// Recomputes every normal of `set` and refreshes its world copies; returns their runs.

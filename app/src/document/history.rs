@@ -12,6 +12,13 @@
 //! subdivision is rare, and its snapshot is a whole document state). Budgets drop the oldest
 //! steps: one for memory (what cannot spill), one for disk. Where the file cannot be made or
 //! written, the history carries on in memory alone, as it did before spilling existed.
+//!
+//! Undo and redo come in three stages ([`turn`]: take the sets out, apply on any thread, put
+//! them back), as a stroke's end does, so that the window need not wait for the O(mesh) part.
+
+mod turn;
+
+pub use turn::{Settled, Turn, Turned, Turning};
 
 use super::Document;
 use super::bvh::{Motion, Refit};
@@ -449,39 +456,6 @@ impl Default for History {
     }
 }
 
-/// Applies (`forward`) or reverts `step`; a topology step swaps its state with the document's.
-/// Returns how the picking tree must follow.
-fn apply(doc: &mut Document, step: &mut Step, forward: bool) -> Refit {
-    let mut refit = Refit::NOTHING;
-    if let Some(other) = &mut step.topology {
-        doc.swap_state(other);
-        refit = Refit::All;
-    }
-    let geometry = &mut doc.geometry;
-    for d in &step.deltas {
-        // world = local only for a set drawn once, in place
-        let mut copies = geometry.instances.iter().filter(|i| i.set == d.set);
-        let in_place = matches!(
-            (copies.next(), copies.next()),
-            (Some(i), None) if i.world_from_local == glam::Mat4::IDENTITY
-        );
-        let moved = d.apply(&mut geometry.sets[d.set].positions, forward);
-        refit = refit.merge(if in_place { moved } else { Refit::All });
-        if geometry.is_dense(d.set, d.len()) {
-            geometry.update_all_set_normals(d.set);
-        } else {
-            geometry.update_set_normals(d.set, &d.indices(), 0);
-        }
-    }
-    for m in &step.masks {
-        if let Some(set) = geometry.sets.get_mut(m.set) {
-            set.mask
-                .clone_from(if forward { &m.after } else { &m.before });
-        }
-    }
-    refit
-}
-
 impl History {
     /// An empty history that keeps at most `budget_bytes` of steps, all in memory.
     pub fn new(budget_bytes: usize) -> Self {
@@ -631,50 +605,34 @@ impl History {
     }
 
     /// Reverts the newest step; false when there is none, or when its data could not be read
-    /// back (then it and the older steps are dropped, and the document is as it was).
+    /// back (then it and the older steps are dropped, and the document is as it was). The
+    /// stages of [`turn`], on this thread.
     pub fn undo(&mut self, doc: &mut Document) -> bool {
-        let Some(mut e) = self.undo.pop_back() else {
-            return false;
-        };
-        match e.load() {
-            Ok(loaded) => self.ram_bytes += loaded,
-            Err(err) => {
-                eprintln!("note: an undo step could not be read back ({err}); older steps dropped");
-                self.base_id = e.id;
-                self.forget(&e);
-                while let Some(old) = self.undo.pop_back() {
-                    self.forget(&old);
-                }
-                return false;
-            }
-        }
-        self.refit = apply(doc, &mut e.step, false);
-        self.redo.push(e);
-        self.spill_old();
-        true
+        self.turn_here(doc, Turn::Undo)
     }
 
     /// Re-applies the newest undone step; false when there is none, or when its data could
     /// not be read back (then the redo stack is dropped, and the document is as it was).
     pub fn redo(&mut self, doc: &mut Document) -> bool {
-        let Some(mut e) = self.redo.pop() else {
-            return false;
-        };
-        match e.load() {
-            Ok(loaded) => self.ram_bytes += loaded,
-            Err(err) => {
-                eprintln!("note: a redo step could not be read back ({err}); redo dropped");
-                self.forget(&e);
-                while let Some(newer) = self.redo.pop() {
-                    self.forget(&newer);
-                }
-                return false;
-            }
+        self.turn_here(doc, Turn::Redo)
+    }
+
+    fn turn_here(&mut self, doc: &mut Document, turn: Turn) -> bool {
+        self.release(doc, turn)
+            .is_some_and(|t| t.run().settle(self, doc).done)
+    }
+
+    /// Drops both stacks, the document's state being neither side of any step (a turn that
+    /// failed midway): the state gets an id no step or save has.
+    fn clear_to_new_state(&mut self) {
+        for e in std::mem::take(&mut self.undo) {
+            self.forget(&e);
         }
-        self.refit = apply(doc, &mut e.step, true);
-        self.undo.push_back(e);
-        self.spill_old();
-        true
+        for e in std::mem::take(&mut self.redo) {
+            self.forget(&e);
+        }
+        self.base_id = self.next_id;
+        self.next_id += 1;
     }
 
     /// Steps that can be undone.

@@ -13,6 +13,7 @@ pub mod field;
 pub mod geometry;
 pub mod gltf;
 pub mod history;
+mod job;
 pub mod mask;
 pub mod morton;
 pub mod mtl;

@@ -4,15 +4,16 @@
 use super::Document;
 use super::bvh::{Bvh, Hit};
 use super::field::{Load, Tool};
-use super::history::{History, MaskDelta, Step};
+use super::history::{History, MaskDelta, Step, Turn, Turned, Turning};
+use super::job::Job;
 use super::mask;
 use super::refine::Reach;
 use super::stroke::{Ended, Ending, Finished, Stroke};
 use super::symmetry::{self, PairingCache, Symmetry, WorldMirror};
 use glam::Vec3;
 use kelvinlets::{BrushShape, ParamError};
+use std::collections::VecDeque;
 use std::ops::Range;
-use std::sync::{Arc, Mutex, PoisonError};
 
 /// A hit on the world mesh, with the instance it belongs to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,50 +57,45 @@ pub struct Session {
     pairings: PairingCache,
     /// The masks as they were when the mask stroke in progress began.
     mask_stroke: Option<Vec<Vec<f32>>>,
-    /// The exact end of a released stroke while it runs on a worker.
-    ending: Option<EndJob>,
-    /// World vertices that settled ends rewrote, not yet taken by the viewport.
+    /// The work on the vertex sets running on a worker: at most one at a time.
+    pending: Option<Pending>,
+    /// Undos and redos asked for while work was pending, in order: each starts once the one
+    /// before it has settled.
+    queued: VecDeque<Turn>,
+    /// World vertices that settled work rewrote, not yet taken by the viewport.
     settled_runs: Vec<Range<u32>>,
+    /// What settled undos and redos changed, not yet taken by the window.
+    settled_turns: TurnsSettled,
 }
 
-/// The exact end of a released stroke (see [`Session::release_stroke`]): its worker, then its
-/// result. Copies of a session made meanwhile (compare mode clones sessions) share it, and
-/// each settles it into its own geometry.
+/// Work on the vertex sets that runs on a worker while the window draws the state before it.
+/// Copies of a session made meanwhile (compare mode clones sessions) share it, and each
+/// settles it into its own document.
 #[derive(Debug, Clone)]
-struct EndJob(Arc<Mutex<EndState>>);
-
-#[derive(Debug)]
-enum EndState {
-    Running(std::thread::JoinHandle<Ended>),
-    Done(Ended),
-    Taken,
+enum Pending {
+    /// A released stroke's exact end (see [`Session::release_stroke`]).
+    End(Job<Ended>),
+    /// An undo or redo (see [`Session::release_undo`]).
+    Turn(Turn, Job<Turned>),
 }
 
-impl EndJob {
+impl Pending {
     fn is_finished(&self) -> bool {
-        match &*self.0.lock().unwrap_or_else(PoisonError::into_inner) {
-            EndState::Running(worker) => worker.is_finished(),
-            EndState::Done(_) | EndState::Taken => true,
+        match self {
+            Pending::End(job) => job.is_finished(),
+            Pending::Turn(_, job) => job.is_finished(),
         }
     }
+}
 
-    /// Waits for the result; a copy stays for the other holders, if any.
-    fn wait(self) -> Ended {
-        let mut state = self.0.lock().unwrap_or_else(PoisonError::into_inner);
-        let ended = match std::mem::replace(&mut *state, EndState::Taken) {
-            // the worker catches the field's panics and hands the sets back; one that still
-            // got out is a bug, raised here as it would have been without the worker
-            EndState::Running(worker) => worker
-                .join()
-                .unwrap_or_else(|p| std::panic::resume_unwind(p)),
-            EndState::Done(ended) => ended,
-            EndState::Taken => unreachable!("the last holder takes the result"),
-        };
-        if Arc::strong_count(&self.0) > 1 {
-            *state = EndState::Done(ended.clone());
-        }
-        ended
-    }
+/// What the undos and redos settled since the window last asked changed (see
+/// [`Session::take_settled_turns`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TurnsSettled {
+    /// How many steps were undone or redone.
+    pub steps: usize,
+    /// Whether one of them changed the topology (the mesh must be uploaded whole).
+    pub topology: bool,
 }
 
 impl Session {
@@ -115,8 +111,10 @@ impl Session {
             saved_state: 0,
             pairings: PairingCache::default(),
             mask_stroke: None,
-            ending: None,
+            pending: None,
+            queued: VecDeque::new(),
             settled_runs: Vec::new(),
+            settled_turns: TurnsSettled::default(),
         }
     }
 
@@ -381,21 +379,27 @@ impl Session {
         self.stroke.as_ref().map(Stroke::fold_runs)
     }
 
-    /// Whether a stroke is in progress, or its exact end (see [`Self::release_stroke`]).
+    /// Whether a stroke is in progress, or work on the mesh is still to be settled (a
+    /// released stroke's exact end, an undo or redo on a worker or queued behind it).
     pub fn is_stroking(&self) -> bool {
-        self.stroke.is_some() || self.ending.is_some()
+        self.stroke.is_some() || self.is_busy()
     }
 
     /// Whether a released stroke's exact end is still to be settled.
     pub fn is_ending(&self) -> bool {
-        self.ending.is_some()
+        matches!(self.pending, Some(Pending::End(_)))
+    }
+
+    /// Whether work on the mesh is still to be settled or started (see [`Self::poll_pending`]).
+    pub fn is_busy(&self) -> bool {
+        self.pending.is_some() || !self.queued.is_empty()
     }
 
     /// Ends the stroke in progress: evaluates it exactly on every vertex, refits the BVH and
-    /// records one undo step, on this thread; settles a released stroke's end first. `None`
-    /// when no stroke was in progress.
+    /// records one undo step, on this thread; settles the pending work first. `None` when no
+    /// stroke was in progress.
     pub fn end_stroke(&mut self) -> Option<StrokeEnd> {
-        self.settle_end();
+        self.settle_pending();
         let stroke = self.stroke.take()?;
         let mut end = Self::end_of(&stroke);
         let ended = stroke.release(&mut self.document.geometry).run();
@@ -408,36 +412,19 @@ impl Session {
     /// normals, the undo step: at 10M vertices a few hundred milliseconds) to a worker thread,
     /// so that the window does not wait for it; the mesh meanwhile shows the stroke's last
     /// preview, which differs only by the far field the preview cut. The worker's result is
-    /// settled by [`Self::poll_end`], or by whatever needs the mesh next (a stroke, undo,
+    /// settled by [`Self::poll_pending`], or by whatever needs the mesh next (a stroke, undo,
     /// a save: every method that reads or writes the vertex sets settles it first); until
     /// then the vertex sets hold only their loaded positions and masks, and the world copies
     /// (drawn, picked) the preview. `None` when no stroke was in progress.
     pub fn release_stroke(&mut self) -> Option<StrokeEnd> {
-        self.settle_end();
+        self.settle_pending();
         let stroke = self.stroke.take()?;
         let end = Self::end_of(&stroke);
-        let slot = Arc::new(Mutex::new(Some(
-            stroke.release(&mut self.document.geometry),
-        )));
-        let held = Arc::clone(&slot);
-        let spawned = std::thread::Builder::new()
-            .name("kelvin-stroke-end".into())
-            .spawn(move || {
-                // the slot is empty only if this thread never started (see below)
-                let ending = held.lock().unwrap_or_else(PoisonError::into_inner).take();
-                ending.map(Ending::run).unwrap_or_default()
-            });
-        match spawned {
-            Ok(worker) => {
-                self.ending = Some(EndJob(Arc::new(Mutex::new(EndState::Running(worker)))));
-            }
-            Err(_) => {
-                // no thread (and the sets not lost with it): the end runs here
-                let ending = slot.lock().unwrap_or_else(PoisonError::into_inner).take();
-                if let Some(ending) = ending {
-                    self.apply_end(ending.run());
-                }
-            }
+        let ending = stroke.release(&mut self.document.geometry);
+        match Job::spawn("kelvin-stroke-end", ending, Ending::run) {
+            Ok(job) => self.pending = Some(Pending::End(job)),
+            // no thread (and the sets not lost with it): the end runs here
+            Err(ending) => self.apply_end(ending.run()),
         }
         Some(end)
     }
@@ -452,17 +439,19 @@ impl Session {
         }
     }
 
-    /// Settles a released stroke's end if its worker has finished; true when it did. The
-    /// window calls this every frame while [`Self::is_ending`].
-    pub fn poll_end(&mut self) -> bool {
-        if self.ending.as_ref().is_some_and(EndJob::is_finished) {
-            self.settle_end();
-            return true;
+    /// Settles the pending work if its worker has finished, and starts the next queued undo
+    /// or redo; true when something settled. The window calls this every frame while
+    /// [`Self::is_busy`]: one settle a frame, so a run of queued undos never blocks it.
+    pub fn poll_pending(&mut self) -> bool {
+        let finished = self.pending.as_ref().is_some_and(Pending::is_finished);
+        if finished {
+            self.settle_one();
         }
-        false
+        self.start_queued();
+        finished
     }
 
-    /// World vertices rewritten by the ends settled since the last call (sorted runs): what
+    /// World vertices rewritten by the work settled since the last call (sorted runs): what
     /// the viewport must upload again.
     pub fn take_settled_runs(&mut self) -> Vec<Range<u32>> {
         let mut runs = std::mem::take(&mut self.settled_runs);
@@ -470,10 +459,27 @@ impl Session {
         runs
     }
 
-    /// Waits for a released stroke's end and settles it (nothing when there is none).
-    fn settle_end(&mut self) {
-        if let Some(job) = self.ending.take() {
-            self.apply_end(job.wait());
+    /// What the undos and redos settled since the last call changed ([`Self::release_undo`],
+    /// [`Self::release_redo`]; not [`Self::undo`], whose caller sees it at once).
+    pub fn take_settled_turns(&mut self) -> TurnsSettled {
+        std::mem::take(&mut self.settled_turns)
+    }
+
+    /// Waits for the pending work and settles it, then does the queued undos and redos on
+    /// this thread: what every method that reads or writes the vertex sets calls first.
+    fn settle_pending(&mut self) {
+        self.settle_one();
+        while let Some(turn) = self.queued.pop_front() {
+            self.turn_noted(turn);
+        }
+    }
+
+    /// Waits for the pending work, if any, and settles it.
+    fn settle_one(&mut self) {
+        match self.pending.take() {
+            Some(Pending::End(job)) => self.apply_end(job.wait()),
+            Some(Pending::Turn(_, job)) => self.apply_turned(job.wait()),
+            None => {}
         }
     }
 
@@ -489,38 +495,146 @@ impl Session {
         self.settled_runs.extend(runs);
     }
 
-    /// Whether there is a step to undo (a released stroke's end will be one).
+    /// Whether there is a step to undo (counting the pending work and the queued turns: a
+    /// released stroke's end will be one).
     pub fn can_undo(&self) -> bool {
-        self.history.undo_len() > 0 || self.ending.is_some()
+        self.expected_lens().0 > 0
     }
 
     /// Whether there is a step to redo (a released stroke's end will clear them).
     pub fn can_redo(&self) -> bool {
-        self.history.redo_len() > 0 && self.ending.is_none()
+        self.expected_lens().1 > 0
     }
 
-    /// Undoes the last stroke; false when there is nothing to undo.
+    /// The undo and redo stacks' lengths once the pending work and the queued turns have
+    /// settled (a step that cannot be read back aside).
+    fn expected_lens(&self) -> (usize, usize) {
+        let (mut undo, mut redo) = (self.history.undo_len(), self.history.redo_len());
+        match &self.pending {
+            Some(Pending::End(_)) => (undo, redo) = (undo + 1, 0),
+            // the step is off its stack while it runs
+            Some(Pending::Turn(Turn::Undo, _)) => redo += 1,
+            Some(Pending::Turn(Turn::Redo, _)) => undo += 1,
+            None => {}
+        }
+        for turn in &self.queued {
+            match turn {
+                Turn::Undo if undo > 0 => (undo, redo) = (undo - 1, redo + 1),
+                Turn::Redo if redo > 0 => (undo, redo) = (undo + 1, redo - 1),
+                _ => {}
+            }
+        }
+        (undo, redo)
+    }
+
+    /// Undoes the last stroke on this thread (settling the pending work first); false when
+    /// there is nothing to undo.
     pub fn undo(&mut self) -> bool {
         self.end_stroke();
         self.end_mask_stroke();
+        self.turn_here(Turn::Undo)
+    }
+
+    /// Redoes the last undone stroke on this thread; false when there is nothing to redo.
+    pub fn redo(&mut self) -> bool {
+        self.end_stroke();
+        self.end_mask_stroke();
+        self.turn_here(Turn::Redo)
+    }
+
+    /// Undoes the last step as a stroke's end is finished (see [`Self::release_stroke`]):
+    /// the deltas, the normals and a spilled step's read-back run on a worker while the window
+    /// draws the state before it; [`Self::poll_pending`] settles it (or whatever needs the
+    /// mesh next: every method that reads or writes the vertex sets settles it first). Asked
+    /// for while other work is pending, it is queued and starts once that has settled, so a
+    /// run of Undo clicks never waits. A subdivision's step swaps the whole mesh at once, on
+    /// this thread, when its turn comes. False when there will be nothing to undo.
+    pub fn release_undo(&mut self) -> bool {
+        self.release_turn(Turn::Undo)
+    }
+
+    /// Redoes the last undone step as [`Self::release_undo`] undoes; false when there will be
+    /// nothing to redo.
+    pub fn release_redo(&mut self) -> bool {
+        self.release_turn(Turn::Redo)
+    }
+
+    fn release_turn(&mut self, turn: Turn) -> bool {
+        // a stroke in progress is the newest step: its end goes ahead of the turn, on its worker
+        self.release_stroke();
+        if self.mask_stroke.is_some() {
+            self.settle_pending();
+            self.end_mask_stroke();
+        }
+        let (undo, redo) = self.expected_lens();
+        let possible = match turn {
+            Turn::Undo => undo > 0,
+            Turn::Redo => redo > 0,
+        };
+        if possible {
+            self.queued.push_back(turn);
+            self.start_queued();
+        }
+        possible
+    }
+
+    /// Starts the queued turns while nothing is pending: on a worker, or here for a topology
+    /// step (or where no thread can be started).
+    fn start_queued(&mut self) {
+        while self.pending.is_none() {
+            let Some(turn) = self.queued.pop_front() else {
+                return;
+            };
+            if self.history.next_is_topology(turn) {
+                self.turn_noted(turn);
+                continue;
+            }
+            let Some(turning) = self.history.release(&mut self.document, turn) else {
+                continue;
+            };
+            match Job::spawn("kelvin-undo", turning, Turning::run) {
+                Ok(job) => self.pending = Some(Pending::Turn(turn, job)),
+                Err(turning) => {
+                    let turned = turning.run();
+                    self.apply_turned(turned);
+                }
+            }
+        }
+    }
+
+    /// A queued turn, done on this thread and noted for the window.
+    fn turn_noted(&mut self, turn: Turn) {
         let triangles = self.document.geometry.world_triangles.len();
-        let done = self.history.undo(&mut self.document);
+        if self.turn_here(turn) {
+            self.settled_turns.steps += 1;
+            self.settled_turns.topology |=
+                self.document.geometry.world_triangles.len() != triangles;
+        }
+    }
+
+    /// Undoes or redoes on this thread, the BVH following; false when there was nothing to do.
+    fn turn_here(&mut self, turn: Turn) -> bool {
+        let triangles = self.document.geometry.world_triangles.len();
+        let done = match turn {
+            Turn::Undo => self.history.undo(&mut self.document),
+            Turn::Redo => self.history.redo(&mut self.document),
+        };
         if done {
             self.after_history_step(triangles);
         }
         done
     }
 
-    /// Redoes the last undone stroke; false when there is nothing to redo.
-    pub fn redo(&mut self) -> bool {
-        self.end_stroke();
-        self.end_mask_stroke();
-        let triangles = self.document.geometry.world_triangles.len();
-        let done = self.history.redo(&mut self.document);
-        if done {
-            self.after_history_step(triangles);
+    /// Settles a turn from a worker: its sets back, the BVH refit, the step on its new stack.
+    fn apply_turned(&mut self, turned: Turned) {
+        let settled = turned.settle(&mut self.history, &mut self.document);
+        if settled.done {
+            let g = &self.document.geometry;
+            self.bvh
+                .follow(&g.world_positions, &g.world_triangles, settled.refit);
+            self.settled_turns.steps += 1;
         }
-        done
+        self.settled_runs.extend(settled.runs);
     }
 
     /// After an undo or redo: a topology change (the triangle count changed; subdivision
@@ -603,7 +717,7 @@ impl Session {
 
     /// Marks the current state as saved.
     pub fn mark_saved(&mut self) {
-        self.settle_end();
+        self.settle_pending();
         self.saved_state = self.history.state_id();
     }
 

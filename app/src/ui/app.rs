@@ -463,7 +463,7 @@ impl SculptApp {
             Some(c) => {
                 c.undo();
             }
-            None => self.history_step(Session::undo),
+            None => self.history_step(Session::release_undo),
         }
     }
 
@@ -473,23 +473,34 @@ impl SculptApp {
             Some(c) => {
                 c.redo();
             }
-            None => self.history_step(Session::redo),
+            None => self.history_step(Session::release_redo),
         }
     }
 
-    /// Undoes or redoes, and tells the viewport what changed: the vertices, or (a subdivision
-    /// undone or redone) the whole mesh. In compare mode, in every pane that took the step.
+    /// Undoes or redoes on a worker (see [`Session::release_undo`]); the viewport hears of
+    /// it once it has settled ([`Self::settle_pending`]). A release settles at once where
+    /// nothing else is pending and the step is a subdivision's: the viewport hears of it this
+    /// frame, too.
     fn history_step(&mut self, step: fn(&mut Session) -> bool) {
+        if let Some(s) = &mut self.session {
+            step(s);
+        }
+        self.show_settled_turns();
+    }
+
+    /// Tells the viewport what settled undos and redos changed: the vertices, or (a
+    /// subdivision undone or redone) the whole mesh.
+    fn show_settled_turns(&mut self) {
         let Some(s) = &mut self.session else {
             return;
         };
-        let triangles = s.document.geometry.world_triangles.len();
-        if step(s) {
-            if s.document.geometry.world_triangles.len() == triangles {
-                self.viewport.vertices_changed();
-            } else {
-                self.viewport.topology_changed();
-            }
+        let turns = s.take_settled_turns();
+        if turns.topology {
+            self.viewport.topology_changed();
+        } else if turns.steps > 0 {
+            self.viewport.vertices_changed();
+        }
+        if turns.steps > 0 {
             self.viewport.mask_changed = true;
         }
     }
@@ -766,16 +777,18 @@ impl SculptApp {
         }
     }
 
-    /// Settles a released stroke's exact end once its worker is done (see
-    /// [`Session::release_stroke`]) and queues what it rewrote for upload; until then the
-    /// window keeps drawing, and looks again shortly.
-    fn settle_stroke_end(&mut self, ctx: &egui::Context) {
+    /// Settles a released stroke's exact end or an undo or redo once its worker is done
+    /// (see [`Session::release_stroke`], [`Session::release_undo`]) and queues what it
+    /// rewrote for upload; until then the window keeps drawing, and looks again shortly.
+    fn settle_pending(&mut self, ctx: &egui::Context) {
         let Some(session) = &mut self.session else {
             return;
         };
-        session.poll_end();
+        session.poll_pending();
         self.viewport.runs_changed(session.take_settled_runs());
-        if session.is_ending() {
+        let busy = session.is_busy();
+        self.show_settled_turns();
+        if busy {
             ctx.request_repaint_after(std::time::Duration::from_millis(15));
         }
     }
@@ -1082,7 +1095,7 @@ impl eframe::App for SculptApp {
         let ctx = ui.ctx().clone();
         let render_state = frame.wgpu_render_state().cloned();
         self.settle_drag();
-        self.settle_stroke_end(&ctx);
+        self.settle_pending(&ctx);
         if let (Some(rs), Some(s)) = (frame.wgpu_render_state(), &self.session) {
             self.viewport.render_early(rs, s);
         }

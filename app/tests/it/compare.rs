@@ -3,7 +3,7 @@
 //! act on all panes, the camera is shared, the heat map has one scale, and leaving keeps the
 //! active pane's mesh with its history.
 
-use crate::window::{app_harness, drag, gpu_available};
+use crate::window::{app_harness, drag, gpu_available, settle_pending};
 use egui::{Key, Modifiers, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -134,14 +134,14 @@ fn a_drag_in_one_pane_is_repeated_in_every_pane_with_its_own_brush() {
 
     // undo and redo act on all panes together, bit for bit
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     assert_eq!(
         pane_bits(harness.state()),
         before,
         "Ctrl+Z undoes every pane"
     );
     harness.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     assert_eq!(
         pane_bits(harness.state()),
         after,
@@ -169,7 +169,7 @@ fn a_drag_in_one_pane_is_repeated_in_every_pane_with_its_own_brush() {
         "and pane B's brush (Laplacian)"
     );
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     let session = harness.state().session().expect("the document");
     assert_eq!(bits(session), before[0], "its stroke undoes in the 3D view");
     assert!(!session.is_modified());

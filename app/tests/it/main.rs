@@ -23,4 +23,5 @@ mod subdiv;
 mod subdiv_window;
 mod symmetry;
 mod synthetic;
+mod turns;
 mod window;

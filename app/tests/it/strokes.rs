@@ -8,11 +8,11 @@ use kelvin_sculpt::document::{Document, Geometry};
 use kelvinlets::{BrushShape, Falloff, Material};
 use proptest::prelude::*;
 
-fn spot() -> Document {
+pub(crate) fn spot() -> Document {
     Document::open(&fixture("spot/spot_quadrangulated.obj"), &mut |_| {}).unwrap()
 }
 
-fn shape(eps: f64, sharpness: f64, locality: f64) -> BrushShape {
+pub(crate) fn shape(eps: f64, sharpness: f64, locality: f64) -> BrushShape {
     BrushShape::new(
         eps,
         Material::default(),
@@ -25,7 +25,7 @@ fn shape(eps: f64, sharpness: f64, locality: f64) -> BrushShape {
 }
 
 /// A unit UV sphere of `n` rings of `n` vertices (no poles), two triangles per quad.
-fn uv_sphere(n: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+pub(crate) fn uv_sphere(n: usize) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let mut positions = Vec::new();
     for i in 0..n {
         let theta = std::f32::consts::PI * (i as f32 + 0.5) / n as f32;
@@ -580,7 +580,7 @@ fn settled_state(s: &kelvin_sculpt::document::session::Session) -> (Vec<[u32; 3]
 /// minute instead of hanging it).
 fn settle(s: &mut kelvin_sculpt::document::session::Session) {
     let start = std::time::Instant::now();
-    while !s.poll_end() {
+    while !s.poll_pending() {
         assert!(start.elapsed().as_secs() < 60, "the end never settled");
         std::thread::sleep(std::time::Duration::from_millis(1));
     }

@@ -3,6 +3,7 @@
 //! undo and redo it exactly.
 
 use crate::fixtures::fixture;
+use crate::window::settle_pending;
 use crate::window::{app_harness, gpu_available, over_the_mesh};
 use egui::{Key, Modifiers};
 use egui_kittest::kittest::Queryable;
@@ -60,11 +61,12 @@ fn the_subdivide_button_subdivides_and_ctrl_z_undoes_it() {
     assert!((hover.hit.triangle as usize) < after.1);
 
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+
+    settle_pending(&mut harness);
     assert_eq!(bits(harness.state()), before, "Ctrl+Z restores every bit");
     assert!(!harness.state().session().unwrap().is_subdivided());
     harness.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     assert_eq!(bits(harness.state()), after, "Ctrl+Shift+Z redoes it");
 }
 
@@ -109,6 +111,6 @@ fn subdivide_near_the_brush_refines_where_the_brush_was_and_undoes() {
     assert_eq!(Some((lo, hi)), old.geometry.bounds());
     assert!(under.hit.point.is_finite());
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     assert_eq!(bits(harness.state()), before, "Ctrl+Z restores every bit");
 }

@@ -23,6 +23,26 @@ pub fn gpu_available() -> bool {
 }
 
 /// The app on its default mesh in a `width`×`height` window.
+/// Runs frames until what the window left to a worker (an undo or redo, a stroke's end) has
+/// settled: the window polls it each frame, as a user's window would while they look.
+pub fn settle_pending(harness: &mut Harness<'_, SculptApp>) {
+    let start = std::time::Instant::now();
+    harness.run();
+    while harness
+        .state()
+        .session()
+        .is_some_and(kelvin_sculpt::document::session::Session::is_busy)
+    {
+        assert!(
+            start.elapsed().as_secs() < 60,
+            "the pending work never settled"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        harness.step();
+    }
+    harness.run();
+}
+
 pub fn app_harness_sized(width: f32, height: f32) -> Harness<'static, SculptApp> {
     let mut harness = Harness::builder()
         .with_size(egui::vec2(width, height))
@@ -107,7 +127,8 @@ fn a_grab_moves_the_mesh_and_shortcuts_undo_and_redo_it_exactly() {
     );
 
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+
+    settle_pending(&mut harness);
     assert_eq!(
         positions(harness.state()),
         before,
@@ -116,12 +137,13 @@ fn a_grab_moves_the_mesh_and_shortcuts_undo_and_redo_it_exactly() {
     assert!(!harness.state().session().expect("open").is_modified());
 
     harness.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
-    harness.run();
+
+    settle_pending(&mut harness);
     assert_eq!(positions(harness.state()), after, "Ctrl+Shift+Z redoes it");
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Y);
-    harness.run();
+    settle_pending(&mut harness);
     assert_eq!(positions(harness.state()), after, "Ctrl+Y redoes it too");
 }
 
@@ -544,7 +566,7 @@ fn brush_keys_a_twist_knob_and_pins() {
     let moved = before.iter().zip(&after).filter(|(a, b)| a != b).count();
     assert!(moved > 100, "the twist moved {moved} vertices");
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     assert_eq!(positions(harness.state()), before, "undone exactly");
 
     // keys act while the pointer is over the view
@@ -684,10 +706,10 @@ fn mirror_keys_mask_painting_and_strength() {
     assert!(has_mask(&harness), "the drag painted a mask");
     assert_eq!(world(&harness), before, "a mask stroke moves nothing");
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-    harness.run();
+    settle_pending(&mut harness);
     assert!(!has_mask(&harness), "undone as one step");
     harness.key_press_modifiers(Modifiers::COMMAND, Key::Y);
-    harness.run();
+    settle_pending(&mut harness);
     assert!(has_mask(&harness), "redone");
     harness.hover_at(centre);
     harness.run();
@@ -773,7 +795,7 @@ fn strength_and_pen_pressure_scale_the_grab() {
         harness.run();
         let moved = largest_move(&before, &world(harness));
         harness.key_press_modifiers(Modifiers::COMMAND, Key::Z);
-        harness.run();
+        settle_pending(harness);
         moved
     };
     let full = stroke(&mut harness, None);

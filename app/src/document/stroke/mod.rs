@@ -89,7 +89,7 @@ pub struct Stroke {
 }
 
 /// World vertices closer than this are uploaded as one run (fewer, larger GPU writes).
-const RUN_GAP: u32 = 64;
+pub(crate) const RUN_GAP: u32 = 64;
 
 /// Squared distance from `p` to the triangle `abc` (Ericson, *Real-Time Collision Detection*,
 /// 5.1.5: the closest point by Voronoi region).
