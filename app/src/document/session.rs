@@ -560,8 +560,11 @@ impl Session {
     }
 
     fn release_turn(&mut self, turn: Turn) -> bool {
-        // a stroke in progress is the newest step: its end goes ahead of the turn, on its worker
-        self.release_stroke();
+        // a stroke in progress is the newest step: its end goes ahead of the turn, on its
+        // worker (nothing else is pending while a stroke is: beginning one settled it all)
+        if self.stroke.is_some() {
+            self.release_stroke();
+        }
         if self.mask_stroke.is_some() {
             self.settle_pending();
             self.end_mask_stroke();

@@ -253,6 +253,11 @@ fn rapid_undos_and_redos_queue_and_settle_in_order() {
     assert!(s.release_undo() && s.release_undo());
     assert!(s.can_undo() && s.can_redo());
     assert!(s.release_undo());
+    assert_eq!(
+        s.history.redo_len(),
+        0,
+        "none settled yet: the second and third wait in the queue, not on this thread"
+    );
     assert!(!s.can_undo() && s.can_redo(), "all three are on their way");
     assert!(!s.release_undo(), "nothing left to queue");
     assert!(s.release_redo() && s.release_redo() && s.release_undo());
