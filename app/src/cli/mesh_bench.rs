@@ -6,7 +6,7 @@
 use crate::document::Document;
 use crate::document::bvh::Bvh;
 use crate::document::field::{Integrator, Tool};
-use crate::document::history::History;
+use crate::document::history::{History, Turn, Turning};
 use crate::document::stroke::{CULL_TOLERANCE, Stroke};
 use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry};
 use crate::render::MeshUpload;
@@ -18,6 +18,14 @@ use kelvinlets::{BrushShape, Falloff, Material};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// One direction's times: the whole turn, what the UI thread waits for, what its worker does.
+#[derive(Default)]
+struct Turns {
+    whole: Vec<f64>,
+    waits: Vec<f64>,
+    workers: Vec<f64>,
+}
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -369,23 +377,30 @@ pub fn run(
     for set in &mut g.sets {
         set.mask.clear();
     }
-    // undo and redo of the last strokes, with the refit the session does after them
+    // undo and redo of the last strokes, with the refit the session does after them, as the
+    // window does them: the sets handed to a worker, the step applied there, then settled
+    // back on the UI thread (the older steps come back from the scratch file)
     phases.begin();
-    let (mut undos, mut redos) = (Vec::new(), Vec::new());
-    for _ in 0..3 {
-        undos.push(time_ms(|| {
-            history.undo(&mut doc);
-            let g = &doc.geometry;
-            bvh.follow(&g.world_positions, &g.world_triangles, history.refit());
-        }));
+    let mut turns = [Turns::default(), Turns::default()];
+    for (turn, times) in [Turn::Undo, Turn::Redo].into_iter().zip(&mut turns) {
+        for _ in 0..3 {
+            let mut turning = None;
+            let release = time_ms(|| turning = history.release(&mut doc, turn));
+            let mut turned = None;
+            let worker = time_ms(|| turned = turning.map(Turning::run));
+            let settle = time_ms(|| {
+                if let Some(t) = turned {
+                    let refit = t.settle(&mut history, &mut doc).refit;
+                    let g = &doc.geometry;
+                    bvh.follow(&g.world_positions, &g.world_triangles, refit);
+                }
+            });
+            times.whole.push(release + worker + settle);
+            times.waits.push(release + settle);
+            times.workers.push(worker);
+        }
     }
-    for _ in 0..3 {
-        redos.push(time_ms(|| {
-            history.redo(&mut doc);
-            let g = &doc.geometry;
-            bvh.follow(&g.world_positions, &g.world_triangles, history.refit());
-        }));
-    }
+    let [undos, redos] = turns;
     phases.end("undo and redo");
     let ext = path
         .extension()
@@ -412,8 +427,12 @@ pub fn run(
         ("stroke end (refit+history)", median(ends)),
         ("stroke end, UI thread waits", median(end_waits)),
         ("stroke end, on its worker", median(end_workers)),
-        ("undo (+refit)", median(undos)),
-        ("redo (+refit)", median(redos)),
+        ("undo (+refit)", median(undos.whole)),
+        ("undo, UI thread waits", median(undos.waits)),
+        ("undo, on its worker", median(undos.workers)),
+        ("redo (+refit)", median(redos.whole)),
+        ("redo, UI thread waits", median(redos.waits)),
+        ("redo, on its worker", median(redos.workers)),
         ("export", median(export)),
     ];
     let peak = phases.peak();
