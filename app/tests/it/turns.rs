@@ -226,14 +226,14 @@ fn a_worker_undo_and_redo_settle_to_the_bits_of_ones_in_place() {
             assert_eq!(got.modified, back != 0);
         }
         assert!(!worker.release_undo() && !worker.can_undo());
-        for ahead in 1..=3 {
+        for (ahead, expected) in states.iter().enumerate().skip(1) {
             assert!(worker.release_redo());
             settle(&mut worker);
             assert!(in_place.redo());
             let got = state(&worker);
             assert_eq!(got, state(&in_place), "redone to {ahead}, placed {placed}");
-            assert_eq!(got.bits, states[ahead].bits, "redone to {ahead}");
-            assert_eq!(got.mask, states[ahead].mask);
+            assert_eq!(got.bits, expected.bits, "redone to {ahead}");
+            assert_eq!(got.mask, expected.mask);
             assert_eq!(got.picks, fresh_picks(&worker));
             assert!(got.modified);
         }
