@@ -857,7 +857,7 @@ mod tests {
         // with neither texture readable, no triangle has corners to hold
         std::fs::remove_file(dir.join("lib/tex/wood.png")).unwrap();
         let doc = super::super::Document::open(&dir.join("two.obj"), &mut |_| {}).unwrap();
-        assert_eq!(doc.appearance.surfaces, [None, None, None]);
+        assert_eq!(doc.appearance.surfaces, [None, None]);
         assert!(doc.appearance.corners.is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -90,7 +90,7 @@ fn subdividing_the_sedan_gives_loops_counts_and_undo_and_redo_are_bit_exact() {
         assert!(set.positions.len() >= v, "seam copies come on top");
     }
     assert_eq!(vertices, g.world_positions.len());
-    assert_eq!(s.document.appearance.corners.len(), g.world_triangles.len());
+    corners_cover(&s.document.appearance, g);
     let after = state(g);
     assert_eq!(s.history.undo_len(), 1, "one undo step");
     assert!(s.undo());
@@ -520,7 +520,7 @@ fn subdividing_near_the_brush_refines_only_there_conformingly_and_undoes_exactly
             "a triangle split far from the brush: {t:?}"
         );
     }
-    assert_eq!(s.document.appearance.corners.len(), g.world_triangles.len());
+    corners_cover(&s.document.appearance, g);
     let fine = moved_by_grab(&mut s, at, eps);
     assert!(
         fine >= 4 * coarse && coarse > 0,
@@ -596,4 +596,13 @@ fn subdividing_near_the_brush_with_symmetry_keeps_the_mesh_symmetric() {
     assert!(s.undo());
     s.subdivide_near(&[at], 0.8, 2).unwrap();
     assert!(!mirrored(&s.document.geometry), "one side alone is not");
+}
+
+/// Texture corners for every world triangle when a surface draws a texture, none otherwise.
+fn corners_cover(appearance: &kelvin_sculpt::document::texture::Appearance, g: &Geometry) {
+    if appearance.surfaces.iter().any(Option::is_some) {
+        assert_eq!(appearance.corners.len(), g.world_triangles.len());
+    } else {
+        assert!(appearance.corners.is_empty(), "no texture: no corners");
+    }
 }
