@@ -72,20 +72,37 @@ fn group_normal(
 
 /// Numbers the vertices that share a position and a loaded normal (bit for bit) as one group,
 /// groups in the order of their first vertex; returns each vertex's group and the count.
-///
-/// By sorting, not hashing: the vertices ordered by a 64-bit hash of their bits (then index)
-/// in parallel, equal bits found within each run of equal hashes. A hash map of 10M keys was
-/// half of a 10M-vertex import (its probes miss the cache) and 400 MB while it lived.
 fn number_groups(positions: &[Vec3], normals: Option<&[Vec3]>) -> (Vec<u32>, usize) {
-    let n = positions.len();
-    let key = |v: usize| -> [u32; 6] {
+    let mut first = first_with_equal_key(positions.len(), |v| {
         let p = bits(positions[v]);
         let m = normals
             .and_then(|ns| ns.get(v))
             .map_or([0; 3], |&m| bits(m));
         [p[0], p[1], p[2], m[0], m[1], m[2]]
-    };
-    let hash = |k: [u32; 6]| {
+    });
+    let mut count = 0u32;
+    for v in 0..first.len() {
+        let f = first[v] as usize;
+        first[v] = if f == v {
+            count += 1;
+            count - 1
+        } else {
+            first[f]
+        };
+    }
+    (first, count as usize)
+}
+
+/// For each of `n` items, the first item whose key is the same (itself when it is the first).
+///
+/// By sorting, not hashing: the items ordered by a 64-bit hash of their key (then index) in
+/// parallel, equal keys found within each run of equal hashes. A hash map of 10M keys was
+/// half of a 10M-vertex import (its probes miss the cache) and 400 MB while it lived.
+pub(crate) fn first_with_equal_key<const N: usize>(
+    n: usize,
+    key: impl Fn(usize) -> [u32; N] + Sync,
+) -> Vec<u32> {
+    let hash = |k: [u32; N]| {
         k.iter().fold(0x243f_6a88_85a3_08d3u64, |h, &w| {
             (h ^ u64::from(w))
                 .wrapping_mul(0x9e37_79b9_7f4a_7c15)
@@ -97,7 +114,6 @@ fn number_groups(positions: &[Vec3], normals: Option<&[Vec3]>) -> (Vec<u32>, usi
         .map(|v| (hash(key(v)), v as u32))
         .collect();
     order.par_sort_unstable();
-    // each vertex's first vertex with the same bits (itself when it is the first)
     let mut first: Vec<u32> = (0..n as u32).collect();
     let mut start = 0;
     while start < order.len() {
@@ -117,18 +133,7 @@ fn number_groups(positions: &[Vec3], normals: Option<&[Vec3]>) -> (Vec<u32>, usi
         }
         start = end;
     }
-    drop(order);
-    let mut count = 0u32;
-    for v in 0..n {
-        let f = first[v] as usize;
-        first[v] = if f == v {
-            count += 1;
-            count - 1
-        } else {
-            first[f]
-        };
-    }
-    (first, count as usize)
+    first
 }
 
 /// A point's bits, for exact comparisons (−0 and 0 differ, as they do in a file).

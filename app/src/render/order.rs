@@ -6,10 +6,11 @@
 //! triangles that a stroke moves, or has moved, are drawn two-sided, and only the untouched
 //! triangles of closed, consistently wound components are culled.
 
+use crate::document::geometry::first_with_equal_key;
 use crate::document::per_triangle::PerTriangle;
 use glam::Vec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::borrow::Cow;
 use std::ops::Range;
 
 /// One draw call: a surface's material and a range of the index buffer.
@@ -126,29 +127,39 @@ impl TriangleOrder {
 /// normals more than 120° apart): there a back face can lie in front of a front face. Vertices
 /// at the same position count as one, so UV and normal seams do not open a mesh.
 pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bool>, Vec<bool>) {
-    let mut welded_id: HashMap<[u32; 3], u32> = HashMap::with_capacity(positions.len());
-    let weld: Vec<u32> = positions
-        .iter()
-        .enumerate()
-        .map(|(v, p)| {
-            *welded_id
-                .entry(p.to_array().map(f32::to_bits))
-                .or_insert(v as u32)
-        })
-        .collect();
-    // what is no longer needed goes before the next array comes (at 10M vertices the
-    // transients of this function were the window's high-water mark)
-    drop(welded_id);
+    cullable_in_passes(positions, triangles, HalfEdges::PER_PASS)
+}
+
+/// [`cullable_triangles`] with at most about `per_pass` half-edges sorted at once.
+fn cullable_in_passes(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    per_pass: usize,
+) -> (Vec<bool>, Vec<bool>) {
+    let weld = first_with_equal_key(positions.len(), |v| {
+        positions[v].to_array().map(f32::to_bits)
+    });
     // a triangle naming a vertex out of range is left out of everything (it is never culled)
     const LEFT_OUT: [u32; 3] = [u32::MAX; 3];
-    let id = |v: u32| weld.get(v as usize).copied();
-    let welded: Vec<[u32; 3]> = triangles
-        .iter()
-        .map(|t| match (id(t[0]), id(t[1]), id(t[2])) {
-            (Some(a), Some(b), Some(c)) => [a, b, c],
-            _ => LEFT_OUT,
-        })
-        .collect();
+    let in_range = |t: &[u32; 3]| t.iter().all(|&v| (v as usize) < positions.len());
+    // what is no longer needed goes before the next array comes (at 10M vertices the
+    // transients of this function were the window's high-water mark): a mesh with no two
+    // vertices at one position welds to itself, so its triangles are used as they are
+    let unwelded = weld.iter().enumerate().all(|(v, &w)| w as usize == v);
+    let welded: Cow<'_, [[u32; 3]]> = if unwelded && triangles.par_iter().all(in_range) {
+        Cow::Borrowed(triangles)
+    } else {
+        let id = |v: u32| weld.get(v as usize).copied();
+        Cow::Owned(
+            triangles
+                .par_iter()
+                .map(|t| match (id(t[0]), id(t[1]), id(t[2])) {
+                    (Some(a), Some(b), Some(c)) => [a, b, c],
+                    _ => LEFT_OUT,
+                })
+                .collect(),
+        )
+    };
     drop(weld);
     let included = |t: usize| welded[t] != LEFT_OUT;
     let point = |v: u32| positions[v as usize].as_dvec3();
@@ -184,45 +195,30 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
     // bytes each), sorted in parallel: the two sides of an edge are then neighbours, with no
     // search for the reverse. An edge is closed and consistently wound when it has exactly one
     // half-edge each way; a degenerate one (both ends welded together) when it has one.
-    // (written in place, three a triangle, a left-out triangle's as sentinels that sort last:
-    // a collected flat map would hold its pieces and the joined array at once)
-    let mut edges = vec![[u32::MAX; 3]; 3 * welded.len()];
-    edges
-        .par_chunks_mut(3)
-        .zip(welded.par_iter())
-        .enumerate()
-        .filter(|(_, (_, tri))| **tri != LEFT_OUT)
-        .for_each(|(t, (out, &[a, b, c]))| {
-            for (e, (x, y)) in out.iter_mut().zip([(a, b), (b, c), (c, a)]) {
-                *e = [x.min(y), x.max(y), (t as u32) << 1 | u32::from(x > y)];
-            }
-        });
-    edges.par_sort_unstable();
-    let left_out = edges.partition_point(|e| e[0] != u32::MAX);
-    edges.truncate(left_out);
     let mut open = vec![false; positions.len()];
     let mut folded = vec![false; triangles.len()];
     let cos_fold = (120f64).to_radians().cos();
-    for group in edges.chunk_by(|x, y| x[0] == y[0] && x[1] == y[1]) {
-        let [low, high, _] = group[0];
-        let closed = if low == high {
-            group.len() == 1
-        } else {
-            group.len() == 2 && (group[0][2] & 1) != (group[1][2] & 1)
-        };
-        if !closed {
-            let r = root(&mut parent, low);
-            open[r as usize] = true;
-        } else if low != high {
-            let (t, u) = ((group[0][2] >> 1) as usize, (group[1][2] >> 1) as usize);
-            let (n, m) = (face_normal(t), face_normal(u));
-            if n.dot(m) < cos_fold * n.length() * m.length() {
-                folded[t] = true;
-                folded[u] = true;
+    for edges in HalfEdges::new(&welded, positions.len(), per_pass).passes() {
+        for group in edges.chunk_by(|x, y| x[0] == y[0] && x[1] == y[1]) {
+            let [low, high, _] = group[0];
+            let closed = if low == high {
+                group.len() == 1
+            } else {
+                group.len() == 2 && (group[0][2] & 1) != (group[1][2] & 1)
+            };
+            if !closed {
+                let r = root(&mut parent, low);
+                open[r as usize] = true;
+            } else if low != high {
+                let (t, u) = ((group[0][2] >> 1) as usize, (group[1][2] >> 1) as usize);
+                let (n, m) = (face_normal(t), face_normal(u));
+                if n.dot(m) < cos_fold * n.length() * m.length() {
+                    folded[t] = true;
+                    folded[u] = true;
+                }
             }
         }
     }
-    drop(edges);
 
     let mut volume = vec![0.0f64; positions.len()];
     for t in (0..welded.len()).filter(|&t| included(t)) {
@@ -246,6 +242,80 @@ pub fn cullable_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<bo
         inward.push(i);
     }
     (cullable, inward)
+}
+
+/// Half-edges of welded triangles, sorted a range of low vertices at a time: every half-edge of
+/// an edge has the same low vertex, so each pass holds whole edges, and no pass holds more
+/// than [`Self::PER_PASS`] of them (60M at once, 720 MB, for a 10M-vertex mesh).
+struct HalfEdges<'a> {
+    triangles: &'a [[u32; 3]],
+    passes: u64,
+    span: u64,
+}
+
+impl<'a> HalfEdges<'a> {
+    /// Half-edges a pass holds at most, about: 96 MiB of them.
+    const PER_PASS: usize = 8 << 20;
+    /// Triangles per parallel task.
+    const CHUNK: usize = 1 << 16;
+
+    /// The half-edges of `triangles` (a left-out triangle, all `u32::MAX`, has none) over
+    /// `num_vertices`, about `per_pass` at a time.
+    fn new(triangles: &'a [[u32; 3]], num_vertices: usize, per_pass: usize) -> Self {
+        let passes = (3 * triangles.len()).div_ceil(per_pass.max(1)).max(1) as u64;
+        Self {
+            triangles,
+            passes,
+            span: (num_vertices as u64).div_ceil(passes).max(1),
+        }
+    }
+
+    /// The half-edges of a triangle whose low vertex is in `low`.
+    fn of(t: usize, &[a, b, c]: &[u32; 3], low: Range<u64>) -> impl Iterator<Item = [u32; 3]> {
+        let kept = [a, b, c] != [u32::MAX; 3];
+        [(a, b), (b, c), (c, a)]
+            .into_iter()
+            .filter(move |&(x, y)| kept && low.contains(&u64::from(x.min(y))))
+            .map(move |(x, y)| [x.min(y), x.max(y), (t as u32) << 1 | u32::from(x > y)])
+    }
+
+    /// Each pass's half-edges, sorted: counted, then written in place in parallel (a
+    /// collected parallel flat map would hold its pieces and the joined array at once).
+    fn passes(&self) -> impl Iterator<Item = Vec<[u32; 3]>> + '_ {
+        (0..self.passes).map(move |pass| {
+            let low = pass * self.span..(pass + 1) * self.span;
+            let chunks = self.triangles.par_chunks(Self::CHUNK).enumerate();
+            let counts: Vec<usize> = chunks
+                .clone()
+                .map(|(k, chunk)| {
+                    let first = k * Self::CHUNK;
+                    (chunk.iter().enumerate())
+                        .map(|(i, t)| Self::of(first + i, t, low.clone()).count())
+                        .sum()
+                })
+                .collect();
+            let mut edges = vec![[0u32; 3]; counts.iter().sum()];
+            let mut rest = &mut edges[..];
+            let mut slices = Vec::with_capacity(counts.len());
+            for &n in &counts {
+                let (head, tail) = rest.split_at_mut(n);
+                slices.push(head);
+                rest = tail;
+            }
+            chunks
+                .zip(slices.into_par_iter())
+                .for_each(|((k, chunk), out)| {
+                    let first = k * Self::CHUNK;
+                    let all = (chunk.iter().enumerate())
+                        .flat_map(|(i, t)| Self::of(first + i, t, low.clone()));
+                    for (slot, e) in out.iter_mut().zip(all) {
+                        *slot = e;
+                    }
+                });
+            edges.par_sort_unstable();
+            edges
+        })
+    }
 }
 
 #[cfg(test)]
@@ -341,6 +411,65 @@ mod tests {
         t3[3] = [5, 6, 7]; // wound against its neighbours
         let (closed, _) = cullable_triangles(&p, &t3);
         assert!(closed.iter().all(|&c| !c));
+    }
+
+    /// Sorting the half-edges a few at a time (in many passes over ranges of low vertices)
+    /// finds what one sort of them all finds: every half-edge once, each edge whole in one
+    /// pass, and the same closed, folded and inward triangles.
+    #[test]
+    fn half_edges_sorted_in_passes_give_the_same_answer() {
+        let (p, t) = cube();
+        let mut p2 = p.clone();
+        let mut t2 = t.clone();
+        // a second cube, open and flipped, a seam welded at corner 0 of the first, a flat
+        // tetrahedron (folds), and a triangle naming a vertex that does not exist
+        p2.extend(p.iter().map(|q| *q + Vec3::X * 3.0));
+        t2.extend(t.iter().skip(1).map(|&[a, b, c]| [a + 8, c + 8, b + 8]));
+        p2.push(p[0]);
+        t2[4] = t2[4].map(|v| if v == 0 { 16 } else { v });
+        let (tp, tt) = tetrahedron(Vec3::new(0.5, 0.3, 0.01));
+        let base = p2.len() as u32;
+        p2.extend(tp.iter().map(|q| *q + Vec3::Y * 5.0));
+        t2.extend(tt.iter().map(|tri| tri.map(|v| v + base)));
+        t2.push([0, 1, 999]);
+        let whole = cullable_in_passes(&p2, &t2, usize::MAX);
+        assert!(
+            whole.0[..12].iter().all(|&c| c),
+            "the seamed cube is closed"
+        );
+        assert!(
+            whole.0[12..].iter().all(|&c| !c),
+            "the rest is open, folded or left out"
+        );
+        assert!(whole.1[12..23].iter().all(|&i| !i), "open: not flipped");
+        for per_pass in [1, 2, 5, 17] {
+            let edges = HalfEdges::new(&t2, p2.len(), per_pass);
+            let passes: Vec<Vec<[u32; 3]>> = edges.passes().collect();
+            assert!(passes.len() > 1);
+            let mut all: Vec<[u32; 3]> = passes.concat();
+            assert_eq!(
+                all.len(),
+                3 * t2.len(),
+                "every half-edge once (none left out here)"
+            );
+            let lows: Vec<Vec<[u32; 2]>> = passes
+                .iter()
+                .map(|es| es.iter().map(|e| [e[0], e[1]]).collect())
+                .collect();
+            for (k, pass) in lows.iter().enumerate() {
+                for edge in pass {
+                    assert!(
+                        lows.iter()
+                            .enumerate()
+                            .all(|(j, o)| j == k || !o.contains(edge))
+                    );
+                }
+            }
+            all.sort_unstable();
+            let one = HalfEdges::new(&t2, p2.len(), usize::MAX);
+            assert_eq!(vec![all], one.passes().collect::<Vec<_>>());
+            assert_eq!(cullable_in_passes(&p2, &t2, per_pass), whole, "{per_pass}");
+        }
     }
 
     #[test]

@@ -285,11 +285,10 @@ impl Stroke {
         let placement = taken.placement;
         let positions = &mut taken.vertices.positions;
         let (listed, _, start_local) = self.preview_of(s);
-        let mut before = positions.clone();
-        for (&v, &p) in listed.iter().zip(start_local) {
-            before[v as usize] = p;
-        }
-        let mut after = before.clone();
+        // what the world copies show of the preview's vertices (its moved positions): the
+        // vertices rewritten beyond the preview are told from these
+        let shown: Vec<Vec3> = listed.iter().map(|&v| positions[v as usize]).collect();
+        let mut after = positions.clone();
         let evaluated = after
             .par_chunks_mut(PIECE)
             .zip(positions.par_chunks(PIECE))
@@ -299,23 +298,36 @@ impl Stroke {
                     .evaluated
             })
             .collect::<Vec<bool>>();
+        // the positions themselves become the stroke-start pose (no third whole array)
+        for (&v, &p) in listed.iter().zip(start_local) {
+            positions[v as usize] = p;
+        }
+        let before = &positions[..];
         let weights = self.weights[s].as_deref().map(Vec::as_slice);
         if evaluated.iter().all(|&ok| ok) {
             if let Some((_, pairing)) = self.pairings.iter().find(|(p, _)| *p == s) {
-                pairing.enforce(&before, &mut after, weights);
+                pairing.enforce(before, &mut after, weights);
             }
         } else {
             // as if the field had not been evaluated at all
-            after.clone_from(&before);
+            after.copy_from_slice(before);
         }
         let mut beyond = Vec::new();
-        for (v, (cur, new)) in positions.iter_mut().zip(&after).enumerate() {
-            if bits(*cur) != bits(*new) {
-                *cur = *new;
+        let mut next = 0;
+        for (v, (start, new)) in before.iter().zip(&after).enumerate() {
+            let was = if listed.get(next) == Some(&(v as u32)) {
+                next += 1;
+                shown[next - 1]
+            } else {
+                *start
+            };
+            if bits(was) != bits(*new) {
                 beyond.push(v as u32);
             }
         }
-        (Delta::between(s, &before, &after), vec![beyond], Refit::All)
+        let delta = Delta::between(s, before, &after);
+        *positions = after;
+        (delta, vec![beyond], Refit::All)
     }
 }
 
@@ -334,7 +346,11 @@ impl Ending {
                     } else {
                         stroke.finish_pointwise(taken)
                     };
-                    let rewritten = taken.vertices.update_normals_after(&beyond.concat());
+                    let moved = match <[_; 1]>::try_from(beyond) {
+                        Ok([one]) => one,
+                        Err(pieces) => pieces.concat(),
+                    };
+                    let rewritten = taken.vertices.update_normals_after(&moved);
                     (delta, rewritten, refit)
                 })
                 .collect::<Vec<_>>()
