@@ -268,8 +268,11 @@ impl VertexSet {
     /// Area-weighted normals of every vertex, in parallel and in place (each vertex sums its
     /// group's triangles: the same sums as [`Self::update_normals_in`], so the same bits).
     pub fn recompute_all_normals(&mut self) {
-        let (positions, triangles, adjacency) =
-            (&self.positions, &self.triangles, &self.group_triangles);
+        let (positions, triangles, adjacency) = (
+            &self.positions,
+            self.triangles.as_slice(),
+            &self.group_triangles,
+        );
         let group_of = &self.group_of;
         self.normals.par_iter_mut().enumerate().for_each(|(v, n)| {
             let g = group_of.get(v).map_or(v, |&g| g as usize);
@@ -284,10 +287,11 @@ impl VertexSet {
     pub fn normal_region(&self, moved: &[u32]) -> NormalRegion {
         let mut seen = vec![false; self.num_groups()];
         let mut groups = Vec::new();
+        let triangles = self.triangles.as_slice();
         for &v in moved {
             let g = self.group(v) as usize;
             for &t in self.group_triangles.row(g) {
-                for w in self.triangles[t as usize] {
+                for w in triangles[t as usize] {
                     let h = self.group(w);
                     if !std::mem::replace(&mut seen[h as usize], true) {
                         groups.push(h);
@@ -326,11 +330,13 @@ impl VertexSet {
     /// once, then each group's sum (in the same order as [`Self::recompute_all_normals`], so
     /// the result is the same to the bit).
     pub fn update_normals_in(&mut self, region: &NormalRegion) {
+        // the slice once, not per triangle (a view of a file's buffer derefs with a check)
+        let triangles = self.triangles.as_slice();
         let face: Vec<Vec3> = region
             .triangles
             .par_iter()
             .map(|&t| {
-                let [a, b, c] = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+                let [a, b, c] = triangles[t as usize].map(|v| self.positions[v as usize]);
                 (b - a).cross(c - a)
             })
             .collect();

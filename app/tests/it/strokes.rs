@@ -539,13 +539,18 @@ fn picks_after_strokes_undo_and_redo_equal_the_brute_force() {
 /// A sphere of `n` × `n` vertices placed by a scale and a translation (so the end maps between
 /// the set's frame and the world), as a document.
 fn placed_sphere(n: usize) -> Document {
+    sphere_document(n, PLACED)
+}
+
+/// Scale 2.5 about (0.5, −1, 3): a placement whose round trips between frames are inexact.
+pub(crate) const PLACED: glam::Mat4 = glam::Mat4::from_cols_array(&[
+    2.5, 0.0, 0.0, 0.0, 0.0, 2.5, 0.0, 0.0, 0.0, 0.0, 2.5, 0.0, 0.5, -1.0, 3.0, 1.0,
+]);
+
+/// A sphere of `n` × `n` vertices placed by `world_from_local`, as a document.
+pub(crate) fn sphere_document(n: usize, world_from_local: glam::Mat4) -> Document {
     let (positions, triangles) = uv_sphere(n);
     let count = triangles.len();
-    let world_from_local = glam::Mat4::from_scale_rotation_translation(
-        Vec3::splat(2.5),
-        glam::Quat::IDENTITY,
-        Vec3::new(0.5, -1.0, 3.0),
-    );
     let set = kelvin_sculpt::document::VertexSet::new(positions, triangles, None);
     let instance = kelvin_sculpt::document::Instance {
         set: 0,

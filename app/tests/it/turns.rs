@@ -2,9 +2,8 @@
 //! steps done in place, queue behind each other and behind a stroke's end, and whatever needs
 //! the mesh settles them first.
 
-use crate::strokes::{shape, spot, uv_sphere};
+use crate::strokes::{PLACED, shape, sphere_document};
 use glam::{Mat4, Vec3};
-use kelvin_sculpt::document::Geometry;
 use kelvin_sculpt::document::bvh::Bvh;
 use kelvin_sculpt::document::field::{Integrator, Tool};
 use kelvin_sculpt::document::history::{DEFAULT_BUDGET_BYTES, History, Spill};
@@ -14,29 +13,8 @@ use kelvin_sculpt::document::session::{Session, TurnsSettled};
 /// (0.5, −1, 3), or in place), in a session whose history spills every step but the two next
 /// to the current state to a scratch folder of its own: a worker reads the older ones back.
 fn session(n: usize, placed: bool, scratch: &std::path::Path) -> Session {
-    let (positions, triangles) = uv_sphere(n);
-    let count = triangles.len();
-    let world_from_local = if placed {
-        Mat4::from_scale_rotation_translation(
-            Vec3::splat(2.5),
-            glam::Quat::IDENTITY,
-            Vec3::new(0.5, -1.0, 3.0),
-        )
-    } else {
-        Mat4::IDENTITY
-    };
-    let set = kelvin_sculpt::document::VertexSet::new(positions, triangles, None);
-    let instance = kelvin_sculpt::document::Instance {
-        set: 0,
-        world_from_local,
-        local_from_world: world_from_local.inverse(),
-        triangles: 0..count,
-        world_offset: 0,
-        label: "sphere".into(),
-    };
-    let mut doc = spot();
-    doc.geometry = Geometry::new(vec![set], vec![instance]);
-    let mut s = Session::new(doc);
+    let world_from_local = if placed { PLACED } else { Mat4::IDENTITY };
+    let mut s = Session::new(sphere_document(n, world_from_local));
     s.history = History::spilling(
         DEFAULT_BUDGET_BYTES,
         Spill {
