@@ -326,6 +326,7 @@ pub fn run(
     }
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
     let mut variants: Vec<(&str, f64, f64, usize)> = Vec::new();
+    let mut pairing_ms = 0.0;
     for variant in ["plain", "mirrored X Y Z", "masked (half)"] {
         let mut tool = Tool::grab(shape.clone());
         tool.integrator = Integrator::Linear;
@@ -335,12 +336,16 @@ pub fn run(
                 axes: [true; 3],
                 center: MirrorCenter::Origin,
             };
-            // the pairing is found once per mesh, not per stroke: out of the timing
+            // the pairing is found once per mesh, not per stroke: a row of its own
             let flips =
                 crate::document::symmetry::flips_for(&tool.symmetry, &[&g.sets[0].original]);
-            for s in 0..g.sets.len() {
-                cache.get(s, &g.sets[s].original, &flips);
-            }
+            phases.begin();
+            pairing_ms = time_ms(|| {
+                for s in 0..g.sets.len() {
+                    cache.get(s, &g.sets[s].original, &flips);
+                }
+            });
+            phases.end("pairing X Y Z");
         }
         for set in &mut g.sets {
             set.mask = if variant == "masked (half)" {
@@ -434,6 +439,7 @@ pub fn run(
         ("redo, UI thread waits", median(redos.waits)),
         ("redo, on its worker", median(redos.workers)),
         ("export", median(export)),
+        ("pairing X Y Z (once a mesh)", pairing_ms),
     ];
     let peak = phases.peak();
     if json {
