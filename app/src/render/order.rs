@@ -5,7 +5,13 @@
 //! closed mesh over itself, though, and a fold seen from behind must not look like a hole: the
 //! triangles that a stroke moves, or has moved, are drawn two-sided, and only the untouched
 //! triangles of closed, consistently wound components are culled.
+//!
+//! A stroke's press does not lay the whole mesh out again: the triangles around what it can
+//! move ([`TriangleOrder::around`], found through [`VertexTriangles`]) are drawn two-sided in
+//! draws of their own ([`TriangleOrder::two_sided`]) beside the culled index buffer, which
+//! stays as it is until a full layout catches up off the UI thread (see the viewport).
 
+use super::around::VertexTriangles;
 use crate::document::per_triangle::PerTriangle;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -34,6 +40,8 @@ pub struct TriangleOrder {
     closed: Vec<bool>,
     /// (surface, range of `triangles`).
     surfaces: Vec<(u32, Range<usize>)>,
+    /// Per vertex, the indices into `triangles` around it.
+    around: VertexTriangles,
 }
 
 impl TriangleOrder {
@@ -43,7 +51,7 @@ impl TriangleOrder {
         let (closed_in, inward) = cullable_triangles(positions, triangles);
         let (order, surfaces) =
             super::mesh::group_by_surface(positions, triangles, triangle_surface);
-        let triangles = order
+        let triangles: Vec<[u32; 3]> = order
             .iter()
             .map(|&t| {
                 let [a, b, c] = triangles[t as usize];
@@ -57,12 +65,40 @@ impl TriangleOrder {
         let closed = order.iter().map(|&t| closed_in[t as usize]).collect();
         drop((closed_in, inward, order));
         // the classification's edge sorts and maps were large temporaries: give them back
+        // before the adjacency comes
         crate::memory::release_free_pages();
+        let around = VertexTriangles::new(positions.len(), &triangles);
         Self {
             triangles,
             closed,
             surfaces,
+            around,
         }
+    }
+
+    /// The triangles (indices into this order, ascending, each once) with a corner in the
+    /// sorted world vertex `runs`: those that moving those vertices can turn.
+    pub fn around(&self, runs: &[Range<u32>]) -> Vec<u32> {
+        self.around.around(&self.triangles, runs)
+    }
+
+    /// The triangles `ids` (ascending indices into this order, as [`Self::around`] gives
+    /// them) and their draws, one two-sided draw per surface, in this order's winding.
+    pub fn two_sided(&self, ids: &[u32]) -> (Vec<[u32; 3]>, Vec<Draw>) {
+        let triangles: Vec<[u32; 3]> = ids.iter().map(|&t| self.triangles[t as usize]).collect();
+        let mut draws = Vec::new();
+        for (surface, range) in &self.surfaces {
+            let first = ids.partition_point(|&t| (t as usize) < range.start);
+            let end = ids.partition_point(|&t| (t as usize) < range.end);
+            if end > first {
+                draws.push(Draw {
+                    surface: *surface,
+                    indices: (first * 3) as u32..(end * 3) as u32,
+                    culled: false,
+                });
+            }
+        }
+        (triangles, draws)
     }
 
     /// Number of triangles.
@@ -411,6 +447,27 @@ mod tests {
             }
         );
         assert!(tris[9..12].iter().all(|tri| tri.contains(&7)));
+        // the same three, and the flap, found from their vertices instead, in draws per surface
+        let ids = order.around(&[7..9]);
+        assert_eq!(ids.len(), 4);
+        let (beside, beside_draws) = order.two_sided(&ids);
+        assert!(beside[..3].iter().all(|tri| tri.contains(&7)));
+        assert_eq!(beside[3], [8, 9, 10]);
+        assert_eq!(
+            beside_draws,
+            [
+                Draw {
+                    surface: 0,
+                    indices: 0..9,
+                    culled: false
+                },
+                Draw {
+                    surface: 1,
+                    indices: 9..12,
+                    culled: false
+                }
+            ]
+        );
         assert!(tris[..9].iter().all(|tri| !tri.contains(&7)));
         let mut all = tris.clone();
         all.sort();
