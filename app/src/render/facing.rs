@@ -110,20 +110,46 @@ pub fn edges_on(
     edges: &[[u32; 2]],
     parallel: bool,
 ) -> Vec<[u32; 2]> {
+    edges_on_vertices(&vertices_on(num_vertices, kept), edges, parallel)
+}
+
+/// Per vertex: whether a triangle of `kept` has a corner on it.
+pub fn vertices_on(num_vertices: usize, kept: &[[u32; 3]]) -> Vec<bool> {
     let mut on_kept = vec![false; num_vertices];
     for &v in kept.iter().flatten() {
         if let Some(flag) = on_kept.get_mut(v as usize) {
             *flag = true;
         }
     }
-    // an out-of-range index stays, as the GPU would have been given it anyway
+    on_kept
+}
+
+/// Whether [`edges_on`] keeps the edge `[a, b]`, given [`vertices_on`] of its triangles: an
+/// out-of-range index stays, as the GPU would have been given it anyway.
+fn on_both_ends(on_kept: &[bool], [a, b]: [u32; 2]) -> bool {
     let kept_end = |v: u32| on_kept.get(v as usize).copied().unwrap_or(true);
-    let on = |&[a, b]: &[u32; 2]| kept_end(a) && kept_end(b);
+    kept_end(a) && kept_end(b)
+}
+
+/// [`edges_on`] with the vertices of the kept triangles found already.
+pub fn edges_on_vertices(on_kept: &[bool], edges: &[[u32; 2]], parallel: bool) -> Vec<[u32; 2]> {
+    let on = |e: &[u32; 2]| on_both_ends(on_kept, *e);
     if parallel {
         edges.par_iter().copied().filter(on).collect()
     } else {
         edges.iter().copied().filter(on).collect()
     }
+}
+
+/// The edges of `beside` (triangles drawn in draws of their own beside the kept ones: a
+/// stroke's, see [`super::order::TriangleOrder::two_sided`]) that [`edges_on`] left out, each
+/// once: with them every edge of a drawn triangle is drawn, and none twice (the wireframe
+/// blends, so an edge drawn twice would look darker). `on_kept` is [`vertices_on`] of the
+/// kept triangles.
+pub fn edges_beside(on_kept: &[bool], beside: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut edges = super::mesh::unique_edges(beside);
+    edges.retain(|&e| !on_both_ends(on_kept, e));
+    edges
 }
 
 #[cfg(test)]
@@ -317,6 +343,23 @@ mod tests {
         // an index past the vertices and stays
         assert_eq!(on, [[0, 1], [1, 2], [0, 2], [2, 9]]);
         assert!(edges_on(5, &[], &edges[..6], false).is_empty());
+    }
+
+    #[test]
+    fn edges_beside_the_kept_ones_are_the_rest_of_their_triangles_edges_once() {
+        // a fan of four triangles around vertex 0; the first two are kept
+        let fan = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]];
+        let all = crate::render::mesh::unique_edges(&fan);
+        let on_kept = vertices_on(6, &fan[..2]);
+        let kept = edges_on_vertices(&on_kept, &all, false);
+        assert_eq!(kept, edges_on(6, &fan[..2], &all, true));
+        // the last three drawn beside them (one of them kept already)
+        let beside = edges_beside(&on_kept, &fan[1..]);
+        let mut drawn = [kept.clone(), beside.clone()].concat();
+        drawn.sort_unstable();
+        assert!(drawn.windows(2).all(|w| w[0] != w[1]), "{drawn:?}");
+        assert_eq!(drawn, all, "every edge of the drawn triangles");
+        assert_eq!(beside, [[0, 4], [0, 5], [3, 4], [4, 5]]);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! edges for the wireframe, and the pipelines that draw them into the offscreen target.
 
 use super::order::Draw;
-use super::{DEPTH_FORMAT, MaskRun, MeshData, Shading, Uniforms, VertexRun};
+use super::{DEPTH_FORMAT, MaskRun, MeshData, Shading, TouchedDraws, Uniforms, VertexRun};
 use crate::document::morton;
 use crate::document::per_triangle::PerTriangle;
 use crate::document::texture::{Filter, Sampler, WorldUvs, Wrap};
@@ -98,6 +98,18 @@ pub struct GpuMesh {
     on_copies: bool,
     /// Mask per GPU vertex, once something is masked.
     mask: Option<wgpu::Buffer>,
+    /// The two-sided draws after the others, while strokes' triangles have them.
+    touched: Option<TouchedBuffers>,
+}
+
+/// [`TouchedDraws`] on the GPU: buffers of their own, sized to what a stroke reaches.
+struct TouchedBuffers {
+    triangles: wgpu::Buffer,
+    draws: Vec<Draw>,
+    /// Where there are seams: the triangles in world vertices (as `GpuMesh::laid_out`).
+    laid_out: Vec<[u32; 3]>,
+    edges: wgpu::Buffer,
+    num_edge_indices: u32,
 }
 
 const MASK: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![4 => Float32];
@@ -428,6 +440,7 @@ impl MeshPipelines {
             laid_out: Vec::new(),
             on_copies: false,
             mask: None,
+            touched: None,
         };
         mesh.triangles = buffer(
             "kelvin triangles",
@@ -605,7 +618,7 @@ impl MeshPipelines {
         heat_map: bool,
         shading: Shading,
     ) {
-        for draw in &mesh.draws {
+        for draw in mesh.all_draws() {
             let key = Self::key(mesh, draw, heat_map, shading);
             if self.pipeline(key).is_none() {
                 let pipeline = self.build(device, key);
@@ -699,7 +712,38 @@ impl MeshPipelines {
         wireframe: bool,
     ) {
         pass.set_index_buffer(mesh.triangles.slice(..), wgpu::IndexFormat::Uint32);
-        for draw in &mesh.draws {
+        self.draw_fills(pass, bindings, mesh, &mesh.draws, heat_map, shading);
+        if let Some(touched) = &mesh.touched {
+            pass.set_index_buffer(touched.triangles.slice(..), wgpu::IndexFormat::Uint32);
+            self.draw_fills(pass, bindings, mesh, &touched.draws, heat_map, shading);
+        }
+        if wireframe {
+            let edges = std::iter::once((&mesh.edges, mesh.num_edge_indices)).chain(
+                mesh.touched
+                    .as_ref()
+                    .map(|t| (&t.edges, t.num_edge_indices)),
+            );
+            for (buffer, num_indices) in edges.filter(|&(_, n)| n > 0) {
+                pass.set_bind_group(0, &bindings.bind_group, &[0]);
+                pass.set_pipeline(&self.wire);
+                pass.set_vertex_buffer(0, mesh.positions.slice(..));
+                pass.set_index_buffer(buffer.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..num_indices, 0, 0..1);
+            }
+        }
+    }
+
+    /// The fill `draws` of `mesh` from the index buffer bound.
+    fn draw_fills(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        bindings: &ViewBindings,
+        mesh: &GpuMesh,
+        draws: &[Draw],
+        heat_map: bool,
+        shading: Shading,
+    ) {
+        for draw in draws {
             let slot = draw.surface % MAX_SURFACES as u32;
             pass.set_bind_group(0, &bindings.bind_group, &[slot * self.surface_stride]);
             let key = Self::key(mesh, draw, heat_map, shading);
@@ -718,17 +762,16 @@ impl MeshPipelines {
             Self::bind_streams(pass, mesh, key);
             pass.draw_indexed(draw.indices.clone(), 0, 0..1);
         }
-        if wireframe && mesh.num_edge_indices > 0 {
-            pass.set_bind_group(0, &bindings.bind_group, &[0]);
-            pass.set_pipeline(&self.wire);
-            pass.set_vertex_buffer(0, mesh.positions.slice(..));
-            pass.set_index_buffer(mesh.edges.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..mesh.num_edge_indices, 0, 0..1);
-        }
     }
 }
 
 impl GpuMesh {
+    /// The draws of the index buffer, then the touched ones.
+    fn all_draws(&self) -> impl Iterator<Item = &Draw> {
+        let touched = self.touched.iter().flat_map(|t| &t.draws);
+        self.draws.iter().chain(touched)
+    }
+
     /// The bind group of `surface`'s texture, if it draws one.
     fn texture_of(&self, surface: u32) -> Option<&wgpu::BindGroup> {
         self.uvs.as_ref()?;
@@ -837,18 +880,68 @@ impl GpuMesh {
         self.draws = draws.to_vec();
     }
 
+    /// Replaces the touched draws (see [`TouchedDraws`]; none when it holds no triangle).
+    /// Their buffers are made anew, the size of what they hold.
+    pub fn write_touched(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        touched: TouchedDraws,
+    ) {
+        let fits = |d: &Draw| d.indices.end as usize <= touched.triangles.len() * 3;
+        if touched.triangles.is_empty() || !touched.draws.iter().all(fits) {
+            self.touched = None;
+            return;
+        }
+        let buffer = |label: &str, bytes: &[u8]| {
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: (bytes.len() as u64).max(16),
+                usage: wgpu::BufferUsages::INDEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            if !bytes.is_empty() {
+                queue.write_buffer(&buffer, 0, bytes);
+            }
+            buffer
+        };
+        let written = if self.on_copies {
+            self.seams.apply(&touched.triangles)
+        } else {
+            std::borrow::Cow::Borrowed(touched.triangles.as_slice())
+        };
+        let triangles = buffer("kelvin touched triangles", bytemuck::cast_slice(&written));
+        drop(written);
+        let edges = buffer("kelvin touched edges", bytemuck::cast_slice(&touched.edges));
+        self.touched = Some(TouchedBuffers {
+            triangles,
+            draws: touched.draws,
+            laid_out: if self.seams.is_empty() {
+                Vec::new()
+            } else {
+                touched.triangles
+            },
+            edges,
+            num_edge_indices: (touched.edges.len() * 2) as u32,
+        });
+    }
+
     /// Puts the seam corners on their copies (`on`, to draw a texture) or back on the world
     /// vertices; nothing to do where there are no seams or nothing changes.
     pub fn use_seam_copies(&mut self, queue: &wgpu::Queue, on: bool) {
         if self.seams.is_empty() || self.on_copies == on {
             return;
         }
-        let written = if on {
-            self.seams.apply(&self.laid_out)
-        } else {
-            std::borrow::Cow::Borrowed(self.laid_out.as_slice())
-        };
-        queue.write_buffer(&self.triangles, 0, bytemuck::cast_slice(&written));
+        for (buffer, laid_out) in std::iter::once((&self.triangles, &self.laid_out))
+            .chain(self.touched.as_ref().map(|t| (&t.triangles, &t.laid_out)))
+        {
+            let written = if on {
+                self.seams.apply(laid_out)
+            } else {
+                std::borrow::Cow::Borrowed(laid_out.as_slice())
+            };
+            queue.write_buffer(buffer, 0, bytemuck::cast_slice(&written));
+        }
         self.on_copies = on;
     }
 }

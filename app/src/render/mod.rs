@@ -6,6 +6,7 @@
 //! Positions and normals live in their own vertex buffers, so a stroke re-uploads only the runs
 //! of vertices it rewrote ([`MeshUpload::Runs`]).
 
+pub mod around;
 pub mod backdrop;
 pub mod blit;
 pub mod facing;
@@ -15,6 +16,7 @@ pub mod mesh;
 pub mod offscreen;
 pub mod order;
 pub mod panel_cache;
+pub mod touched;
 
 use crate::document::Geometry;
 use crate::document::texture::{Appearance, WorldUvs, world_uvs};
@@ -236,6 +238,21 @@ pub struct VertexRun {
     pub normals: Vec<Vec3>,
 }
 
+/// The triangles around what strokes may move since the mesh's triangles were laid out and
+/// their back faces dropped, drawn two-sided after them from buffers of their own, so that a
+/// stroke's press uploads what it reaches, not the mesh (see [`order::TriangleOrder::around`]).
+/// A triangle in both is drawn twice, with the same vertices and pipeline, so the same depth
+/// and colour: the second passes the `LessEqual` depth test, and paints what the first did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TouchedDraws {
+    /// The triangles, in draws per surface.
+    pub triangles: Vec<[u32; 3]>,
+    /// Their draws, all two-sided.
+    pub draws: Vec<Draw>,
+    /// Their edges that the wireframe's own list lacks (see [`facing::edges_beside`]).
+    pub edges: Vec<[u32; 2]>,
+}
+
 /// Mesh data to upload: all of it (a new mesh) or some vertices' positions and normals.
 #[derive(Debug, Clone)]
 pub enum MeshUpload {
@@ -248,6 +265,9 @@ pub enum MeshUpload {
     Triangles(Vec<[u32; 3]>, Vec<Draw>),
     /// The wireframe's edges, some of the mesh's (see [`facing::edges_on`]).
     Edges(Vec<[u32; 2]>),
+    /// Triangles drawn two-sided after the others, and their edges not drawn already: those
+    /// a stroke may move since the triangles were laid out (empty: none).
+    Touched(TouchedDraws),
     /// Mask values of some vertices (the first makes the mesh masked, the others zero).
     Mask(Vec<MaskRun>),
     /// No mask any more: the draws go back to the unmasked pipelines.
@@ -271,6 +291,7 @@ impl MeshUpload {
             MeshUpload::Runs(runs) => runs.iter().map(|r| r.positions.len() * 24).sum(),
             MeshUpload::Triangles(t, _) => t.len() * 12,
             MeshUpload::Edges(e) => e.len() * 8,
+            MeshUpload::Touched(t) => t.triangles.len() * 12 + t.edges.len() * 8,
             MeshUpload::Mask(runs) => runs.iter().map(|r| r.values.len() * 4).sum(),
             MeshUpload::ClearMask => 0,
         }
@@ -504,6 +525,11 @@ impl ViewportCallback {
                 MeshUpload::Edges(edges) => {
                     if let Some(mesh) = &mut view.mesh {
                         mesh.write_edges(queue, &edges);
+                    }
+                }
+                MeshUpload::Touched(touched) => {
+                    if let Some(mesh) = &mut view.mesh {
+                        mesh.write_touched(device, queue, touched);
                     }
                 }
                 MeshUpload::Mask(runs) => {
