@@ -1,7 +1,8 @@
 //! `kelvin-sculpt bench --mesh FILE` (or a generated 1M-vertex sphere): the document pipeline's
-//! medians: import, BVH build, pick, the stroke's start (the window's triangle layout and back
-//! faces, once a stroke), one stroke update at the `--reach` fraction, the copy of the vertex
-//! runs the window uploads after it, stroke end, export.
+//! medians: import, BVH build, pick, the stroke's start (the window's touched draws, once a
+//! stroke, and the full layout and back faces that undo and redo still wait for), one stroke
+//! update at the `--reach` fraction, the copy of the vertex runs the window uploads after it,
+//! stroke end, the layout after it (its copy on the UI thread, its worker), export.
 
 use crate::document::Document;
 use crate::document::bvh::Bvh;
@@ -12,11 +13,15 @@ use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry};
 use crate::render::MeshUpload;
 use crate::render::facing::drop_back_faces;
 use crate::render::order::TriangleOrder;
+use crate::render::touched::{TouchedSince, union_runs};
+use crate::ui::layout_worker::{LayoutInput, relay};
+use crate::ui::viewport::COPY_PER_FRAME;
 use anyhow::{Context, Result};
 use glam::Vec3;
 use kelvinlets::{BrushShape, Falloff, Material};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// One direction's times: the whole turn, what the UI thread waits for, what its worker does.
@@ -260,6 +265,8 @@ pub fn run(
     let (mut updates, mut uploads, mut starts, mut frames, mut ends) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut end_waits, mut end_workers) = (Vec::new(), Vec::new());
+    let (mut begins, mut full_layouts) = (Vec::new(), Vec::new());
+    let (mut layout_copies, mut layout_workers) = (Vec::new(), Vec::new());
     // the viewport's triangle order, seen from where the picks came from
     phases.begin();
     let mut order = None;
@@ -270,20 +277,35 @@ pub fn run(
             &g.triangle_surface,
         ))
     });
-    let order = order.context("ordered")?;
+    let order = Arc::new(order.context("ordered")?);
     phases.end("viewport triangle order");
+    let rest = Arc::new(g.world_original_positions());
     let eye = center + Vec3::new(1.0, 0.3, 0.0) * size * 2.0;
     let mut history = History::default();
     let mut affected = 0;
     for s in 0..5 {
         phases.begin();
-        let mut stroke = Stroke::begin(g, shape.clone(), grab, None)?;
+        let mut begun = None;
+        begins.push(time_ms(|| {
+            begun = Some(Stroke::begin(g, shape.clone(), grab, None))
+        }));
+        let mut stroke = begun.context("begun")??;
         affected = stroke.num_affected();
         // as the window does at a stroke's start: the triangles around every vertex the
-        // stroke's updates rewrite laid out two-sided, the back faces of the others dropped
-        // once, in parallel; they then stay right for the whole drag (no pass per frame)
+        // stroke's updates rewrite (or that may fold) drawn two-sided beside the index data,
+        // which stays as it is, its back faces dropped; they then stay right for the whole
+        // drag (no pass per frame)
         let mut kept = 0;
         starts.push(time_ms(|| {
+            let runs = union_runs(stroke.world_runs(), stroke.fold_runs());
+            let mut since = TouchedSince::default();
+            since.set(1, order.around(&runs));
+            kept = since.draws(&order, None).triangles.len();
+        }));
+        std::hint::black_box(kept);
+        // what the press did before, and undo and redo still do on the UI thread: the whole
+        // mesh laid out with those triangles two-sided, the others' back faces dropped
+        full_layouts.push(time_ms(|| {
             let mut touched = vec![false; g.world_positions.len()];
             for run in stroke.world_runs() {
                 touched[run.start as usize..run.end as usize].fill(true);
@@ -322,6 +344,29 @@ pub fn run(
         ends.push(release + worker + settle);
         end_waits.push(release + settle);
         end_workers.push(worker);
+        // once the stroke settled, the window lays the whole mesh out again on a worker, from
+        // a copy of the positions made on the UI thread, a slice per frame
+        let mut copy = Vec::with_capacity(g.world_positions.len());
+        for slice in g.world_positions.chunks(COPY_PER_FRAME) {
+            layout_copies.push(time_ms(|| copy.extend_from_slice(slice)));
+        }
+        let positions = Arc::new(copy);
+        let max_displacement = positions
+            .iter()
+            .zip(rest.iter())
+            .map(|(p, q)| p.distance(*q))
+            .fold(0.0, f32::max);
+        let input = LayoutInput {
+            order: Arc::clone(&order),
+            positions,
+            rest: Arc::clone(&rest),
+            max_displacement,
+            eye,
+            edges: None,
+        };
+        let mut relaid = None;
+        layout_workers.push(time_ms(|| relaid = Some(relay(input, false))));
+        drop(relaid);
         phases.end("stroke");
     }
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
@@ -422,11 +467,15 @@ pub fn run(
         ("triangle order (once a mesh)", order_ms),
         ("stroke update (deform+normals)", median(updates)),
         ("upload runs (copy)", median(uploads)),
-        ("stroke start (layout+faces)", median(starts)),
+        ("stroke begin (preview set)", median(begins)),
+        ("stroke start (touched draws)", median(starts)),
+        ("full layout+faces (undo, redo)", median(full_layouts)),
         ("frame CPU (update+upload)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
         ("stroke end, UI thread waits", median(end_waits)),
         ("stroke end, on its worker", median(end_workers)),
+        ("layout after, UI copy a frame", median(layout_copies)),
+        ("layout after, on its worker", median(layout_workers)),
         ("undo (+refit)", median(undos.whole)),
         ("undo, UI thread waits", median(undos.waits)),
         ("undo, on its worker", median(undos.workers)),

@@ -7,6 +7,7 @@ pub mod camera;
 pub mod canvas_panel;
 pub mod compare_view;
 pub mod files;
+pub mod layout_worker;
 pub mod plot_export;
 pub mod profile_plot;
 pub mod recovery_prompt;

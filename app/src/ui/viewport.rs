@@ -3,13 +3,16 @@
 
 use super::brush_panel::{BrushSettings, RadiusUnit, four_significant_digits};
 use super::camera::OrbitCamera;
+use super::layout_worker::{Layout, LayoutInput, LayoutWorker, Relaid, moved_from_rest};
 use crate::document::field::{BrushKind, Load};
 use crate::document::session::{Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
+use crate::render::touched::{TouchedSince, union_runs};
 use crate::render::{
-    MaskRun, Matcap, MeshData, MeshUpload, Shading, Uniforms, UploadQueue, ViewportCallback,
+    MaskRun, Matcap, MeshData, MeshUpload, Shading, TouchedDraws, Uniforms, UploadQueue,
+    ViewportCallback,
 };
 use egui::{Color32, PointerButton, Pos2, Rect, Sense, Stroke as LineStroke};
 use glam::{Vec2, Vec3};
@@ -172,20 +175,40 @@ pub struct Viewport {
     last_hover: Option<Pick>,
     resize: Option<Resize>,
     pending: Pending,
-    /// The vertices that may move changed (a stroke began, undo, redo): lay the triangles
-    /// out anew, so that those around them are drawn two-sided.
+    /// Every vertex may have moved (undo, redo): lay the triangles out anew here and now.
     relayout: bool,
+    /// A stroke began or reached new vertices: draw the triangles around what it may move
+    /// two-sided beside the others (see [`TouchedSince`]), leaving the layout as it is.
+    touch_stroke: bool,
     uploads: UploadQueue,
-    order: TriangleOrder,
+    order: Arc<TriangleOrder>,
     /// The triangles as [`TriangleOrder::layout`] last laid them out, before
     /// [`facing::drop_back_faces`].
     layout: Arc<Layout>,
+    /// The triangles strokes may have moved since `layout`, drawn two-sided beside it.
+    touched_since: TouchedSince,
+    /// Strokes counted so far (this view's, and other views' begun here): what a layout on
+    /// the worker takes in.
+    strokes: u64,
+    /// Counts what makes a layout on the worker stale when it lands (a new mesh, undo,
+    /// redo: every vertex may have moved since it started).
+    layout_epoch: u64,
+    /// The layout that takes the settled strokes in, on its worker.
+    layout_worker: Option<LayoutWorker>,
+    /// The positions copied so far for the next layout worker.
+    positions_copy: Option<PositionsCopy>,
+    /// The vertices of the uploaded triangles, while the wireframe is shown: the touched
+    /// draws' edges are those its edge list lacks (see [`facing::edges_beside`]).
+    on_kept: Option<Vec<bool>>,
+    /// Touched draws were queued since the mesh was uploaded, and not cleared since.
+    touched_uploaded: bool,
     /// What the uploaded triangles had their back faces dropped for; `None` once the
     /// vertices or the layout changed since.
     facing_for: Option<FacingKey>,
-    /// The stroke generation the layout was laid out for: its two-sided draws then hold every
-    /// triangle of every vertex the stroke's updates rewrite, so the culled draws do not move
-    /// and their dropped back faces stay right for the whole drag (see [`Self::touched`]).
+    /// The stroke generation the layout or the touched draws were made for: their two-sided
+    /// draws then hold every triangle of every vertex the stroke's updates rewrite, so the
+    /// culled draws do not move and their dropped back faces stay right for the whole drag
+    /// (see [`Self::touched`]).
     layout_for_stroke: Option<u32>,
     /// Every edge of the mesh, for the wireframe (see [`facing::edges_on`]).
     edges: Arc<Vec<[u32; 2]>>,
@@ -304,9 +327,17 @@ impl Default for Viewport {
             resize: None,
             pending: Pending::Nothing,
             relayout: false,
+            touch_stroke: false,
             uploads: UploadQueue::default(),
-            order: TriangleOrder::default(),
+            order: Arc::default(),
             layout: Arc::default(),
+            touched_since: TouchedSince::default(),
+            strokes: 0,
+            layout_epoch: 0,
+            layout_worker: None,
+            positions_copy: None,
+            on_kept: None,
+            touched_uploaded: false,
             facing_for: None,
             layout_for_stroke: None,
             edges: Arc::default(),
@@ -335,8 +366,19 @@ impl Default for Viewport {
     }
 }
 
-/// Triangles and their draws, as [`TriangleOrder::layout`] lays them out.
-type Layout = (Vec<[u32; 3]>, Vec<Draw>);
+/// World vertices [`Viewport::start_layout`] copies per frame: about 3 MB, a millisecond or
+/// two, where one copy of 10M vertices held the UI thread for tens of milliseconds.
+pub const COPY_PER_FRAME: usize = 1 << 18;
+
+/// The world positions copied, a slice per frame, for a layout on its worker. A stroke begun
+/// meanwhile moves only vertices whose triangles its touched draws hold and a layout that
+/// lands leaves to them, and its end's far field only by ulps; an undo or a new mesh makes
+/// the copy stale (see [`Viewport::forget_touched`]).
+struct PositionsCopy {
+    positions: Vec<Vec3>,
+    /// The strokes counted when the copy began: the layout takes those in.
+    strokes: u64,
+}
 
 /// The eye that back faces are dropped for, and whether the wireframe's edges go with them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -359,9 +401,16 @@ pub struct FrontFaces {
     triangles: Vec<[u32; 3]>,
     draws: Vec<Draw>,
     edges: Option<Vec<[u32; 2]>>,
+    /// With the edges: the vertices of `triangles` ([`facing::vertices_on`]).
+    on_kept: Option<Vec<bool>>,
 }
 
 impl FacingRequest {
+    /// Dropping the back faces of `layout` seen from `eye`, and the `edges` with them.
+    pub fn new(layout: Arc<Layout>, eye: Vec3, edges: Option<Arc<Vec<[u32; 2]>>>) -> Self {
+        Self { layout, eye, edges }
+    }
+
     fn key(&self) -> FacingKey {
         FacingKey {
             eye: self.eye,
@@ -379,15 +428,21 @@ impl FacingRequest {
             self.eye,
             parallel,
         );
+        let on_kept = self
+            .edges
+            .as_ref()
+            .map(|_| facing::vertices_on(positions.len(), &triangles));
         let edges = self
             .edges
             .as_ref()
-            .map(|edges| facing::edges_on(positions.len(), &triangles, edges, parallel));
+            .zip(on_kept.as_deref())
+            .map(|(edges, on)| facing::edges_on_vertices(on, edges, parallel));
         FrontFaces {
             request: self,
             triangles,
             draws,
             edges,
+            on_kept,
         }
     }
 }
@@ -536,11 +591,17 @@ impl Viewport {
         }
     }
 
-    /// Another view's stroke was begun on `session` here: lay the triangles out for it, as
-    /// a stroke begun in this view does.
+    /// Another view's stroke was begun on `session` here: draw the triangles around it
+    /// two-sided, as a stroke begun in this view does.
     pub fn stroke_begun(&mut self, session: &Session) {
-        self.relayout = true;
+        self.begin_touching();
         self.stroke_generation = session.stroke().map(|s| s.generation());
+    }
+
+    /// A stroke began: count it, and draw the triangles around it two-sided.
+    fn begin_touching(&mut self) {
+        self.strokes += 1;
+        self.touch_stroke = true;
     }
 
     /// A stroke ended on this view's session (`end`, from [`Session::end_stroke`]): upload
@@ -610,7 +671,7 @@ impl Viewport {
         self.mask_changed = true;
     }
 
-    /// Every vertex may have moved (undo, redo).
+    /// Every vertex may have moved (undo, redo): laid out anew here and now.
     pub fn vertices_changed(&mut self) {
         self.pending.add(Pending::AllVertices);
         self.relayout = true;
@@ -702,7 +763,7 @@ impl Viewport {
             let generation = session.stroke().map(|s| s.generation());
             if generation != self.stroke_generation {
                 self.stroke_generation = generation;
-                self.relayout = true;
+                self.touch_stroke = true;
                 front = None;
             }
             if let Some(runs) = session.stroke_runs() {
@@ -850,6 +911,11 @@ impl Viewport {
             if std::mem::take(&mut self.mask_changed) {
                 self.push_mask(s);
             }
+        }
+        if self.is_laying_out() {
+            // to take the layout in once it lands
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(30));
         }
         let ppp = ui.ctx().pixels_per_point();
         let mut callback = self.callback(rect, ppp, diagonal);
@@ -1048,7 +1114,7 @@ impl Viewport {
                 });
                 match begun {
                     Some(anchor) => {
-                        self.relayout = true;
+                        self.begin_touching();
                         self.stroke_generation = session.stroke().map(|s| s.generation());
                         Gesture::Grab {
                             anchor,
@@ -1388,30 +1454,47 @@ impl Viewport {
 
     /// Queues what changed since the last frame for the GPU (a frame can call this twice,
     /// see [`Self::render_early`]; `upload_ms` times the call that had something to do).
-    /// Back faces are dropped for this frame's eye whenever it or the vertices moved.
+    /// Back faces are dropped for this frame's eye whenever it moved, or every vertex may
+    /// have; a stroke's press adds the triangles around what it may move as touched draws,
+    /// and the full layout that takes them in runs on a worker once the strokes settle.
     fn push_uploads(&mut self, session: &Session) {
         let key = FacingKey {
             eye: self.camera.eye(),
             wireframe: self.options.wireframe,
         };
-        if self.pending == Pending::Nothing && !self.relayout && self.facing_for == Some(key) {
+        let landed = self.landed_layout();
+        if self.pending == Pending::Nothing
+            && !self.relayout
+            && !self.touch_stroke
+            && self.facing_for == Some(key)
+            && landed.is_none()
+        {
+            self.start_layout(session);
             return;
         }
         let start = Instant::now();
         let from_drag = matches!(self.pending, Pending::Runs(_));
         let g = &session.document.geometry;
-        // a drag's runs lie in the layout's two-sided draws when it was laid out for the
-        // stroke: the dropped back faces stay (no culling pass, no index upload per frame)
-        let faces_stay = from_drag && !self.relayout && self.layout_covers_stroke(session);
-        if self.pending != Pending::Nothing && !faces_stay {
+        // a drag's runs lie in the touched draws (or the layout's two-sided ones), so the
+        // dropped back faces stay (no culling pass, no index upload per frame); so do they
+        // after a stroke's end, whose far field moves every vertex by a few ulps, far less
+        // than turns a face by EDGE_ON, until the layout on the worker lands
+        if matches!(self.pending, Pending::Mesh | Pending::AllVertices) {
             self.facing_for = None;
         }
+        let mut touched_changed = false;
         let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
             Pending::Nothing => None,
             Pending::Mesh => {
-                self.order =
-                    TriangleOrder::new(&g.world_positions, &g.world_triangles, &g.triangle_surface);
+                self.order = Arc::new(TriangleOrder::new(
+                    &g.world_positions,
+                    &g.world_triangles,
+                    &g.triangle_surface,
+                ));
                 self.relayout = false;
+                self.forget_touched();
+                // the new mesh on the GPU has no touched draws
+                self.touched_uploaded = false;
                 let data = MeshData::new(g, &self.order).textured(g, &session.document.appearance);
                 self.layout = Arc::new((data.triangles.clone(), data.draws.clone()));
                 self.layout_for_stroke = None;
@@ -1441,10 +1524,32 @@ impl Viewport {
         if let Some(upload) = upload {
             self.uploads.push(upload);
         }
-        if std::mem::take(&mut self.relayout) && self.order.len() == g.world_triangles.len() {
+        let laid_out = self.order.len() == g.world_triangles.len();
+        if std::mem::take(&mut self.relayout) && laid_out {
+            // the stroke in progress, if any, is in the layout's two-sided draws
             self.layout = Arc::new(self.order.layout(&self.touched(session)));
             self.layout_for_stroke = session.stroke().map(|s| s.generation());
             self.facing_for = None;
+            self.touch_stroke = false;
+            self.forget_touched();
+            touched_changed = true;
+        } else if let Some((relaid, strokes)) = landed {
+            self.layout = relaid.layout;
+            self.touched_since.laid_out_up_to(strokes);
+            // its front faces, if they are for this frame's eye
+            self.precomputed = Some(relaid.front);
+            self.facing_for = None;
+            touched_changed = true;
+        }
+        if std::mem::take(&mut self.touch_stroke)
+            && laid_out
+            && let Some(stroke) = session.stroke()
+        {
+            let runs = union_runs(stroke.world_runs(), stroke.fold_runs());
+            self.touched_since
+                .set(self.strokes, self.order.around(&runs));
+            self.layout_for_stroke = Some(stroke.generation());
+            touched_changed = true;
         }
         if self.facing_for != Some(key) && self.layout.0.len() == g.world_triangles.len() {
             let front = match self.precomputed.take() {
@@ -1460,11 +1565,117 @@ impl Viewport {
             if let Some(edges) = front.edges {
                 self.uploads.push(MeshUpload::Edges(edges));
             }
+            self.on_kept = front.on_kept;
             self.facing_for = Some(key);
+            // the touched draws' edges are those the new edge list lacks
+            touched_changed |= !self.touched_since.is_empty();
         }
+        if touched_changed {
+            self.upload_touched();
+        }
+        self.start_layout(session);
         if from_drag {
             self.upload_ms = start.elapsed().as_secs_f64() * 1e3;
         }
+    }
+
+    /// Queues the touched draws as they are now (none, once a layout took them in).
+    fn upload_touched(&mut self) {
+        if self.touched_since.is_empty() {
+            if std::mem::take(&mut self.touched_uploaded) {
+                self.uploads
+                    .push(MeshUpload::Touched(TouchedDraws::default()));
+            }
+            return;
+        }
+        let on_kept = self.on_kept.as_deref().filter(|_| self.options.wireframe);
+        let draws = self.touched_since.draws(&self.order, on_kept);
+        self.uploads.push(MeshUpload::Touched(draws));
+        self.touched_uploaded = true;
+    }
+
+    /// No stroke is touched any more (a new mesh, or a layout here that took them all in),
+    /// and a layout on the worker, or its copy of the positions, is stale.
+    fn forget_touched(&mut self) {
+        self.touched_since.clear();
+        self.layout_epoch += 1;
+        self.layout_worker = None;
+        self.positions_copy = None;
+    }
+
+    /// The layout from the worker and the strokes it took in, once it is done, unless it is
+    /// stale (see [`Self::layout_epoch`]).
+    fn landed_layout(&mut self) -> Option<(Relaid, u64)> {
+        if !self
+            .layout_worker
+            .as_ref()
+            .is_some_and(LayoutWorker::is_finished)
+        {
+            return None;
+        }
+        let worker = self.layout_worker.take()?;
+        let (strokes, epoch) = (worker.strokes, worker.epoch);
+        let relaid = worker.wait()?;
+        let fits = relaid.layout.0.len() == self.order.len();
+        (epoch == self.layout_epoch && fits).then_some((relaid, strokes))
+    }
+
+    /// Prepares and starts the full layout that takes the touched strokes in on its worker,
+    /// once they settled (no stroke in progress, no end or undo pending) and none is running:
+    /// copies the next [`COPY_PER_FRAME`] positions for it (see [`PositionsCopy`]), and once
+    /// all are copied, hands them to the worker, so that the next stroke need not wait.
+    fn start_layout(&mut self, session: &Session) {
+        let g = &session.document.geometry;
+        let n = g.world_positions.len();
+        if self.layout_worker.is_some()
+            || self.relayout
+            || self.pending != Pending::Nothing
+            || self.order.len() != g.world_triangles.len()
+        {
+            return;
+        }
+        let copy = match &mut self.positions_copy {
+            Some(copy) if copy.positions.len() <= n => copy,
+            _ => {
+                let idle = session.stroke().is_none() && !session.is_busy();
+                if self.touched_since.is_empty() || !idle {
+                    return;
+                }
+                self.positions_copy.insert(PositionsCopy {
+                    positions: Vec::with_capacity(n),
+                    strokes: self.strokes,
+                })
+            }
+        };
+        let from = copy.positions.len();
+        let to = (from + COPY_PER_FRAME).min(n);
+        copy.positions
+            .extend_from_slice(&g.world_positions[from..to]);
+        if to < n {
+            return;
+        }
+        let Some(copy) = self.positions_copy.take() else {
+            return;
+        };
+        let input = LayoutInput {
+            order: Arc::clone(&self.order),
+            positions: Arc::new(copy.positions),
+            rest: Arc::clone(&self.rest),
+            max_displacement: self.max_displacement,
+            eye: self.camera.eye(),
+            edges: self.options.wireframe.then(|| Arc::clone(&self.edges)),
+        };
+        self.layout_worker = LayoutWorker::spawn(input, copy.strokes, self.layout_epoch);
+        if self.layout_worker.is_none() {
+            // no thread: the next frame lays out here
+            self.relayout = true;
+        }
+    }
+
+    /// Whether a layout is being prepared or runs on its worker (the window repaints until
+    /// it lands).
+    pub fn is_laying_out(&self) -> bool {
+        self.layout_worker.is_some() || self.positions_copy.is_some()
     }
 
     /// Per world vertex: whether its triangles are drawn two-sided. That is, it may sit in a
@@ -1474,17 +1685,12 @@ impl Viewport {
     /// during the stroke, and the back faces dropped at its start stay right.
     fn touched(&self, session: &Session) -> Vec<bool> {
         let g = &session.document.geometry;
-        let moved = (FOLD_TOLERANCE as f32 * self.max_displacement).powi(2);
-        let mut touched: Vec<bool> = g
-            .world_positions
-            .par_iter()
-            .enumerate()
-            .map(|(v, p)| {
-                self.rest
-                    .get(v)
-                    .is_none_or(|r| r.distance_squared(*p) > moved)
-            })
-            .collect();
+        let mut touched = moved_from_rest(
+            &g.world_positions,
+            &self.rest,
+            self.max_displacement,
+            FOLD_TOLERANCE as f32,
+        );
         let stroke_runs = session.stroke().map(|s| s.world_runs()).unwrap_or_default();
         for run in session
             .stroke_fold_runs()
@@ -1600,55 +1806,257 @@ mod tests {
         assert_eq!(sorted(seen), sorted(front_faces(&session, v.camera.eye())));
     }
 
-    /// During a drag, the triangles around what the stroke moves are drawn two-sided, so the
-    /// back faces dropped at the stroke's start stay right: no culling pass and no index
-    /// upload per frame, and what is drawn equals a fresh drop for the moved positions.
-    #[test]
-    fn a_drag_keeps_the_faces_dropped_at_the_stroke_start() {
+    /// What the GPU holds after the uploads queued so far: the index data's triangles and
+    /// edges, and the touched draws' (see [`TouchedDraws`]).
+    #[derive(Default)]
+    struct Drawn {
+        triangles: Vec<[u32; 3]>,
+        edges: Vec<[u32; 2]>,
+        touched: TouchedDraws,
+        /// Index data uploaded since the last look.
+        index_uploads: usize,
+    }
+
+    impl Drawn {
+        fn take(&mut self, v: &Viewport) {
+            self.index_uploads = 0;
+            for upload in v.uploads.take() {
+                match upload {
+                    MeshUpload::Full(data) => {
+                        (self.triangles, self.edges) = (data.triangles, data.edges);
+                        self.touched = TouchedDraws::default();
+                        self.index_uploads += 1;
+                    }
+                    MeshUpload::Triangles(t, _) => {
+                        self.triangles = t;
+                        self.index_uploads += 1;
+                    }
+                    MeshUpload::Edges(e) => self.edges = e,
+                    MeshUpload::Touched(t) => self.touched = t,
+                    _ => {}
+                }
+            }
+        }
+
+        /// Every triangle drawn, by its corners (sorted: the layout may flip a winding).
+        fn all_triangles(&self) -> std::collections::BTreeSet<[u32; 3]> {
+            let corners = |mut t: [u32; 3]| {
+                t.sort_unstable();
+                t
+            };
+            self.triangles
+                .iter()
+                .chain(&self.touched.triangles)
+                .map(|&t| corners(t))
+                .collect()
+        }
+    }
+
+    /// A grab on Spot begun in the view, as its gestures begin one.
+    fn begin_grab(session: &mut Session, v: &mut Viewport, at: Vec3) {
         use crate::document::field::{Integrator, Tool};
         use kelvinlets::{BrushShape, Falloff, Material};
-        let mut session = Session::new(crate::document::builtin::spot().expect("built in"));
-        let mut v = Viewport::default();
-        v.new_mesh(&session);
-        v.push_uploads(&session);
-        v.uploads.take();
-        let at = session.document.geometry.world_positions[1000];
         let shape = BrushShape::new(0.08, Material::default(), Falloff::default()).unwrap();
         let mut tool = Tool::grab(shape);
         tool.integrator = Integrator::Linear;
         session.begin_tool_stroke(at, Some(0), tool, &[]).unwrap();
-        v.relayout = true;
-        v.stroke_generation = session.stroke().map(|s| s.generation());
-        v.push_uploads(&session);
-        let started = uploaded_triangles(&v).expect("the stroke's layout goes up");
-        for k in 1..=3 {
-            assert!(v.drag_facing_request(&session).is_none(), "frame {k}");
-            session.drag(Vec3::new(0.0, 0.03 * k as f32, 0.01)).unwrap();
-            v.drag_applied(&session, true, 1e-3, None);
-            v.push_uploads(&session);
-            let queued = v.uploads.take();
-            assert!(
-                queued.iter().any(|u| matches!(u, MeshUpload::Runs(_))),
-                "frame {k}"
-            );
-            assert!(
-                !queued
-                    .iter()
-                    .any(|u| matches!(u, MeshUpload::Triangles(..))),
-                "frame {k} uploaded triangles"
-            );
-            let positions = &session.document.geometry.world_positions;
-            let fresh = v.facing_request().run(positions, false).triangles;
-            assert_eq!(sorted(fresh), sorted(started.clone()), "frame {k}");
-        }
-        // the vertices did move, and their triangles were among the two-sided ones
+        v.stroke_begun(session);
+    }
+
+    /// Checks what is drawn against what it must be, found independently: every triangle
+    /// with a corner the stroke may move is in a two-sided draw, every front face is drawn,
+    /// and (with the wireframe) every edge of every drawn triangle once.
+    fn check_drawn(session: &Session, v: &Viewport, drawn: &Drawn, when: &str) {
         let g = &session.document.geometry;
-        assert!(g.world_positions[1000].distance(at) > 0.05);
-        // the stroke's end moves the far field too: the faces are dropped anew
+        let stroke = session.stroke().expect("a stroke in progress");
+        let mut may_move = vec![false; g.world_positions.len()];
+        for r in stroke.world_runs().iter().chain(stroke.fold_runs()) {
+            may_move[r.start as usize..r.end as usize].fill(true);
+        }
+        let moves = |t: &[u32; 3]| t.iter().any(|&x| may_move[x as usize]);
+        let touched = Drawn {
+            triangles: drawn.touched.triangles.clone(),
+            ..Drawn::default()
+        }
+        .all_triangles();
+        let corners = |t: [u32; 3]| {
+            Drawn {
+                triangles: vec![t],
+                ..Drawn::default()
+            }
+            .all_triangles()
+        };
+        let mut movable = 0;
+        for &t in g.world_triangles.iter().filter(|t| moves(t)) {
+            movable += 1;
+            assert!(
+                touched.is_superset(&corners(t)),
+                "{when}: {t:?} not two-sided"
+            );
+        }
+        assert!(
+            movable > 100,
+            "{when}: the stroke moves {movable} triangles"
+        );
+        assert!(
+            drawn.touched.draws.iter().all(|d| !d.culled),
+            "{when}: touched draws are two-sided"
+        );
+        let all = drawn.all_triangles();
+        for t in front_faces(session, v.camera.eye()) {
+            assert!(
+                all.is_superset(&corners(t)),
+                "{when}: front face {t:?} missing"
+            );
+        }
+        if v.options.wireframe {
+            let mut edges = [drawn.edges.clone(), drawn.touched.edges.clone()].concat();
+            edges.sort_unstable();
+            assert!(
+                edges.windows(2).all(|w| w[0] != w[1]),
+                "{when}: an edge drawn twice"
+            );
+            let needed =
+                crate::render::mesh::unique_edges(&all.iter().copied().collect::<Vec<_>>());
+            for e in needed {
+                assert!(
+                    edges.binary_search(&e).is_ok(),
+                    "{when}: edge {e:?} missing"
+                );
+            }
+        }
+    }
+
+    /// A stroke's press draws the triangles around what it may move two-sided beside the
+    /// index data, which stays as it was (no layout of the mesh, no index upload, no culling
+    /// pass per frame); the picture stays whole as the drag turns them, and once the stroke
+    /// settled, the layout from the worker equals a fresh full layout.
+    #[test]
+    fn a_press_adds_touched_draws_and_the_layout_catches_up_after_the_stroke() {
+        for wireframe in [false, true] {
+            let mut session = Session::new(crate::document::builtin::spot().expect("built in"));
+            let mut v = Viewport::default();
+            v.options.wireframe = wireframe;
+            v.new_mesh(&session);
+            let mut drawn = Drawn::default();
+            v.push_uploads(&session);
+            drawn.take(&v);
+            let at = session.document.geometry.world_positions[1000];
+            begin_grab(&mut session, &mut v, at);
+            v.push_uploads(&session);
+            drawn.take(&v);
+            assert_eq!(drawn.index_uploads, 0, "the press uploads no index data");
+            check_drawn(&session, &v, &drawn, "at the press");
+            for k in 1..=4 {
+                assert!(v.drag_facing_request(&session).is_none(), "frame {k}");
+                // far enough to turn the grabbed faces over
+                session.drag(Vec3::new(0.0, 0.06 * k as f32, 0.03)).unwrap();
+                v.drag_applied(&session, true, 1e-3, None);
+                v.push_uploads(&session);
+                drawn.take(&v);
+                assert_eq!(drawn.index_uploads, 0, "frame {k} uploaded index data");
+                check_drawn(&session, &v, &drawn, &format!("frame {k}"));
+            }
+            assert!(session.document.geometry.world_positions[1000].distance(at) > 0.1);
+            // the end settles on this thread here; the layout goes to the worker
+            let end = session.end_stroke().expect("a stroke");
+            v.stroke_ended(&end);
+            v.push_uploads(&session);
+            drawn.take(&v);
+            assert_eq!(drawn.index_uploads, 0, "the end waits for no layout");
+            assert!(v.is_laying_out());
+            let waited = Instant::now();
+            while v.is_laying_out() {
+                assert!(waited.elapsed().as_secs() < 60, "the layout never landed");
+                std::thread::sleep(std::time::Duration::from_millis(5));
+                v.push_uploads(&session);
+            }
+            drawn.take(&v);
+            assert_eq!(drawn.index_uploads, 1, "the layout landed");
+            assert!(drawn.touched.triangles.is_empty(), "the touched draws went");
+            let g = &session.document.geometry;
+            let touched = moved_from_rest(
+                &g.world_positions,
+                &v.rest,
+                v.max_displacement,
+                FOLD_TOLERANCE as f32,
+            );
+            let fresh = v.order.layout(&touched);
+            assert!(*v.layout == fresh, "the layout is a fresh one");
+            let front = v.facing_request().run(&g.world_positions, false);
+            assert!(front.triangles == drawn.triangles);
+            if wireframe {
+                assert_eq!(front.edges.as_ref(), Some(&drawn.edges));
+            }
+            assert!(
+                v.layout.1.iter().any(|d| !d.culled),
+                "the sculpted triangles stay two-sided"
+            );
+        }
+    }
+
+    /// A stroke begun while the layout of the last one is still on its worker keeps its own
+    /// touched draws when that layout lands; an undo meanwhile makes it stale.
+    #[test]
+    fn a_layout_landing_mid_stroke_keeps_the_new_strokes_triangles() {
+        let mut session = Session::new(crate::document::builtin::spot().expect("built in"));
+        let mut v = Viewport::default();
+        v.new_mesh(&session);
+        let mut drawn = Drawn::default();
+        v.push_uploads(&session);
+        drawn.take(&v);
+        let at = session.document.geometry.world_positions[1000];
+        begin_grab(&mut session, &mut v, at);
+        v.push_uploads(&session);
+        session.drag(Vec3::new(0.0, 0.05, 0.0)).unwrap();
+        v.drag_applied(&session, true, 1e-3, None);
+        let end = session.end_stroke().expect("a stroke");
+        v.stroke_ended(&end);
+        v.push_uploads(&session);
+        assert!(v.is_laying_out());
+        // the next stroke, elsewhere, pressed before the layout lands (held back here, so
+        // that a quick worker cannot land it first)
+        while v.layout_worker.is_none() && v.positions_copy.is_some() {
+            v.start_layout(&session);
+        }
+        let held = v.layout_worker.take();
+        assert!(held.is_some(), "the layout started");
+        let elsewhere = session.document.geometry.world_positions[20_000];
+        begin_grab(&mut session, &mut v, elsewhere);
+        v.push_uploads(&session);
+        drawn.take(&v);
+        assert_eq!(
+            drawn.index_uploads, 0,
+            "the second press uploads no index data"
+        );
+        check_drawn(&session, &v, &drawn, "second press");
+        v.layout_worker = held;
+        while let Some(worker) = &v.layout_worker {
+            if worker.is_finished() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        session.drag(Vec3::new(0.05, 0.0, 0.0)).unwrap();
+        v.drag_applied(&session, true, 1e-3, None);
+        v.push_uploads(&session);
+        drawn.take(&v);
+        assert!(!v.is_laying_out());
+        assert_eq!(drawn.index_uploads, 1, "the first stroke's layout landed");
+        check_drawn(&session, &v, &drawn, "after the landing");
         session.end_stroke();
+        // a layout started, then an undo: what it lays out is stale
+        v.push_uploads(&session);
+        assert!(v.is_laying_out());
+        session.undo();
         v.vertices_changed();
         v.push_uploads(&session);
-        assert!(uploaded_triangles(&v).is_some(), "after the stroke");
+        drawn.take(&v);
+        assert!(!v.is_laying_out() && drawn.touched.triangles.is_empty());
+        let g = &session.document.geometry;
+        assert!(*v.layout == v.order.layout(&v.touched(&session)));
+        let front = v.facing_request().run(&g.world_positions, false);
+        assert!(front.triangles == drawn.triangles);
     }
 
     #[test]
