@@ -126,6 +126,8 @@ mod tests {
         assert!(around.of(14).is_empty() && around.of(u32::MAX).is_empty());
     }
 
+    // lists of runs, some of one run
+    #[allow(clippy::single_range_in_vec_init)]
     #[test]
     fn the_triangles_around_runs_are_those_with_a_corner_in_them_once_each() {
         let mut triangles = strip(9);

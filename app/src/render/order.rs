@@ -448,7 +448,7 @@ mod tests {
         );
         assert!(tris[9..12].iter().all(|tri| tri.contains(&7)));
         // the same three, and the flap, found from their vertices instead, in draws per surface
-        let ids = order.around(&[7..9]);
+        let ids = order.around(std::slice::from_ref(&(7..9)));
         assert_eq!(ids.len(), 4);
         let (beside, beside_draws) = order.two_sided(&ids);
         assert!(beside[..3].iter().all(|tri| tri.contains(&7)));

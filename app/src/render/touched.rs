@@ -96,7 +96,7 @@ mod tests {
             union_runs(&[0..3, 10..12, 20..20], &[2..5, 5..7, 12..13, 30..31]),
             [0..7, 10..13, 30..31]
         );
-        assert!(union_runs(&[], &[4..4]).is_empty());
+        assert!(union_runs(&[], std::slice::from_ref(&(4..4))).is_empty());
     }
 
     #[test]
