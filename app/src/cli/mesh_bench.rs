@@ -299,8 +299,8 @@ pub fn run(
         starts.push(time_ms(|| {
             let runs = union_runs(stroke.world_runs(), stroke.fold_runs());
             let mut since = TouchedSince::default();
-            since.set(1, order.around(&runs));
-            kept = since.draws(&order, None).triangles.len();
+            since.set(1, g.triangles_around(&runs));
+            kept = since.draws(&order, g, None).triangles.len();
         }));
         std::hint::black_box(kept);
         // what the press did before, and undo and redo still do on the UI thread: the whole

@@ -244,6 +244,20 @@ impl VertexSet {
         }
     }
 
+    /// The triangles (indices into `triangles`) of vertex `v`'s normal group: every one with
+    /// a corner on `v`, and those on the other members of its group; none while the set is
+    /// taken out (see [`Self::take_out`]) or past its vertices.
+    pub(crate) fn group_triangles_of(&self, v: u32) -> &[u32] {
+        if v as usize >= self.positions.len() {
+            return &[];
+        }
+        let g = self.group(v) as usize;
+        if g >= self.group_triangles.num_rows() {
+            return &[];
+        }
+        self.group_triangles.row(g)
+    }
+
     /// The vertices of group `g`.
     fn members(&self, g: u32) -> impl Iterator<Item = u32> + '_ {
         let (row, itself) = if self.group_of.is_empty() {

@@ -4,6 +4,7 @@
 //! them (glTF/GLB losslessly from a glTF source; OBJ line for line from an OBJ source; the
 //! other way round, new files: [`gltf::fresh`], [`obj_fresh`]).
 
+pub mod around;
 pub mod autosave;
 pub mod builtin;
 pub mod bvh;

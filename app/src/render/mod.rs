@@ -6,7 +6,6 @@
 //! Positions and normals live in their own vertex buffers, so a stroke re-uploads only the runs
 //! of vertices it rewrote ([`MeshUpload::Runs`]).
 
-pub mod around;
 pub mod backdrop;
 pub mod blit;
 pub mod facing;

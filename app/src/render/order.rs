@@ -7,11 +7,11 @@
 //! triangles of closed, consistently wound components are culled.
 //!
 //! A stroke's press does not lay the whole mesh out again: the triangles around what it can
-//! move ([`TriangleOrder::around`], found through [`VertexTriangles`]) are drawn two-sided in
-//! draws of their own ([`TriangleOrder::two_sided`]) beside the culled index buffer, which
-//! stays as it is until a full layout catches up off the UI thread (see the viewport).
+//! move (found by the document, [`crate::document::Geometry::triangles_around`]) are drawn
+//! two-sided in draws of their own ([`TriangleOrder::two_sided`]) beside the culled index
+//! buffer, which stays as it is until a full layout catches up off the UI thread (see the
+//! viewport).
 
-use super::around::VertexTriangles;
 use crate::document::geometry::first_with_equal_key;
 use crate::document::per_triangle::PerTriangle;
 use glam::Vec3;
@@ -41,8 +41,10 @@ pub struct TriangleOrder {
     closed: Vec<bool>,
     /// (surface, range of `triangles`).
     surfaces: Vec<(u32, Range<usize>)>,
-    /// Per vertex, the indices into `triangles` around it.
-    around: VertexTriangles,
+    /// Per world triangle (as given to [`Self::new`]), a bit: flipped in `triangles`. What
+    /// [`Self::two_sided`] needs to wind a world triangle as the layout does, at 1 bit a
+    /// triangle instead of an inverse of the order's 4 bytes.
+    flipped: Vec<u64>,
 }
 
 impl TriangleOrder {
@@ -64,41 +66,74 @@ impl TriangleOrder {
             })
             .collect();
         let closed = order.iter().map(|&t| closed_in[t as usize]).collect();
+        let mut flipped = vec![0u64; inward.len().div_ceil(64)];
+        for (t, _) in inward.iter().enumerate().filter(|&(_, &i)| i) {
+            flipped[t / 64] |= 1 << (t % 64);
+        }
         drop((closed_in, inward, order));
         // the classification's edge sorts and maps were large temporaries: give them back
-        // before the adjacency comes
         crate::memory::release_free_pages();
-        let around = VertexTriangles::new(positions.len(), &triangles);
         Self {
             triangles,
             closed,
             surfaces,
-            around,
+            flipped,
         }
     }
 
-    /// The triangles (indices into this order, ascending, each once) with a corner in the
-    /// sorted world vertex `runs`: those that moving those vertices can turn.
-    pub fn around(&self, runs: &[Range<u32>]) -> Vec<u32> {
-        self.around.around(&self.triangles, runs)
+    /// Whether world triangle `t` is flipped in this order (an inward-wound closed component).
+    fn is_flipped(&self, t: u32) -> bool {
+        let t = t as usize;
+        self.flipped
+            .get(t / 64)
+            .is_some_and(|w| w >> (t % 64) & 1 == 1)
     }
 
-    /// The triangles `ids` (ascending indices into this order, as [`Self::around`] gives
-    /// them) and their draws, one two-sided draw per surface, in this order's winding.
-    pub fn two_sided(&self, ids: &[u32]) -> (Vec<[u32; 3]>, Vec<Draw>) {
-        let triangles: Vec<[u32; 3]> = ids.iter().map(|&t| self.triangles[t as usize]).collect();
-        let mut draws = Vec::new();
-        for (surface, range) in &self.surfaces {
-            let first = ids.partition_point(|&t| (t as usize) < range.start);
-            let end = ids.partition_point(|&t| (t as usize) < range.end);
-            if end > first {
-                draws.push(Draw {
-                    surface: *surface,
-                    indices: (first * 3) as u32..(end * 3) as u32,
+    /// The world triangles `ids` (ascending indices into `world_triangles`, the list this
+    /// order was made from, with its `triangle_surface`) and their draws: one two-sided draw
+    /// per surface, surfaces in this order's sequence, each triangle in this order's winding
+    /// (so that where it is also in the index buffer both draws give the same depth).
+    pub fn two_sided(
+        &self,
+        ids: &[u32],
+        world_triangles: &[[u32; 3]],
+        triangle_surface: &PerTriangle,
+    ) -> (Vec<[u32; 3]>, Vec<Draw>) {
+        // per run of one surface, its slice of `ids`; past the runs, surface 0 (as the order)
+        let mut pieces: Vec<(u32, &[u32])> = Vec::new();
+        let mut rest = ids;
+        for (surface, range) in triangle_surface.runs() {
+            let end = rest.partition_point(|&t| (t as usize) < range.end);
+            let (piece, after) = rest.split_at(end);
+            pieces.push((surface, piece));
+            rest = after;
+        }
+        pieces.push((0, rest));
+        pieces.retain(|(_, piece)| !piece.is_empty());
+        pieces.sort_by_key(|&(surface, _)| surface);
+        let mut triangles = Vec::with_capacity(ids.len());
+        let mut draws: Vec<Draw> = Vec::new();
+        for (surface, piece) in pieces {
+            let start = (triangles.len() * 3) as u32;
+            triangles.extend(piece.iter().filter_map(|&t| {
+                let [a, b, c] = *world_triangles.get(t as usize)?;
+                Some(if self.is_flipped(t) {
+                    [a, c, b]
+                } else {
+                    [a, b, c]
+                })
+            }));
+            let end = (triangles.len() * 3) as u32;
+            match draws.last_mut() {
+                Some(last) if last.surface == surface => last.indices.end = end,
+                _ => draws.push(Draw {
+                    surface,
+                    indices: start..end,
                     culled: false,
-                });
+                }),
             }
         }
+        draws.retain(|d| !d.indices.is_empty());
         (triangles, draws)
     }
 
@@ -537,7 +572,7 @@ mod tests {
         t.push([8, 9, 10]);
         let mut surface = vec![0; 12];
         surface.push(1);
-        let order = TriangleOrder::new(&p, &t, &surface.into_iter().collect());
+        let order = TriangleOrder::new(&p, &t, &surface.iter().copied().collect());
         let mut touched = vec![false; p.len()];
         let (tris, draws) = order.layout(&touched);
         assert_eq!(
@@ -576,12 +611,11 @@ mod tests {
             }
         );
         assert!(tris[9..12].iter().all(|tri| tri.contains(&7)));
-        // the same three, and the flap, found from their vertices instead, in draws per surface
-        let ids = order.around(std::slice::from_ref(&(7..9)));
-        assert_eq!(ids.len(), 4);
-        let (beside, beside_draws) = order.two_sided(&ids);
-        assert!(beside[..3].iter().all(|tri| tri.contains(&7)));
-        assert_eq!(beside[3], [8, 9, 10]);
+        // the same three, and the flap, by their world indices, in draws per surface
+        let ids = [3, 7, 11, 12];
+        let surfaces: PerTriangle = surface.iter().copied().collect();
+        let (beside, beside_draws) = order.two_sided(&ids, &t, &surfaces);
+        assert_eq!(beside, [t[3], t[7], t[11], t[12]]);
         assert_eq!(
             beside_draws,
             [
@@ -603,5 +637,56 @@ mod tests {
         let mut expected = t.clone();
         expected.sort();
         assert_eq!(all, expected);
+    }
+
+    /// Two-sided draws wind each triangle as the layout does (an inward-wound closed mesh is
+    /// flipped), and gather a surface's triangles into one draw even where its runs of world
+    /// triangles are apart.
+    #[test]
+    fn two_sided_draws_wind_as_the_layout_and_gather_surfaces() {
+        let (p, t) = cube();
+        let inward: Vec<[u32; 3]> = t.iter().map(|&[a, b, c]| [a, c, b]).collect();
+        // surfaces in runs 1, 0, 1 over the world triangles
+        let surface: Vec<u32> = (0..12).map(|k| u32::from(!(4..8).contains(&k))).collect();
+        let surfaces: PerTriangle = surface.iter().copied().collect();
+        let order = TriangleOrder::new(&p, &inward, &surfaces);
+        let (laid_out, _) = order.layout(&vec![true; p.len()]);
+        let ids = [0, 2, 5, 6, 9, 11];
+        let (beside, draws) = order.two_sided(&ids, &inward, &surfaces);
+        assert_eq!(beside.len(), ids.len());
+        for (k, tri) in beside.iter().enumerate() {
+            // flipped back to the cube's outward winding, as in the layout
+            assert!(laid_out.contains(tri), "{tri:?}");
+            let world = ids.iter().find(|&&w| {
+                let mut a = inward[w as usize];
+                let mut b = *tri;
+                a.sort_unstable();
+                b.sort_unstable();
+                a == b
+            });
+            let world = *world.expect("one of ids");
+            assert_eq!(*tri, t[world as usize]);
+            let draw = draws
+                .iter()
+                .find(|d| d.indices.contains(&(k as u32 * 3)))
+                .expect("in a draw");
+            assert_eq!(draw.surface, surface[world as usize]);
+        }
+        assert_eq!(
+            draws,
+            [
+                Draw {
+                    surface: 0,
+                    indices: 0..6,
+                    culled: false
+                },
+                Draw {
+                    surface: 1,
+                    indices: 6..18,
+                    culled: false
+                }
+            ]
+        );
+        assert!(order.two_sided(&[], &inward, &surfaces).0.is_empty());
     }
 }

@@ -5,18 +5,20 @@
 use super::TouchedDraws;
 use super::facing;
 use super::order::TriangleOrder;
+use crate::document::Geometry;
 use std::ops::Range;
 
 /// Per stroke since the layout (by the viewport's count of strokes), its triangles.
 #[derive(Debug, Clone, Default)]
 pub struct TouchedSince {
-    /// (stroke, ascending indices into the [`TriangleOrder`]), strokes ascending.
+    /// (stroke, ascending world triangle indices), strokes ascending.
     strokes: Vec<(u64, Vec<u32>)>,
 }
 
 impl TouchedSince {
-    /// The triangles (from [`TriangleOrder::around`]) that `stroke` may move; a stroke that
-    /// reached new vertices replaces what it had.
+    /// The world triangles (ascending, as [`crate::document::Geometry::triangles_around`]
+    /// finds them) that `stroke` may move; a stroke that reached new vertices replaces what
+    /// it had.
     pub fn set(&mut self, stroke: u64, triangles: Vec<u32>) {
         match self.strokes.last_mut() {
             Some((last, had)) if *last == stroke => *had = triangles,
@@ -53,10 +55,20 @@ impl TouchedSince {
         }
     }
 
-    /// Their two-sided draws in `order`, with the edges that the wireframe's list lacks when
-    /// `on_kept` holds the vertices of the triangles uploaded ([`facing::vertices_on`]).
-    pub fn draws(&self, order: &TriangleOrder, on_kept: Option<&[bool]>) -> TouchedDraws {
-        let (triangles, draws) = order.two_sided(&self.union());
+    /// Their two-sided draws in `order` (made from `geometry`'s world triangles), with the
+    /// edges that the wireframe's list lacks when `on_kept` holds the vertices of the
+    /// triangles uploaded ([`facing::vertices_on`]).
+    pub fn draws(
+        &self,
+        order: &TriangleOrder,
+        geometry: &Geometry,
+        on_kept: Option<&[bool]>,
+    ) -> TouchedDraws {
+        let (triangles, draws) = order.two_sided(
+            &self.union(),
+            &geometry.world_triangles,
+            &geometry.triangle_surface,
+        );
         let edges = on_kept.map_or_else(Vec::new, |on| facing::edges_beside(on, &triangles));
         TouchedDraws {
             triangles,

@@ -4,6 +4,7 @@
 use super::brush_panel::{BrushSettings, RadiusUnit, four_significant_digits};
 use super::camera::OrbitCamera;
 use super::layout_worker::{Layout, LayoutInput, LayoutWorker, Relaid, moved_from_rest};
+use crate::document::Geometry;
 use crate::document::field::{BrushKind, Load};
 use crate::document::session::{Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
@@ -1547,7 +1548,7 @@ impl Viewport {
         {
             let runs = union_runs(stroke.world_runs(), stroke.fold_runs());
             self.touched_since
-                .set(self.strokes, self.order.around(&runs));
+                .set(self.strokes, g.triangles_around(&runs));
             self.layout_for_stroke = Some(stroke.generation());
             touched_changed = true;
         }
@@ -1571,7 +1572,7 @@ impl Viewport {
             touched_changed |= !self.touched_since.is_empty();
         }
         if touched_changed {
-            self.upload_touched();
+            self.upload_touched(g);
         }
         self.start_layout(session);
         if from_drag {
@@ -1580,7 +1581,7 @@ impl Viewport {
     }
 
     /// Queues the touched draws as they are now (none, once a layout took them in).
-    fn upload_touched(&mut self) {
+    fn upload_touched(&mut self, g: &Geometry) {
         if self.touched_since.is_empty() {
             if std::mem::take(&mut self.touched_uploaded) {
                 self.uploads
@@ -1589,7 +1590,7 @@ impl Viewport {
             return;
         }
         let on_kept = self.on_kept.as_deref().filter(|_| self.options.wireframe);
-        let draws = self.touched_since.draws(&self.order, on_kept);
+        let draws = self.touched_since.draws(&self.order, g, on_kept);
         self.uploads.push(MeshUpload::Touched(draws));
         self.touched_uploaded = true;
     }
