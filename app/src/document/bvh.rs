@@ -9,6 +9,8 @@
 use glam::{DVec3, Vec3, Vec3A};
 use rayon::prelude::*;
 
+mod near;
+
 /// Largest number of triangles in a leaf. Eight, not four: half the nodes (0.33 a triangle
 /// instead of 0.64, 24 bytes a vertex less at 10M vertices), and neither the build, the refit
 /// (dominated by the triangles' own boxes) nor a pick (microseconds) measurably slower.
@@ -46,6 +48,9 @@ pub struct Bvh {
     /// How far any triangle may reach outside its leaf's box (and so every box's), per
     /// coordinate: what [`Bvh::refit_region`] left unrefitted. Ray tests grow every box by it.
     slack: f32,
+    /// The vertices no triangle names, ascending (usually none): [`Bvh::vertices_near`]
+    /// cannot find them through the boxes, so it tests each.
+    loose: Vec<u32>,
 }
 
 /// The nearest surface point along a ray, with what a brush needs to act on it.
@@ -894,10 +899,12 @@ impl Bvh {
         drop(chunks);
         // the subtrees' node arrays were mid-sized heap blocks: give their pages back
         crate::memory::release_free_pages();
+        let loose = near::loose_vertices(positions.len(), triangles);
         Bvh {
             nodes,
             order,
             slack: 0.0,
+            loose,
         }
     }
 
