@@ -1,8 +1,10 @@
 //! `kelvin-sculpt bench --mesh FILE` (or a generated 1M-vertex sphere): the document pipeline's
-//! medians: import, BVH build, pick, the stroke's start (the window's touched draws, once a
-//! stroke, and the full layout and back faces that undo and redo still wait for), one stroke
-//! update at the `--reach` fraction, the copy of the vertex runs the window uploads after it,
-//! stroke end, the layout after it (its copy on the UI thread, its worker), export.
+//! medians: import, BVH build, pick, the stroke's begin (the vertices it may move, through the
+//! picking tree as the window finds them, and by a scan), its start (the window's touched
+//! draws, once a stroke, and the full layout and back faces that undo and redo still wait
+//! for), one stroke update at the `--reach` fraction, the copy of the vertex runs the window
+//! uploads after it, stroke end, the layout after it (its copy on the UI thread, its worker),
+//! export.
 
 use crate::document::Document;
 use crate::document::bvh::Bvh;
@@ -265,7 +267,7 @@ pub fn run(
     let (mut updates, mut uploads, mut starts, mut frames, mut ends) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut end_waits, mut end_workers) = (Vec::new(), Vec::new());
-    let (mut begins, mut full_layouts) = (Vec::new(), Vec::new());
+    let (mut begins, mut scan_begins, mut full_layouts) = (Vec::new(), Vec::new(), Vec::new());
     let (mut layout_copies, mut layout_workers) = (Vec::new(), Vec::new());
     // the viewport's triangle order, seen from where the picks came from
     phases.begin();
@@ -285,11 +287,25 @@ pub fn run(
     let mut affected = 0;
     for s in 0..5 {
         phases.begin();
+        // as the window begins one: the vertices it may move found through the picking tree
         let mut begun = None;
         begins.push(time_ms(|| {
-            begun = Some(Stroke::begin(g, shape.clone(), grab, None))
+            begun = Some(Stroke::begin_near(g, Some(&bvh), shape.clone(), grab, None))
         }));
         let mut stroke = begun.context("begun")??;
+        // and by a scan of every vertex, as before: the same vertices
+        let mut scanned = None;
+        scan_begins.push(time_ms(|| {
+            scanned = Some(Stroke::begin(g, shape.clone(), grab, None))
+        }));
+        let scanned = scanned.context("begun")??;
+        anyhow::ensure!(
+            scanned.world_runs() == stroke.world_runs()
+                && scanned.fold_runs() == stroke.fold_runs()
+                && scanned.num_affected() == stroke.num_affected(),
+            "the tree's preview set differs from the scan's"
+        );
+        drop(scanned);
         affected = stroke.num_affected();
         // as the window does at a stroke's start: the triangles around every vertex the
         // stroke's updates rewrite (or that may fold) drawn two-sided beside the index data,
@@ -401,8 +417,15 @@ pub fn run(
         let (mut up, mut end) = (Vec::new(), Vec::new());
         let mut reached = 0;
         for s in 0..3 {
-            let mut stroke =
-                Stroke::start_with(g, tool.clone(), vec![grab], None, Vec::new(), &mut cache)?;
+            let mut stroke = Stroke::start_with(
+                g,
+                Some(&bvh),
+                tool.clone(),
+                vec![grab],
+                None,
+                Vec::new(),
+                &mut cache,
+            )?;
             reached = stroke.num_affected();
             for k in 1..=6 {
                 let d = Vec3::new(0.0, 0.01 * k as f32, 0.005 * s as f32) * size;
@@ -467,7 +490,8 @@ pub fn run(
         ("triangle order (once a mesh)", order_ms),
         ("stroke update (deform+normals)", median(updates)),
         ("upload runs (copy)", median(uploads)),
-        ("stroke begin (preview set)", median(begins)),
+        ("stroke begin (region, tree)", median(begins)),
+        ("stroke begin (region, scan)", median(scan_begins)),
         ("stroke start (touched draws)", median(starts)),
         ("full layout+faces (undo, redo)", median(full_layouts)),
         ("frame CPU (update+upload)", median(frames)),

@@ -385,6 +385,21 @@ pub fn near(points: &[Vec3], centers: &[Vec3], radius: f32) -> Vec<u32> {
         .collect()
 }
 
+/// The points of `among` (ascending indices into `points`) within `radius` of any of
+/// `centers`: [`near`] where its answer is known to lie among them (the same test, so the
+/// same points).
+pub fn near_among(points: &[Vec3], among: &[u32], centers: &[Vec3], radius: f32) -> Vec<u32> {
+    let r2 = radius * radius;
+    among
+        .par_iter()
+        .copied()
+        .filter(|&i| {
+            let p = points[i as usize];
+            centers.iter().any(|c| (p - *c).length_squared() <= r2)
+        })
+        .collect()
+}
+
 fn one_linear(
     tool: &Tool,
     center: Vec3,

@@ -298,6 +298,10 @@ impl VertexSet {
 
     /// The normals that depend on `moved` vertices: the groups of every triangle touching
     /// them. A stroke computes this once and reuses it for every drag update.
+    ///
+    /// Its maps over all groups and triangles are zeroed allocations, which the system
+    /// gives as untouched pages: only the pages the region writes cost anything (a map
+    /// filled with a marker cost ~80 ms at 10M vertices, whatever the region).
     pub fn normal_region(&self, moved: &[u32]) -> NormalRegion {
         let mut seen = vec![false; self.num_groups()];
         let mut groups = Vec::new();
@@ -315,7 +319,8 @@ impl VertexSet {
         }
         let vertices = groups.iter().flat_map(|&g| self.members(g)).collect();
         // each triangle around the region once, and per group where its triangles are
-        let mut slot_of = vec![u32::MAX; self.triangles.len()];
+        // (slot + 1; 0: none yet)
+        let mut slot_of = vec![0u32; self.triangles.len()];
         let mut triangles = Vec::new();
         let mut slot_starts = Vec::with_capacity(groups.len() + 1);
         let mut slots = Vec::new();
@@ -323,11 +328,11 @@ impl VertexSet {
         for &g in &groups {
             for &t in self.group_triangles.row(g as usize) {
                 let slot = &mut slot_of[t as usize];
-                if *slot == u32::MAX {
-                    *slot = triangles.len() as u32;
+                if *slot == 0 {
                     triangles.push(t);
+                    *slot = triangles.len() as u32;
                 }
-                slots.push(*slot);
+                slots.push(*slot - 1);
             }
             slot_starts.push(slots.len() as u32);
         }

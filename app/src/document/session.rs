@@ -135,8 +135,9 @@ impl Session {
     /// Starts a linear grab at a picked point (ends any stroke in progress first).
     pub fn begin_stroke(&mut self, at: Pick, shape: BrushShape) -> Result<(), ParamError> {
         self.end_stroke();
-        self.stroke = Some(Stroke::begin(
+        self.stroke = Some(Stroke::begin_near(
             &self.document.geometry,
+            Some(&self.bvh),
             shape,
             at.hit.point,
             Some(at.instance),
@@ -160,6 +161,7 @@ impl Session {
         centers.extend(pins.iter().filter(|&&p| p != at));
         self.stroke = Some(Stroke::start_with(
             &self.document.geometry,
+            Some(&self.bvh),
             tool,
             centers,
             instance,

@@ -724,3 +724,60 @@ fn whatever_needs_the_mesh_settles_a_released_end_first() {
     assert!(s.undo());
     assert_eq!(settled_state(&s), after_one);
 }
+
+/// A stroke begun through the session's picking tree reaches the vertices a scan of every
+/// vertex reaches, and its updates move them by the same bits: on every fixture (several sets,
+/// linked and placed instances), at a vertex of each instance, before any edit and after
+/// strokes, an undo and a redo have left the tree refitted in regions, with slack.
+#[test]
+fn a_stroke_begun_through_the_tree_moves_what_a_scan_finds_by_the_same_bits() {
+    use kelvin_sculpt::document::session::Session;
+    let mut checked = 0;
+    for rel in crate::fixtures::MESHES {
+        let mut s = Session::new(Document::open(&fixture(rel), &mut |_| {}).unwrap());
+        for round in 0..3 {
+            let g = &s.document.geometry;
+            let (lo, hi) = s.bvh.bounds();
+            let size = (hi - lo).length().max(1e-6);
+            for (i, inst) in g.instances.iter().enumerate() {
+                let n = g.sets[inst.set].positions.len();
+                if n == 0 {
+                    continue;
+                }
+                let center = g.world_positions[inst.world_offset as usize + (n * 2 / 5)];
+                let brush = shape(0.15 * size as f64, 0.3, 1.0);
+                let by_tree =
+                    Stroke::begin_near(g, Some(&s.bvh), brush.clone(), center, Some(i)).unwrap();
+                let by_scan = Stroke::begin(g, brush, center, Some(i)).unwrap();
+                let when = format!("{rel}, round {round}, instance {i}");
+                assert_eq!(by_tree.num_affected(), by_scan.num_affected(), "{when}");
+                assert_eq!(by_tree.world_runs(), by_scan.world_runs(), "{when}");
+                assert_eq!(by_tree.fold_runs(), by_scan.fold_runs(), "{when}");
+                let d = Vec3::new(0.2, -0.1, 0.3) * (0.05 * size);
+                let moved = |mut stroke: Stroke| {
+                    let mut g = g.clone();
+                    stroke.update(&mut g, d).unwrap();
+                    snapshot(&g)
+                };
+                let (tree_moved, scan_moved) = (moved(by_tree), moved(by_scan));
+                assert!(tree_moved == scan_moved, "{when}: the updates differ");
+                checked += 1;
+            }
+            // edits that leave the tree refitted where they moved, with slack elsewhere
+            let g = &s.document.geometry;
+            let at = g.world_positions[g.world_positions.len() / 3];
+            let origin = at + Vec3::new(0.0, 0.0, 4.0 * size);
+            if let Some(pick) = s.pick(origin, at - origin) {
+                s.begin_stroke(pick, shape(0.3 * size as f64, 0.0, 0.0))
+                    .unwrap();
+                s.drag(Vec3::new(0.1, 0.2, -0.1) * size).unwrap();
+                s.end_stroke();
+            }
+            if round == 1 {
+                assert!(s.undo());
+                assert!(s.redo());
+            }
+        }
+    }
+    assert!(checked >= 60, "only {checked} strokes compared");
+}

@@ -15,6 +15,7 @@ mod end;
 
 pub use end::{Ended, Ending, Finished};
 
+use super::bvh::Bvh;
 use super::field::{self, Integrator, Load, Placed, Segment, Tool};
 use super::geometry::{Geometry, NormalRegion};
 use super::mask;
@@ -242,9 +243,32 @@ impl Stroke {
         center: Vec3,
         picked_instance: Option<usize>,
     ) -> Result<Stroke, ParamError> {
+        Stroke::begin_near(geometry, None, shape, center, picked_instance)
+    }
+
+    /// [`Stroke::begin`], finding the vertices it may move through `tree` (the picking tree
+    /// of `geometry`, following its positions; see [`Bvh::vertices_near`]) instead of a scan
+    /// of every vertex: the same vertices, in time that grows with the brush's reach.
+    pub fn begin_near(
+        geometry: &Geometry,
+        tree: Option<&Bvh>,
+        shape: kelvinlets::BrushShape,
+        center: Vec3,
+        picked_instance: Option<usize>,
+    ) -> Result<Stroke, ParamError> {
         let mut tool = Tool::grab(shape);
         tool.integrator = Integrator::Linear;
-        Stroke::start(geometry, tool, vec![center], picked_instance, Vec::new())
+        let mut cache = PairingCache::default();
+        let center = vec![center];
+        Stroke::start_with(
+            geometry,
+            tree,
+            tool,
+            center,
+            picked_instance,
+            Vec::new(),
+            &mut cache,
+        )
     }
 
     /// Starts a stroke of `tool` at `centers` (world space; the first is the picked point,
@@ -260,6 +284,7 @@ impl Stroke {
         let mut cache = PairingCache::default();
         Stroke::start_with(
             geometry,
+            None,
             tool,
             centers,
             picked_instance,
@@ -272,6 +297,7 @@ impl Stroke {
     /// between strokes).
     pub fn start_with(
         geometry: &Geometry,
+        tree: Option<&Bvh>,
         tool: Tool,
         centers: Vec<Vec3>,
         picked_instance: Option<usize>,
@@ -301,19 +327,23 @@ impl Stroke {
             };
             placements.push((s, chosen));
         }
-        // the instance being sculpted, whose frame the mirrors are in
-        let sculpted = picked_instance
-            .filter(|&i| i < geometry.instances.len())
-            .or_else(|| {
-                let all: Vec<usize> = placements.iter().map(|&(_, i)| i).collect();
-                nearest_instance(geometry, &all, anchor)
-            });
+        // the instance being sculpted, whose frame the mirrors are in: found only for them
+        // (without a pick, the nearest surface is a pass over every triangle of every set,
+        // 400 ms at 10M vertices)
+        let sculpted = || {
+            picked_instance
+                .filter(|&i| i < geometry.instances.len())
+                .or_else(|| {
+                    let all: Vec<usize> = placements.iter().map(|&(_, i)| i).collect();
+                    nearest_instance(geometry, &all, anchor)
+                })
+        };
         let users = centers.len();
         let mut maps = vec![Mat3::IDENTITY; users];
         let mut sources: Vec<usize> = (0..users).collect();
         let mut all_centers = centers;
         let mut pairings = Vec::new();
-        if let (true, Some(sculpted)) = (tool.symmetry.is_on(), sculpted) {
+        if let Some(sculpted) = tool.symmetry.is_on().then(sculpted).flatten() {
             let frame = geometry.instances[sculpted].world_from_local;
             // the sets placed in the same frame are mirrored in it exactly
             let same_frame: Vec<usize> = placements
@@ -361,7 +391,7 @@ impl Stroke {
             carried,
             generation: 0,
         };
-        stroke.build_sets(geometry);
+        stroke.build_sets(geometry, tree);
         Ok(stroke)
     }
 
@@ -378,21 +408,29 @@ impl Stroke {
 
     /// (Re)builds the preview's vertex sets: every vertex within the preview's radius of a
     /// covered centre, keeping the start and the preview's pose of those it already had.
-    fn build_sets(&mut self, geometry: &Geometry) {
+    fn build_sets(&mut self, geometry: &Geometry, tree: Option<&Bvh>) {
         let mut sets = Vec::new();
         let mut fold_runs = Vec::new();
+        // the tree answers for the positions it follows: those of the whole world mesh
+        let tree = tree.filter(|t| t.num_triangles() == geometry.world_triangles.len());
         for &(s, chosen) in &self.placements {
             let n = geometry.sets[s].positions.len();
             let off = geometry.instances[chosen].world_offset as usize;
             let world = &geometry.world_positions[off..off + n];
             let old = self.sets.iter().find(|p| p.set == s);
-            let mut slot: Vec<Option<usize>> = Vec::new();
-            let mut indices = field::near(world, &self.covered, self.radius);
-            if let Some(old) = old {
-                slot = vec![None; n];
-                for (k, &v) in old.indices.iter().enumerate() {
-                    slot[v as usize] = Some(k);
+            let mut indices = match tree {
+                Some(tree) => {
+                    let range = off as u32..(off + n) as u32;
+                    let (p, t) = (&geometry.world_positions, &geometry.world_triangles);
+                    let mut found = tree.vertices_near(p, t, range, &self.covered, self.radius);
+                    for v in &mut found {
+                        *v -= off as u32;
+                    }
+                    found
                 }
+                None => field::near(world, &self.covered, self.radius),
+            };
+            if let Some(old) = old {
                 indices.extend(&old.indices);
                 indices.sort_unstable();
                 indices.dedup();
@@ -400,7 +438,16 @@ impl Stroke {
             if indices.is_empty() {
                 continue;
             }
-            let old_of = |v: u32| old.zip(slot.get(v as usize).copied().flatten());
+            // the fold's ball lies inside the preview's: its vertices are among those found
+            let fold = if self.fold_radius <= self.radius {
+                field::near_among(world, &indices, &self.covered, self.fold_radius)
+            } else {
+                field::near(world, &self.covered, self.fold_radius)
+            };
+            fold_runs.extend(geometry.world_runs(s, &fold, 0));
+            drop(fold);
+            // where a vertex was in the old preview (its indices are sorted)
+            let old_of = |v: u32| old.and_then(|o| Some((o, o.indices.binary_search(&v).ok()?)));
             let pick = |v: u32, of: fn(&SetStroke) -> &[Vec3], now: Vec3| {
                 old_of(v).map_or(now, |(o, k)| of(o)[k])
             };
@@ -420,8 +467,6 @@ impl Stroke {
             let weights = self.weights[s]
                 .as_ref()
                 .map(|w| indices.iter().map(|&v| w[v as usize]).collect());
-            let near = field::near(world, &self.covered, self.fold_radius);
-            fold_runs.extend(geometry.world_runs(s, &near, 0));
             let normals = geometry.sets[s].normal_region(&indices);
             let near_brush = if self.centers.len() > 1 {
                 let placed: Vec<Placed> = self
@@ -635,7 +680,7 @@ impl Stroke {
             }
         }
         if grew {
-            self.build_sets(geometry);
+            self.build_sets(geometry, None);
             self.generation += 1;
         }
     }
