@@ -328,8 +328,8 @@ impl Stroke {
             placements.push((s, chosen));
         }
         // the instance being sculpted, whose frame the mirrors are in: found only for them
-        // (without a pick, the nearest surface is a pass over every triangle of every set,
-        // 400 ms at 10M vertices)
+        // (without a pick, the nearest surface is a pass over every triangle of every set:
+        // most of the 620 ms a begin took at 10M vertices in the bench)
         let sculpted = || {
             picked_instance
                 .filter(|&i| i < geometry.instances.len())
