@@ -9,8 +9,8 @@ use std::ops::Range;
 
 impl Geometry {
     /// The world triangles (indices into `world_triangles`, ascending, each once) with a
-    /// corner in the sorted world vertex `runs`. None of the sets taken out by a stroke's end
-    /// on its worker (a stroke in progress has them all).
+    /// corner in the sorted, disjoint world vertex `runs`. None of the sets taken out by a
+    /// stroke's end on its worker (a stroke in progress has them all).
     pub fn triangles_around(&self, runs: &[Range<u32>]) -> Vec<u32> {
         // world triangles are laid out instance by instance: each instance's first
         let mut next = 0u32;
@@ -29,25 +29,21 @@ impl Geometry {
         };
         // the slice once (a view of a file's buffer derefs with a check)
         let world_triangles = self.world_triangles.as_slice();
+        // the instances grouped by world copy (they share its vertices and split its
+        // triangles), by sorting: a scene of thousands of nodes costs no pairwise search
+        let copy_of = |i: usize| (self.instances[i].world_offset, self.instances[i].set);
+        let mut by_copy: Vec<usize> = (0..self.instances.len()).collect();
+        by_copy.sort_by_key(|&i| (copy_of(i), i));
         let mut out = Vec::new();
-        let mut copies_seen: Vec<(usize, u32)> = Vec::new();
-        for inst in &self.instances {
-            // each world copy once: its instances share its vertices and split its triangles
-            let copy = (inst.set, inst.world_offset);
-            if copies_seen.contains(&copy) {
-                continue;
-            }
-            copies_seen.push(copy);
-            let set = &self.sets[inst.set];
-            let sharing: Vec<usize> = (0..self.instances.len())
-                .filter(|&i| (self.instances[i].set, self.instances[i].world_offset) == copy)
-                .collect();
-            let offset = inst.world_offset;
+        for sharing in by_copy.chunk_by(|&a, &b| copy_of(a) == copy_of(b)) {
+            let (offset, s) = copy_of(sharing[0]);
+            let set = &self.sets[s];
             let end = offset.saturating_add(set.positions.len() as u32);
-            for run in runs {
+            let first_run = runs.partition_point(|r| r.end <= offset);
+            for run in runs[first_run..].iter().take_while(|r| r.start < end) {
                 for w in run.start.max(offset)..run.end.min(end) {
                     for &t in set.group_triangles_of(w - offset) {
-                        for &i in &sharing {
+                        for &i in sharing {
                             let placed = &self.instances[i].triangles;
                             if !placed.contains(&(t as usize)) {
                                 continue;
