@@ -1853,6 +1853,19 @@ mod tests {
         }
     }
 
+    /// Spot in a viewport whose first uploads are taken, and a vertex to press at.
+    fn spot_on_screen(wireframe: bool) -> (Session, Viewport, Drawn, Vec3) {
+        let session = Session::new(crate::document::builtin::spot().expect("built in"));
+        let mut v = Viewport::default();
+        v.options.wireframe = wireframe;
+        v.new_mesh(&session);
+        let mut drawn = Drawn::default();
+        v.push_uploads(&session);
+        drawn.take(&v);
+        let at = session.document.geometry.world_positions[1000];
+        (session, v, drawn, at)
+    }
+
     /// A grab on Spot begun in the view, as its gestures begin one.
     fn begin_grab(session: &mut Session, v: &mut Viewport, at: Vec3) {
         use crate::document::field::{Integrator, Tool};
@@ -1935,14 +1948,7 @@ mod tests {
     #[test]
     fn a_press_adds_touched_draws_and_the_layout_catches_up_after_the_stroke() {
         for wireframe in [false, true] {
-            let mut session = Session::new(crate::document::builtin::spot().expect("built in"));
-            let mut v = Viewport::default();
-            v.options.wireframe = wireframe;
-            v.new_mesh(&session);
-            let mut drawn = Drawn::default();
-            v.push_uploads(&session);
-            drawn.take(&v);
-            let at = session.document.geometry.world_positions[1000];
+            let (mut session, mut v, mut drawn, at) = spot_on_screen(wireframe);
             begin_grab(&mut session, &mut v, at);
             v.push_uploads(&session);
             drawn.take(&v);
@@ -2000,13 +2006,7 @@ mod tests {
     /// touched draws when that layout lands; an undo meanwhile makes it stale.
     #[test]
     fn a_layout_landing_mid_stroke_keeps_the_new_strokes_triangles() {
-        let mut session = Session::new(crate::document::builtin::spot().expect("built in"));
-        let mut v = Viewport::default();
-        v.new_mesh(&session);
-        let mut drawn = Drawn::default();
-        v.push_uploads(&session);
-        drawn.take(&v);
-        let at = session.document.geometry.world_positions[1000];
+        let (mut session, mut v, mut drawn, at) = spot_on_screen(false);
         begin_grab(&mut session, &mut v, at);
         v.push_uploads(&session);
         session.drag(Vec3::new(0.0, 0.05, 0.0)).unwrap();

@@ -106,21 +106,27 @@ fn look_up(list: &[(u32, u32)], v: u32) -> Option<u32> {
         .map(|i| list[i].1)
 }
 
+/// How near a partner must be: [`PAIRING_TOLERANCE`] of the finite vertices' bounding-box
+/// diagonal (at least the smallest normal `f32`).
+fn tolerance_of(positions: &[Vec3]) -> f32 {
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for p in positions.iter().filter(|p| p.is_finite()) {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let diagonal = if lo.cmple(hi).all() {
+        (hi - lo).length()
+    } else {
+        0.0
+    };
+    (diagonal * PAIRING_TOLERANCE).max(f32::MIN_POSITIVE)
+}
+
 impl Pairing {
     /// Pairs `positions` (one vertex set, in its frame) under every flip.
     pub fn build(positions: &[Vec3], flips: &[Flip]) -> Pairing {
-        let mut lo = Vec3::splat(f32::INFINITY);
-        let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        for p in positions.iter().filter(|p| p.is_finite()) {
-            lo = lo.min(*p);
-            hi = hi.max(*p);
-        }
-        let diagonal = if lo.cmple(hi).all() {
-            (hi - lo).length()
-        } else {
-            0.0
-        };
-        let tolerance = (diagonal * PAIRING_TOLERANCE).max(f32::MIN_POSITIVE);
+        let tolerance = tolerance_of(positions);
         let grid = Grid::new(positions, tolerance);
         let ranks = ranks(positions, &grid);
         // asked in cube order, so that neighbouring vertices look up neighbouring cubes
@@ -225,7 +231,8 @@ impl Pairing {
 
     /// Bytes the partners take (the one-axis flips' lists and the composed flips'
     /// exceptions).
-    pub fn bytes(&self) -> usize {
+    #[cfg(test)]
+    fn bytes(&self) -> usize {
         self.partners
             .iter()
             .map(|p| match p {
@@ -341,18 +348,7 @@ mod tests {
     /// sorted cube keys with a binary search for each of the cubes around an image, the
     /// nearest point's vertices gathered in a list, every flip searched.
     fn searched_one_by_one(positions: &[Vec3], flips: &[Flip]) -> Vec<Vec<u32>> {
-        let mut lo = Vec3::splat(f32::INFINITY);
-        let mut hi = Vec3::splat(f32::NEG_INFINITY);
-        for p in positions.iter().filter(|p| p.is_finite()) {
-            lo = lo.min(*p);
-            hi = hi.max(*p);
-        }
-        let diagonal = if lo.cmple(hi).all() {
-            (hi - lo).length()
-        } else {
-            0.0
-        };
-        let cell = (diagonal * PAIRING_TOLERANCE).max(f32::MIN_POSITIVE);
+        let cell = tolerance_of(positions);
         let key = |p: Vec3| (p / cell).floor().as_ivec3().to_array();
         let mut placed: Vec<([i32; 3], u32)> = (0..positions.len())
             .filter(|&v| positions[v].is_finite())
