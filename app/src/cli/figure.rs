@@ -222,7 +222,7 @@ pub fn build(args: &FigureArgs) -> Result<Figure> {
     Ok(Figure {
         image,
         layout: Layout::new(brushes.len(), args.size, args.colorbar),
-        rest: geometry.world_positions.clone(),
+        rest: geometry.world_positions.to_vec(),
         brushes,
         magnitudes,
         heat_scale,

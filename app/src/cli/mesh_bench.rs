@@ -3,8 +3,8 @@
 //! picking tree as the window finds them, and by a scan), its start (the window's touched
 //! draws, once a stroke, and the full layout and back faces that undo and redo still wait
 //! for), one stroke update at the `--reach` fraction, the copy of the vertex runs the window
-//! uploads after it, stroke end, the layout after it (its copy on the UI thread, its worker),
-//! export.
+//! uploads after it, stroke end, the layout after it (on its worker, reading the geometry's
+//! positions; and what a press while it runs waits for it to let go of them), export.
 
 use crate::document::Document;
 use crate::document::bvh::Bvh;
@@ -16,8 +16,7 @@ use crate::render::MeshUpload;
 use crate::render::facing::drop_back_faces;
 use crate::render::order::TriangleOrder;
 use crate::render::touched::{TouchedSince, union_runs};
-use crate::ui::layout_worker::{LayoutInput, relay};
-use crate::ui::viewport::COPY_PER_FRAME;
+use crate::ui::layout_worker::{LayoutInput, LayoutWorker, relay};
 use anyhow::{Context, Result};
 use glam::Vec3;
 use kelvinlets::{BrushShape, Falloff, Material};
@@ -268,7 +267,7 @@ pub fn run(
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut end_waits, mut end_workers) = (Vec::new(), Vec::new());
     let (mut begins, mut scan_begins, mut full_layouts) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut layout_copies, mut layout_workers) = (Vec::new(), Vec::new());
+    let (mut let_gos, mut layout_workers) = (Vec::new(), Vec::new());
     // the viewport's triangle order, seen from where the picks came from
     phases.begin();
     let mut order = None;
@@ -281,7 +280,8 @@ pub fn run(
     });
     let order = Arc::new(order.context("ordered")?);
     phases.end("viewport triangle order");
-    let rest = Arc::new(g.world_original_positions());
+    // as the viewport holds it: the vertex set's own loaded positions, not a copy
+    let rest = g.world_original();
     let eye = center + Vec3::new(1.0, 0.3, 0.0) * size * 2.0;
     let mut history = History::default();
     let mut affected = 0;
@@ -360,29 +360,35 @@ pub fn run(
         ends.push(release + worker + settle);
         end_waits.push(release + settle);
         end_workers.push(worker);
-        // once the stroke settled, the window lays the whole mesh out again on a worker, from
-        // a copy of the positions made on the UI thread, a slice per frame
-        let mut copy = Vec::with_capacity(g.world_positions.len());
-        for slice in g.world_positions.chunks(COPY_PER_FRAME) {
-            layout_copies.push(time_ms(|| copy.extend_from_slice(slice)));
-        }
-        let positions = Arc::new(copy);
-        let max_displacement = positions
+        // once the stroke settled, the window lays the whole mesh out again on a worker, which
+        // reads the geometry's positions themselves (no copy)
+        let max_displacement = g
+            .world_positions
             .iter()
             .zip(rest.iter())
             .map(|(p, q)| p.distance(*q))
             .fold(0.0, f32::max);
-        let input = LayoutInput {
+        let input = || LayoutInput {
             order: Arc::clone(&order),
-            positions,
-            rest: Arc::clone(&rest),
+            positions: Arc::clone(&g.world_positions),
+            rest: rest.clone(),
             max_displacement,
             eye,
             edges: None,
         };
         let mut relaid = None;
-        layout_workers.push(time_ms(|| relaid = Some(relay(input, false))));
+        layout_workers.push(time_ms(|| relaid = relay(input(), false, &|| true)));
+        anyhow::ensure!(relaid.is_some(), "the layout stopped unasked");
         drop(relaid);
+        // and the next press, while that layout runs: the UI thread waits for the worker to
+        // let go of the positions, so that the stroke's first update need not copy them
+        let worker = LayoutWorker::spawn(input(), 0, 0).context("a layout worker")?;
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let_gos.push(time_ms(|| worker.let_go()));
+        anyhow::ensure!(
+            Arc::strong_count(&g.world_positions) == 1,
+            "the layout worker still holds the positions after letting go"
+        );
         phases.end("stroke");
     }
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
@@ -503,8 +509,8 @@ pub fn run(
         ("stroke end (refit+history)", median(ends)),
         ("stroke end, UI thread waits", median(end_waits)),
         ("stroke end, on its worker", median(end_workers)),
-        ("layout after, UI copy a frame", median(layout_copies)),
         ("layout after, on its worker", median(layout_workers)),
+        ("press mid-layout, UI waits", median(let_gos)),
         ("undo (+refit)", median(undos.whole)),
         ("undo, UI thread waits", median(undos.waits)),
         ("undo, on its worker", median(undos.workers)),

@@ -12,6 +12,7 @@ use glam::{Mat3, Mat4, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// Compressed rows: `items[starts[i]..starts[i + 1]]` belong to row i.
 #[derive(Debug, Clone, Default)]
@@ -526,8 +527,10 @@ pub struct Geometry {
     pub sets: Vec<VertexSet>,
     /// Their placements.
     pub instances: Vec<Instance>,
-    /// World positions of every instance's vertices.
-    pub world_positions: Vec<Vec3>,
+    /// World positions of every instance's vertices. Shared, so that a reader on another
+    /// thread (the viewport's layout worker) needs no copy: a write clones them only while
+    /// such a reader still holds them (see [`Self::refresh_instance`]).
+    pub world_positions: Arc<Vec<Vec3>>,
     /// World normals, same indexing.
     pub world_normals: Vec<Vec3>,
     /// World triangles (indices into the world arrays): the set's own array when the world
@@ -569,7 +572,7 @@ impl Geometry {
         let mut geometry = Self {
             surfaces: vec![Surface::clay("")],
             triangle_surface: PerTriangle::uniform(0, world_triangles.len()),
-            world_positions: vec![Vec3::ZERO; offset as usize],
+            world_positions: Arc::new(vec![Vec3::ZERO; offset as usize]),
             world_normals: vec![Vec3::Z; offset as usize],
             sets,
             instances,
@@ -646,7 +649,8 @@ impl Geometry {
         let identity = m == Mat4::IDENTITY;
         let off = inst.world_offset as usize;
         let n = set.positions.len();
-        let world_p = &mut self.world_positions[off..off + n];
+        // a copy only if a reader still holds the positions (it should have let go first)
+        let world_p = &mut Arc::make_mut(&mut self.world_positions)[off..off + n];
         let world_n = &mut self.world_normals[off..off + n];
         let map = |v: usize, wp: &mut Vec3, wn: &mut Vec3| {
             if identity {
@@ -749,6 +753,22 @@ impl Geometry {
         runs
     }
 
+    /// [`Self::world_original_positions`] without a copy where the world is one set placed
+    /// in place (most files): that set's `original` itself, the bits the world copy was
+    /// made from (see [`Self::refresh_instance`]). At 10M vertices that saves 120 MB.
+    pub fn world_original(&self) -> SharedArray<Vec3> {
+        match self.instances.as_slice() {
+            [inst]
+                if inst.world_offset == 0
+                    && inst.world_from_local == Mat4::IDENTITY
+                    && self.sets[inst.set].original.len() == self.world_positions.len() =>
+            {
+                self.sets[inst.set].original.clone()
+            }
+            _ => self.world_original_positions().into(),
+        }
+    }
+
     /// World positions as loaded (each instance's set's `original`, placed): what the
     /// displacement heat map measures against.
     pub fn world_original_positions(&self) -> Vec<Vec3> {
@@ -757,10 +777,15 @@ impl Geometry {
             let set = &self.sets[inst.set];
             let off = inst.world_offset as usize;
             let m = inst.world_from_local;
-            out[off..off + set.original.len()]
-                .par_iter_mut()
-                .zip(&set.original)
-                .for_each(|(w, &p)| *w = m.transform_point3(p));
+            let out = &mut out[off..off + set.original.len()];
+            if m == Mat4::IDENTITY {
+                // as the world copy is made: the bits themselves
+                out.copy_from_slice(&set.original);
+            } else {
+                out.par_iter_mut()
+                    .zip(&set.original)
+                    .for_each(|(w, &p)| *w = m.transform_point3(p));
+            }
         }
         out
     }

@@ -57,9 +57,25 @@ pub fn drop_back_faces(
     eye: Vec3,
     parallel: bool,
 ) -> (Vec<[u32; 3]>, Vec<Draw>) {
+    drop_back_faces_while(positions, triangles, draws, eye, parallel, &|| true).unwrap_or_default()
+}
+
+/// [`drop_back_faces`], asking `go_on` every [`CHUNK`] triangles whether to go on (`None` once
+/// it says no; on this thread, a worker's facing stops soon after it is told to).
+pub fn drop_back_faces_while(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    draws: &[Draw],
+    eye: Vec3,
+    parallel: bool,
+    go_on: &dyn Fn() -> bool,
+) -> Option<(Vec<[u32; 3]>, Vec<Draw>)> {
     let mut out = Vec::with_capacity(triangles.len());
     let mut kept = Vec::with_capacity(draws.len());
     for draw in draws {
+        if !go_on() {
+            return None;
+        }
         let range = draw.indices.start as usize / 3..draw.indices.end as usize / 3;
         let Some(source) = triangles.get(range) else {
             continue;
@@ -78,12 +94,17 @@ pub fn drop_back_faces(
                 let parts: Vec<Vec<[u32; 3]>> = source.par_chunks(CHUNK).map(front).collect();
                 parts.iter().for_each(|part| out.extend_from_slice(part));
             } else {
-                out.extend(
-                    source
-                        .iter()
-                        .copied()
-                        .filter(|&t| !is_back_facing(positions, t, eye)),
-                );
+                for chunk in source.chunks(CHUNK) {
+                    if !go_on() {
+                        return None;
+                    }
+                    out.extend(
+                        chunk
+                            .iter()
+                            .copied()
+                            .filter(|&t| !is_back_facing(positions, t, eye)),
+                    );
+                }
             }
         } else {
             out.extend_from_slice(source);
@@ -96,7 +117,7 @@ pub fn drop_back_faces(
             });
         }
     }
-    (out, kept)
+    Some((out, kept))
 }
 
 /// The `edges` with both ends on a triangle of `kept` (what [`drop_back_faces`] left), for the

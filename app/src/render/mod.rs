@@ -18,6 +18,7 @@ pub mod panel_cache;
 pub mod touched;
 
 use crate::document::Geometry;
+use crate::document::shared::SharedArray;
 use crate::document::texture::{Appearance, WorldUvs, world_uvs};
 use egui_wgpu::wgpu;
 use glam::{Mat4, Vec3};
@@ -166,7 +167,7 @@ pub struct MeshData {
     /// World normals.
     pub normals: Vec<Vec3>,
     /// World positions as loaded (the heat map's reference).
-    pub rest: Vec<Vec3>,
+    pub rest: SharedArray<Vec3>,
     /// Triangles in draw order.
     pub triangles: Vec<[u32; 3]>,
     /// The draws covering `triangles`.
@@ -187,9 +188,9 @@ impl MeshData {
     pub fn new(g: &Geometry, order: &TriangleOrder) -> Self {
         let (triangles, draws) = order.layout(&vec![false; g.world_positions.len()]);
         Self {
-            positions: g.world_positions.clone(),
+            positions: g.world_positions.to_vec(),
             normals: g.world_normals.clone(),
-            rest: g.world_original_positions(),
+            rest: g.world_original(),
             edges: mesh::unique_edges(&g.world_triangles),
             triangles,
             draws,

@@ -30,6 +30,9 @@ pub struct Draw {
     pub culled: bool,
 }
 
+/// Triangles [`TriangleOrder::layout_while`] lays out between two looks at whether to go on.
+const LAYOUT_SLICE: usize = 1 << 16;
+
 /// The triangles grouped by surface, what may be culled, and how to lay them out for a given
 /// set of touched vertices.
 #[derive(Debug, Clone, Default)]
@@ -151,14 +154,37 @@ impl TriangleOrder {
     /// surface, its untouched closed triangles (culled), then the rest (two-sided). A vertex
     /// missing from `touched` counts as touched.
     pub fn layout(&self, touched: &[bool]) -> (Vec<[u32; 3]>, Vec<Draw>) {
+        self.layout_while(touched, &|| true).unwrap_or_default()
+    }
+
+    /// [`Self::layout`], asking `go_on` every [`LAYOUT_SLICE`] triangles whether to go on
+    /// (`None` once it says no): a worker's layout stops soon after it is told to.
+    pub fn layout_while(
+        &self,
+        touched: &[bool],
+        go_on: &dyn Fn() -> bool,
+    ) -> Option<(Vec<[u32; 3]>, Vec<Draw>)> {
         let is_touched = |t: &[u32; 3]| {
             t.iter()
                 .any(|&v| touched.get(v as usize).copied().unwrap_or(true))
         };
+        let cullable = |t: usize| self.closed[t] && !is_touched(&self.triangles[t]);
         let mut out = Vec::with_capacity(self.triangles.len());
         let mut draws = Vec::new();
         for (surface, range) in &self.surfaces {
-            let mut push_draw = |out: &Vec<[u32; 3]>, start: usize, culled: bool| {
+            for culled in [true, false] {
+                let start = out.len();
+                for from in range.clone().step_by(LAYOUT_SLICE) {
+                    if !go_on() {
+                        return None;
+                    }
+                    let to = (from + LAYOUT_SLICE).min(range.end);
+                    out.extend(
+                        (from..to)
+                            .filter(|&t| cullable(t) == culled)
+                            .map(|t| self.triangles[t]),
+                    );
+                }
                 if out.len() > start {
                     draws.push(Draw {
                         surface: *surface,
@@ -166,26 +192,9 @@ impl TriangleOrder {
                         culled,
                     });
                 }
-            };
-            let cullable = |t: usize| self.closed[t] && !is_touched(&self.triangles[t]);
-            let start = out.len();
-            out.extend(
-                range
-                    .clone()
-                    .filter(|&t| cullable(t))
-                    .map(|t| self.triangles[t]),
-            );
-            push_draw(&out, start, true);
-            let start = out.len();
-            out.extend(
-                range
-                    .clone()
-                    .filter(|&t| !cullable(t))
-                    .map(|t| self.triangles[t]),
-            );
-            push_draw(&out, start, false);
+            }
         }
-        (out, draws)
+        Some((out, draws))
     }
 }
 

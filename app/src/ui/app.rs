@@ -482,6 +482,8 @@ impl SculptApp {
     /// nothing else is pending and the step is a subdivision's: the viewport hears of it this
     /// frame, too.
     fn history_step(&mut self, step: fn(&mut Session) -> bool) {
+        // the step writes the positions a layout worker may still read
+        self.viewport.let_go_of_positions();
         if let Some(s) = &mut self.session {
             step(s);
         }

@@ -3,25 +3,43 @@
 //! of milliseconds that the window must not wait for. Until the result lands, the strokes'
 //! touched draws ([`crate::render::TouchedDraws`]) keep the picture right; the viewport drops
 //! a result that something since has made stale (see `Viewport::push_uploads`).
+//!
+//! The worker reads the geometry's own world positions (shared, not copied: 120 MB at 10M
+//! vertices); whatever is about to move a vertex first tells it to let go
+//! ([`LayoutWorker::let_go`]), which it does within a slice of its work, and its result is
+//! then dropped (the next settled moment lays out again).
 
 use super::viewport::{FacingRequest, FrontFaces};
+use crate::document::shared::SharedArray;
+use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 /// Triangles and their draws, as [`TriangleOrder::layout`] lays them out.
 pub type Layout = (Vec<[u32; 3]>, Vec<Draw>);
 
-/// What the worker lays out from: copies, so that the window may go on sculpting meanwhile.
+/// Vertices (or triangles) the worker handles between two looks at whether to let go: well
+/// under a millisecond of its work.
+const SLICE: usize = 1 << 16;
+
+/// The longest [`LayoutWorker::let_go`] waits for the worker to finish its slice; past it,
+/// the first write copies the positions instead (correct, only slower).
+const LET_GO_WAIT: Duration = Duration::from_millis(100);
+
+/// What the worker lays out from: the geometry's arrays, shared, so that the window may draw
+/// meanwhile.
 pub struct LayoutInput {
     /// The mesh's triangle order.
     pub order: Arc<TriangleOrder>,
-    /// The world positions when the worker started.
+    /// The world positions (the geometry's own: nothing writes them until the worker let go).
     pub positions: Arc<Vec<Vec3>>,
     /// The world positions as loaded.
-    pub rest: Arc<Vec<Vec3>>,
+    pub rest: SharedArray<Vec3>,
     /// The largest distance a vertex has moved from `rest` (see [`moved_from_rest`]).
     pub max_displacement: f32,
     /// The eye the back faces are dropped for.
@@ -55,26 +73,63 @@ pub fn moved_from_rest(
         .collect()
 }
 
+/// [`moved_from_rest`] on this thread, a [`SLICE`] at a time while `go_on` says so.
+fn moved_from_rest_while(
+    positions: &[Vec3],
+    rest: &[Vec3],
+    max_displacement: f32,
+    fold_tolerance: f32,
+    go_on: &dyn Fn() -> bool,
+) -> Option<Vec<bool>> {
+    let moved = (fold_tolerance * max_displacement).powi(2);
+    let mut out = Vec::with_capacity(positions.len());
+    for (k, slice) in positions.chunks(SLICE).enumerate() {
+        if !go_on() {
+            return None;
+        }
+        let first = k * SLICE;
+        out.extend(slice.iter().enumerate().map(|(i, p)| {
+            rest.get(first + i)
+                .is_none_or(|r| r.distance_squared(*p) > moved)
+        }));
+    }
+    Some(out)
+}
+
 /// Lays out and drops back faces on this thread (the worker's work; `parallel` as for
-/// [`FacingRequest::run`]).
-pub fn relay(input: LayoutInput, parallel: bool) -> Relaid {
+/// [`FacingRequest::run`]); `None` once `go_on` says to stop, checked every [`SLICE`].
+pub fn relay(input: LayoutInput, parallel: bool, go_on: &dyn Fn() -> bool) -> Option<Relaid> {
     let tolerance = crate::document::stroke::FOLD_TOLERANCE as f32;
-    let touched = moved_from_rest(
+    let touched = moved_from_rest_while(
         &input.positions,
         &input.rest,
         input.max_displacement,
         tolerance,
-    );
-    let layout = Arc::new(input.order.layout(&touched));
+        go_on,
+    )?;
+    let layout = Arc::new(input.order.layout_while(&touched, go_on)?);
     drop(touched);
+    let (triangles, draws) = facing::drop_back_faces_while(
+        &input.positions,
+        &layout.0,
+        &layout.1,
+        input.eye,
+        parallel,
+        go_on,
+    )?;
+    let n = input.positions.len();
+    // the rest needs no positions: let go of them now
+    drop(input.positions);
     let front = FacingRequest::new(Arc::clone(&layout), input.eye, input.edges)
-        .run(&input.positions, parallel);
-    Relaid { layout, front }
+        .with_front(n, triangles, draws, parallel);
+    Some(Relaid { layout, front })
 }
 
 /// A layout running on its worker.
 pub struct LayoutWorker {
-    worker: JoinHandle<Relaid>,
+    worker: Option<JoinHandle<Option<Relaid>>>,
+    /// Set to make the worker stop and let go of the positions.
+    stop: Arc<AtomicBool>,
     /// The strokes it takes in: every one the viewport had counted when it started.
     pub strokes: u64,
     /// The viewport's layout epoch when it started: a result from an older one is stale.
@@ -85,13 +140,16 @@ impl LayoutWorker {
     /// Starts laying out `input` on a worker; `None` where no thread could be started (the
     /// touched draws then stay until a layout on the UI thread).
     pub fn spawn(input: LayoutInput, strokes: u64, epoch: u64) -> Option<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let stop_here = Arc::clone(&stop);
         let worker = std::thread::Builder::new()
             .name("kelvin-layout".into())
             // one thread: the rasteriser and the next stroke's updates want the other cores
-            .spawn(move || relay(input, false))
+            .spawn(move || relay(input, false, &|| !stop_here.load(Ordering::Relaxed)))
             .ok()?;
         Some(Self {
-            worker,
+            worker: Some(worker),
+            stop,
             strokes,
             epoch,
         })
@@ -99,11 +157,121 @@ impl LayoutWorker {
 
     /// Whether the result is ready (taking it would not block).
     pub fn is_finished(&self) -> bool {
-        self.worker.is_finished()
+        self.worker.as_ref().is_none_or(JoinHandle::is_finished)
     }
 
-    /// Waits for the result; `None` if the worker panicked (the viewport lays out anew).
-    pub fn wait(self) -> Option<Relaid> {
-        self.worker.join().ok()
+    /// Waits for the result; `None` if the worker panicked or was told to let go.
+    pub fn wait(mut self) -> Option<Relaid> {
+        self.worker.take()?.join().ok().flatten()
+    }
+
+    /// Stops the worker and waits (a slice of its work, at most [`LET_GO_WAIT`]) until it no
+    /// longer holds the positions, so that the write about to come need not copy them.
+    pub fn let_go(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let asked = Instant::now();
+        while !self.is_finished() && asked.elapsed() < LET_GO_WAIT {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+}
+
+impl Drop for LayoutWorker {
+    /// A worker dropped unfinished (its result stale) stops rather than hold the positions.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::facing::drop_back_faces;
+    use std::sync::atomic::AtomicUsize;
+
+    /// Spot, its order, and half its vertices moved a little off where they were loaded
+    /// (so that some triangles are touched and some culled).
+    fn spot_input() -> LayoutInput {
+        let doc = crate::document::builtin::spot().expect("built in");
+        let g = &doc.geometry;
+        let order = Arc::new(TriangleOrder::new(
+            &g.world_positions,
+            &g.world_triangles,
+            &g.triangle_surface,
+        ));
+        let rest = g.world_original();
+        let positions: Vec<Vec3> = rest
+            .iter()
+            .enumerate()
+            .map(|(v, &p)| if v % 2 == 0 { p + Vec3::X * 0.01 } else { p })
+            .collect();
+        LayoutInput {
+            order,
+            positions: Arc::new(positions),
+            rest,
+            max_displacement: 0.01,
+            eye: Vec3::new(0.0, 0.5, 3.0),
+            edges: None,
+        }
+    }
+
+    #[test]
+    fn the_worker_lays_out_as_the_ui_thread_does() {
+        let input = spot_input();
+        let (order, positions, eye) = (
+            Arc::clone(&input.order),
+            Arc::clone(&input.positions),
+            input.eye,
+        );
+        let touched = moved_from_rest(
+            &positions,
+            &input.rest,
+            input.max_displacement,
+            crate::document::stroke::FOLD_TOLERANCE as f32,
+        );
+        assert!(touched.iter().any(|&t| t) && touched.iter().any(|&t| !t));
+        let relaid = relay(input, false, &|| true).expect("not stopped");
+        let layout = order.layout(&touched);
+        assert!(*relaid.layout == layout);
+        assert!(layout.1.iter().any(|d| d.culled) && layout.1.iter().any(|d| !d.culled));
+        let (front, draws) = drop_back_faces(&positions, &layout.0, &layout.1, eye, true);
+        assert!(front.len() < layout.0.len(), "some back faces dropped");
+        assert!(relaid.front.triangles == front && relaid.front.draws == draws);
+        assert_eq!(Arc::strong_count(&positions), 1, "the worker let go");
+    }
+
+    #[test]
+    fn told_to_stop_at_any_look_the_worker_stops_and_lets_go() {
+        let looks = AtomicUsize::new(0);
+        relay(spot_input(), false, &|| {
+            looks.fetch_add(1, Ordering::Relaxed);
+            true
+        })
+        .expect("not stopped");
+        let looks = looks.into_inner();
+        assert!(
+            looks > 3,
+            "it looks between its phases and slices ({looks})"
+        );
+        for stop_at in 0..looks {
+            let input = spot_input();
+            let positions = Arc::clone(&input.positions);
+            let seen = AtomicUsize::new(0);
+            let relaid = relay(input, false, &|| {
+                seen.fetch_add(1, Ordering::Relaxed) < stop_at
+            });
+            assert!(relaid.is_none(), "stopped at look {stop_at}");
+            assert_eq!(seen.into_inner(), stop_at + 1, "no look after the no");
+            assert_eq!(Arc::strong_count(&positions), 1);
+        }
+    }
+
+    #[test]
+    fn a_worker_let_go_holds_no_positions() {
+        let input = spot_input();
+        let positions = Arc::clone(&input.positions);
+        let worker = LayoutWorker::spawn(input, 1, 0).expect("a thread");
+        worker.let_go();
+        assert_eq!(Arc::strong_count(&positions), 1);
     }
 }

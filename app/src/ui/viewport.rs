@@ -7,6 +7,7 @@ use super::layout_worker::{Layout, LayoutInput, LayoutWorker, Relaid, moved_from
 use crate::document::Geometry;
 use crate::document::field::{BrushKind, Load};
 use crate::document::session::{Pick, Session, StrokeEnd};
+use crate::document::shared::SharedArray;
 use crate::document::stroke::FOLD_TOLERANCE;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
@@ -196,8 +197,6 @@ pub struct Viewport {
     layout_epoch: u64,
     /// The layout that takes the settled strokes in, on its worker.
     layout_worker: Option<LayoutWorker>,
-    /// The positions copied so far for the next layout worker.
-    positions_copy: Option<PositionsCopy>,
     /// The vertices of the uploaded triangles, while the wireframe is shown: the touched
     /// draws' edges are those its edge list lacks (see [`facing::edges_beside`]).
     on_kept: Option<Vec<bool>>,
@@ -215,8 +214,9 @@ pub struct Viewport {
     edges: Arc<Vec<[u32; 2]>>,
     /// Back faces dropped on the drag thread, for the vertices its drag left.
     precomputed: Option<FrontFaces>,
-    /// World positions as loaded: the heat map's reference, and what "touched" compares to.
-    rest: Arc<Vec<Vec3>>,
+    /// World positions as loaded: the heat map's reference, and what "touched" compares to
+    /// (usually the vertex set's own array, see [`Geometry::world_original`]).
+    rest: SharedArray<Vec3>,
     max_displacement: f32,
     rect: Rect,
     /// Milliseconds of the last drag update (deform + normals) and of building its upload;
@@ -336,14 +336,13 @@ impl Default for Viewport {
             strokes: 0,
             layout_epoch: 0,
             layout_worker: None,
-            positions_copy: None,
             on_kept: None,
             touched_uploaded: false,
             facing_for: None,
             layout_for_stroke: None,
             edges: Arc::default(),
             precomputed: None,
-            rest: Arc::default(),
+            rest: SharedArray::default(),
             max_displacement: 0.0,
             rect: Rect::NOTHING,
             deform_ms: 0.0,
@@ -367,20 +366,6 @@ impl Default for Viewport {
     }
 }
 
-/// World vertices [`Viewport::start_layout`] copies per frame: about 3 MB, a millisecond or
-/// two, where one copy of 10M vertices held the UI thread for tens of milliseconds.
-pub const COPY_PER_FRAME: usize = 1 << 18;
-
-/// The world positions copied, a slice per frame, for a layout on its worker. A stroke begun
-/// meanwhile moves only vertices whose triangles its touched draws hold and a layout that
-/// lands leaves to them, and its end's far field only by ulps; an undo or a new mesh makes
-/// the copy stale (see [`Viewport::forget_touched`]).
-struct PositionsCopy {
-    positions: Vec<Vec3>,
-    /// The strokes counted when the copy began: the layout takes those in.
-    strokes: u64,
-}
-
 /// The eye that back faces are dropped for, and whether the wireframe's edges go with them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct FacingKey {
@@ -399,8 +384,8 @@ pub struct FacingRequest {
 /// A layout with the back faces seen from an eye dropped, and the edges left with them.
 pub struct FrontFaces {
     request: FacingRequest,
-    triangles: Vec<[u32; 3]>,
-    draws: Vec<Draw>,
+    pub(super) triangles: Vec<[u32; 3]>,
+    pub(super) draws: Vec<Draw>,
     edges: Option<Vec<[u32; 2]>>,
     /// With the edges: the vertices of `triangles` ([`facing::vertices_on`]).
     on_kept: Option<Vec<bool>>,
@@ -429,10 +414,22 @@ impl FacingRequest {
             self.eye,
             parallel,
         );
+        self.with_front(positions.len(), triangles, draws, parallel)
+    }
+
+    /// The front faces `triangles` (their `draws`, what [`facing::drop_back_faces`] left of
+    /// this request's layout) and the edges they keep, of a mesh of `num_vertices`.
+    pub fn with_front(
+        self,
+        num_vertices: usize,
+        triangles: Vec<[u32; 3]>,
+        draws: Vec<Draw>,
+        parallel: bool,
+    ) -> FrontFaces {
         let on_kept = self
             .edges
             .as_ref()
-            .map(|_| facing::vertices_on(positions.len(), &triangles));
+            .map(|_| facing::vertices_on(num_vertices, &triangles));
         let edges = self
             .edges
             .as_ref()
@@ -601,6 +598,8 @@ impl Viewport {
 
     /// A stroke began: count it, and draw the triangles around it two-sided.
     fn begin_touching(&mut self) {
+        // its first update writes the positions a layout worker may still read
+        self.let_go_of_positions();
         self.strokes += 1;
         self.touch_stroke = true;
     }
@@ -1500,7 +1499,7 @@ impl Viewport {
                 self.layout = Arc::new((data.triangles.clone(), data.draws.clone()));
                 self.layout_for_stroke = None;
                 self.edges = Arc::new(data.edges.clone());
-                self.rest = Arc::new(data.rest.clone());
+                self.rest = data.rest.clone();
                 self.max_displacement = max_distance(&g.world_positions, &self.rest);
                 Some(MeshUpload::Full(data))
             }
@@ -1596,12 +1595,20 @@ impl Viewport {
     }
 
     /// No stroke is touched any more (a new mesh, or a layout here that took them all in),
-    /// and a layout on the worker, or its copy of the positions, is stale.
+    /// and a layout on the worker is stale (dropped, it stops).
     fn forget_touched(&mut self) {
         self.touched_since.clear();
         self.layout_epoch += 1;
         self.layout_worker = None;
-        self.positions_copy = None;
+    }
+
+    /// Something is about to move vertices (a stroke's press, an undo or redo): a layout on
+    /// its worker stops and lets go of the world positions first, so that the write need not
+    /// copy them. Its touched strokes stay touched; the next settled moment lays out again.
+    pub fn let_go_of_positions(&mut self) {
+        if let Some(worker) = self.layout_worker.take() {
+            worker.let_go();
+        }
     }
 
     /// The layout from the worker and the strokes it took in, once it is done, unless it is
@@ -1621,62 +1628,40 @@ impl Viewport {
         (epoch == self.layout_epoch && fits).then_some((relaid, strokes))
     }
 
-    /// Prepares and starts the full layout that takes the touched strokes in on its worker,
-    /// once they settled (no stroke in progress, no end or undo pending) and none is running:
-    /// copies the next [`COPY_PER_FRAME`] positions for it (see [`PositionsCopy`]), and once
-    /// all are copied, hands them to the worker, so that the next stroke need not wait.
+    /// Starts the full layout that takes the touched strokes in on its worker, once they
+    /// settled (no stroke in progress, no end or undo pending) and none is running. The
+    /// worker reads the geometry's world positions as they are (shared, not copied), so that
+    /// the next stroke need not wait; the press lets it go ([`Self::let_go_of_positions`]).
     fn start_layout(&mut self, session: &Session) {
         let g = &session.document.geometry;
-        let n = g.world_positions.len();
+        let idle = session.stroke().is_none() && !session.is_busy();
         if self.layout_worker.is_some()
             || self.relayout
             || self.pending != Pending::Nothing
             || self.order.len() != g.world_triangles.len()
+            || self.touched_since.is_empty()
+            || !idle
         {
             return;
         }
-        let copy = match &mut self.positions_copy {
-            Some(copy) if copy.positions.len() <= n => copy,
-            _ => {
-                let idle = session.stroke().is_none() && !session.is_busy();
-                if self.touched_since.is_empty() || !idle {
-                    return;
-                }
-                self.positions_copy.insert(PositionsCopy {
-                    positions: Vec::with_capacity(n),
-                    strokes: self.strokes,
-                })
-            }
-        };
-        let from = copy.positions.len();
-        let to = (from + COPY_PER_FRAME).min(n);
-        copy.positions
-            .extend_from_slice(&g.world_positions[from..to]);
-        if to < n {
-            return;
-        }
-        let Some(copy) = self.positions_copy.take() else {
-            return;
-        };
         let input = LayoutInput {
             order: Arc::clone(&self.order),
-            positions: Arc::new(copy.positions),
-            rest: Arc::clone(&self.rest),
+            positions: Arc::clone(&g.world_positions),
+            rest: self.rest.clone(),
             max_displacement: self.max_displacement,
             eye: self.camera.eye(),
             edges: self.options.wireframe.then(|| Arc::clone(&self.edges)),
         };
-        self.layout_worker = LayoutWorker::spawn(input, copy.strokes, self.layout_epoch);
+        self.layout_worker = LayoutWorker::spawn(input, self.strokes, self.layout_epoch);
         if self.layout_worker.is_none() {
             // no thread: the next frame lays out here
             self.relayout = true;
         }
     }
 
-    /// Whether a layout is being prepared or runs on its worker (the window repaints until
-    /// it lands).
+    /// Whether a layout runs on its worker (the window repaints until it lands).
     pub fn is_laying_out(&self) -> bool {
-        self.layout_worker.is_some() || self.positions_copy.is_some()
+        self.layout_worker.is_some()
     }
 
     /// Per world vertex: whether its triangles are drawn two-sided. That is, it may sit in a
@@ -2002,57 +1987,99 @@ mod tests {
         }
     }
 
-    /// A stroke begun while the layout of the last one is still on its worker keeps its own
-    /// touched draws when that layout lands; an undo meanwhile makes it stale.
+    /// A stroke pressed while the layout of the last one is still on its worker stops that
+    /// worker, which lets go of the geometry's positions, so that the stroke's updates write
+    /// them in place (no copy); both strokes stay in the touched draws until the layout that
+    /// lands once the second settled takes them in. An undo meanwhile makes a layout stale.
     #[test]
-    fn a_layout_landing_mid_stroke_keeps_the_new_strokes_triangles() {
+    fn a_press_mid_layout_lets_the_worker_go_and_both_strokes_stay_touched() {
         let (mut session, mut v, mut drawn, at) = spot_on_screen(false);
         begin_grab(&mut session, &mut v, at);
         v.push_uploads(&session);
+        drawn.take(&v);
+        let first_touched = drawn.touched.triangles.clone();
+        assert!(!first_touched.is_empty());
         session.drag(Vec3::new(0.0, 0.05, 0.0)).unwrap();
         v.drag_applied(&session, true, 1e-3, None);
         let end = session.end_stroke().expect("a stroke");
         v.stroke_ended(&end);
         v.push_uploads(&session);
-        assert!(v.is_laying_out());
-        // the next stroke, elsewhere, pressed before the layout lands (held back here, so
-        // that a quick worker cannot land it first)
-        while v.layout_worker.is_none() && v.positions_copy.is_some() {
-            v.start_layout(&session);
-        }
-        let held = v.layout_worker.take();
-        assert!(held.is_some(), "the layout started");
+        assert!(v.is_laying_out(), "the layout went to its worker");
+        let positions = Arc::as_ptr(&session.document.geometry.world_positions);
+        // the next stroke, elsewhere, pressed before the layout lands
         let elsewhere = session.document.geometry.world_positions[20_000];
         begin_grab(&mut session, &mut v, elsewhere);
+        assert!(!v.is_laying_out(), "the press stopped the layout");
+        assert_eq!(
+            Arc::strong_count(&session.document.geometry.world_positions),
+            1,
+            "the worker let go of the positions"
+        );
         v.push_uploads(&session);
         drawn.take(&v);
-        assert_eq!(
-            drawn.index_uploads, 0,
-            "the second press uploads no index data"
-        );
+        assert_eq!(drawn.index_uploads, 0, "the press uploads no index data");
         check_drawn(&session, &v, &drawn, "second press");
-        v.layout_worker = held;
-        while let Some(worker) = &v.layout_worker {
-            if worker.is_finished() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
         session.drag(Vec3::new(0.05, 0.0, 0.0)).unwrap();
         v.drag_applied(&session, true, 1e-3, None);
         v.push_uploads(&session);
         drawn.take(&v);
-        assert!(!v.is_laying_out());
-        assert_eq!(drawn.index_uploads, 1, "the first stroke's layout landed");
-        check_drawn(&session, &v, &drawn, "after the landing");
-        session.end_stroke();
-        // a layout started, then an undo: what it lays out is stale
+        assert_eq!(
+            Arc::as_ptr(&session.document.geometry.world_positions),
+            positions,
+            "the stroke moved the positions in place"
+        );
+        assert!(
+            !v.is_laying_out(),
+            "no layout while a stroke is in progress"
+        );
+        check_drawn(&session, &v, &drawn, "second stroke");
+        // the first stroke's triangles are still drawn two-sided beside the index data
+        let two_sided: std::collections::HashSet<[u32; 3]> =
+            drawn.touched.triangles.iter().copied().collect();
+        assert!(
+            first_touched.iter().all(|t| two_sided.contains(t)),
+            "the first stroke's triangles stay touched"
+        );
+        let end = session.end_stroke().expect("a stroke");
+        v.stroke_ended(&end);
+        let waited = Instant::now();
+        v.push_uploads(&session);
+        while v.is_laying_out() {
+            assert!(waited.elapsed().as_secs() < 60, "the layout never landed");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            v.push_uploads(&session);
+        }
+        drawn.take(&v);
+        assert_eq!(drawn.index_uploads, 1, "the layout of both strokes landed");
+        assert!(drawn.touched.triangles.is_empty(), "the touched draws went");
+        let g = &session.document.geometry;
+        let touched = moved_from_rest(
+            &g.world_positions,
+            &v.rest,
+            v.max_displacement,
+            FOLD_TOLERANCE as f32,
+        );
+        assert!(*v.layout == v.order.layout(&touched), "a fresh layout");
+        // a layout started, then an undo (the window lets the worker go first): what it lays
+        // out is stale, and the undo writes the positions in place
+        begin_grab(&mut session, &mut v, at);
+        v.push_uploads(&session);
+        session.drag(Vec3::new(0.0, 0.0, 0.05)).unwrap();
+        v.drag_applied(&session, true, 1e-3, None);
+        let end = session.end_stroke().expect("a stroke");
+        v.stroke_ended(&end);
         v.push_uploads(&session);
         assert!(v.is_laying_out());
+        v.let_go_of_positions();
         session.undo();
         v.vertices_changed();
         v.push_uploads(&session);
         drawn.take(&v);
+        assert_eq!(
+            Arc::as_ptr(&session.document.geometry.world_positions),
+            positions,
+            "the undo moved the positions in place"
+        );
         assert!(!v.is_laying_out() && drawn.touched.triangles.is_empty());
         let g = &session.document.geometry;
         assert!(*v.layout == v.order.layout(&v.touched(&session)));

@@ -86,7 +86,7 @@ fn a_drag_in_one_pane_is_repeated_in_every_pane_with_its_own_brush() {
         .document
         .geometry
         .world_positions
-        .clone();
+        .to_vec();
 
     // a drag in pane B
     let at = over_the_mesh_in(harness.state(), 1);
@@ -105,7 +105,7 @@ fn a_drag_in_one_pane_is_repeated_in_every_pane_with_its_own_brush() {
         .panes
         .panes()
         .iter()
-        .map(|p| p.session.document.geometry.world_positions.clone())
+        .map(|p| p.session.document.geometry.world_positions.to_vec())
         .collect();
     // the same world-space drag: every brush takes the grabbed point along by the drag
     // (u(c) = d), so the vertex that moved most moved about as far in every pane
@@ -214,7 +214,7 @@ fn the_camera_is_shared_and_the_heat_map_has_one_scale() {
             let g = &p.session.document.geometry;
             g.world_original_positions()
                 .iter()
-                .zip(&g.world_positions)
+                .zip(g.world_positions.iter())
                 .map(|(a, b)| a.distance(*b))
                 .fold(0.0, f32::max)
         })

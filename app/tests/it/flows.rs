@@ -60,7 +60,7 @@ fn a_flow_follows_the_path_and_its_preview_is_what_the_end_keeps() {
     let radius = t.influence_radius(CULL_TOLERANCE).unwrap() as f32;
     let mut stroke = Stroke::start(g, t, vec![center], Some(0), Vec::new()).unwrap();
     let at_start = stroke.num_affected();
-    let before = g.world_positions.clone();
+    let before = g.world_positions.to_vec();
     let path = curved_path(eps as f32, 4.0, 12);
     for &d in &path {
         stroke.update(g, d).unwrap();
@@ -81,7 +81,7 @@ fn a_flow_follows_the_path_and_its_preview_is_what_the_end_keeps() {
         beyond > 0,
         "the preview moved nothing beyond its starting radius"
     );
-    let preview = g.world_positions.clone();
+    let preview = g.world_positions.to_vec();
     let (step, _) = stroke.finish(g);
     assert!(!step.deltas.is_empty());
     let d = g.world_positions[v] - center;
@@ -100,7 +100,7 @@ fn a_flow_follows_the_path_and_its_preview_is_what_the_end_keeps() {
 #[test]
 fn the_superposed_flow_is_rk4_of_the_summed_field() {
     let doc = spot();
-    let rest = doc.geometry.world_positions.clone();
+    let rest = doc.geometry.world_positions.to_vec();
     let eps = 0.1f32;
     let c = rest[200];
     let t = tool(eps as f64, Integrator::Rk4);
@@ -167,7 +167,7 @@ fn the_superposed_flow_is_rk4_of_the_summed_field() {
     let (coarse, fine) = (run(8), run(16));
     let worst = coarse
         .iter()
-        .zip(&fine)
+        .zip(fine.iter())
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f32::max);
     assert!(worst <= 1e-4 * d.length(), "RK4 changed by {worst}");
@@ -178,7 +178,7 @@ fn the_superposed_flow_is_rk4_of_the_summed_field() {
 #[test]
 fn brushes_together_superpose_their_fields() {
     let doc = spot();
-    let rest = doc.geometry.world_positions.clone();
+    let rest = doc.geometry.world_positions.to_vec();
     let t = tool(0.1, Integrator::Linear);
     let brushes = [
         Placed {
@@ -224,7 +224,7 @@ fn brushes_together_superpose_their_fields() {
 #[test]
 fn pins_move_together_and_are_carried() {
     let doc = spot();
-    let rest = doc.geometry.world_positions.clone();
+    let rest = doc.geometry.world_positions.to_vec();
     let mut session = Session::new(doc);
     let pins = [rest[500], rest[1500], rest[2500]];
     let t = tool(0.1, Integrator::Linear);
@@ -266,7 +266,7 @@ fn pins_move_together_and_are_carried() {
 #[test]
 fn the_preview_cuts_each_brush_at_its_own_radius() {
     let doc = spot();
-    let rest = doc.geometry.world_positions.clone();
+    let rest = doc.geometry.world_positions.to_vec();
     let eps = 0.03;
     let t = tool_of(eps, 2.0, Integrator::Linear);
     let radius = t.influence_radius(CULL_TOLERANCE).unwrap() as f32;
@@ -290,7 +290,7 @@ fn the_preview_cuts_each_brush_at_its_own_radius() {
     field::displace_linear_near(&t, &brushes, &rest, &mut cut, radius).unwrap();
     let worst = full
         .iter()
-        .zip(&cut)
+        .zip(cut.iter())
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f32::max);
     assert!(worst <= 2e-4 * d.length(), "{worst} vs {}", d.length());
@@ -310,7 +310,7 @@ fn the_preview_cuts_each_brush_at_its_own_radius() {
     field::flow_near(&t, &segments, &mut cut, radius).unwrap();
     let worst = full
         .iter()
-        .zip(&cut)
+        .zip(cut.iter())
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f32::max);
     assert!(worst <= 2e-4 * d.length(), "flow: {worst}");

@@ -62,7 +62,7 @@ fn the_grabbed_vertex_follows_the_drag_and_far_vertices_stay() {
     let center = g.world_positions[100];
     let mut stroke = Stroke::begin(g, shape(0.05, 0.5, 1.5), center, Some(0)).unwrap();
     assert!(stroke.num_affected() > 0 && stroke.num_affected() < g.world_positions.len());
-    let before = g.world_positions.clone();
+    let before = g.world_positions.to_vec();
     for d in [Vec3::new(0.0, 0.02, 0.0), Vec3::new(0.01, 0.05, -0.02)] {
         stroke.update(g, d).unwrap();
         let moved = g.world_positions[100] - center;
@@ -278,13 +278,13 @@ fn fold_runs_hold_every_vertex_that_moves_much() {
     // a cusped bi-Laplacian: a local brush, whose outer ring holds a small part of the mesh
     let mut stroke = Stroke::begin(g, shape(0.05, 1.0, 2.0), center, Some(0)).unwrap();
     let runs = stroke.fold_runs().to_vec();
-    let before = g.world_positions.clone();
+    let before = g.world_positions.to_vec();
     let d = Vec3::new(0.02, 0.05, -0.01);
     stroke.update(g, d).unwrap();
     let inside = |i: usize| runs.iter().any(|r| r.contains(&(i as u32)));
     let limit = FOLD_TOLERANCE as f32 * d.length();
     let mut far = 0;
-    for (i, (p, q)) in before.iter().zip(&g.world_positions).enumerate() {
+    for (i, (p, q)) in before.iter().zip(g.world_positions.iter()).enumerate() {
         if p.distance(*q) > limit {
             assert!(
                 inside(i),
@@ -405,10 +405,10 @@ fn the_end_leaves_the_normals_of_the_final_positions_far_field_or_local() {
         let mut doc = spot();
         let g = &mut doc.geometry;
         let center = g.world_positions[100];
-        let before = g.world_positions.clone();
+        let before = g.world_positions.to_vec();
         let mut stroke = Stroke::begin(g, shape(eps, 0.0, locality), center, Some(0)).unwrap();
         stroke.update(g, Vec3::new(0.01, 0.04, -0.02)).unwrap();
-        let previewed = g.world_positions.clone();
+        let previewed = g.world_positions.to_vec();
         let (_, runs) = stroke.finish(g);
         let moved = (0..before.len())
             .filter(|&i| before[i] != g.world_positions[i])
@@ -423,7 +423,7 @@ fn the_end_leaves_the_normals_of_the_final_positions_far_field_or_local() {
         // the world copy (identity instance) follows, and the runs cover what the end changed
         // beyond the preview
         assert_eq!(bits(&g.world_normals), bits(&fresh.normals), "ε {eps}");
-        for (i, (a, b)) in previewed.iter().zip(&g.world_positions).enumerate() {
+        for (i, (a, b)) in previewed.iter().zip(g.world_positions.iter()).enumerate() {
             if a != b {
                 assert!(runs.iter().any(|r| r.contains(&(i as u32))), "vertex {i}");
             }
@@ -441,7 +441,7 @@ fn the_end_in_pieces_equals_one_pass_over_the_whole_mesh() {
     let world_from_local = doc.geometry.instances[0].world_from_local;
     let g = &mut doc.geometry;
     let start_local = g.sets[0].positions.clone();
-    let start_world = g.world_positions.clone();
+    let start_world = g.world_positions.to_vec();
     // the vertex at the first piece boundary, and a brush whose preview reaches both sides
     let center = start_world[65_536];
     let brush_shape = shape(0.05, 0.5, 1.0);
@@ -574,7 +574,7 @@ fn settled_state(s: &kelvin_sculpt::document::session::Session) -> (Vec<[u32; 3]
         .positions
         .iter()
         .chain(&set.normals)
-        .chain(&g.world_positions)
+        .chain(g.world_positions.iter())
         .chain(&g.world_normals)
         .map(|p| p.to_array().map(f32::to_bits))
         .collect();
@@ -619,7 +619,7 @@ fn a_released_stroke_settles_to_the_bits_of_an_end_in_place() {
     in_place.drag(Vec3::new(0.05, 0.2, -0.1)).unwrap();
     in_place.drag(Vec3::new(0.1, 0.3, -0.1)).unwrap();
     let mut released = in_place.clone();
-    let preview: Vec<Vec3> = released.document.geometry.world_positions.clone();
+    let preview: Vec<Vec3> = released.document.geometry.world_positions.to_vec();
     let original = released.document.geometry.sets[0].original.clone();
     let mask = released.document.geometry.sets[0].mask.clone();
     let end_in_place = in_place.end_stroke().unwrap();
@@ -627,7 +627,7 @@ fn a_released_stroke_settles_to_the_bits_of_an_end_in_place() {
     assert!(released.is_ending() && released.is_stroking() && released.is_modified());
     assert!(released.can_undo() && !released.can_redo());
     let g = &released.document.geometry;
-    assert_eq!(g.world_positions, preview, "the window draws the preview");
+    assert_eq!(*g.world_positions, preview, "the window draws the preview");
     assert_eq!(g.sets[0].original, original);
     assert_eq!(g.sets[0].mask, mask);
     assert!(

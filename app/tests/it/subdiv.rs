@@ -166,7 +166,7 @@ fn grab_tool(eps: f64) -> Tool {
 
 /// Vertices a grab at `at` moves by more than the fold tolerance of the drag.
 fn moved_by_grab(s: &mut Session, at: Vec3, eps: f64) -> usize {
-    let before = s.document.geometry.world_positions.clone();
+    let before = s.document.geometry.world_positions.to_vec();
     let d = Vec3::new(0.0, eps as f32 * 0.5, 0.0);
     s.begin_tool_stroke(at, Some(0), grab_tool(eps), &[])
         .unwrap();
@@ -175,7 +175,7 @@ fn moved_by_grab(s: &mut Session, at: Vec3, eps: f64) -> usize {
     let g = &s.document.geometry;
     let n = before
         .iter()
-        .zip(&g.world_positions)
+        .zip(g.world_positions.iter())
         .filter(|(a, b)| a.distance(**b) > FOLD_TOLERANCE as f32 * d.length())
         .count();
     assert!(s.undo());

@@ -78,7 +78,7 @@ fn state(s: &Session) -> State {
         .positions
         .iter()
         .chain(&set.normals)
-        .chain(&g.world_positions)
+        .chain(g.world_positions.iter())
         .chain(&g.world_normals)
         .map(|p| p.to_array().map(f32::to_bits))
         .collect();

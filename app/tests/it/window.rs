@@ -657,7 +657,7 @@ fn mirror_keys_mask_painting_and_strength() {
     let after = world(&harness);
     let moved: Vec<Vec3> = before
         .iter()
-        .zip(&after)
+        .zip(after.iter())
         .filter(|(a, b)| a.distance(**b) > 1e-3)
         .map(|(a, _)| *a)
         .collect();
