@@ -164,8 +164,10 @@ impl Delta {
     /// before it.
     /// Returns what moved, for the picking tree: the box (before) of the vertices that moved
     /// by more than 2⁻¹⁶ of their largest coordinate, and the largest motion of the others (a
-    /// far field's units in the last place).
-    fn apply(&self, positions: &mut [Vec3], forward: bool) -> Refit {
+    /// far field's units in the last place); and those far-moved vertices, ascending (what
+    /// can turn a triangle: the viewport draws theirs two-sided until it lays the triangles
+    /// out again, as it does those around a stroke's preview).
+    fn apply(&self, positions: &mut [Vec3], forward: bool) -> (Refit, Vec<u32>) {
         let mut chunks: Vec<(usize, &mut [Vec3])> =
             positions.chunks_mut(PIECE).enumerate().collect();
         let jobs: Vec<_> = self
@@ -173,12 +175,13 @@ impl Delta {
             .iter()
             .filter_map(|(k, _, bytes)| {
                 let slot = chunks.get_mut(*k as usize)?;
-                Some((std::mem::take(&mut slot.1), bytes))
+                Some((*k as usize * PIECE, std::mem::take(&mut slot.1), bytes))
             })
             .collect();
-        jobs.into_par_iter()
-            .map(|(chunk, bytes)| {
-                let mut motion = Motion::default();
+        let pieces: Vec<(Motion, Vec<u32>)> = jobs
+            .into_par_iter()
+            .map(|(first, chunk, bytes)| {
+                let (mut motion, mut far) = (Motion::default(), Vec::new());
                 decode_piece(bytes, |v, d| {
                     if let Some(p) = chunk.get_mut(v) {
                         let b = bits(*p);
@@ -191,13 +194,21 @@ impl Delta {
                         });
                         let old = *p;
                         *p = Vec3::from_array(moved.map(f32::from_bits));
-                        classify(&mut motion, old, *p);
+                        if classify(&mut motion, old, *p) {
+                            far.push((first + v) as u32);
+                        }
                     }
                 });
-                motion
+                (motion, far)
             })
-            .reduce(Motion::default, Motion::merge)
-            .refit()
+            .collect();
+        // the pieces are in increasing order, each piece's vertices too
+        let far = pieces.iter().flat_map(|(_, far)| far).copied().collect();
+        let motion = pieces
+            .into_iter()
+            .map(|(m, _)| m)
+            .fold(Motion::default(), Motion::merge);
+        (motion.refit(), far)
     }
 
     fn bytes(&self) -> usize {
@@ -209,16 +220,19 @@ impl Delta {
     }
 }
 
-/// Sorts a vertex an undo or redo moved into `motion`: far when it moved by more than 2⁻¹⁶ of
-/// its largest coordinate, near (a far field's units in the last place) otherwise.
-fn classify(motion: &mut Motion, old: Vec3, new: Vec3) {
+/// Sorts a vertex an undo or redo moved into `motion`: far (true) when it moved by more than
+/// 2⁻¹⁶ of its largest coordinate, near (a far field's units in the last place) otherwise.
+fn classify(motion: &mut Motion, old: Vec3, new: Vec3) -> bool {
     let moved = (new - old).abs().max_element();
     // (a non-finite side goes to `near`, which calls for a full refit)
-    if old.is_finite() && new.is_finite() && moved > old.abs().max_element() * (1.0 / 65536.0) {
+    let far =
+        old.is_finite() && new.is_finite() && moved > old.abs().max_element() * (1.0 / 65536.0);
+    if far {
         motion.far(old);
     } else {
         motion.near(old, new);
     }
+    far
 }
 
 /// The mask values of one set that a step changed, before and after.
@@ -708,6 +722,35 @@ mod tests {
         delta.apply(&mut state, false);
         assert_eq!(as_bits(&state), as_bits(&before));
         assert!(Delta::between(0, &before, &before).is_empty());
+    }
+
+    /// Either way, a turn lists the vertices it moved by more than 2⁻¹⁶ of their largest
+    /// coordinate (across pieces, ascending), not those a far field moved by ulps.
+    #[test]
+    fn a_turn_lists_the_vertices_it_moved_far() {
+        let before: Vec<Vec3> = (0..200_000)
+            .map(|i| Vec3::new((i % 1000) as f32 * 1e-3, 1.0, -2.0))
+            .collect();
+        let mut after = before.clone();
+        for p in after.iter_mut().step_by(7) {
+            p.y = f32::from_bits(p.y.to_bits() + 3);
+        }
+        let far = [5u32, 65_535, 65_536, 70_001, 199_999];
+        for &v in &far {
+            after[v as usize].y += 0.01;
+        }
+        // just under the line (2⁻¹⁶ of 2 ≈ 3.05e-5) and just over it
+        after[9].z -= 3.0e-5;
+        after[11].z -= 3.1e-5;
+        let delta = Delta::between(0, &before, &after);
+        let mut state = before.clone();
+        let (_, forward) = delta.apply(&mut state, true);
+        let mut expected = far.to_vec();
+        expected.insert(1, 11);
+        assert_eq!(forward, expected);
+        let (_, back) = delta.apply(&mut state, false);
+        assert_eq!(back, expected);
+        assert_eq!(as_bits(&state), as_bits(&before));
     }
 
     /// A move of a few units in the last place, a far field's, takes a few bytes, not the 28

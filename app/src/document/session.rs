@@ -90,12 +90,32 @@ impl Pending {
 
 /// What the undos and redos settled since the window last asked changed (see
 /// [`Session::take_settled_turns`]).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct TurnsSettled {
     /// How many steps were undone or redone.
     pub steps: usize,
     /// Whether one of them changed the topology (the mesh must be uploaded whole).
     pub topology: bool,
+    /// The world vertices they moved far, as sorted runs (see
+    /// [`Settled::far`](super::history::Settled::far)); `None` where
+    /// that is not known (a turn done on this thread, or one that moved most of the mesh).
+    pub far: Option<Vec<Range<u32>>>,
+}
+
+impl TurnsSettled {
+    /// One more step settled, which moved `far` (see [`Self::far`]).
+    fn add(&mut self, far: Option<Vec<Range<u32>>>) {
+        self.far = match (self.steps, self.far.take(), far) {
+            (0, _, far) => far,
+            (_, Some(mut had), Some(more)) => {
+                had.extend(more);
+                had.sort_unstable_by_key(|r| r.start);
+                Some(had)
+            }
+            _ => None,
+        };
+        self.steps += 1;
+    }
 }
 
 impl Session {
@@ -611,7 +631,7 @@ impl Session {
     fn turn_noted(&mut self, turn: Turn) {
         let triangles = self.document.geometry.world_triangles.len();
         if self.turn_here(turn) {
-            self.settled_turns.steps += 1;
+            self.settled_turns.add(None);
             self.settled_turns.topology |=
                 self.document.geometry.world_triangles.len() != triangles;
         }
@@ -637,7 +657,7 @@ impl Session {
             let g = &self.document.geometry;
             self.bvh
                 .follow(&g.world_positions, &g.world_triangles, settled.refit);
-            self.settled_turns.steps += 1;
+            self.settled_turns.add(settled.far);
         }
         self.settled_runs.extend(settled.runs);
     }

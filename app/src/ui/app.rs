@@ -500,7 +500,10 @@ impl SculptApp {
         if turns.topology {
             self.viewport.topology_changed();
         } else if turns.steps > 0 {
-            self.viewport.vertices_changed();
+            match &turns.far {
+                Some(far) => self.viewport.steps_moved(s, far),
+                None => self.viewport.vertices_changed(),
+            }
         }
         if turns.steps > 0 {
             self.viewport.mask_changed = true;

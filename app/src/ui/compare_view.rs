@@ -257,6 +257,7 @@ impl CompareView {
     /// Undoes the last step in every pane that took it; false when nothing changed.
     pub fn undo(&mut self) -> bool {
         let triangles = self.triangle_counts();
+        self.let_go_of_positions();
         let done = self.panes.undo();
         self.history_stepped(&done, &triangles);
         !done.is_empty()
@@ -265,9 +266,17 @@ impl CompareView {
     /// Redoes the last undone step in every pane it was undone in; false when nothing changed.
     pub fn redo(&mut self) -> bool {
         let triangles = self.triangle_counts();
+        self.let_go_of_positions();
         let done = self.panes.redo();
         self.history_stepped(&done, &triangles);
         !done.is_empty()
+    }
+
+    /// Every view's layout worker lets go of its pane's positions (the step writes them).
+    fn let_go_of_positions(&mut self) {
+        self.viewports
+            .iter_mut()
+            .for_each(Viewport::let_go_of_positions);
     }
 
     fn triangle_counts(&self) -> Vec<usize> {

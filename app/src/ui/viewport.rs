@@ -182,6 +182,9 @@ pub struct Viewport {
     /// A stroke began or reached new vertices: draw the triangles around what it may move
     /// two-sided beside the others (see [`TouchedSince`]), leaving the layout as it is.
     touch_stroke: bool,
+    /// Touched draws were added outside a stroke (an undo's or redo's, see
+    /// [`Self::steps_moved`]) and are not uploaded yet.
+    touched_stale: bool,
     uploads: UploadQueue,
     order: Arc<TriangleOrder>,
     /// The triangles as [`TriangleOrder::layout`] last laid them out, before
@@ -329,6 +332,7 @@ impl Default for Viewport {
             pending: Pending::Nothing,
             relayout: false,
             touch_stroke: false,
+            touched_stale: false,
             uploads: UploadQueue::default(),
             order: Arc::default(),
             layout: Arc::default(),
@@ -669,6 +673,29 @@ impl Viewport {
         self.relayout = false;
         self.precomputed = None;
         self.mask_changed = true;
+    }
+
+    /// Undos or redos settled that moved the world vertices in `far` (sorted runs) by more
+    /// than 2⁻¹⁶ of their largest coordinate and the others by a far field's ulps (see
+    /// [`crate::document::history::Settled::far`]); the session's settled runs have queued
+    /// the upload of what they rewrote. As after a stroke, the triangles around `far` are
+    /// drawn two-sided beside the index data, which stays, until the layout on the worker
+    /// lands: the window does not wait for a layout of the whole mesh.
+    pub fn steps_moved(&mut self, session: &Session, far: &[Range<u32>]) {
+        let g = &session.document.geometry;
+        if self.order.len() != g.world_triangles.len() || self.pending == Pending::Mesh {
+            self.vertices_changed();
+            return;
+        }
+        self.precomputed = None;
+        if far.is_empty() {
+            return;
+        }
+        self.let_go_of_positions();
+        self.strokes += 1;
+        self.touched_since
+            .set(self.strokes, g.triangles_around(far));
+        self.touched_stale = true;
     }
 
     /// Every vertex may have moved (undo, redo): laid out anew here and now.
@@ -1466,6 +1493,7 @@ impl Viewport {
         if self.pending == Pending::Nothing
             && !self.relayout
             && !self.touch_stroke
+            && !self.touched_stale
             && self.facing_for == Some(key)
             && landed.is_none()
         {
@@ -1482,7 +1510,7 @@ impl Viewport {
         if matches!(self.pending, Pending::Mesh | Pending::AllVertices) {
             self.facing_for = None;
         }
-        let mut touched_changed = false;
+        let mut touched_changed = std::mem::take(&mut self.touched_stale);
         let upload = match std::mem::replace(&mut self.pending, Pending::Nothing) {
             Pending::Nothing => None,
             Pending::Mesh => {
@@ -2085,6 +2113,114 @@ mod tests {
         assert!(*v.layout == v.order.layout(&v.touched(&session)));
         let front = v.facing_request().run(&g.world_positions, false);
         assert!(front.triangles == drawn.triangles);
+    }
+
+    /// Polls the layout worker until its layout lands (a minute at most).
+    fn until_laid_out(session: &Session, v: &mut Viewport) {
+        let waited = Instant::now();
+        v.push_uploads(session);
+        while v.is_laying_out() {
+            assert!(waited.elapsed().as_secs() < 60, "the layout never landed");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            v.push_uploads(session);
+        }
+    }
+
+    /// An undo and a redo on their worker, settled as the window settles them: no layout on
+    /// the UI thread (no index upload), the triangles around what each moved far drawn
+    /// two-sided, every triangle that faces the eye drawn (found from the positions, not from
+    /// the layout); then the layout on the worker takes them in.
+    #[test]
+    fn an_undo_or_redo_draws_what_it_moved_two_sided_until_the_worker_lays_out() {
+        use crate::document::field::{Integrator, Tool};
+        use kelvinlets::{BrushShape, Falloff, Material};
+        let (mut session, mut v, mut drawn, at) = spot_on_screen(false);
+        // a brush small enough that its step moves less than a quarter of Spot
+        let shape = BrushShape::new(0.03, Material::default(), Falloff::default()).unwrap();
+        let mut tool = Tool::grab(shape);
+        tool.integrator = Integrator::Linear;
+        session.begin_tool_stroke(at, Some(0), tool, &[]).unwrap();
+        v.stroke_begun(&session);
+        v.push_uploads(&session);
+        session.drag(Vec3::new(0.0, 0.08, 0.02)).unwrap();
+        v.drag_applied(&session, true, 1e-3, None);
+        let end = session.end_stroke().expect("a stroke");
+        v.stroke_ended(&end);
+        until_laid_out(&session, &mut v);
+        drawn.take(&v);
+        assert!(drawn.touched.triangles.is_empty());
+        let key = |t: &[u32; 3]| {
+            let mut k = *t;
+            k.sort_unstable();
+            k
+        };
+        for undo in [true, false] {
+            v.let_go_of_positions();
+            assert!(if undo {
+                session.release_undo()
+            } else {
+                session.release_redo()
+            });
+            while session.is_busy() {
+                session.poll_pending();
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            v.runs_changed(session.take_settled_runs());
+            let turns = session.take_settled_turns();
+            let far = turns.far.expect("a step that moved a few vertices far");
+            assert!(!far.is_empty());
+            v.steps_moved(&session, &far);
+            v.push_uploads(&session);
+            drawn.take(&v);
+            assert_eq!(drawn.index_uploads, 0, "undo {undo}: no layout here");
+            let g = &session.document.geometry;
+            let two_sided: std::collections::HashSet<[u32; 3]> =
+                drawn.touched.triangles.iter().map(key).collect();
+            let in_far = |x: u32| far.iter().any(|r| r.contains(&x));
+            let indexed: std::collections::HashSet<[u32; 3]> =
+                drawn.triangles.iter().map(key).collect();
+            for t in g.world_triangles.iter() {
+                if t.iter().any(|&x| in_far(x)) {
+                    assert!(two_sided.contains(&key(t)), "undo {undo}: {t:?} two-sided");
+                }
+            }
+            // every triangle that faces the eye is drawn, and every one seen from behind
+            // within half the edge-on margin (the index data's back faces were dropped before
+            // the step, which moved these by ulps: far less than that half)
+            let eye = v.camera.eye();
+            let seen = |t: &[u32; 3]| {
+                let [a, b, c] = t.map(|x| g.world_positions[x as usize]);
+                let (normal, to) = ((b - a).cross(c - a), a - eye);
+                normal.dot(to) <= 0.5 * facing::EDGE_ON * normal.length() * to.length()
+            };
+            let missing: Vec<[u32; 3]> = g
+                .world_triangles
+                .iter()
+                .filter(|t| seen(t) && !indexed.contains(&key(t)) && !two_sided.contains(&key(t)))
+                .copied()
+                .collect();
+            assert!(
+                missing.is_empty(),
+                "undo {undo}: front faces {missing:?} missing"
+            );
+            until_laid_out(&session, &mut v);
+            drawn.take(&v);
+            assert_eq!(
+                drawn.index_uploads, 1,
+                "undo {undo}: the worker's layout landed"
+            );
+            assert!(drawn.touched.triangles.is_empty());
+            let touched = moved_from_rest(
+                &g.world_positions,
+                &v.rest,
+                v.max_displacement,
+                FOLD_TOLERANCE as f32,
+            );
+            assert!(
+                *v.layout == v.order.layout(&touched),
+                "undo {undo}: a fresh layout"
+            );
+        }
     }
 
     #[test]

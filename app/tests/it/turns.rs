@@ -153,6 +153,42 @@ fn three_steps(s: &mut Session) -> Vec<State> {
     states
 }
 
+/// The set's vertices that moved by more than 2⁻¹⁶ of their largest coordinate from `a` to
+/// `b` (what a turn lists as moved far), found from the states' bits.
+fn far_moved(a: &State, b: &State) -> (Vec<u32>, usize) {
+    let n = a.bits.len() / 4;
+    let at = |s: &State, v: usize| Vec3::from_array(s.bits[v].map(f32::from_bits));
+    let far = (0..n)
+        .filter(|&v| {
+            let (p, q) = (at(a, v), at(b, v));
+            (q - p).abs().max_element() > p.abs().max_element() / 65536.0
+        })
+        .map(|v| v as u32)
+        .collect();
+    (far, n)
+}
+
+/// A settled turn's far runs against the vertices that moved far (`far_moved`; the one set is
+/// the world at offset 0): none listed where they are a quarter of the set or more (the
+/// viewport lays out anew), else runs that hold every one and begin and end on one.
+fn check_far(runs: &Option<Vec<std::ops::Range<u32>>>, (far, n): &(Vec<u32>, usize)) {
+    if far.len() >= n / 4 {
+        assert_eq!(*runs, None, "{} of {n} moved far", far.len());
+        return;
+    }
+    let runs = runs
+        .as_ref()
+        .expect("the far runs of a step that moved a few");
+    let inside = |v: u32| runs.iter().any(|r| r.contains(&v));
+    assert!(
+        far.iter().all(|&v| inside(v)),
+        "every far vertex is in a run"
+    );
+    for r in runs {
+        assert!(far.binary_search(&r.start).is_ok() && far.binary_search(&(r.end - 1)).is_ok());
+    }
+}
+
 /// A worker's undo and redo settle to the bits of the same steps in place and of the states
 /// the steps were taken from, in place and placed (a refit of a region, and of the whole
 /// tree), through steps read back from the scratch file: positions, normals, masks, world
@@ -186,13 +222,9 @@ fn a_worker_undo_and_redo_settle_to_the_bits_of_ones_in_place() {
             assert!(worker.release_undo());
             assert!(worker.is_busy() && worker.is_stroking() && worker.is_modified());
             settle(&mut worker);
-            assert_eq!(
-                worker.take_settled_turns(),
-                TurnsSettled {
-                    steps: 1,
-                    topology: false
-                }
-            );
+            let turns: TurnsSettled = worker.take_settled_turns();
+            assert_eq!((turns.steps, turns.topology), (1, false));
+            check_far(&turns.far, &far_moved(&states[back + 1], &states[back]));
             assert!(in_place.undo());
             expected_stacks = (expected_stacks.0 - 1, expected_stacks.1 + 1);
             let got = state(&worker);
@@ -207,6 +239,9 @@ fn a_worker_undo_and_redo_settle_to_the_bits_of_ones_in_place() {
         for (ahead, expected) in states.iter().enumerate().skip(1) {
             assert!(worker.release_redo());
             settle(&mut worker);
+            let turns = worker.take_settled_turns();
+            assert_eq!((turns.steps, turns.topology), (1, false));
+            check_far(&turns.far, &far_moved(&states[ahead - 1], expected));
             assert!(in_place.redo());
             let got = state(&worker);
             assert_eq!(got, state(&in_place), "redone to {ahead}, placed {placed}");

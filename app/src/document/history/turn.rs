@@ -15,7 +15,7 @@
 use super::{Entry, History};
 use crate::document::Document;
 use crate::document::bvh::Refit;
-use crate::document::geometry::{Rewritten, VertexSet};
+use crate::document::geometry::{Geometry, Rewritten, VertexSet};
 use crate::document::stroke::RUN_GAP;
 use std::ops::Range;
 
@@ -52,11 +52,13 @@ pub struct Turning {
 #[derive(Debug, Clone)]
 enum Outcome {
     /// Applied: the step's masks on the other side, the normals each delta rewrote (in the
-    /// deltas' order), how the picking tree must follow, and the bytes read back from disk.
+    /// deltas' order), how the picking tree must follow, the vertices each delta moved far
+    /// (see [`Settled::far`]), and the bytes read back from disk.
     Applied {
         masks: Vec<(usize, Vec<f32>)>,
         rewritten: Vec<(usize, Rewritten)>,
         refit: Refit,
+        far: Vec<(usize, Vec<u32>)>,
         loaded: usize,
     },
     /// The step's data could not be read back: nothing moved.
@@ -84,6 +86,12 @@ pub struct Settled {
     pub runs: Vec<Range<u32>>,
     /// How the picking tree must follow.
     pub refit: Refit,
+    /// The world vertices it moved by more than 2⁻¹⁶ of their largest coordinate (the others
+    /// moved by a far field's units in the last place), as sorted runs: where it may turn
+    /// triangles, which the viewport draws two-sided until it lays them out again, as around
+    /// a stroke's preview. `None` where they are not known or are a quarter of a set or more
+    /// (the viewport then lays out anew at once).
+    pub far: Option<Vec<Range<u32>>>,
 }
 
 impl History {
@@ -161,13 +169,14 @@ impl Turning {
             } else {
                 Refit::NOTHING
             };
-            let mut rewritten = Vec::new();
+            let (mut rewritten, mut far) = (Vec::new(), Vec::new());
             for d in &step.deltas {
                 let Some(taken) = sets.iter_mut().find(|t| t.set == d.set) else {
                     continue;
                 };
-                let moved = d.apply(&mut taken.vertices.positions, forward);
+                let (moved, moved_far) = d.apply(&mut taken.vertices.positions, forward);
                 refit = refit.merge(if taken.in_place { moved } else { Refit::All });
+                far.push((d.set, moved_far));
                 let normals = if taken.vertices.is_dense(d.len()) {
                     taken.vertices.recompute_all_normals();
                     Rewritten::All
@@ -181,13 +190,14 @@ impl Turning {
                 .iter()
                 .map(|m| (m.set, if forward { &m.after } else { &m.before }.clone()))
                 .collect();
-            (masks, rewritten, refit)
+            (masks, rewritten, refit, far)
         }));
         let outcome = match applied {
-            Ok((masks, rewritten, refit)) => Outcome::Applied {
+            Ok((masks, rewritten, refit, far)) => Outcome::Applied {
                 masks,
                 rewritten,
                 refit,
+                far,
                 loaded,
             },
             Err(_) => {
@@ -237,11 +247,13 @@ impl Turned {
                 masks,
                 rewritten,
                 refit,
+                far,
                 loaded,
             } => {
                 for (set, normals) in &rewritten {
                     runs.extend(geometry.refresh_rewritten(*set, normals, RUN_GAP));
                 }
+                let far = far_runs(geometry, &far);
                 for (set, mask) in masks {
                     if let Some(s) = geometry.sets.get_mut(set) {
                         s.mask = mask;
@@ -259,6 +271,7 @@ impl Turned {
                     done: true,
                     runs,
                     refit,
+                    far,
                 }
             }
             Outcome::Unreadable(err) => {
@@ -284,6 +297,7 @@ impl Turned {
                     done: false,
                     runs,
                     refit: Refit::NOTHING,
+                    far: Some(Vec::new()),
                 }
             }
             Outcome::Panicked => {
@@ -299,10 +313,27 @@ impl Turned {
                     done: true,
                     runs,
                     refit: Refit::All,
+                    far: None,
                 }
             }
         };
         history.refit = settled.refit;
         settled
     }
+}
+
+/// The world runs of the vertices each delta moved far (set-local indices, ascending), or
+/// `None` where a set's are enough to recompute its normals at once (most of it: the viewport
+/// then lays everything out anew rather than draw most of it two-sided).
+fn far_runs(geometry: &Geometry, far: &[(usize, Vec<u32>)]) -> Option<Vec<Range<u32>>> {
+    let mut runs = Vec::new();
+    for (set, vertices) in far {
+        if *set >= geometry.sets.len() || geometry.is_dense(*set, vertices.len()) {
+            return None;
+        }
+        runs.extend(geometry.world_runs(*set, vertices, RUN_GAP));
+    }
+    // (the sets' world copies never overlap)
+    runs.sort_unstable_by_key(|r| r.start);
+    Some(runs)
 }
