@@ -265,7 +265,7 @@ fn mesh_bench_reports_every_step() {
         "stroke begin (region, tree)",
         "stroke begin (region, scan)",
         "stroke start (touched draws)",
-        "full layout+faces (undo, redo)",
+        "full layout+faces (dense undo)",
         "frame CPU (update+upload)",
         "stroke end (refit+history)",
         "layout after, on its worker",

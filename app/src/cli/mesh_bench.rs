@@ -1,22 +1,22 @@
 //! `kelvin-sculpt bench --mesh FILE` (or a generated 1M-vertex sphere): the document pipeline's
 //! medians: import, BVH build, pick, the stroke's begin (the vertices it may move, through the
 //! picking tree as the window finds them, and by a scan), its start (the window's touched
-//! draws, once a stroke, and the full layout and back faces that undo and redo still wait
-//! for), one stroke update at the `--reach` fraction, the copy of the vertex runs the window
+//! draws, once a stroke, and the full layout and back faces that an undo of most of the mesh
+//! still waits for), one stroke update at the `--reach` fraction, the copy of the vertex runs the window
 //! uploads after it, stroke end, the layout after it (on its worker, reading the geometry's
 //! positions; and what a press while it runs waits for it to let go of them), export.
 
-use crate::document::Document;
 use crate::document::bvh::Bvh;
 use crate::document::field::{Integrator, Tool};
 use crate::document::history::{History, Turn, Turning};
-use crate::document::stroke::{CULL_TOLERANCE, Stroke};
+use crate::document::stroke::{CULL_TOLERANCE, FOLD_TOLERANCE, Stroke};
 use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry};
+use crate::document::{Document, Geometry};
 use crate::render::MeshUpload;
 use crate::render::facing::drop_back_faces;
 use crate::render::order::TriangleOrder;
 use crate::render::touched::{TouchedSince, union_runs};
-use crate::ui::layout_worker::{LayoutInput, LayoutWorker, relay};
+use crate::ui::layout_worker::{LayoutInput, LayoutWorker, moved_from_rest, relay};
 use anyhow::{Context, Result};
 use glam::Vec3;
 use kelvinlets::{BrushShape, Falloff, Material};
@@ -31,6 +31,15 @@ struct Turns {
     whole: Vec<f64>,
     waits: Vec<f64>,
     workers: Vec<f64>,
+}
+
+/// The largest distance a world vertex moved from where it was loaded.
+fn max_displacement(g: &Geometry) -> f32 {
+    g.world_positions
+        .iter()
+        .zip(g.world_original().iter())
+        .map(|(p, q)| p.distance(*q))
+        .fold(0.0, f32::max)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -319,8 +328,9 @@ pub fn run(
             kept = since.draws(&order, g, None).triangles.len();
         }));
         std::hint::black_box(kept);
-        // what the press did before, and undo and redo still do on the UI thread: the whole
-        // mesh laid out with those triangles two-sided, the others' back faces dropped
+        // what the press did before, and an undo or redo that moved most of the mesh still
+        // does on the UI thread: the whole mesh laid out with those triangles two-sided, the
+        // others' back faces dropped
         full_layouts.push(time_ms(|| {
             let mut touched = vec![false; g.world_positions.len()];
             for run in stroke.world_runs() {
@@ -362,12 +372,7 @@ pub fn run(
         end_workers.push(worker);
         // once the stroke settled, the window lays the whole mesh out again on a worker, which
         // reads the geometry's positions themselves (no copy)
-        let max_displacement = g
-            .world_positions
-            .iter()
-            .zip(rest.iter())
-            .map(|(p, q)| p.distance(*q))
-            .fold(0.0, f32::max);
+        let max_displacement = max_displacement(g);
         let input = || LayoutInput {
             order: Arc::clone(&order),
             positions: Arc::clone(&g.world_positions),
@@ -458,7 +463,9 @@ pub fn run(
     }
     // undo and redo of the last strokes, with the refit the session does after them, as the
     // window does them: the sets handed to a worker, the step applied there, then settled
-    // back on the UI thread (the older steps come back from the scratch file)
+    // back on the UI thread (the older steps come back from the scratch file), and the
+    // viewport's two-sided draws of the triangles around what the step moved far (or, where
+    // that is most of the mesh, the full layout and back faces, which it then waits for)
     phases.begin();
     let mut turns = [Turns::default(), Turns::default()];
     for (turn, times) in [Turn::Undo, Turn::Redo].into_iter().zip(&mut turns) {
@@ -467,15 +474,39 @@ pub fn run(
             let release = time_ms(|| turning = history.release(&mut doc, turn));
             let mut turned = None;
             let worker = time_ms(|| turned = turning.map(Turning::run));
+            let mut far = None;
             let settle = time_ms(|| {
                 if let Some(t) = turned {
-                    let refit = t.settle(&mut history, &mut doc).refit;
+                    let settled = t.settle(&mut history, &mut doc);
                     let g = &doc.geometry;
-                    bvh.follow(&g.world_positions, &g.world_triangles, refit);
+                    bvh.follow(&g.world_positions, &g.world_triangles, settled.refit);
+                    far = Some(settled.far);
                 }
             });
-            times.whole.push(release + worker + settle);
-            times.waits.push(release + settle);
+            let g = &doc.geometry;
+            let mut kept = 0;
+            let view = time_ms(|| match far.flatten() {
+                Some(far) => {
+                    let mut since = TouchedSince::default();
+                    since.set(1, g.triangles_around(&far));
+                    kept = since.draws(&order, g, None).triangles.len();
+                }
+                None => {
+                    let touched = moved_from_rest(
+                        &g.world_positions,
+                        &rest,
+                        max_displacement(g),
+                        FOLD_TOLERANCE as f32,
+                    );
+                    let (triangles, draws) = order.layout(&touched);
+                    kept = drop_back_faces(&g.world_positions, &triangles, &draws, eye, true)
+                        .0
+                        .len();
+                }
+            });
+            std::hint::black_box(kept);
+            times.whole.push(release + worker + settle + view);
+            times.waits.push(release + settle + view);
             times.workers.push(worker);
         }
     }
@@ -504,7 +535,7 @@ pub fn run(
         ("stroke begin (region, tree)", median(begins)),
         ("stroke begin (region, scan)", median(scan_begins)),
         ("stroke start (touched draws)", median(starts)),
-        ("full layout+faces (undo, redo)", median(full_layouts)),
+        ("full layout+faces (dense undo)", median(full_layouts)),
         ("frame CPU (update+upload)", median(frames)),
         ("stroke end (refit+history)", median(ends)),
         ("stroke end, UI thread waits", median(end_waits)),
