@@ -15,7 +15,7 @@
 //! weights, the per-kernel normalisations and (for φ_SS) 1/ε².
 
 use crate::Falloff;
-use crate::eval::{self, Args, BLOCK, Pass, length2};
+use crate::eval::{self, Args, Pass, length2};
 use crate::kernels::three_d::SmoothVars;
 use crate::layout::{Layout, PointMap};
 use crate::material::{Material, ParamError};
@@ -435,6 +435,8 @@ pub(crate) struct FieldPass<E> {
 }
 
 impl<E: AffineField> PointMap for FieldPass<E> {
+    const PAIRED: bool = true;
+
     #[inline(always)]
     fn point(&self, p: Vec3) -> Vec3 {
         p + self.field.displacement(p - self.center)
@@ -453,27 +455,8 @@ impl<E: AffineField> Pass for FieldPass<E> {
                     *o = p + e.displacement(p - c);
                 }
             }
-            Args::Indexed(indices, out, offset) => {
-                // As the grab's indexed pass: gather into coordinate arrays, evaluate the full
-                // block as one vector loop (its tail lanes hold earlier points, not stored),
-                // scatter.
-                let mut p = [[0.0f32; BLOCK]; 3];
-                let mut o = [[0.0f32; BLOCK]; 3];
-                for block in indices.chunks(BLOCK) {
-                    for (k, &i) in block.iter().enumerate() {
-                        let q = rest[i as usize];
-                        (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
-                    }
-                    for k in 0..BLOCK {
-                        let q = Vec3::new(p[0][k], p[1][k], p[2][k]);
-                        let m = q + e.displacement(q - c);
-                        (o[0][k], o[1][k], o[2][k]) = (m.x, m.y, m.z);
-                    }
-                    for (k, &i) in block.iter().enumerate() {
-                        out[i as usize - offset] = Vec3::new(o[0][k], o[1][k], o[2][k]);
-                    }
-                }
-            }
+            // Gathered, evaluated as one vector loop and scattered (see `Layout::map_indexed`).
+            Args::Indexed(indices, out, offset) => L::map_indexed(self, rest, indices, out, offset),
         }
     }
 }

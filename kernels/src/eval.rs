@@ -90,6 +90,7 @@ impl<E: Factors<f32>> PointMap for Grab<'_, E> {
     }
 }
 
+/// The blocked evaluators' indexed pass (the fused ones go through [`Layout::map_indexed`]).
 #[inline(always)]
 fn displace_indexed<E: Factors<f32>>(
     e: &E,
@@ -100,32 +101,6 @@ fn displace_indexed<E: Factors<f32>>(
     out: &mut [Vec3],
     offset: usize,
 ) {
-    if E::FUSED {
-        // The listed points are gathered into coordinate arrays, so that the whole evaluation,
-        // from r to the moved point, runs as one vector loop with no stride-3 shuffles; the
-        // scatter afterwards is three stores a point. The loop runs over the full block (its
-        // tail lanes hold earlier points, whose results are not stored), so it has no
-        // remainder.
-        let mut p = [[0.0f32; BLOCK]; 3];
-        let mut o = [[0.0f32; BLOCK]; 3];
-        for block in indices.chunks(BLOCK) {
-            for (k, &i) in block.iter().enumerate() {
-                let q = rest[i as usize];
-                (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
-            }
-            for k in 0..BLOCK {
-                let q = Vec3::new(p[0][k], p[1][k], p[2][k]);
-                let r = q - center;
-                let (alpha, beta) = e.factors(length2(r));
-                let m = moved(q, r, d, alpha, beta);
-                (o[0][k], o[1][k], o[2][k]) = (m.x, m.y, m.z);
-            }
-            for (k, &i) in block.iter().enumerate() {
-                out[i as usize - offset] = Vec3::new(o[0][k], o[1][k], o[2][k]);
-            }
-        }
-        return;
-    }
     let mut r2 = [0.0f32; BLOCK];
     let mut alpha = [0.0f32; BLOCK];
     let mut beta = [0.0f32; BLOCK];
@@ -258,6 +233,9 @@ impl<E: Factors<f32>> Pass for GrabPass<E> {
         match a {
             Args::All(out) if E::FUSED && L::BLOCKS => L::map(&Grab { e, center, d }, rest, out),
             Args::All(out) => displace_all(e, center, d, rest, out),
+            Args::Indexed(indices, out, offset) if E::FUSED => {
+                L::map_indexed(&Grab { e, center, d }, rest, indices, out, offset)
+            }
             Args::Indexed(indices, out, offset) => {
                 displace_indexed(e, center, d, rest, indices, out, offset)
             }
@@ -537,6 +515,34 @@ mod tests {
         assert_eq!(bits(&wide), bits(&base), "{tier:?} {name}");
         assert_eq!(bits(&wide_sparse), bits(&base_sparse), "{tier:?} {name}");
         assert!(wide != rest, "{name} moved nothing");
+        // The indexed path writing into a window of `out` that starts at `offset`, as the
+        // parallel driver's halves do; the listed points go where the full pass put them.
+        let offset = rest.len() / 3;
+        let later: Vec<u32> = indices
+            .iter()
+            .copied()
+            .filter(|&i| i as usize >= offset)
+            .collect();
+        let mut window = vec![Vec3::NAN; rest.len() - offset];
+        run_on(tier, p, rest, Args::Indexed(&later, &mut window, offset));
+        let listed = |v: &[Vec3], shift: usize| -> Vec<u32> {
+            bits(
+                &later
+                    .iter()
+                    .map(|&i| v[i as usize - shift])
+                    .collect::<Vec<_>>(),
+            )
+        };
+        assert_eq!(
+            listed(&window, offset),
+            listed(&base, 0),
+            "{tier:?} {name} offset"
+        );
+        let unlisted = (offset..rest.len()).filter(|i| !later.contains(&(*i as u32)));
+        assert!(
+            unlisted.into_iter().all(|i| window[i - offset].is_nan()),
+            "{tier:?} {name}: an unlisted point was written"
+        );
     }
 
     /// The wide tiers this processor can run.
@@ -574,6 +580,118 @@ mod tests {
         for tier in wide_tiers() {
             for (name, brush) in &brushes {
                 with_grab_pass!(brush, p => check_tier(tier, &p, &rest, name));
+            }
+        }
+    }
+
+    /// The grab brushes of [`wide_and_narrow_builds_agree_bit_for_bit`] and the affine brushes
+    /// of [`affine_wide_and_narrow_builds_agree_bit_for_bit`], each checked by `check`.
+    fn every_pass(
+        mut grab: impl FnMut(&str, &GrabBrush),
+        mut affine: impl FnMut(&str, &crate::AffineBrush),
+    ) {
+        use crate::{AffineBrush, AffineShape, BrushShape, Falloff, Material};
+        use glam::Mat3;
+        for case in standard_brushes() {
+            grab(case.name, &case.brush);
+        }
+        let shape = BrushShape::new(0.3, Material::default(), Falloff::BiScale).unwrap();
+        let c = Vec3::new(0.1, -0.2, 0.3);
+        grab(
+            "biscale off-centre",
+            &GrabBrush::new(shape, c, Vec3::ONE).unwrap(),
+        );
+        for locality in [0.0, 1.5, 2.0] {
+            let falloff = Falloff::Sharp {
+                sharpness: 0.0,
+                locality,
+            };
+            let shape = AffineShape::new(0.3, Material::default(), falloff).unwrap();
+            let m = Mat3::from_cols_array(&[0.3, -0.1, 0.2, 0.4, -0.2, 0.1, 0.05, 0.3, 0.1]);
+            for (form, b) in [
+                ("twist", AffineBrush::twist(shape.clone(), Vec3::ZERO, c)),
+                ("scale", AffineBrush::scale(shape.clone(), c, -0.3)),
+                ("pinch", AffineBrush::pinch(shape.clone(), Vec3::ZERO, c)),
+                ("general", AffineBrush::new(shape.clone(), c, m)),
+            ] {
+                affine(&format!("{form} ℓ {locality}"), &b.unwrap());
+            }
+        }
+    }
+
+    /// Points whose coordinates, and whose offsets from a centre at the origin, are zeros of
+    /// both signs, subnormals, values whose squares underflow or overflow, the largest
+    /// finite value, infinities and NaN, mixed with ordinary ones.
+    fn special_points() -> Vec<Vec3> {
+        let v = [
+            0.0,
+            -0.0,
+            1e-40,
+            -1e-45,
+            f32::MIN_POSITIVE,
+            -1e-20,
+            0.05,
+            -0.3,
+            1.0,
+            1e18,
+            -3e38,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let n = v.len();
+        let mut points = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                points.push(Vec3::new(v[i], v[j], v[(3 * i + 7 * j) % n]));
+                points.push(Vec3::new(0.1, v[i], -0.2) + Vec3::new(0.0, 0.0, v[j]));
+            }
+        }
+        points.push(Vec3::new(0.1, -0.2, 0.3)); // the off-centre brushes' centre itself
+        points
+    }
+
+    /// The wide tiers' dense and indexed passes (the AVX2 build's register gather and
+    /// scatter, its interleaved affine chains) give the baseline build's bits on the special
+    /// values too: signed zeros, subnormals, overflowing radii, infinities and NaN.
+    #[test]
+    fn special_values_agree_bit_for_bit() {
+        let rest = special_points();
+        assert!(wide_tiers().next().is_some() || !cfg!(target_arch = "x86_64"));
+        for tier in wide_tiers() {
+            every_pass(
+                |name, brush| with_grab_pass!(brush, p => check_tier(tier, &p, &rest, name)),
+                |name, brush| {
+                    use crate::affine::{FieldPass, with_affine_field};
+                    with_affine_field!(brush, e => {
+                        let p = FieldPass { field: e, center: brush.center() };
+                        check_tier(tier, &p, &rest, name)
+                    })
+                },
+            );
+        }
+    }
+
+    /// Every length of a short run, dense and indexed (the AVX2 passes' padded tails of up
+    /// to 15 points, the gather of the last point of `rest`, whose 128-bit load is read from
+    /// a copy), agrees bit for bit across tiers.
+    #[test]
+    fn every_tail_length_agrees_bit_for_bit() {
+        for n in 1..=40 {
+            // inside the brushes' reach (ε = 0.1 or 0.3), so that every point moves
+            let rest: Vec<Vec3> = point_cloud(n).into_iter().map(|p| 0.2 * p).collect();
+            for tier in wide_tiers() {
+                every_pass(
+                    |name, brush| with_grab_pass!(brush, p => check_tier(tier, &p, &rest, &format!("{name} n {n}"))),
+                    |name, brush| {
+                        use crate::affine::{FieldPass, with_affine_field};
+                        with_affine_field!(brush, e => {
+                            let p = FieldPass { field: e, center: brush.center() };
+                            check_tier(tier, &p, &rest, &format!("{name} n {n}"))
+                        })
+                    },
+                );
             }
         }
     }

@@ -17,6 +17,12 @@ pub(crate) type Coords = [[f32; BLOCK]; 3];
 /// A per-point map `p ↦ f(p)`, for [`Layout::map`]. `point` must be `#[inline(always)]`, so
 /// that it is compiled into the tier's build that calls it.
 pub(crate) trait PointMap {
+    /// Whether the AVX2 passes evaluate a group of 16 points as two interleaved 8-lane
+    /// chains (points k and k + 8 in one loop body) rather than one after the other. The
+    /// short affine evaluators are bound by latency and gain; the sharp grab evaluators are
+    /// long enough to fill the core alone, and two of them run out of registers.
+    const PAIRED: bool = false;
+
     /// The image of one point.
     fn point(&self, p: Vec3) -> Vec3;
 }
@@ -36,6 +42,16 @@ pub(crate) trait Layout {
     /// `out[i] = m.point(rest[i])` for every point (one length), the way this layout moves
     /// points: one loop over `Vec3`s, or eight points at a time transposed into registers.
     fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]);
+
+    /// `out[i - offset] = m.point(rest[i])` for the listed points `i` (strictly increasing),
+    /// the way this layout gathers and scatters them.
+    fn map_indexed<M: PointMap>(
+        m: &M,
+        rest: &[Vec3],
+        indices: &[u32],
+        out: &mut [Vec3],
+        offset: usize,
+    );
 }
 
 /// Point by point: the baseline and AVX-512 builds, whose single loops over `Vec3`s the
@@ -63,6 +79,35 @@ impl Layout for Interleaved {
     fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
         for (o, &p) in out.iter_mut().zip(rest) {
             *o = m.point(p);
+        }
+    }
+
+    /// The listed points are gathered into coordinate arrays, so that the whole evaluation
+    /// runs as one vector loop with no stride-3 shuffles; the scatter afterwards is three
+    /// stores a point. The loop runs over the full block (its tail lanes hold earlier points,
+    /// whose results are not stored), so it has no remainder.
+    #[inline(always)]
+    fn map_indexed<M: PointMap>(
+        m: &M,
+        rest: &[Vec3],
+        indices: &[u32],
+        out: &mut [Vec3],
+        offset: usize,
+    ) {
+        let mut p = [[0.0f32; BLOCK]; 3];
+        let mut o = [[0.0f32; BLOCK]; 3];
+        for block in indices.chunks(BLOCK) {
+            for (k, &i) in block.iter().enumerate() {
+                let q = rest[i as usize];
+                (p[0][k], p[1][k], p[2][k]) = (q.x, q.y, q.z);
+            }
+            for k in 0..BLOCK {
+                let v = m.point(Vec3::new(p[0][k], p[1][k], p[2][k]));
+                (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
+            }
+            for (k, &i) in block.iter().enumerate() {
+                out[i as usize - offset] = Vec3::new(o[0][k], o[1][k], o[2][k]);
+            }
         }
     }
 }
@@ -119,10 +164,6 @@ impl Layout for Avx2Blocks {
     /// first point, whose results are not stored.
     #[inline(always)]
     fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
-        /// Points per group: two transposes. With 8, the loop below is too short for the
-        /// loop vectoriser, and the straight-line code left to the SLP vectoriser mixed
-        /// scalar and 128-bit lanes (measured: the plain Kelvinlet 2.5x slower).
-        const G: usize = 16;
         #[inline(always)]
         fn group<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
             let mut p = [[0.0f32; G]; 3];
@@ -136,11 +177,7 @@ impl Layout for Avx2Blocks {
                     p[8 * h..8 * h + 8].copy_from_slice(&c);
                 }
             }
-            let mut o = [[0.0f32; G]; 3];
-            for k in 0..G {
-                let v = m.point(Vec3::new(p[0][k], p[1][k], p[2][k]));
-                (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
-            }
+            let o = eval_group(m, &p);
             for h in 0..G / 8 {
                 let lanes = |c: usize| -> [f32; 8] {
                     let mut v = [0.0; 8];
@@ -170,6 +207,100 @@ impl Layout for Avx2Blocks {
             o.copy_from_slice(&res[..r.len()]);
         }
     }
+
+    /// Sixteen listed points at a time, gathered straight into x, y, z lanes (one 128-bit
+    /// load a point and a 4×4 transpose per half register), evaluated as the dense group is,
+    /// and scattered from the lanes (an 8-byte and a 4-byte store a point): no coordinate
+    /// arrays in memory in between. A tail of fewer than 16 is padded with its first index,
+    /// whose results are stored once.
+    #[inline(always)]
+    fn map_indexed<M: PointMap>(
+        m: &M,
+        rest: &[Vec3],
+        indices: &[u32],
+        out: &mut [Vec3],
+        offset: usize,
+    ) {
+        #[inline(always)]
+        fn group<M: PointMap>(
+            m: &M,
+            rest: &[Vec3],
+            idx: &[u32; G],
+            out: &mut [Vec3],
+            offset: usize,
+            stored: usize,
+        ) {
+            let mut p = [[0.0f32; G]; 3];
+            for h in 0..G / 8 {
+                let half: &[u32; 8] = idx[8 * h..8 * h + 8].try_into().expect("8 indices");
+                // SAFETY: this layout is used only by code compiled for AVX2 and run after
+                // the processor was found to have it (see the type's doc); `gather8` checks
+                // every index against `rest`.
+                #[allow(unsafe_code)]
+                let c = unsafe { avx2::gather8(rest, half) };
+                for (p, c) in p.iter_mut().zip(c) {
+                    p[8 * h..8 * h + 8].copy_from_slice(&c);
+                }
+            }
+            let o = eval_group(m, &p);
+            for h in 0..G / 8 {
+                let lanes = |c: usize| -> [f32; 8] {
+                    let mut v = [0.0; 8];
+                    v.copy_from_slice(&o[c][8 * h..8 * h + 8]);
+                    v
+                };
+                let half: &[u32; 8] = idx[8 * h..8 * h + 8].try_into().expect("8 indices");
+                let count = stored.saturating_sub(8 * h).min(8);
+                // SAFETY: as above; `scatter8` checks every index it stores against `out`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    avx2::scatter8([lanes(0), lanes(1), lanes(2)], out, half, offset, count)
+                };
+            }
+        }
+        let mut chunks = indices.chunks_exact(G);
+        for c in chunks.by_ref() {
+            let idx: &[u32; G] = c.try_into().expect("chunks of G");
+            group(m, rest, idx, out, offset, G);
+        }
+        let r = chunks.remainder();
+        if let Some(&first) = r.first() {
+            let mut idx = [first; G];
+            idx[..r.len()].copy_from_slice(r);
+            group(m, rest, &idx, out, offset, r.len());
+        }
+    }
+}
+
+/// Points per group of the AVX2 passes: two transposes. With 8, the evaluation loop is too
+/// short for the loop vectoriser, and the straight-line code left to the SLP vectoriser mixed
+/// scalar and 128-bit lanes (measured: the plain Kelvinlet 2.5x slower).
+#[cfg(target_arch = "x86_64")]
+const G: usize = 16;
+
+/// `m` at the `G` points whose coordinates are the lanes of `p`, as one vector loop (see
+/// [`PointMap::PAIRED`] for its two forms).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn eval_group<M: PointMap>(m: &M, p: &[[f32; G]; 3]) -> [[f32; G]; 3] {
+    let mut o = [[0.0f32; G]; 3];
+    if M::PAIRED {
+        // Points k and k + G/2 in one iteration: vectorised 8 wide, the loop body holds two
+        // independent chains that the scheduler interleaves.
+        for k in 0..G / 2 {
+            let (j, l) = (k, k + G / 2);
+            let v = m.point(Vec3::new(p[0][j], p[1][j], p[2][j]));
+            let w = m.point(Vec3::new(p[0][l], p[1][l], p[2][l]));
+            (o[0][j], o[1][j], o[2][j]) = (v.x, v.y, v.z);
+            (o[0][l], o[1][l], o[2][l]) = (w.x, w.y, w.z);
+        }
+    } else {
+        for k in 0..G {
+            let v = m.point(Vec3::new(p[0][k], p[1][k], p[2][k]));
+            (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
+        }
+    }
+    o
 }
 
 impl Interleaved {
@@ -221,6 +352,91 @@ mod avx2 {
             let z = _mm256_shuffle_ps::<0b11_00_11_01>(yz, m25);
             let lanes = |v: __m256| -> [f32; 8] { std::mem::transmute(v) };
             [lanes(x), lanes(y), lanes(z)]
+        }
+    }
+
+    /// Points `rest[idx[k]]` as x, y and z lanes k. Each point is one 128-bit load (its
+    /// fourth float, the next point's x, is unused; the last point of `rest` is read from a
+    /// copy, so no load leaves the slice), and the four points of each 128-bit half are
+    /// transposed in-lane.
+    ///
+    /// # Safety
+    /// The processor must support AVX. Panics if an index is out of range.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) unsafe fn gather8(rest: &[Vec3], idx: &[u32; 8]) -> [[f32; 8]; 3] {
+        let last = rest.len().checked_sub(1).expect("points to gather");
+        let tail = rest[last].extend(0.0).to_array();
+        let load = |k: usize| -> __m128 {
+            let i = idx[k] as usize;
+            assert!(i <= last, "index {i} out of range");
+            let p = if i < last {
+                rest[i..].as_ptr().cast::<f32>()
+            } else {
+                tail.as_ptr()
+            };
+            // SAFETY: for i < last, rest[i] and rest[i + 1] are 6 contiguous floats from `p`;
+            // else `p` is `tail`'s 4 floats.
+            unsafe { _mm_loadu_ps(p) }
+        };
+        let half = |a: usize| -> __m256 {
+            _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(load(a)), load(a + 4))
+        };
+        let (a, b, c, d) = (half(0), half(1), half(2), half(3));
+        // (x0 y0 z0 _ | x4 y4 z4 _), … : unpack pairs, then pick the halves of each pair.
+        let ab_lo = _mm256_unpacklo_ps(a, b);
+        let cd_lo = _mm256_unpacklo_ps(c, d);
+        let ab_hi = _mm256_unpackhi_ps(a, b);
+        let cd_hi = _mm256_unpackhi_ps(c, d);
+        let x = _mm256_shuffle_ps::<0b01_00_01_00>(ab_lo, cd_lo);
+        let y = _mm256_shuffle_ps::<0b11_10_11_10>(ab_lo, cd_lo);
+        let z = _mm256_shuffle_ps::<0b01_00_01_00>(ab_hi, cd_hi);
+        // SAFETY: `__m256` and `[f32; 8]` have the same size; every bit pattern is valid.
+        let lanes = |v: __m256| -> [f32; 8] { unsafe { std::mem::transmute(v) } };
+        [lanes(x), lanes(y), lanes(z)]
+    }
+
+    /// The inverse of [`gather8`] for the first `stored` lanes: point k of the x, y, z lanes
+    /// into `out[idx[k] - offset]`, as an 8-byte and a 4-byte store.
+    ///
+    /// # Safety
+    /// The processor must support AVX. Panics if an index is out of range.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) unsafe fn scatter8(
+        c: [[f32; 8]; 3],
+        out: &mut [Vec3],
+        idx: &[u32; 8],
+        offset: usize,
+        stored: usize,
+    ) {
+        // SAFETY: each array is 8 floats, which `_mm256_loadu_ps` reads.
+        let [x, y, z] = c.map(|v| unsafe { _mm256_loadu_ps(v.as_ptr()) });
+        let xy_lo = _mm256_unpacklo_ps(x, y);
+        let xy_hi = _mm256_unpackhi_ps(x, y);
+        let zz_lo = _mm256_unpacklo_ps(z, z);
+        let zz_hi = _mm256_unpackhi_ps(z, z);
+        // Register k holds (x y z z) of points k and k + 4 in its two halves.
+        let p = [
+            _mm256_shuffle_ps::<0b01_00_01_00>(xy_lo, zz_lo),
+            _mm256_shuffle_ps::<0b11_10_11_10>(xy_lo, zz_lo),
+            _mm256_shuffle_ps::<0b01_00_01_00>(xy_hi, zz_hi),
+            _mm256_shuffle_ps::<0b11_10_11_10>(xy_hi, zz_hi),
+        ];
+        for k in 0..stored.min(8) {
+            let v = if k < 4 {
+                _mm256_castps256_ps128(p[k])
+            } else {
+                _mm256_extractf128_ps::<1>(p[k - 4])
+            };
+            let o: &mut Vec3 = &mut out[idx[k] as usize - offset];
+            let d = (o as *mut Vec3).cast::<f32>();
+            // SAFETY: `o` is one `Vec3`, 3 floats: the 8-byte store (which needs no
+            // alignment) writes its x and y, the 4-byte one its z.
+            unsafe {
+                _mm_storel_epi64(d.cast::<__m128i>(), _mm_castps_si128(v));
+                _mm_store_ss(d.add(2), _mm_movehl_ps(v, v));
+            }
         }
     }
 
