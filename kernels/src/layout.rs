@@ -18,9 +18,10 @@ pub(crate) type Coords = [[f32; BLOCK]; 3];
 /// that it is compiled into the tier's build that calls it.
 pub(crate) trait PointMap {
     /// Whether the AVX2 passes evaluate a group of 16 points as two interleaved 8-lane
-    /// chains (points k and k + 8 in one loop body) rather than one after the other. The
-    /// short affine evaluators are bound by latency and gain; the sharp grab evaluators are
-    /// long enough to fill the core alone, and two of them run out of registers.
+    /// chains (points k and k + 8 in one loop body) rather than one after the other.
+    /// Measured on Zen 3 (1M points, 2 threads, minimum of 8 × 40 passes): twist and scale
+    /// 13% and 11% faster, pinch unchanged; the grab passes paired measured the same as
+    /// unpaired (plain Kelvinlet 0.664 ms both), so they stay unpaired.
     const PAIRED: bool = false;
 
     /// The image of one point.
@@ -212,7 +213,9 @@ impl Layout for Avx2Blocks {
     /// load a point and a 4×4 transpose per half register), evaluated as the dense group is,
     /// and scattered from the lanes (an 8-byte and a 4-byte store a point): no coordinate
     /// arrays in memory in between. A tail of fewer than 16 is padded with its first index,
-    /// whose results are stored once.
+    /// whose results are stored once. Measured (as above): the blended sparse pass 13%
+    /// faster than through coordinate arrays. A software prefetch of the points 32 to 256
+    /// indices ahead measured no faster beyond the host's noise, so there is none.
     #[inline(always)]
     fn map_indexed<M: PointMap>(
         m: &M,
