@@ -382,13 +382,15 @@ pub fn run(
             edges: None,
         };
         let mut relaid = None;
-        layout_workers.push(time_ms(|| relaid = relay(input(), false, &|| true)));
+        let relay_ms = time_ms(|| relaid = relay(input(), false, &|| true));
+        layout_workers.push(relay_ms);
         anyhow::ensure!(relaid.is_some(), "the layout stopped unasked");
         drop(relaid);
-        // and the next press, while that layout runs: the UI thread waits for the worker to
-        // let go of the positions, so that the stroke's first update need not copy them
+        // and the next press, halfway through that layout: the UI thread waits for the
+        // worker to let go of the positions, so that the stroke's first update need not copy
+        // them
         let worker = LayoutWorker::spawn(input(), 0, 0).context("a layout worker")?;
-        std::thread::sleep(std::time::Duration::from_millis(20));
+        std::thread::sleep(std::time::Duration::from_secs_f64(relay_ms / 2e3));
         let_gos.push(time_ms(|| worker.let_go()));
         anyhow::ensure!(
             Arc::strong_count(&g.world_positions) == 1,
