@@ -9,11 +9,12 @@ use super::job::Job;
 use super::mask;
 use super::refine::Reach;
 use super::stroke::{Ended, Ending, Finished, Stroke};
-use super::symmetry::{self, PairingCache, Symmetry, WorldMirror};
+use super::symmetry::{self, Pairing, PairingCache, Symmetry, Wanted, WorldMirror};
 use glam::Vec3;
 use kelvinlets::{BrushShape, ParamError};
 use std::collections::VecDeque;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// A hit on the world mesh, with the instance it belongs to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,6 +87,36 @@ impl Pending {
             Pending::Turn(_, job) => job.is_finished(),
         }
     }
+}
+
+/// Where the mirror partners of a part stand (see [`Session::find_partners`]).
+#[derive(Debug, Clone)]
+pub enum Mirroring {
+    /// No axis mirrors (or there is no such part).
+    Off,
+    /// A worker is searching for them.
+    Finding,
+    /// Found: the pairing of each vertex set placed in the part's frame.
+    Found(Vec<Arc<Pairing>>),
+}
+
+impl Mirroring {
+    /// How many vertices found no mirror partner, once found.
+    pub fn unpaired(&self) -> Option<usize> {
+        match self {
+            Mirroring::Found(found) => Some(found.iter().map(|p| p.unpaired()).sum()),
+            Mirroring::Off | Mirroring::Finding => None,
+        }
+    }
+}
+
+/// What a press began (see [`Session::begin_paired_tool_stroke`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Began {
+    /// The stroke.
+    Stroke,
+    /// Nothing: its mirror partners are still being found.
+    FindingPartners,
 }
 
 /// What the undos and redos settled since the window last asked changed (see
@@ -171,9 +202,65 @@ impl Session {
         Ok(())
     }
 
-    /// How many vertices of the sets placed like `instance` have no mirror partner under
-    /// `symmetry` (found once and kept; `None` with symmetry off).
-    pub fn unpaired(&mut self, symmetry: &Symmetry, instance: usize) -> Option<usize> {
+    /// Starts a stroke as [`Self::begin_tool_stroke`] does, unless its mirror partners are
+    /// still to be found: then it begins nothing and leaves their search to a worker (started
+    /// if need be), so that a press never waits seconds for it, nor sculpts unmirrored. What
+    /// the window calls; without a known `instance` the partners are found here, as
+    /// [`Self::begin_tool_stroke`] finds them.
+    pub fn begin_paired_tool_stroke(
+        &mut self,
+        at: Vec3,
+        instance: Option<usize>,
+        tool: Tool,
+        pins: &[Vec3],
+    ) -> Result<Began, ParamError> {
+        if let Some(i) = instance
+            && matches!(self.find_partners(&tool.symmetry, i), Mirroring::Finding)
+        {
+            return Ok(Began::FindingPartners);
+        }
+        self.begin_tool_stroke(at, instance, tool, pins)?;
+        Ok(Began::Stroke)
+    }
+
+    /// The mirror partners a stroke on `instance` under `symmetry` pairs by: those of every
+    /// set placed in its frame, as found, or `Finding` while a worker searches for them (this
+    /// starts the search where none runs for them; it never waits for one). What the window
+    /// asks when the mirrors change, and each frame until they are found.
+    pub fn find_partners(&mut self, symmetry: &Symmetry, instance: usize) -> Mirroring {
+        match self.wanted_partners(symmetry, instance) {
+            None => Mirroring::Off,
+            Some(wanted) => match self.pairings.request(wanted) {
+                Some(found) => Mirroring::Found(found),
+                None => Mirroring::Finding,
+            },
+        }
+    }
+
+    /// Lands the partners a worker found, if it has finished (see [`Self::find_partners`]);
+    /// true when some landed.
+    pub fn poll_partners(&mut self) -> bool {
+        self.pairings.poll()
+    }
+
+    /// Whether a worker is searching for mirror partners.
+    pub fn is_finding_partners(&self) -> bool {
+        self.pairings.is_finding()
+    }
+
+    /// How many times the topology changed, forgetting the partners found (a window that
+    /// watches it asks for them again).
+    pub fn partners_epoch(&self) -> u64 {
+        self.pairings.epoch()
+    }
+
+    /// Waits for the partners being searched for on a worker, and lands them.
+    pub fn wait_for_partners(&mut self) {
+        self.pairings.wait();
+    }
+
+    /// What a stroke on `instance` pairs under `symmetry` (`None` with symmetry off).
+    fn wanted_partners(&self, symmetry: &Symmetry, instance: usize) -> Option<Vec<Wanted>> {
         let g = &self.document.geometry;
         let frame = g.instances.get(instance)?.world_from_local;
         if !symmetry.is_on() {
@@ -183,9 +270,23 @@ impl Session {
         Some(
             symmetry::sets_in_frame(g, frame)
                 .into_iter()
-                .map(|s| self.pairings.get(s, &g.sets[s].original, &flips).unpaired())
-                .sum(),
+                .map(|set| Wanted {
+                    set,
+                    original: g.sets[set].original.clone(),
+                    flips: flips.clone(),
+                })
+                .collect(),
         )
+    }
+
+    /// How many vertices of the sets placed like `instance` have no mirror partner under
+    /// `symmetry` (found once and kept, on this thread or by waiting for the worker searching;
+    /// `None` with symmetry off).
+    pub fn unpaired(&mut self, symmetry: &Symmetry, instance: usize) -> Option<usize> {
+        if let Mirroring::Finding = self.find_partners(symmetry, instance) {
+            self.wait_for_partners();
+        }
+        self.find_partners(symmetry, instance).unpaired()
     }
 
     /// The world-space mirrors of `symmetry` in the frame of `instance`: where the mirrored

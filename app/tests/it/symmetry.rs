@@ -4,8 +4,8 @@
 
 use glam::Vec3;
 use kelvin_sculpt::document::field::{self, BrushKind, Integrator, Load, Placed, Tool};
-use kelvin_sculpt::document::session::Session;
-use kelvin_sculpt::document::symmetry::{MirrorCenter, Symmetry};
+use kelvin_sculpt::document::session::{Began, Mirroring, Session};
+use kelvin_sculpt::document::symmetry::{self, MirrorCenter, Pairing, Symmetry};
 use kelvin_sculpt::document::{Document, Format};
 use kelvinlets::{BrushShape, Falloff, Material};
 use std::collections::HashMap;
@@ -470,4 +470,120 @@ fn a_mirrored_end_over_several_pieces_is_the_superposed_field_and_stays_exact() 
     assert_eq!(asymmetric(p, &map, axes), 0);
     assert!(session.undo());
     assert_eq!(session.document.geometry.sets[0].positions, original);
+}
+
+/// Every partner of `pairing` under `flips` flips, for `n` vertices.
+fn partners_of(pairing: &Pairing, flips: usize, n: usize) -> Vec<Option<u32>> {
+    (0..flips)
+        .flat_map(|g| (0..n as u32).map(move |v| pairing.partner(g, v)))
+        .collect()
+}
+
+/// The window's press: on a session that has not found the mirror partners, it begins nothing
+/// and leaves their search to a worker; once they have landed, the stroke it begins pairs by
+/// the partners found on the caller's thread, and ends bit for bit as a stroke that found
+/// them there (what the headless paths still do).
+#[test]
+fn mirror_partners_found_on_a_worker_serve_a_stroke_as_those_found_here() {
+    // nearly symmetric: some pairs exact, some only close, and the far side unpaired
+    let text = symmetric_obj(8, Some((7, 2e-4)));
+    let symmetry = Symmetry {
+        axes: [true, true, false],
+        center: MirrorCenter::Origin,
+    };
+    let t = tool(BrushKind::Grab, Integrator::Linear, 0.4, symmetry);
+    let mut background = Session::new(load(text.clone()));
+    let mut here = Session::new(load(text));
+    let at = background.document.geometry.world_positions[17];
+    assert_eq!(
+        background.begin_paired_tool_stroke(at, Some(0), t.clone(), &[]),
+        Ok(Began::FindingPartners)
+    );
+    assert!(background.stroke().is_none(), "the press began nothing");
+    assert!(background.is_finding_partners());
+    background.wait_for_partners();
+    assert!(!background.is_finding_partners());
+    let g = &background.document.geometry;
+    let original = g.sets[0].original.to_vec();
+    let flips = symmetry::frame_flips(g, &symmetry, g.instances[0].world_from_local);
+    let expected = Pairing::build(&original, &flips);
+    let Mirroring::Found(found) = background.find_partners(&symmetry, 0) else {
+        panic!("the partners landed");
+    };
+    assert_eq!(found.len(), 1);
+    assert_eq!(
+        partners_of(&found[0], 3, original.len()),
+        partners_of(&expected, 3, original.len())
+    );
+    assert!(expected.unpaired() > 0, "the noise leaves some unpaired");
+    assert_eq!(found[0].unpaired(), expected.unpaired());
+    assert_eq!(
+        background.begin_paired_tool_stroke(at, Some(0), t.clone(), &[]),
+        Ok(Began::Stroke)
+    );
+    here.begin_tool_stroke(at, Some(0), t, &[]).unwrap();
+    for session in [&mut background, &mut here] {
+        for k in 1..=3 {
+            let d = Vec3::new(0.05, 0.1, -0.02) * k as f32;
+            session.drag_load(Load::Grab(d)).unwrap();
+        }
+    }
+    let (a, b) = (background.end_stroke().unwrap(), here.end_stroke().unwrap());
+    assert_eq!(a.unpaired, Some(expected.unpaired()));
+    assert_eq!(a.unpaired, b.unpaired);
+    let bits = |s: &Session| -> Vec<[u32; 3]> {
+        s.document.geometry.sets[0]
+            .positions
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    };
+    assert_eq!(bits(&background), bits(&here));
+    assert_ne!(
+        bits(&background),
+        original
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect::<Vec<_>>(),
+        "the stroke moved the mesh"
+    );
+}
+
+/// A topology change while the partners are searched for lets the search go: what lands is
+/// the pairing of the new vertices, searched for again.
+#[test]
+fn a_topology_change_drops_the_partners_being_found() {
+    let mut session = Session::new(load(symmetric_obj(4, None)));
+    let symmetry = Symmetry {
+        axes: [true, false, false],
+        center: MirrorCenter::Origin,
+    };
+    let before = session.document.geometry.sets[0].original.len();
+    let epoch = session.partners_epoch();
+    assert!(matches!(
+        session.find_partners(&symmetry, 0),
+        Mirroring::Finding
+    ));
+    session.subdivide(1).unwrap();
+    assert!(!session.is_finding_partners(), "the search was let go");
+    assert!(session.partners_epoch() > epoch);
+    assert!(matches!(
+        session.find_partners(&symmetry, 0),
+        Mirroring::Finding
+    ));
+    session.wait_for_partners();
+    let Mirroring::Found(found) = session.find_partners(&symmetry, 0) else {
+        panic!("the partners landed");
+    };
+    let g = &session.document.geometry;
+    let original = g.sets[0].original.to_vec();
+    assert!(original.len() > before);
+    let flips = symmetry::frame_flips(g, &symmetry, g.instances[0].world_from_local);
+    let expected = Pairing::build(&original, &flips);
+    assert_eq!(
+        partners_of(&found[0], 1, original.len()),
+        partners_of(&expected, 1, original.len())
+    );
+    // the new vertices have partners: not a pairing of the old ones
+    assert!((before..original.len()).any(|v| found[0].partner(0, v as u32).is_some()));
 }

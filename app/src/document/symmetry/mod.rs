@@ -17,15 +17,15 @@
 //! close gets the mirrored displacement, so a nearly symmetric mesh keeps its small asymmetry
 //! and nothing far from the brush is snapped.
 
+mod cache;
 mod grid;
 mod pairing;
 
+pub use cache::{PairingCache, Wanted};
 pub use pairing::{Pairing, asymmetry};
 
-use super::geometry::bits;
 use glam::{DMat3, DMat4, DVec3, Mat3, Mat4, Vec3};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 
 /// Partners are searched within this fraction of the bounding-box diagonal of the vertices
 /// being paired.
@@ -254,44 +254,6 @@ impl WorldMirror {
 /// Equal coordinates, with −0 and +0 the same (the mirror image of 0 is −0).
 fn same_point(a: Vec3, b: Vec3) -> bool {
     a.cmpeq(b).all()
-}
-
-/// Pairings already found, by vertex set and flips: partners are found on the loaded
-/// positions (a vertex's mirror partner is the one it had in the file), so one search serves
-/// every stroke.
-#[derive(Debug, Default, Clone)]
-pub struct PairingCache {
-    found: HashMap<PairingKey, std::sync::Arc<Pairing>>,
-}
-
-/// A vertex set and the flips it is paired under (axes and the bits of twice the centre).
-type PairingKey = (usize, Vec<([bool; 3], [u32; 3])>);
-
-impl PairingCache {
-    /// The pairing of set `set` (loaded positions `original`) under `flips`.
-    pub fn get(
-        &mut self,
-        set: usize,
-        original: &[Vec3],
-        flips: &[Flip],
-    ) -> std::sync::Arc<Pairing> {
-        let key = (
-            set,
-            flips
-                .iter()
-                .map(|f| (f.axes, bits(f.twice_center)))
-                .collect(),
-        );
-        self.found
-            .entry(key)
-            .or_insert_with(|| std::sync::Arc::new(Pairing::build(original, flips)))
-            .clone()
-    }
-
-    /// Forgets every pairing (the topology changed).
-    pub fn clear(&mut self) {
-        self.found.clear();
-    }
 }
 
 #[cfg(test)]
