@@ -6,8 +6,9 @@ use super::camera::OrbitCamera;
 use super::layout_worker::{Layout, LayoutInput, LayoutWorker, Relaid, moved_from_rest};
 use crate::document::Geometry;
 use crate::document::field::{BrushKind, Load};
-use crate::document::session::{Pick, Session, StrokeEnd};
+use crate::document::session::{Began, Pick, Session, StrokeEnd};
 use crate::document::stroke::FOLD_TOLERANCE;
+use crate::document::symmetry::Symmetry;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
 use crate::render::touched::{TouchedSince, union_runs};
@@ -258,6 +259,11 @@ pub struct Viewport {
     /// Leave a stroke's exact end to a worker ([`Session::release_stroke`]; the owner polls
     /// it and hands the runs to [`Self::runs_changed`]) instead of ending it on this thread.
     pub end_on_worker: bool,
+    /// The mirrors and the frame of the part under the pointer the partners were last asked
+    /// for (see [`Self::watch_partners`]).
+    partners_for: Option<(Symmetry, Option<glam::Mat4>, u64)>,
+    /// The status bar says the partners are being found: say so again once they are.
+    telling_partners: bool,
 }
 
 /// A brush stroke's input in world space, for views that repeat it with their own brushes
@@ -363,6 +369,8 @@ impl Default for Viewport {
             record_strokes: false,
             end_on_worker: false,
             recorded: Vec::new(),
+            partners_for: None,
+            telling_partners: false,
         }
     }
 }
@@ -512,7 +520,8 @@ fn kind_key(kind: BrushKind) -> egui::Key {
 }
 
 /// What the status bar says when the mirrors change: which, and how many vertices have no
-/// partner in the part under the pointer (or the first).
+/// partner in the part under the pointer (or the first), or that they are being found (on a
+/// worker, which this starts if need be).
 pub fn symmetry_notice(
     session: &mut Session,
     settings: &BrushSettings,
@@ -523,8 +532,9 @@ pub fn symmetry_notice(
         return "mirror: off".into();
     }
     let instance = hover.map_or(0, |h| h.instance);
-    match session.unpaired(&symmetry, instance) {
-        Some(0) | None => format!(
+    match session.find_partners(&symmetry, instance).unpaired() {
+        None => finding_partners_notice(&symmetry),
+        Some(0) => format!(
             "mirror: {} (every vertex has its mirror partner)",
             symmetry.label()
         ),
@@ -535,6 +545,14 @@ pub fn symmetry_notice(
             crate::document::symmetry::PAIRING_TOLERANCE
         ),
     }
+}
+
+/// What the status bar says while a worker finds the mirror partners.
+fn finding_partners_notice(symmetry: &Symmetry) -> String {
+    format!(
+        "mirror: {}; finding mirror partners… (the mirrored brush is ready in a moment)",
+        symmetry.label()
+    )
 }
 
 /// The pen's force in this frame's events, where the platform reports one (winit passes a
@@ -635,6 +653,8 @@ impl Viewport {
         self.gesture = Gesture::None;
         self.resize = None;
         self.pending = Pending::Mesh;
+        // a new session, with no partners found
+        self.partners_for = None;
         self.precomputed = None;
         // the new mesh's upload has no mask: show the session's again
         self.mask_changed = true;
@@ -933,7 +953,8 @@ impl Viewport {
         };
         self.rings_ui(ui, settings, diagonal, aspect, rect, &images);
         self.pins_ui(ui, aspect, rect);
-        self.brush_keys(ui, &response, settings, session);
+        self.brush_keys(ui, &response, settings, session.as_deref_mut());
+        self.watch_partners(ui.ctx(), session, settings);
     }
 
     /// With the radius in screen pixels, ε follows the zoom: the ring keeps its size on
@@ -980,7 +1001,8 @@ impl Viewport {
         if !response.hovered() || ui.ctx().egui_wants_keyboard_input() || self.resize.is_some() {
             return;
         }
-        let (clear, invert, mirrored) = ui.input_mut(|i| {
+        // a mirror toggled here is told of by `watch_partners`, which sees every change
+        let (clear, invert) = ui.input_mut(|i| {
             for kind in BrushKind::ALL {
                 if i.consume_key(egui::Modifiers::NONE, kind_key(kind)) {
                     settings.kind = kind;
@@ -989,28 +1011,65 @@ impl Viewport {
             if !self.pins.is_empty() && i.consume_key(egui::Modifiers::NONE, egui::Key::Escape) {
                 self.pins.clear();
             }
-            let mut mirrored = false;
             for (k, key) in [egui::Key::X, egui::Key::Y, egui::Key::Z]
                 .into_iter()
                 .enumerate()
             {
                 if i.consume_key(egui::Modifiers::SHIFT, key) {
                     settings.symmetry.axes[k] = !settings.symmetry.axes[k];
-                    mirrored = true;
                 }
             }
             (
                 i.consume_key(egui::Modifiers::ALT, egui::Key::M),
                 i.consume_key(egui::Modifiers::COMMAND, egui::Key::I),
-                mirrored,
             )
         });
         let Some(session) = session else { return };
         if clear && session.clear_mask() || invert && session.invert_mask() {
             self.mask_changed = true;
         }
-        if mirrored {
+    }
+
+    /// Starts the search for the mirror partners the next stroke needs whenever the mirrors,
+    /// or the frame of the part under the pointer, change (on a worker: so that a press
+    /// finds them ready, and the window never waits for them), and tells the status bar of a
+    /// change of mirrors, again once its partners are found.
+    fn watch_partners(
+        &mut self,
+        ctx: &egui::Context,
+        session: Option<&mut Session>,
+        settings: &BrushSettings,
+    ) {
+        let Some(session) = session else { return };
+        let instance = self.hover.map_or(0, |h| h.instance);
+        let frame = session
+            .document
+            .geometry
+            .instances
+            .get(instance)
+            .map(|i| i.world_from_local);
+        // a topology change forgets the partners: they are searched for again
+        let watched = (settings.symmetry, frame, session.partners_epoch());
+        if self.partners_for != Some(watched) {
+            let toggled = self
+                .partners_for
+                .is_some_and(|(s, ..)| s != settings.symmetry);
+            self.partners_for = Some(watched);
+            if toggled {
+                self.notice = Some(symmetry_notice(session, settings, self.hover));
+                self.telling_partners = true;
+            } else {
+                session.find_partners(&settings.symmetry, instance);
+            }
+        }
+        if session.poll_partners() && self.telling_partners {
             self.notice = Some(symmetry_notice(session, settings, self.hover));
+        }
+        if session.is_finding_partners() {
+            // to land the partners once found
+            ctx.request_repaint_after(std::time::Duration::from_millis(50));
+        } else {
+            self.telling_partners = false;
         }
     }
 
@@ -1086,25 +1145,41 @@ impl Viewport {
                 let tool = settings.tool(diagonal);
                 // a press on a pin drags every pin; elsewhere, the surface under the pointer
                 let on_pin = origin.and_then(|o| self.pin_near(o, aspect, rect));
+                // a mirrored press whose partners are still being found begins nothing: it
+                // must not wait for them, nor sculpt unmirrored (see `Began`)
+                let mut finding = false;
+                let mut began = |r: Result<Began, _>| {
+                    finding |= matches!(r, Ok(Began::FindingPartners));
+                    matches!(r, Ok(Began::Stroke))
+                };
                 let begun = match on_pin {
                     Some(pin) => {
                         let pins: Vec<Vec3> = self.pins.iter().map(|p| p.point).collect();
-                        session
-                            .begin_tool_stroke(pin.point, Some(pin.instance), tool, &pins)
-                            .is_ok()
-                            .then_some((pin.point, pin.instance, pins))
+                        let r = session.begin_paired_tool_stroke(
+                            pin.point,
+                            Some(pin.instance),
+                            tool,
+                            &pins,
+                        );
+                        began(r).then_some((pin.point, pin.instance, pins))
                     }
                     None => {
                         let ray = origin.map(|at| self.camera.ray(ndc(at), aspect));
                         match ray.and_then(|r| session.pick(r.origin, r.direction)) {
-                            Some(pick) => session
-                                .begin_tool_stroke(pick.hit.point, Some(pick.instance), tool, &[])
-                                .is_ok()
-                                .then_some((pick.hit.point, pick.instance, Vec::new())),
+                            Some(pick) => {
+                                let (at, instance) = (pick.hit.point, pick.instance);
+                                let r =
+                                    session.begin_paired_tool_stroke(at, Some(instance), tool, &[]);
+                                began(r).then_some((at, instance, Vec::new()))
+                            }
                             None => None,
                         }
                     }
                 };
+                if finding {
+                    self.notice = Some(finding_partners_notice(&settings.symmetry));
+                    self.telling_partners = true;
+                }
                 let begun = begun.map(|(at, instance, pins)| {
                     self.record(StrokeInput::Begin {
                         at,
@@ -1123,6 +1198,8 @@ impl Viewport {
                             knob: Knob::default(),
                         }
                     }
+                    // the press waits for nothing: the artist presses again once told
+                    None if finding => Gesture::None,
                     // a drag that starts off the mesh orbits, as in most sculpting apps
                     None => Gesture::Orbit,
                 }
