@@ -11,7 +11,7 @@ use crate::document::bvh::Bvh;
 use crate::document::field::{Integrator, Tool};
 use crate::document::history::{History, Turn, Turning};
 use crate::document::stroke::{CULL_TOLERANCE, Stroke};
-use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry};
+use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry, Wanted};
 use crate::render::MeshUpload;
 use crate::render::facing::drop_back_faces;
 use crate::render::order::TriangleOrder;
@@ -388,6 +388,7 @@ pub fn run(
     // the same strokes mirrored across X, Y and Z, and through a mask over half the mesh
     let mut variants: Vec<(&str, f64, f64, usize)> = Vec::new();
     let mut pairing_ms = 0.0;
+    let mut toggle_wait_ms = 0.0;
     for variant in ["plain", "mirrored X Y Z", "masked (half)"] {
         let mut tool = Tool::grab(shape.clone());
         tool.integrator = Integrator::Linear;
@@ -400,12 +401,28 @@ pub fn run(
             // the pairing is found once per mesh, not per stroke: a row of its own
             let flips =
                 crate::document::symmetry::flips_for(&tool.symmetry, &[&g.sets[0].original]);
+            // as the window finds it when a mirror is toggled: asked for, then searched on a
+            // worker while each frame looks whether it landed (the UI thread's longest call
+            // is what the window froze for)
             phases.begin();
-            pairing_ms = time_ms(|| {
-                for s in 0..g.sets.len() {
-                    cache.get(s, &g.sets[s].original, &flips);
-                }
+            let start = Instant::now();
+            toggle_wait_ms = time_ms(|| {
+                let wanted = (0..g.sets.len())
+                    .map(|set| Wanted {
+                        set,
+                        original: g.sets[set].original.clone(),
+                        flips: flips.clone(),
+                    })
+                    .collect();
+                cache.request(wanted);
             });
+            while cache.is_finding() {
+                std::thread::sleep(std::time::Duration::from_millis(2));
+                toggle_wait_ms = toggle_wait_ms.max(time_ms(|| {
+                    cache.poll();
+                }));
+            }
+            pairing_ms = start.elapsed().as_secs_f64() * 1e3;
             phases.end("pairing X Y Z");
         }
         for set in &mut g.sets {
@@ -513,6 +530,7 @@ pub fn run(
         ("redo, on its worker", median(redos.workers)),
         ("export", median(export)),
         ("pairing X Y Z (once a mesh)", pairing_ms),
+        ("mirror toggled, UI thread waits", toggle_wait_ms),
     ];
     let peak = phases.peak();
     if json {
