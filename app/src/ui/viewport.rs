@@ -1064,6 +1064,8 @@ impl Viewport {
         }
         if session.poll_partners() && self.telling_partners {
             self.notice = Some(symmetry_notice(session, settings, self.hover));
+            // the status bar, drawn before the viewport, shows it next frame: there must be one
+            ctx.request_repaint();
         }
         if session.is_finding_partners() {
             // to land the partners once found

@@ -5,6 +5,7 @@ use egui::{Key, Modifiers, Pos2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use glam::Vec3;
+use kelvin_sculpt::document::session::Session;
 use kelvin_sculpt::ui::app::SculptApp;
 use kelvin_sculpt::ui::brush_panel::BrushSettings;
 
@@ -28,11 +29,7 @@ pub fn gpu_available() -> bool {
 pub fn settle_pending(harness: &mut Harness<'_, SculptApp>) {
     let start = std::time::Instant::now();
     harness.run();
-    while harness
-        .state()
-        .session()
-        .is_some_and(kelvin_sculpt::document::session::Session::is_busy)
-    {
+    while harness.state().session().is_some_and(Session::is_busy) {
         assert!(
             start.elapsed().as_secs() < 60,
             "the pending work never settled"
@@ -512,9 +509,7 @@ fn a_new_mesh_clears_the_last_meshs_timings() {
             .is_some()
     );
     let doc = kelvin_sculpt::document::builtin::spot().expect("the built-in mesh");
-    harness
-        .state_mut()
-        .set_session(kelvin_sculpt::document::session::Session::new(doc));
+    harness.state_mut().set_session(Session::new(doc));
     harness.run();
     assert_eq!(harness.state().frame_ms(), 0.0);
     assert_eq!(harness.state().viewport.deform_ms, 0.0);
@@ -621,6 +616,53 @@ fn brush_keys_a_twist_knob_and_pins() {
         harness.state().viewport.pins.is_empty(),
         "Esc clears the pins"
     );
+}
+
+/// Toggling a mirror never waits for the mirror partners: the frame it is toggled in, the
+/// status bar says they are being found (on a worker); once they have landed, how many
+/// vertices found none, as the session counts them.
+#[test]
+fn a_mirror_toggled_says_partners_are_being_found_then_found() {
+    if !gpu_available() {
+        return;
+    }
+    let mut harness = app_harness();
+    let centre = over_the_mesh(harness.state());
+    harness.hover_at(centre);
+    harness.run();
+    harness.key_press_modifiers(Modifiers::SHIFT, Key::X);
+    harness.step();
+    assert_eq!(harness.state().settings.symmetry.axes, [true, false, false]);
+    let said = harness.state().message().unwrap_or_default().to_string();
+    assert!(
+        said.starts_with("mirror: X; finding mirror partners"),
+        "{said}"
+    );
+    let start = std::time::Instant::now();
+    while harness
+        .state()
+        .session()
+        .is_some_and(Session::is_finding_partners)
+    {
+        assert!(start.elapsed().as_secs() < 60, "the partners never landed");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        harness.step();
+    }
+    harness.run();
+    let symmetry = harness.state().settings.symmetry;
+    let unpaired = harness
+        .state_mut()
+        .session_mut()
+        .expect("a mesh")
+        .unpaired(&symmetry, 0)
+        .expect("mirrored");
+    let said = harness.state().message().unwrap_or_default().to_string();
+    let expected = if unpaired == 0 {
+        "mirror: X (every vertex has its mirror partner)".to_string()
+    } else {
+        format!("mirror: X; {unpaired} vertices found no mirror partner")
+    };
+    assert!(said.starts_with(&expected), "{said}");
 }
 
 /// Shift+X mirrors the brush (the status bar says so, and a drag on one side moves both), a
