@@ -8,7 +8,7 @@ use crate::document::job::Job;
 use crate::document::shared::SharedArray;
 use glam::Vec3;
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, Weak};
 
 /// A vertex set and the flips it is paired under (axes and the bits of twice the centre).
 type PairingKey = (usize, Vec<([bool; 3], [u32; 3])>);
@@ -53,6 +53,9 @@ type Found = Vec<(PairingKey, Arc<Pairing>)>;
 struct Finding {
     keys: Vec<PairingKey>,
     job: Job<Found>,
+    /// Held by every cache that may land the search (clones share it): once none does, the
+    /// worker stops (see [`Pairing::build_unless`]). Only ever dropped.
+    _held: Arc<()>,
 }
 
 /// Pairings already found, by vertex set and flips: partners are found on the loaded
@@ -168,21 +171,36 @@ impl PairingCache {
         // the window's parallel work (a drag, a layout) would wait in a shared pool for the
         // search's chunks to run out, seconds at 10M vertices
         let threads = rayon::current_num_threads();
-        match Job::spawn("kelvin-pairing", (wanted, threads), search) {
-            Ok(job) => self.finding = Some(Finding { keys, job }),
-            Err((wanted, _)) => {
+        let token = Arc::new(());
+        let watched = Arc::downgrade(&token);
+        match Job::spawn("kelvin-pairing", (wanted, threads, watched), search) {
+            Ok(job) => {
+                self.finding = Some(Finding {
+                    keys,
+                    job,
+                    _held: token,
+                })
+            }
+            Err((wanted, ..)) => {
                 let found = wanted.iter().map(build);
                 self.found.extend(found.collect::<Vec<_>>());
             }
         }
     }
 
-    /// Forgets every pairing and lets go of the search on a worker (the topology changed).
+    /// Forgets every pairing and lets go of the search on a worker (the topology changed),
+    /// which stops unless a clone of this cache still waits for it.
     pub fn clear(&mut self) {
         self.found.clear();
         self.finding = None;
         self.next.clear();
         self.epoch += 1;
+    }
+
+    /// What the worker watches to know whether it is still waited for.
+    #[cfg(test)]
+    fn watched(&self) -> Option<Weak<()>> {
+        self.finding.as_ref().map(|f| Arc::downgrade(&f._held))
     }
 
     /// How many times the cache was cleared.
@@ -198,16 +216,27 @@ fn build(w: &Wanted) -> (PairingKey, Arc<Pairing>) {
     )
 }
 
-/// The worker: every wanted set's pairing, in a pool of `threads` of its own.
-fn search((wanted, threads): (Vec<Wanted>, usize)) -> Found {
+/// The worker: every wanted set's pairing, in a pool of `threads` of its own, until no cache
+/// holds `watched` any more (then what it found so far, which nobody lands).
+fn search((wanted, threads, watched): (Vec<Wanted>, usize, Weak<()>)) -> Found {
+    let let_go = || watched.strong_count() == 0;
+    let all = || {
+        wanted
+            .iter()
+            .map_while(|w| {
+                let pairing = Pairing::build_unless(&w.original, &w.flips, &let_go)?;
+                Some((key_of(w.set, &w.flips), Arc::new(pairing)))
+            })
+            .collect()
+    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("kelvin-pairing-{i}"))
         .build();
     match pool {
-        Ok(pool) => pool.install(|| wanted.iter().map(build).collect()),
+        Ok(pool) => pool.install(all),
         // no threads of its own: the shared pool's
-        Err(_) => wanted.iter().map(build).collect(),
+        Err(_) => all(),
     }
 }
 
@@ -301,8 +330,14 @@ mod tests {
         let w = wanted(0, &p, [true, false, false]);
         let mut cache = PairingCache::default();
         assert!(cache.request(vec![w.clone()]).is_none());
+        let watched = cache.watched().expect("a search runs");
+        // a clone (compare mode's panes) waits for it too: only the last one lets it go
+        let copy = cache.clone();
         cache.clear();
         assert!(!cache.is_finding());
+        assert_eq!(watched.strong_count(), 1, "the copy still waits");
+        drop(copy);
+        assert_eq!(watched.strong_count(), 0, "the worker stops");
         // the same key on other vertices (what a topology change makes of set 0)
         let other = cloud(31);
         let w2 = wanted(0, &other, [true, false, false]);

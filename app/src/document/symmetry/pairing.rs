@@ -126,16 +126,33 @@ fn tolerance_of(positions: &[Vec3]) -> f32 {
 impl Pairing {
     /// Pairs `positions` (one vertex set, in its frame) under every flip.
     pub fn build(positions: &[Vec3], flips: &[Flip]) -> Pairing {
+        match Self::build_unless(positions, flips, &|| false) {
+            Some(pairing) => pairing,
+            None => unreachable!("a search never told to stop finishes"),
+        }
+    }
+
+    /// [`Self::build`], given up (`None`) once `stop` says so; it is asked between chunks of
+    /// the search: a worker whose result nobody waits for any more stops within a chunk
+    /// rather than searching on for seconds.
+    pub fn build_unless(
+        positions: &[Vec3],
+        flips: &[Flip],
+        stop: &(dyn Fn() -> bool + Sync),
+    ) -> Option<Pairing> {
         let tolerance = tolerance_of(positions);
         let grid = Grid::new(positions, tolerance);
         let ranks = ranks(positions, &grid);
         // asked in cube order, so that neighbouring vertices look up neighbouring cubes
-        let search = |flip: &Flip| -> Vec<u32> {
+        let search = |flip: &Flip| -> Option<Vec<u32>> {
             let found: Vec<AtomicU32> = (0..positions.len())
                 .into_par_iter()
                 .map(|_| AtomicU32::new(NONE))
                 .collect();
             grid.in_cube_order().par_chunks(1 << 12).for_each(|chunk| {
+                if stop() {
+                    return;
+                }
                 let mut cursor = Cursor::default();
                 for &v in chunk {
                     let rank = look_up(&ranks, v).unwrap_or(0) as usize;
@@ -144,7 +161,7 @@ impl Pairing {
                     found[v as usize].store(partner, Relaxed);
                 }
             });
-            found.into_iter().map(AtomicU32::into_inner).collect()
+            (!stop()).then(|| found.into_iter().map(AtomicU32::into_inner).collect())
         };
         let mut pairing = Pairing {
             flips: flips.to_vec(),
@@ -157,15 +174,15 @@ impl Pairing {
         pairing.partners = flips
             .iter()
             .map(|f| match factors(flips, f) {
-                None => Partners::Listed(search(f)),
-                Some(_) => Partners::Listed(Vec::new()),
+                None => search(f).map(Partners::Listed),
+                Some(_) => Some(Partners::Listed(Vec::new())),
             })
-            .collect();
+            .collect::<Option<_>>()?;
         for (g, flip) in flips.iter().enumerate() {
             let Some(through) = factors(flips, flip) else {
                 continue;
             };
-            let found = search(flip);
+            let found = search(flip)?;
             let differ: Vec<(u32, u32)> = found
                 .par_iter()
                 .enumerate()
@@ -183,7 +200,7 @@ impl Pairing {
             .into_par_iter()
             .filter(|&v| (0..flips.len()).any(|g| pairing.raw(g, v as u32) == NONE))
             .count();
-        pairing
+        Some(pairing)
     }
 
     /// The partner of `v` through the one-axis flips `through` in turn.
@@ -552,5 +569,41 @@ mod tests {
         assert_eq!(pairing.partner(2, 0), Some(3), "searched: d");
         assert_eq!(pairing.partner(3, 0), None, "no fourth flip");
         assert_eq!(pairing.partner(0, 5), None, "no sixth vertex");
+    }
+
+    #[test]
+    fn a_search_told_to_stop_gives_up_and_one_never_told_finds_what_build_finds() {
+        let seeds: Vec<(f32, f32, f32, u8)> = (0..2000)
+            .map(|i| {
+                (
+                    1.0 + (i % 37) as f32 * 0.1,
+                    (i % 13) as f32 * 0.2,
+                    i as f32 * 0.01,
+                    i as u8,
+                )
+            })
+            .collect();
+        let positions = cloud(&seeds);
+        let flips = flips_for(
+            &Symmetry {
+                axes: [true, true, false],
+                center: MirrorCenter::Origin,
+            },
+            &[&positions],
+        );
+        assert!(Pairing::build_unless(&positions, &flips, &|| true).is_none());
+        // told to stop halfway: after the first flip's chunks
+        let asked = std::sync::atomic::AtomicUsize::new(0);
+        let chunks = positions.len().div_ceil(1 << 12);
+        let halfway = || asked.fetch_add(1, Relaxed) > chunks + 1;
+        assert!(Pairing::build_unless(&positions, &flips, &halfway).is_none());
+        let whole = Pairing::build_unless(&positions, &flips, &|| false).expect("not stopped");
+        let built = Pairing::build(&positions, &flips);
+        for g in 0..flips.len() {
+            for v in 0..positions.len() as u32 {
+                assert_eq!(whole.partner(g, v), built.partner(g, v));
+            }
+        }
+        assert_eq!(whole.unpaired(), built.unpaired());
     }
 }
