@@ -1068,8 +1068,9 @@ impl Viewport {
             ctx.request_repaint();
         }
         if session.is_finding_partners() {
-            // to land the partners once found
-            ctx.request_repaint_after(std::time::Duration::from_millis(50));
+            // to land the partners once found: a search takes seconds, so a few looks a
+            // second, not a frame's worth of work each 30 ms taken from it
+            ctx.request_repaint_after(std::time::Duration::from_millis(200));
         } else {
             self.telling_partners = false;
         }
