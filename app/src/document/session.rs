@@ -214,6 +214,9 @@ impl Session {
         tool: Tool,
         pins: &[Vec3],
     ) -> Result<Began, ParamError> {
+        // what the stroke would settle first: a queued undo of a subdivision there would
+        // forget the partners found, and the stroke search for them on this thread
+        self.settle_pending();
         if let Some(i) = instance
             && matches!(self.find_partners(&tool.symmetry, i), Mirroring::Finding)
         {
