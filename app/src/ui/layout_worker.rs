@@ -130,8 +130,6 @@ pub struct LayoutWorker {
     worker: Option<JoinHandle<Option<Relaid>>>,
     /// Set to make the worker stop and let go of the positions.
     stop: Arc<AtomicBool>,
-    /// Set by the worker once it holds the positions no more.
-    released: Arc<AtomicBool>,
     /// The strokes it takes in: every one the viewport had counted when it started.
     pub strokes: u64,
     /// The viewport's layout epoch when it started: a result from an older one is stale.
@@ -143,24 +141,19 @@ impl LayoutWorker {
     /// touched draws then stay until a layout on the UI thread).
     pub fn spawn(input: LayoutInput, strokes: u64, epoch: u64) -> Option<Self> {
         let stop = Arc::new(AtomicBool::new(false));
-        let released = Arc::new(AtomicBool::new(false));
-        let (stop_here, released_here) = (Arc::clone(&stop), Arc::clone(&released));
+        let stop_here = Arc::clone(&stop);
         let worker = std::thread::Builder::new()
             .name("kelvin-layout".into())
-            // one thread: the rasteriser and the next stroke's updates want the other cores
-            .spawn(move || {
-                let relaid = relay(input, false, &|| !stop_here.load(Ordering::Relaxed));
-                released_here.store(true, Ordering::Release);
-                // a thread's temporaries (and the last layouts it made, freed since) stay
-                // in its allocator arena otherwise: tens of MB at 1M vertices
-                crate::memory::release_free_pages();
-                relaid
-            })
+            // one thread: the rasteriser and the next stroke's updates want the other cores.
+            // Its freed temporaries stay resident in its allocator arena (~20 MB at 1M
+            // vertices; at 10M they are mapped and given back); a trim after each layout was
+            // measured and dropped: the next press faulted those pages back in (1M: stroke
+            // begin 3.5 -> 10 ms), and a trim while a stroke begins locks its allocations
+            .spawn(move || relay(input, false, &|| !stop_here.load(Ordering::Relaxed)))
             .ok()?;
         Some(Self {
             worker: Some(worker),
             stop,
-            released,
             strokes,
             epoch,
         })
@@ -181,10 +174,7 @@ impl LayoutWorker {
     pub fn let_go(self) {
         self.stop.store(true, Ordering::Relaxed);
         let asked = Instant::now();
-        while !self.released.load(Ordering::Acquire)
-            && !self.is_finished()
-            && asked.elapsed() < LET_GO_WAIT
-        {
+        while !self.is_finished() && asked.elapsed() < LET_GO_WAIT {
             std::thread::sleep(Duration::from_micros(200));
         }
     }
