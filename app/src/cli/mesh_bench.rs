@@ -382,7 +382,7 @@ pub fn run(
             edges: None,
         };
         let mut relaid = None;
-        let relay_ms = time_ms(|| relaid = relay(input(), false, &|| true));
+        let relay_ms = time_ms(|| relaid = relay(input(), false, &|| true, &|| {}));
         layout_workers.push(relay_ms);
         anyhow::ensure!(relaid.is_some(), "the layout stopped unasked");
         drop(relaid);

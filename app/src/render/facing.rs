@@ -57,11 +57,22 @@ pub fn drop_back_faces(
     eye: Vec3,
     parallel: bool,
 ) -> (Vec<[u32; 3]>, Vec<Draw>) {
-    drop_back_faces_while(positions, triangles, draws, eye, parallel, &|| true).unwrap_or_default()
+    let mut front = Default::default();
+    drop_back_faces_while(
+        positions,
+        triangles,
+        draws,
+        eye,
+        parallel,
+        &|| true,
+        &mut front,
+    );
+    front
 }
 
-/// [`drop_back_faces`], asking `go_on` every [`CHUNK`] triangles whether to go on (`None` once
-/// it says no; on this thread, a worker's facing stops soon after it is told to).
+/// [`drop_back_faces`] into `front`, asking `go_on` every [`CHUNK`] triangles whether to go
+/// on: false once it says no, with part of the result in `front` (the caller frees it when it
+/// likes). On this thread, a worker's facing stops soon after it is told to.
 pub fn drop_back_faces_while(
     positions: &[Vec3],
     triangles: &[[u32; 3]],
@@ -69,12 +80,15 @@ pub fn drop_back_faces_while(
     eye: Vec3,
     parallel: bool,
     go_on: &dyn Fn() -> bool,
-) -> Option<(Vec<[u32; 3]>, Vec<Draw>)> {
-    let mut out = Vec::with_capacity(triangles.len());
-    let mut kept = Vec::with_capacity(draws.len());
+    front: &mut (Vec<[u32; 3]>, Vec<Draw>),
+) -> bool {
+    let (out, kept) = front;
+    out.clear();
+    out.reserve(triangles.len());
+    kept.clear();
     for draw in draws {
         if !go_on() {
-            return None;
+            return false;
         }
         let range = draw.indices.start as usize / 3..draw.indices.end as usize / 3;
         let Some(source) = triangles.get(range) else {
@@ -96,7 +110,7 @@ pub fn drop_back_faces_while(
             } else {
                 for chunk in source.chunks(CHUNK) {
                     if !go_on() {
-                        return None;
+                        return false;
                     }
                     out.extend(
                         chunk
@@ -117,7 +131,7 @@ pub fn drop_back_faces_while(
             });
         }
     }
-    Some((out, kept))
+    true
 }
 
 /// The `edges` with both ends on a triangle of `kept` (what [`drop_back_faces`] left), for the

@@ -154,29 +154,36 @@ impl TriangleOrder {
     /// surface, its untouched closed triangles (culled), then the rest (two-sided). A vertex
     /// missing from `touched` counts as touched.
     pub fn layout(&self, touched: &[bool]) -> (Vec<[u32; 3]>, Vec<Draw>) {
-        self.layout_while(touched, &|| true).unwrap_or_default()
+        let mut laid = Default::default();
+        self.layout_while(touched, &|| true, &mut laid);
+        laid
     }
 
-    /// [`Self::layout`], asking `go_on` every [`LAYOUT_SLICE`] triangles whether to go on
-    /// (`None` once it says no): a worker's layout stops soon after it is told to.
+    /// [`Self::layout`] into `laid`, asking `go_on` every [`LAYOUT_SLICE`] triangles whether
+    /// to go on: false once it says no, with part of the layout in `laid` (the caller frees
+    /// it when it likes: a worker lets go of the positions first). A worker's layout stops
+    /// soon after it is told to.
     pub fn layout_while(
         &self,
         touched: &[bool],
         go_on: &dyn Fn() -> bool,
-    ) -> Option<(Vec<[u32; 3]>, Vec<Draw>)> {
+        laid: &mut (Vec<[u32; 3]>, Vec<Draw>),
+    ) -> bool {
         let is_touched = |t: &[u32; 3]| {
             t.iter()
                 .any(|&v| touched.get(v as usize).copied().unwrap_or(true))
         };
         let cullable = |t: usize| self.closed[t] && !is_touched(&self.triangles[t]);
-        let mut out = Vec::with_capacity(self.triangles.len());
-        let mut draws = Vec::new();
+        let (out, draws) = laid;
+        out.clear();
+        out.reserve(self.triangles.len());
+        draws.clear();
         for (surface, range) in &self.surfaces {
             for culled in [true, false] {
                 let start = out.len();
                 for from in range.clone().step_by(LAYOUT_SLICE) {
                     if !go_on() {
-                        return None;
+                        return false;
                     }
                     let to = (from + LAYOUT_SLICE).min(range.end);
                     out.extend(
@@ -194,7 +201,7 @@ impl TriangleOrder {
                 }
             }
         }
-        Some((out, draws))
+        true
     }
 }
 

@@ -73,19 +73,22 @@ pub fn moved_from_rest(
         .collect()
 }
 
-/// [`moved_from_rest`] on this thread, a [`SLICE`] at a time while `go_on` says so.
+/// [`moved_from_rest`] into `out` on this thread, a [`SLICE`] at a time while `go_on` says so
+/// (false once it says no).
 fn moved_from_rest_while(
     positions: &[Vec3],
     rest: &[Vec3],
     max_displacement: f32,
     fold_tolerance: f32,
     go_on: &dyn Fn() -> bool,
-) -> Option<Vec<bool>> {
+    out: &mut Vec<bool>,
+) -> bool {
     let moved = (fold_tolerance * max_displacement).powi(2);
-    let mut out = Vec::with_capacity(positions.len());
+    out.clear();
+    out.reserve(positions.len());
     for (k, slice) in positions.chunks(SLICE).enumerate() {
         if !go_on() {
-            return None;
+            return false;
         }
         let first = k * SLICE;
         out.extend(slice.iter().enumerate().map(|(i, p)| {
@@ -93,34 +96,56 @@ fn moved_from_rest_while(
                 .is_none_or(|r| r.distance_squared(*p) > moved)
         }));
     }
-    Some(out)
+    true
 }
 
 /// Lays out and drops back faces on this thread (the worker's work; `parallel` as for
 /// [`FacingRequest::run`]); `None` once `go_on` says to stop, checked every [`SLICE`].
-pub fn relay(input: LayoutInput, parallel: bool, go_on: &dyn Fn() -> bool) -> Option<Relaid> {
+/// `let_go` is called as soon as the positions are dropped, before anything it made is freed
+/// (unmapping a stopped layout of 10M vertices takes ~10 ms that a press need not wait for).
+pub fn relay(
+    input: LayoutInput,
+    parallel: bool,
+    go_on: &dyn Fn() -> bool,
+    let_go: &dyn Fn(),
+) -> Option<Relaid> {
+    let LayoutInput {
+        order,
+        positions,
+        rest,
+        max_displacement,
+        eye,
+        edges,
+    } = input;
     let tolerance = crate::document::stroke::FOLD_TOLERANCE as f32;
-    let touched = moved_from_rest_while(
-        &input.positions,
-        &input.rest,
-        input.max_displacement,
-        tolerance,
-        go_on,
-    )?;
-    let layout = Arc::new(input.order.layout_while(&touched, go_on)?);
-    drop(touched);
-    let (triangles, draws) = facing::drop_back_faces_while(
-        &input.positions,
-        &layout.0,
-        &layout.1,
-        input.eye,
-        parallel,
-        go_on,
-    )?;
-    let n = input.positions.len();
-    // the rest needs no positions: let go of them now
-    drop(input.positions);
-    let front = FacingRequest::new(Arc::clone(&layout), input.eye, input.edges)
+    let (mut touched, mut laid, mut front) = (Vec::new(), Layout::default(), Layout::default());
+    let mut work = || {
+        if !moved_from_rest_while(
+            &positions,
+            &rest,
+            max_displacement,
+            tolerance,
+            go_on,
+            &mut touched,
+        ) || !order.layout_while(&touched, go_on, &mut laid)
+        {
+            return false;
+        }
+        touched = Vec::new();
+        facing::drop_back_faces_while(
+            &positions, &laid.0, &laid.1, eye, parallel, go_on, &mut front,
+        )
+    };
+    let done = work();
+    let n = positions.len();
+    drop(positions);
+    let_go();
+    if !done {
+        return None;
+    }
+    let layout = Arc::new(laid);
+    let (triangles, draws) = front;
+    let front = FacingRequest::new(Arc::clone(&layout), eye, edges)
         .with_front(n, triangles, draws, parallel);
     Some(Relaid { layout, front })
 }
@@ -130,6 +155,8 @@ pub struct LayoutWorker {
     worker: Option<JoinHandle<Option<Relaid>>>,
     /// Set to make the worker stop and let go of the positions.
     stop: Arc<AtomicBool>,
+    /// Set by the worker once it holds the positions no more.
+    released: Arc<AtomicBool>,
     /// The strokes it takes in: every one the viewport had counted when it started.
     pub strokes: u64,
     /// The viewport's layout epoch when it started: a result from an older one is stale.
@@ -141,7 +168,8 @@ impl LayoutWorker {
     /// touched draws then stay until a layout on the UI thread).
     pub fn spawn(input: LayoutInput, strokes: u64, epoch: u64) -> Option<Self> {
         let stop = Arc::new(AtomicBool::new(false));
-        let stop_here = Arc::clone(&stop);
+        let released = Arc::new(AtomicBool::new(false));
+        let (stop_here, released_here) = (Arc::clone(&stop), Arc::clone(&released));
         let worker = std::thread::Builder::new()
             .name("kelvin-layout".into())
             // one thread: the rasteriser and the next stroke's updates want the other cores.
@@ -149,11 +177,19 @@ impl LayoutWorker {
             // vertices; at 10M they are mapped and given back); a trim after each layout was
             // measured and dropped: the next press faulted those pages back in (1M: stroke
             // begin 3.5 -> 10 ms), and a trim while a stroke begins locks its allocations
-            .spawn(move || relay(input, false, &|| !stop_here.load(Ordering::Relaxed)))
+            .spawn(move || {
+                relay(
+                    input,
+                    false,
+                    &|| !stop_here.load(Ordering::Relaxed),
+                    &|| released_here.store(true, Ordering::Release),
+                )
+            })
             .ok()?;
         Some(Self {
             worker: Some(worker),
             stop,
+            released,
             strokes,
             epoch,
         })
@@ -174,7 +210,10 @@ impl LayoutWorker {
     pub fn let_go(self) {
         self.stop.store(true, Ordering::Relaxed);
         let asked = Instant::now();
-        while !self.is_finished() && asked.elapsed() < LET_GO_WAIT {
+        while !self.released.load(Ordering::Acquire)
+            && !self.is_finished()
+            && asked.elapsed() < LET_GO_WAIT
+        {
             std::thread::sleep(Duration::from_micros(200));
         }
     }
@@ -234,7 +273,7 @@ mod tests {
             crate::document::stroke::FOLD_TOLERANCE as f32,
         );
         assert!(touched.iter().any(|&t| t) && touched.iter().any(|&t| !t));
-        let relaid = relay(input, false, &|| true).expect("not stopped");
+        let relaid = relay(input, false, &|| true, &|| {}).expect("not stopped");
         let layout = order.layout(&touched);
         assert!(*relaid.layout == layout);
         assert!(layout.1.iter().any(|d| d.culled) && layout.1.iter().any(|d| !d.culled));
@@ -247,10 +286,15 @@ mod tests {
     #[test]
     fn told_to_stop_at_any_look_the_worker_stops_and_lets_go() {
         let looks = AtomicUsize::new(0);
-        relay(spot_input(), false, &|| {
-            looks.fetch_add(1, Ordering::Relaxed);
-            true
-        })
+        relay(
+            spot_input(),
+            false,
+            &|| {
+                looks.fetch_add(1, Ordering::Relaxed);
+                true
+            },
+            &|| {},
+        )
         .expect("not stopped");
         let looks = looks.into_inner();
         assert!(
@@ -261,10 +305,19 @@ mod tests {
             let input = spot_input();
             let positions = Arc::clone(&input.positions);
             let seen = AtomicUsize::new(0);
-            let relaid = relay(input, false, &|| {
-                seen.fetch_add(1, Ordering::Relaxed) < stop_at
-            });
+            let let_go = AtomicUsize::new(0);
+            let relaid = relay(
+                input,
+                false,
+                &|| seen.fetch_add(1, Ordering::Relaxed) < stop_at,
+                &|| {
+                    // the positions are let go of before anything else
+                    assert_eq!(Arc::strong_count(&positions), 1);
+                    let_go.fetch_add(1, Ordering::Relaxed);
+                },
+            );
             assert!(relaid.is_none(), "stopped at look {stop_at}");
+            assert_eq!(let_go.into_inner(), 1, "told once that it let go");
             assert_eq!(seen.into_inner(), stop_at + 1, "no look after the no");
             assert_eq!(Arc::strong_count(&positions), 1);
         }
