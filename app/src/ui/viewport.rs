@@ -711,7 +711,6 @@ impl Viewport {
         if far.is_empty() {
             return;
         }
-        self.let_go_of_positions();
         self.strokes += 1;
         self.touched_since
             .set(self.strokes, g.triangles_around(far));
@@ -2065,24 +2064,12 @@ mod tests {
             drawn.take(&v);
             assert_eq!(drawn.index_uploads, 0, "the end waits for no layout");
             assert!(v.is_laying_out());
-            let waited = Instant::now();
-            while v.is_laying_out() {
-                assert!(waited.elapsed().as_secs() < 60, "the layout never landed");
-                std::thread::sleep(std::time::Duration::from_millis(5));
-                v.push_uploads(&session);
-            }
+            until_laid_out(&session, &mut v);
             drawn.take(&v);
             assert_eq!(drawn.index_uploads, 1, "the layout landed");
             assert!(drawn.touched.triangles.is_empty(), "the touched draws went");
             let g = &session.document.geometry;
-            let touched = moved_from_rest(
-                &g.world_positions,
-                &v.rest,
-                v.max_displacement,
-                FOLD_TOLERANCE as f32,
-            );
-            let fresh = v.order.layout(&touched);
-            assert!(*v.layout == fresh, "the layout is a fresh one");
+            assert!(*v.layout == fresh_layout(&session, &v), "a fresh layout");
             let front = v.facing_request().run(&g.world_positions, false);
             assert!(front.triangles == drawn.triangles);
             if wireframe {
@@ -2150,24 +2137,11 @@ mod tests {
         );
         let end = session.end_stroke().expect("a stroke");
         v.stroke_ended(&end);
-        let waited = Instant::now();
-        v.push_uploads(&session);
-        while v.is_laying_out() {
-            assert!(waited.elapsed().as_secs() < 60, "the layout never landed");
-            std::thread::sleep(std::time::Duration::from_millis(5));
-            v.push_uploads(&session);
-        }
+        until_laid_out(&session, &mut v);
         drawn.take(&v);
         assert_eq!(drawn.index_uploads, 1, "the layout of both strokes landed");
         assert!(drawn.touched.triangles.is_empty(), "the touched draws went");
-        let g = &session.document.geometry;
-        let touched = moved_from_rest(
-            &g.world_positions,
-            &v.rest,
-            v.max_displacement,
-            FOLD_TOLERANCE as f32,
-        );
-        assert!(*v.layout == v.order.layout(&touched), "a fresh layout");
+        assert!(*v.layout == fresh_layout(&session, &v), "a fresh layout");
         // a layout started, then an undo (the window lets the worker go first): what it lays
         // out is stale, and the undo writes the positions in place
         begin_grab(&mut session, &mut v, at);
@@ -2193,6 +2167,19 @@ mod tests {
         assert!(*v.layout == v.order.layout(&v.touched(&session)));
         let front = v.facing_request().run(&g.world_positions, false);
         assert!(front.triangles == drawn.triangles);
+    }
+
+    /// The layout the worker makes of the positions as they are now: the triangles of every
+    /// vertex moved from rest by the fold tolerance two-sided.
+    fn fresh_layout(session: &Session, v: &Viewport) -> Layout {
+        let g = &session.document.geometry;
+        let touched = moved_from_rest(
+            &g.world_positions,
+            &v.rest,
+            v.max_displacement,
+            FOLD_TOLERANCE as f32,
+        );
+        v.order.layout(&touched)
     }
 
     /// Polls the layout worker until its layout lands (a minute at most).
@@ -2290,14 +2277,8 @@ mod tests {
                 "undo {undo}: the worker's layout landed"
             );
             assert!(drawn.touched.triangles.is_empty());
-            let touched = moved_from_rest(
-                &g.world_positions,
-                &v.rest,
-                v.max_displacement,
-                FOLD_TOLERANCE as f32,
-            );
             assert!(
-                *v.layout == v.order.layout(&touched),
+                *v.layout == fresh_layout(&session, &v),
                 "undo {undo}: a fresh layout"
             );
         }
