@@ -88,6 +88,23 @@ impl<E: Factors<f32>> PointMap for Grab<'_, E> {
         let (alpha, beta) = self.e.factors(length2(r));
         moved(p, r, self.d, alpha, beta)
     }
+
+    const STAGED: bool = true;
+
+    #[inline(always)]
+    fn key(&self, p: Vec3) -> f32 {
+        length2(p - self.center)
+    }
+
+    #[inline(always)]
+    fn factors(&self, r2: f32) -> (f32, f32) {
+        self.e.factors(r2)
+    }
+
+    #[inline(always)]
+    fn finish(&self, p: Vec3, (alpha, beta): (f32, f32)) -> Vec3 {
+        moved(p, p - self.center, self.d, alpha, beta)
+    }
 }
 
 /// The blocked evaluators' indexed pass (the fused ones go through [`Layout::map_indexed`]).
@@ -674,11 +691,12 @@ mod tests {
     }
 
     /// Every length of a short run, dense and indexed (the AVX2 passes' padded tails of up
-    /// to 15 points, the gather of the last point of `rest`, whose 128-bit load is read from
-    /// a copy), agrees bit for bit across tiers.
+    /// to 15 points, or 63 in a staged pass, the gather of the last point of `rest`, whose
+    /// 128-bit load is read from a copy), agrees bit for bit across tiers.
     #[test]
     fn every_tail_length_agrees_bit_for_bit() {
-        for n in 1..=40 {
+        // Past 40: one and two whole groups of a staged pass (64 points) and every tail.
+        for n in (1..=40).chain(60..=140) {
             // inside the brushes' reach (ε = 0.1 or 0.3), so that every point moves
             let rest: Vec<Vec3> = point_cloud(n).into_iter().map(|p| 0.2 * p).collect();
             for tier in wide_tiers() {

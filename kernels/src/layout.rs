@@ -26,6 +26,30 @@ pub(crate) trait PointMap {
 
     /// The image of one point.
     fn point(&self, p: Vec3) -> Vec3;
+
+    /// Whether the map is also given in three stages ([`PointMap::key`],
+    /// [`PointMap::factors`], [`PointMap::finish`]), which the AVX2 passes run one after the
+    /// other over a group of points, each as its own vector loop: `point(p)` must be
+    /// `finish(p, factors(key(p)))`, operation for operation. Measured on Zen 3 (1M points,
+    /// 2 threads, minimum of 5 × 200 passes): in one loop, a point's whole evaluation is one
+    /// chain from load to store, and the work after the division and square roots waits on
+    /// them; staged, the grab passes took 7–22% less (the smooth Laplacians most).
+    const STAGED: bool = false;
+
+    /// The scalar the long-latency stage depends on (a squared distance).
+    fn key(&self, _p: Vec3) -> f32 {
+        unreachable!("only a staged map has a key")
+    }
+
+    /// The middle stage: two factors from the key (the divisions and square roots).
+    fn factors(&self, _key: f32) -> (f32, f32) {
+        unreachable!("only a staged map has factors")
+    }
+
+    /// The last stage: the image of `p` from its factors.
+    fn finish(&self, _p: Vec3, _f: (f32, f32)) -> Vec3 {
+        unreachable!("only a staged map finishes")
+    }
 }
 
 /// How a tier's passes move points in and out of [`Coords`].
@@ -158,54 +182,17 @@ impl Layout for Avx2Blocks {
     }
 
     /// Eight points at a time from transpose to transpose in registers: split into x, y, z
-    /// lanes, one 8-lane evaluation, joined and stored. The coordinate blocks of
-    /// `split`/`join` cost three stores and three loads of 8 lanes each way per 8 points, and
-    /// the loop is bound by issue, not latency, so the round trip through L1 was a fifth of
-    /// the plain Kelvinlet's time. A tail of fewer than 8 points is padded with copies of its
+    /// lanes, evaluated as vector loops over a group of points ([`G`], [`STAGED_GROUP`]), joined and
+    /// stored. The coordinate blocks of `split`/`join` cost three stores and three loads of 8
+    /// lanes each way per 8 points, a fifth of the plain Kelvinlet's time when measured, so
+    /// the lanes stay in registers. A tail shorter than a group is padded with copies of its
     /// first point, whose results are not stored.
     #[inline(always)]
     fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
-        #[inline(always)]
-        fn group<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
-            let mut p = [[0.0f32; G]; 3];
-            for h in 0..G / 8 {
-                // SAFETY: this layout is used only by code compiled for AVX2 and run after
-                // the processor was found to have it (see the type's doc); `rest` holds G
-                // points.
-                #[allow(unsafe_code)]
-                let c = unsafe { avx2::split8(&rest[8 * h..8 * h + 8]) };
-                for (p, c) in p.iter_mut().zip(c) {
-                    p[8 * h..8 * h + 8].copy_from_slice(&c);
-                }
-            }
-            let o = eval_group(m, &p);
-            for h in 0..G / 8 {
-                let lanes = |c: usize| -> [f32; 8] {
-                    let mut v = [0.0; 8];
-                    v.copy_from_slice(&o[c][8 * h..8 * h + 8]);
-                    v
-                };
-                // SAFETY: as above; `out` holds G points.
-                #[allow(unsafe_code)]
-                unsafe {
-                    avx2::join8([lanes(0), lanes(1), lanes(2)], &mut out[8 * h..8 * h + 8])
-                };
-            }
-        }
-        let n = rest.len().min(out.len());
-        let (rest, out) = (&rest[..n], &mut out[..n]);
-        let mut rc = rest.chunks_exact(G);
-        let mut oc = out.chunks_exact_mut(G);
-        for (r, o) in rc.by_ref().zip(oc.by_ref()) {
-            group(m, r, o);
-        }
-        let (r, o) = (rc.remainder(), oc.into_remainder());
-        if let Some(&first) = r.first() {
-            let mut pad = [first; G];
-            pad[..r.len()].copy_from_slice(r);
-            let mut res = [Vec3::ZERO; G];
-            group(m, &pad, &mut res);
-            o.copy_from_slice(&res[..r.len()]);
+        if M::STAGED {
+            map_groups::<M, STAGED_GROUP>(m, rest, out)
+        } else {
+            map_groups::<M, G>(m, rest, out)
         }
     }
 
@@ -215,7 +202,8 @@ impl Layout for Avx2Blocks {
     /// arrays in memory in between. A tail of fewer than 16 is padded with its first index,
     /// whose results are stored once. Measured (as above): the blended sparse pass 13%
     /// faster than through coordinate arrays. A software prefetch of the points 32 to 256
-    /// indices ahead measured no faster beyond the host's noise, so there is none.
+    /// indices ahead measured no faster beyond the host's noise, so there is none. Nor is a
+    /// staged map staged here: in groups of 16 or 64, the sparse pass measured 10–40% slower.
     #[inline(always)]
     fn map_indexed<M: PointMap>(
         m: &M,
@@ -245,7 +233,7 @@ impl Layout for Avx2Blocks {
                     p[8 * h..8 * h + 8].copy_from_slice(&c);
                 }
             }
-            let o = eval_group(m, &p);
+            let o = eval_group::<M, G, false>(m, &p);
             for h in 0..G / 8 {
                 let lanes = |c: usize| -> [f32; 8] {
                     let mut v = [0.0; 8];
@@ -275,31 +263,108 @@ impl Layout for Avx2Blocks {
     }
 }
 
-/// Points per group of the AVX2 passes: two transposes. With 8, the evaluation loop is too
-/// short for the loop vectoriser, and the straight-line code left to the SLP vectoriser mixed
-/// scalar and 128-bit lanes (measured: the plain Kelvinlet 2.5x slower).
+/// [`Avx2Blocks::map`] in groups of `N` points (a multiple of 8).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn map_groups<M: PointMap, const N: usize>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
+    #[inline(always)]
+    fn group<M: PointMap, const N: usize>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
+        let mut p = [[0.0f32; N]; 3];
+        for h in 0..N / 8 {
+            // SAFETY: this layout is used only by code compiled for AVX2 and run after the
+            // processor was found to have it (see the type's doc); `rest` holds N points.
+            #[allow(unsafe_code)]
+            let c = unsafe { avx2::split8(&rest[8 * h..8 * h + 8]) };
+            for (p, c) in p.iter_mut().zip(c) {
+                p[8 * h..8 * h + 8].copy_from_slice(&c);
+            }
+        }
+        let o = eval_group::<M, N, true>(m, &p);
+        for h in 0..N / 8 {
+            // SAFETY: as above; `out` holds N points.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx2::join8(lanes8(&o, h), &mut out[8 * h..8 * h + 8])
+            };
+        }
+    }
+    let n = rest.len().min(out.len());
+    let (rest, out) = (&rest[..n], &mut out[..n]);
+    let mut rc = rest.chunks_exact(N);
+    let mut oc = out.chunks_exact_mut(N);
+    for (r, o) in rc.by_ref().zip(oc.by_ref()) {
+        group::<M, N>(m, r, o);
+    }
+    let (r, o) = (rc.remainder(), oc.into_remainder());
+    if let Some(&first) = r.first() {
+        let mut pad = [first; N];
+        pad[..r.len()].copy_from_slice(r);
+        let mut res = [Vec3::ZERO; N];
+        group::<M, N>(m, &pad, &mut res);
+        o.copy_from_slice(&res[..r.len()]);
+    }
+}
+
+/// Lanes `8h..8h + 8` of each coordinate of a group.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn lanes8<const N: usize>(o: &[[f32; N]; 3], h: usize) -> [[f32; 8]; 3] {
+    o.map(|c| {
+        let mut v = [0.0; 8];
+        v.copy_from_slice(&c[8 * h..8 * h + 8]);
+        v
+    })
+}
+
+/// Points per group of the AVX2 passes of an unstaged map: two transposes. With 8, the
+/// evaluation loop is too short for the loop vectoriser, and the straight-line code left to
+/// the SLP vectoriser mixed scalar and 128-bit lanes (measured: the plain Kelvinlet 2.5x
+/// slower).
 #[cfg(target_arch = "x86_64")]
 const G: usize = 16;
 
-/// `m` at the `G` points whose coordinates are the lanes of `p`, as one vector loop (see
-/// [`PointMap::PAIRED`] for its two forms).
+/// Points per group of a staged map's dense pass: each stage a vector loop of eight 8-lane
+/// iterations (measured: 32 and 128 slower).
+#[cfg(target_arch = "x86_64")]
+const STAGED_GROUP: usize = 64;
+
+/// `m` at the `N` points whose coordinates are the lanes of `p`: as three vector loops, one a
+/// stage ([`PointMap::STAGED`], when `STAGE`), or as one (see [`PointMap::PAIRED`] for its
+/// two forms).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn eval_group<M: PointMap>(m: &M, p: &[[f32; G]; 3]) -> [[f32; G]; 3] {
-    let mut o = [[0.0f32; G]; 3];
-    if M::PAIRED {
-        // Points k and k + G/2 in one iteration: vectorised 8 wide, the loop body holds two
+#[allow(clippy::needless_range_loop)] // k indexes three coordinate arrays in step
+fn eval_group<M: PointMap, const N: usize, const STAGE: bool>(
+    m: &M,
+    p: &[[f32; N]; 3],
+) -> [[f32; N]; 3] {
+    let mut o = [[0.0f32; N]; 3];
+    let at = |k: usize| Vec3::new(p[0][k], p[1][k], p[2][k]);
+    if STAGE && M::STAGED {
+        let mut key = [0.0f32; N];
+        for (k, key) in key.iter_mut().enumerate() {
+            *key = m.key(at(k));
+        }
+        let (mut fa, mut fb) = ([0.0f32; N], [0.0f32; N]);
+        for k in 0..N {
+            (fa[k], fb[k]) = m.factors(key[k]);
+        }
+        for k in 0..N {
+            let v = m.finish(at(k), (fa[k], fb[k]));
+            (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
+        }
+    } else if M::PAIRED {
+        // Points k and k + N/2 in one iteration: vectorised 8 wide, the loop body holds two
         // independent chains that the scheduler interleaves.
-        for k in 0..G / 2 {
-            let (j, l) = (k, k + G / 2);
-            let v = m.point(Vec3::new(p[0][j], p[1][j], p[2][j]));
-            let w = m.point(Vec3::new(p[0][l], p[1][l], p[2][l]));
+        for k in 0..N / 2 {
+            let (j, l) = (k, k + N / 2);
+            let (v, w) = (m.point(at(j)), m.point(at(l)));
             (o[0][j], o[1][j], o[2][j]) = (v.x, v.y, v.z);
             (o[0][l], o[1][l], o[2][l]) = (w.x, w.y, w.z);
         }
     } else {
-        for k in 0..G {
-            let v = m.point(Vec3::new(p[0][k], p[1][k], p[2][k]));
+        for k in 0..N {
+            let v = m.point(at(k));
             (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
         }
     }
