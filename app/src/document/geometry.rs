@@ -6,6 +6,7 @@
 //! instance's vertices, so linked duplicates share their set: editing one instance writes the
 //! set, and the others follow in their own frames.
 
+use super::bits::AtomicBits;
 use super::per_triangle::PerTriangle;
 use super::shared::SharedArray;
 use glam::{Mat3, Mat4, Vec3};
@@ -145,6 +146,9 @@ pub(crate) fn bits(p: Vec3) -> [u32; 3] {
 /// [`Geometry::update_set_normals`] recomputes every normal of a set once at least
 /// 1/`DENSE_FRACTION` of its vertices moved.
 const DENSE_FRACTION: usize = 4;
+
+/// Vertices (or groups) per parallel task of [`VertexSet::normal_region`].
+const REGION_TASK: usize = 4096;
 
 /// One position array of the file and everything derived from it, in the file's local frame.
 #[derive(Debug, Clone)]
@@ -300,43 +304,65 @@ impl VertexSet {
     /// The normals that depend on `moved` vertices: the groups of every triangle touching
     /// them. A stroke computes this once and reuses it for every drag update.
     ///
-    /// Its maps over all groups and triangles are zeroed allocations, which the system
-    /// gives as untouched pages: only the pages the region writes cost anything (a map
-    /// filled with a marker cost ~80 ms at 10M vertices, whatever the region).
+    /// The groups and triangles come out ascending, whichever thread found them first. Its
+    /// maps over all groups and triangles are bits (3.75 MB written at 10M vertices; a
+    /// byte-per-entry map filled with a marker cost ~80 ms there).
     pub fn normal_region(&self, moved: &[u32]) -> NormalRegion {
-        let mut seen = vec![false; self.num_groups()];
-        let mut groups = Vec::new();
         let triangles = self.triangles.as_slice();
-        for &v in moved {
-            let g = self.group(v) as usize;
-            for &t in self.group_triangles.row(g) {
-                for w in triangles[t as usize] {
-                    let h = self.group(w);
-                    if !std::mem::replace(&mut seen[h as usize], true) {
-                        groups.push(h);
+        // every group with a triangle that touches a moved vertex's group, as bits (in
+        // parallel: at 10M vertices a 1% stroke's region took ~11 ms on one thread)
+        let reached = AtomicBits::new(self.num_groups());
+        moved.par_chunks(REGION_TASK).for_each(|chunk| {
+            for &v in chunk {
+                for &t in self.group_triangles.row(self.group(v) as usize) {
+                    for w in triangles[t as usize] {
+                        reached.set(self.group(w) as usize);
                     }
                 }
             }
-        }
-        let vertices = groups.iter().flat_map(|&g| self.members(g)).collect();
-        // each triangle around the region once, and per group where its triangles are
-        // (slot + 1; 0: none yet)
-        let mut slot_of = vec![0u32; self.triangles.len()];
-        let mut triangles = Vec::new();
+        });
+        let groups = reached.ones(0);
+        drop(reached);
+        let vertices = groups
+            .par_iter()
+            .flat_map_iter(|&g| self.members(g))
+            .collect();
+        // each triangle around the region once (ascending), and per group the places of its
+        // triangles in that list
+        let around = AtomicBits::new(self.triangles.len());
+        groups.par_chunks(REGION_TASK).for_each(|chunk| {
+            for &g in chunk {
+                for &t in self.group_triangles.row(g as usize) {
+                    around.set(t as usize);
+                }
+            }
+        });
+        let (triangles, ranks) = around.ones_ranked();
         let mut slot_starts = Vec::with_capacity(groups.len() + 1);
-        let mut slots = Vec::new();
         slot_starts.push(0);
         for &g in &groups {
-            for &t in self.group_triangles.row(g as usize) {
-                let slot = &mut slot_of[t as usize];
-                if *slot == 0 {
-                    triangles.push(t);
-                    *slot = triangles.len() as u32;
-                }
-                slots.push(*slot - 1);
-            }
-            slot_starts.push(slots.len() as u32);
+            let len = self.group_triangles.row(g as usize).len() as u32;
+            slot_starts.push(slot_starts[slot_starts.len() - 1] + len);
         }
+        // the slots of each task's groups into their own part of one array
+        let mut slots = vec![0u32; slot_starts[groups.len()] as usize];
+        let mut parts = Vec::with_capacity(groups.len().div_ceil(REGION_TASK));
+        let mut rest = slots.as_mut_slice();
+        for (k, chunk) in groups.chunks(REGION_TASK).enumerate() {
+            let end = slot_starts[(k * REGION_TASK + chunk.len()).min(groups.len())];
+            let start = slot_starts[k * REGION_TASK];
+            let (part, tail) = rest.split_at_mut((end - start) as usize);
+            parts.push((chunk, part));
+            rest = tail;
+        }
+        parts.into_par_iter().for_each(|(chunk, part)| {
+            let rows = chunk
+                .iter()
+                .flat_map(|&g| self.group_triangles.row(g as usize));
+            for (slot, &t) in part.iter_mut().zip(rows) {
+                *slot = ranks.rank(t as usize);
+            }
+        });
         NormalRegion {
             groups,
             vertices,
@@ -829,6 +855,7 @@ impl Geometry {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::HashSet;
 
     fn quad() -> (Vec<Vec3>, Vec<[u32; 3]>) {
         (
@@ -874,6 +901,60 @@ mod tests {
             set.positions[v as usize].z += 0.7;
         }
         set.update_normals(&moved);
+        let mut full = set.clone();
+        full.recompute_all_normals();
+        assert_eq!(set.normals, full.normals);
+    }
+
+    /// A region found in parallel (many tasks of moved vertices and of groups, on a mesh
+    /// with a seam, so with stored groups): its vertices are exactly those of the groups a
+    /// triangle joins to a moved vertex's group, ascending by group, and its normals are a
+    /// full recompute's to the bit.
+    #[test]
+    fn a_region_found_in_parallel_is_the_whole_neighbourhood_and_exact() {
+        let n = 160u32;
+        let (mut p, t) = bumpy_grid(n, |i, j| ((i * 7 + j * 3) % 5) as f32 * 0.1);
+        // a seam down column 80: the right half's triangles use copies of its vertices
+        let copies: Vec<u32> = (0..n)
+            .map(|j| {
+                p.push(p[(j * n + 80) as usize]);
+                p.len() as u32 - 1
+            })
+            .collect();
+        let t: Vec<[u32; 3]> = t
+            .iter()
+            .map(|tri| {
+                let right = tri.iter().all(|&c| c % n >= 80);
+                tri.map(|c| if c % n == 80 && right { copies[(c / n) as usize] } else { c })
+            })
+            .collect();
+        let mut set = VertexSet::new(p, t.clone(), None);
+        assert!(!set.group_of.is_empty());
+        // ~9000 moved vertices across the seam: several tasks of vertices and of groups
+        let mut moved: Vec<u32> = (10..110)
+            .flat_map(|j| (30..120).map(move |i| j * n + i))
+            .chain(copies[10..110].iter().copied())
+            .collect();
+        moved.sort_unstable();
+        assert!(moved.len() > 2 * REGION_TASK);
+        for &v in &moved {
+            set.positions[v as usize].z += 0.3 + (v % 7) as f32 * 0.01;
+        }
+        let region = set.normal_region(&moved);
+        // the expected neighbourhood, by brute force over the triangles
+        let moved_groups: HashSet<u32> = moved.iter().map(|&v| set.group(v)).collect();
+        let mut near_groups: Vec<u32> = t
+            .iter()
+            .filter(|tri| tri.iter().any(|&c| moved_groups.contains(&set.group(c))))
+            .flatten()
+            .map(|&c| set.group(c))
+            .collect();
+        near_groups.sort_unstable();
+        near_groups.dedup();
+        assert_eq!(region.groups, near_groups);
+        let want: Vec<u32> = near_groups.iter().flat_map(|&g| set.members(g)).collect();
+        assert_eq!(region.vertices, want);
+        set.update_normals_in(&region);
         let mut full = set.clone();
         full.recompute_all_normals();
         assert_eq!(set.normals, full.normals);

@@ -6,6 +6,7 @@
 
 pub mod around;
 pub mod autosave;
+mod bits;
 pub mod builtin;
 pub mod bvh;
 pub mod companions;

@@ -10,7 +10,9 @@
 //! (the stroke's end moves every vertex).
 
 use super::{Bvh, Node};
+use crate::document::bits::AtomicBits;
 use glam::Vec3;
+use rayon::prelude::*;
 use std::ops::Range;
 
 /// The vertices of `num_vertices` that no triangle names, ascending.
@@ -55,64 +57,80 @@ impl Bvh {
         radius: f32,
     ) -> Vec<u32> {
         let r2 = radius * radius;
-        // found vertices as bits over the range (a zeroed allocation: only the pages the
-        // region writes cost anything), read out in order at the end
-        let mut found = vec![0u64; (range.len()).div_ceil(64)];
-        let mut take = |v: u32| {
-            if !range.contains(&v) {
-                return;
-            }
-            let k = (v - range.start) as usize;
-            let (word, bit) = (&mut found[k / 64], 1u64 << (k % 64));
-            if *word & bit == 0
-                && positions
-                    .get(v as usize)
-                    .is_some_and(|&p| within(p, centers, r2))
-            {
-                *word |= bit;
+        // vertices tested and vertices found, as bits over the range, read out in order at
+        // the end: the subtrees are searched in parallel, and a vertex shared by several
+        // triangles is tested once
+        let (tested, found) = (AtomicBits::new(range.len()), AtomicBits::new(range.len()));
+        let take = |v: u32| {
+            if range.contains(&v) {
+                let k = (v - range.start) as usize;
+                if tested.set(k)
+                    && positions
+                        .get(v as usize)
+                        .is_some_and(|&p| within(p, centers, r2))
+                {
+                    found.set(k);
+                }
             }
         };
         for &v in &self.loose {
             take(v);
         }
         let meets_any = |node: &Node| centers.iter().any(|&c| meets(node, c, r2, self.slack));
-        let mut stack = Vec::new();
+        // the boxes that meet, split breadth first until there are enough subtrees to share
+        let mut frontier = Vec::new();
         if self.nodes.first().is_some_and(meets_any) {
-            stack.push(0usize);
+            frontier.push(0usize);
         }
-        while let Some(current) = stack.pop() {
-            let node = &self.nodes[current];
-            if node.count > 0 {
-                let first = node.index as usize;
-                for &t in self
-                    .order
-                    .get(first..first + node.count as usize)
-                    .unwrap_or_default()
-                {
-                    for &v in triangles.get(t as usize).into_iter().flatten() {
-                        take(v);
-                    }
-                }
-            } else {
-                for child in [current + 1, current + node.index as usize] {
-                    if self.nodes.get(child).is_some_and(meets_any) {
-                        stack.push(child);
+        let mut leaves = Vec::new();
+        while !frontier.is_empty() && frontier.len() < SUBTREES {
+            let mut next = Vec::with_capacity(2 * frontier.len());
+            for current in frontier {
+                let node = &self.nodes[current];
+                if node.count > 0 {
+                    leaves.push(current);
+                } else {
+                    for child in [current + 1, current + node.index as usize] {
+                        if self.nodes.get(child).is_some_and(meets_any) {
+                            next.push(child);
+                        }
                     }
                 }
             }
+            frontier = next;
         }
-        let mut out = Vec::new();
-        for (w, &word) in found.iter().enumerate() {
-            let mut bits = word;
-            while bits != 0 {
-                let k = w * 64 + bits.trailing_zeros() as usize;
-                out.push(range.start + k as u32);
-                bits &= bits - 1;
+        frontier.extend(leaves);
+        frontier.into_par_iter().for_each(|root| {
+            let mut stack = vec![root];
+            while let Some(current) = stack.pop() {
+                let node = &self.nodes[current];
+                if node.count > 0 {
+                    let first = node.index as usize;
+                    for &t in self
+                        .order
+                        .get(first..first + node.count as usize)
+                        .unwrap_or_default()
+                    {
+                        for &v in triangles.get(t as usize).into_iter().flatten() {
+                            take(v);
+                        }
+                    }
+                } else {
+                    for child in [current + 1, current + node.index as usize] {
+                        if self.nodes.get(child).is_some_and(meets_any) {
+                            stack.push(child);
+                        }
+                    }
+                }
             }
-        }
-        out
+        });
+        found.ones(range.start)
     }
 }
+
+/// Subtrees [`Bvh::vertices_near`] splits its search into (a few per thread, so that they
+/// balance).
+const SUBTREES: usize = 64;
 
 #[cfg(test)]
 mod tests {
