@@ -2,6 +2,10 @@
 //! region searches of a press (the vertices near the brush, the normals around them) mark
 //! what they found in parallel and read it out in ascending order, the same whoever found
 //! it first.
+//!
+//! The bits of a 10M-vertex mesh are megabytes, of which a press touches a few pages: they
+//! are a zeroed allocation (untouched pages cost nothing) and each marking task notes the
+//! words it was first to write, so reading out costs what was found, not the mesh.
 
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
@@ -12,79 +16,120 @@ pub struct AtomicBits {
     len: usize,
 }
 
-/// Words per parallel task of the read-outs (a task's bits fit a few pages).
-const WORDS_PER_TASK: usize = 4096;
+/// One task's marks on an [`AtomicBits`]: the words it was first to write.
+pub struct Marker<'a> {
+    bits: &'a AtomicBits,
+    fresh: Vec<u32>,
+}
 
 impl AtomicBits {
-    /// `len` clear bits (one word written per 64; at 10M bits, 1.25 MB).
+    /// `len` clear bits.
     pub fn new(len: usize) -> Self {
-        let words = (0..len.div_ceil(64)).map(|_| AtomicU64::new(0)).collect();
+        let words = bytemuck::allocation::zeroed_vec(len.div_ceil(64));
         Self { words, len }
     }
 
+    /// A marker for one task.
+    pub fn marker(&self) -> Marker<'_> {
+        Marker {
+            bits: self,
+            fresh: Vec::new(),
+        }
+    }
+
+    /// The bits set through `markers` (every one of them), ascending.
+    pub fn marked(&self, markers: Vec<Vec<u32>>) -> Marked<'_> {
+        let mut words: Vec<u32> = markers.into_iter().flatten().collect();
+        words.par_sort_unstable();
+        Marked { bits: self, words }
+    }
+
+    fn word(&self, w: u32) -> u64 {
+        self.words[w as usize].load(Relaxed)
+    }
+}
+
+impl Marker<'_> {
     /// Sets bit `i` (ignored past the end); true if this call set it. A set bit is seen by
     /// a plain load, so a bit set many times costs one read-modify-write.
-    pub fn set(&self, i: usize) -> bool {
-        let Some(word) = self.words.get(i / 64).filter(|_| i < self.len) else {
+    pub fn set(&mut self, i: usize) -> bool {
+        let Some(word) = self.bits.words.get(i / 64).filter(|_| i < self.bits.len) else {
             return false;
         };
         let bit = 1u64 << (i % 64);
-        word.load(Relaxed) & bit == 0 && word.fetch_or(bit, Relaxed) & bit == 0
+        if word.load(Relaxed) & bit != 0 {
+            return false;
+        }
+        let before = word.fetch_or(bit, Relaxed);
+        if before == 0 {
+            self.fresh.push((i / 64) as u32);
+        }
+        before & bit == 0
     }
 
-    /// Whether bit `i` is set.
-    #[cfg(test)]
-    pub fn get(&self, i: usize) -> bool {
-        self.words
-            .get(i / 64)
-            .is_some_and(|w| i < self.len && w.load(Relaxed) >> (i % 64) & 1 != 0)
+    /// The words this marker was first to write, for [`AtomicBits::marked`].
+    pub fn into_words(self) -> Vec<u32> {
+        self.fresh
     }
+}
 
-    /// The set bits, ascending, each plus `offset` (after every `set` has returned).
+/// The set bits of an [`AtomicBits`] once marking is over.
+pub struct Marked<'a> {
+    bits: &'a AtomicBits,
+    /// The words with a set bit, ascending.
+    words: Vec<u32>,
+}
+
+/// Words per parallel task of the read-outs.
+const WORDS_PER_TASK: usize = 1024;
+
+impl Marked<'_> {
+    /// The set bits, ascending, each plus `offset`.
     pub fn ones(&self, offset: u32) -> Vec<u32> {
         self.words
             .par_chunks(WORDS_PER_TASK)
-            .enumerate()
-            .flat_map_iter(|(c, words)| {
-                words.iter().enumerate().flat_map(move |(w, word)| {
-                    let base = ((c * WORDS_PER_TASK + w) * 64) as u32 + offset;
-                    Ones(word.load(Relaxed)).map(move |k| base + k)
+            .flat_map_iter(|words| {
+                words.iter().flat_map(move |&w| {
+                    let base = w * 64 + offset;
+                    Ones(self.bits.word(w)).map(move |k| base + k)
                 })
             })
             .collect()
     }
 
-    /// [`Self::ones`] with no offset, and the rank of each set bit in it: `rank(i)` is the
-    /// place of set bit `i` in the list.
+    /// [`Self::ones`] with no offset, and the rank of each set bit in it.
     pub fn ones_ranked(&self) -> (Vec<u32>, Ranks<'_>) {
-        let counts: Vec<u32> = self
-            .words
-            .par_iter()
-            .map(|w| w.load(Relaxed).count_ones())
-            .collect();
-        let mut before = Vec::with_capacity(counts.len());
-        let mut total = 0u32;
-        for c in counts {
-            before.push(total);
-            total += c;
+        // set bits before each word with any, in a zeroed array over all words (only the
+        // pages around what was marked are written)
+        let mut before: Vec<u32> = bytemuck::allocation::zeroed_vec(self.bits.words.len());
+        let mut total = 0;
+        for &w in &self.words {
+            before[w as usize] = total;
+            total += self.bits.word(w).count_ones();
         }
-        (self.ones(0), Ranks { bits: self, before })
+        (
+            self.ones(0),
+            Ranks {
+                bits: self.bits,
+                before,
+            },
+        )
     }
 }
 
-/// The ranks of an [`AtomicBits`]' set bits (see [`AtomicBits::ones_ranked`]).
+/// The ranks of the set bits (see [`Marked::ones_ranked`]).
 pub struct Ranks<'a> {
     bits: &'a AtomicBits,
-    /// Set bits in the words before each word.
+    /// Set bits in the words before each word that has one.
     before: Vec<u32>,
 }
 
 impl Ranks<'_> {
     /// The place of bit `i` among the set bits (bit `i` must be set).
     pub fn rank(&self, i: usize) -> u32 {
-        let word = self.bits.words[i / 64].load(Relaxed);
-        let below = word & ((1u64 << (i % 64)) - 1);
-        self.before[i / 64] + below.count_ones()
+        let w = i / 64;
+        let below = self.bits.word(w as u32) & ((1u64 << (i % 64)) - 1);
+        self.before[w] + below.count_ones()
     }
 }
 
@@ -107,31 +152,34 @@ impl Iterator for Ones {
 mod tests {
     use super::*;
 
-    /// Bits set from many threads, some many times, read out as the sorted set of what was
-    /// set, with ranks their places; `set` says true once per bit.
+    /// Bits set from many tasks, many twice, read out as the sorted set of what was set,
+    /// with ranks their places; `set` says true once per bit.
     #[test]
     fn bits_set_in_parallel_read_out_sorted_and_ranked() {
         for len in [0usize, 1, 63, 64, 65, 200_000] {
             let bits = AtomicBits::new(len);
             let wanted: Vec<usize> = (0..len).filter(|i| (i * 7919) % 13 < 4).collect();
-            let firsts: usize = (0..4)
+            let (firsts, markers): (Vec<usize>, Vec<Vec<u32>>) = (0..8)
                 .into_par_iter()
-                .map(|_| wanted.iter().filter(|&&i| bits.set(i)).count())
-                .sum();
-            assert_eq!(firsts, wanted.len(), "len {len}");
-            assert!(!bits.set(len), "past the end");
-            let (ones, ranks) = bits.ones_ranked();
+                .map(|task| {
+                    let mut m = bits.marker();
+                    // each task marks a half of the bits, overlapping the others'
+                    let mine = wanted.iter().skip(task % 2).step_by(2);
+                    let firsts = mine.filter(|&&i| m.set(i)).count();
+                    assert!(!m.set(len), "past the end");
+                    (firsts, m.into_words())
+                })
+                .unzip();
+            assert_eq!(firsts.iter().sum::<usize>(), wanted.len(), "len {len}");
+            let marked = bits.marked(markers);
+            let (ones, ranks) = marked.ones_ranked();
             let want: Vec<u32> = wanted.iter().map(|&i| i as u32).collect();
             assert_eq!(ones, want, "len {len}");
             for (place, &i) in wanted.iter().enumerate() {
-                assert!(bits.get(i));
                 assert_eq!(ranks.rank(i), place as u32);
             }
-            assert_eq!(
-                bits.ones(10),
-                want.iter().map(|i| i + 10).collect::<Vec<_>>()
-            );
-            assert!((0..len).all(|i| bits.get(i) == wanted.binary_search(&i).is_ok()));
+            let shifted: Vec<u32> = want.iter().map(|i| i + 10).collect();
+            assert_eq!(marked.ones(10), shifted);
         }
     }
 }

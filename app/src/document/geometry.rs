@@ -305,23 +305,28 @@ impl VertexSet {
     /// them. A stroke computes this once and reuses it for every drag update.
     ///
     /// The groups and triangles come out ascending, whichever thread found them first. Its
-    /// maps over all groups and triangles are bits (3.75 MB written at 10M vertices; a
-    /// byte-per-entry map filled with a marker cost ~80 ms there).
+    /// maps over all groups and triangles are zeroed bits, of which only the pages the region
+    /// writes cost anything (a map filled with a marker cost ~80 ms at 10M vertices).
     pub fn normal_region(&self, moved: &[u32]) -> NormalRegion {
         let triangles = self.triangles.as_slice();
         // every group with a triangle that touches a moved vertex's group, as bits (in
         // parallel: at 10M vertices a 1% stroke's region took ~11 ms on one thread)
         let reached = AtomicBits::new(self.num_groups());
-        moved.par_chunks(REGION_TASK).for_each(|chunk| {
-            for &v in chunk {
-                for &t in self.group_triangles.row(self.group(v) as usize) {
-                    for w in triangles[t as usize] {
-                        reached.set(self.group(w) as usize);
+        let marks = moved
+            .par_chunks(REGION_TASK)
+            .map(|chunk| {
+                let mut marker = reached.marker();
+                for &v in chunk {
+                    for &t in self.group_triangles.row(self.group(v) as usize) {
+                        for w in triangles[t as usize] {
+                            marker.set(self.group(w) as usize);
+                        }
                     }
                 }
-            }
-        });
-        let groups = reached.ones(0);
+                marker.into_words()
+            })
+            .collect();
+        let groups = reached.marked(marks).ones(0);
         drop(reached);
         let vertices = groups
             .par_iter()
@@ -330,14 +335,20 @@ impl VertexSet {
         // each triangle around the region once (ascending), and per group the places of its
         // triangles in that list
         let around = AtomicBits::new(self.triangles.len());
-        groups.par_chunks(REGION_TASK).for_each(|chunk| {
-            for &g in chunk {
-                for &t in self.group_triangles.row(g as usize) {
-                    around.set(t as usize);
+        let marks = groups
+            .par_chunks(REGION_TASK)
+            .map(|chunk| {
+                let mut marker = around.marker();
+                for &g in chunk {
+                    for &t in self.group_triangles.row(g as usize) {
+                        marker.set(t as usize);
+                    }
                 }
-            }
-        });
-        let (triangles, ranks) = around.ones_ranked();
+                marker.into_words()
+            })
+            .collect();
+        let marked = around.marked(marks);
+        let (triangles, ranks) = marked.ones_ranked();
         let mut slot_starts = Vec::with_capacity(groups.len() + 1);
         slot_starts.push(0);
         for &g in &groups {
@@ -925,7 +936,13 @@ mod tests {
             .iter()
             .map(|tri| {
                 let right = tri.iter().all(|&c| c % n >= 80);
-                tri.map(|c| if c % n == 80 && right { copies[(c / n) as usize] } else { c })
+                tri.map(|c| {
+                    if c % n == 80 && right {
+                        copies[(c / n) as usize]
+                    } else {
+                        c
+                    }
+                })
             })
             .collect();
         let mut set = VertexSet::new(p, t.clone(), None);

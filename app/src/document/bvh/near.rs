@@ -10,7 +10,7 @@
 //! (the stroke's end moves every vertex).
 
 use super::{Bvh, Node};
-use crate::document::bits::AtomicBits;
+use crate::document::bits::{AtomicBits, Marker};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -61,21 +61,23 @@ impl Bvh {
         // the end: the subtrees are searched in parallel, and a vertex shared by several
         // triangles is tested once
         let (tested, found) = (AtomicBits::new(range.len()), AtomicBits::new(range.len()));
-        let take = |v: u32| {
+        let take = |v: u32, tests: &mut Marker, finds: &mut Marker| {
             if range.contains(&v) {
                 let k = (v - range.start) as usize;
-                if tested.set(k)
+                if tests.set(k)
                     && positions
                         .get(v as usize)
                         .is_some_and(|&p| within(p, centers, r2))
                 {
-                    found.set(k);
+                    finds.set(k);
                 }
             }
         };
+        let (mut tests, mut finds) = (tested.marker(), found.marker());
         for &v in &self.loose {
-            take(v);
+            take(v, &mut tests, &mut finds);
         }
+        let mut marks = vec![finds.into_words()];
         let meets_any = |node: &Node| centers.iter().any(|&c| meets(node, c, r2, self.slack));
         // the boxes that meet, split breadth first until there are enough subtrees to share
         let mut frontier = Vec::new();
@@ -100,31 +102,37 @@ impl Bvh {
             frontier = next;
         }
         frontier.extend(leaves);
-        frontier.into_par_iter().for_each(|root| {
-            let mut stack = vec![root];
-            while let Some(current) = stack.pop() {
-                let node = &self.nodes[current];
-                if node.count > 0 {
-                    let first = node.index as usize;
-                    for &t in self
-                        .order
-                        .get(first..first + node.count as usize)
-                        .unwrap_or_default()
-                    {
-                        for &v in triangles.get(t as usize).into_iter().flatten() {
-                            take(v);
+        let subtrees: Vec<Vec<u32>> = frontier
+            .into_par_iter()
+            .map(|root| {
+                let (mut tests, mut finds) = (tested.marker(), found.marker());
+                let mut stack = vec![root];
+                while let Some(current) = stack.pop() {
+                    let node = &self.nodes[current];
+                    if node.count > 0 {
+                        let first = node.index as usize;
+                        for &t in self
+                            .order
+                            .get(first..first + node.count as usize)
+                            .unwrap_or_default()
+                        {
+                            for &v in triangles.get(t as usize).into_iter().flatten() {
+                                take(v, &mut tests, &mut finds);
+                            }
                         }
-                    }
-                } else {
-                    for child in [current + 1, current + node.index as usize] {
-                        if self.nodes.get(child).is_some_and(meets_any) {
-                            stack.push(child);
+                    } else {
+                        for child in [current + 1, current + node.index as usize] {
+                            if self.nodes.get(child).is_some_and(meets_any) {
+                                stack.push(child);
+                            }
                         }
                     }
                 }
-            }
-        });
-        found.ones(range.start)
+                finds.into_words()
+            })
+            .collect();
+        marks.extend(subtrees);
+        found.marked(marks).ones(range.start)
     }
 }
 
