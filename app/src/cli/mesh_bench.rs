@@ -25,6 +25,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+/// How long the bench waits for a layout worker that did not let go of the positions within
+/// the window's own wait, before it gives up.
+const LATE_LET_GO: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// One direction's times: the whole turn, what the UI thread waits for, what its worker does.
 #[derive(Default)]
 struct Turns {
@@ -392,9 +396,24 @@ pub fn run(
         let worker = LayoutWorker::spawn(input(), 0, 0).context("a layout worker")?;
         std::thread::sleep(std::time::Duration::from_secs_f64(relay_ms / 2e3));
         let_gos.push(time_ms(|| worker.let_go()));
+        // where the host did not run the worker within the window's wait (seen on a busy
+        // VM), the window's next write would have copied the positions: say so, and wait for
+        // the worker here, so that the rows after this one measure no copy
+        let late = Instant::now();
+        while Arc::strong_count(&g.world_positions) > 1 && late.elapsed() < LATE_LET_GO {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        if late.elapsed().as_secs_f64() > 1e-3 {
+            eprintln!(
+                "note: the layout worker let go of the positions {:.0} ms after the window's \
+                 wait ended (its next write would have copied them)",
+                late.elapsed().as_secs_f64() * 1e3
+            );
+        }
         anyhow::ensure!(
             Arc::strong_count(&g.world_positions) == 1,
-            "the layout worker still holds the positions after letting go"
+            "the layout worker still holds the positions {} s after letting go",
+            LATE_LET_GO.as_secs()
         );
         phases.end("stroke");
     }
