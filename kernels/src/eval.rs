@@ -82,11 +82,10 @@ struct Grab<'a, E> {
 }
 
 impl<E: Factors<f32>> PointMap for Grab<'_, E> {
+    /// The stages composed, so that the staged passes give its bits by construction.
     #[inline(always)]
     fn point(&self, p: Vec3) -> Vec3 {
-        let r = p - self.center;
-        let (alpha, beta) = self.e.factors(length2(r));
-        moved(p, r, self.d, alpha, beta)
+        self.finish(p, PointMap::factors(self, self.key(p)))
     }
 
     const STAGED: bool = true;

@@ -166,16 +166,10 @@ impl Layout for Avx2Blocks {
     fn join(o: &Coords, out: &mut [Vec3]) {
         let groups = out.len().min(BLOCK) / 8;
         for g in 0..groups {
-            let lanes = |c: usize| -> [f32; 8] {
-                let mut v = [0.0; 8];
-                v.copy_from_slice(&o[c][8 * g..8 * g + 8]);
-                v
-            };
-            let (x, y, z) = (lanes(0), lanes(1), lanes(2));
             // SAFETY: as in `split`; `out[8g..8g + 8]` holds 8 points.
             #[allow(unsafe_code)]
             unsafe {
-                avx2::join8([x, y, z], &mut out[8 * g..8 * g + 8])
+                avx2::join8(lanes8(o, g), &mut out[8 * g..8 * g + 8])
             };
         }
         Interleaved::join_from(o, out, 8 * groups);
@@ -235,17 +229,12 @@ impl Layout for Avx2Blocks {
             }
             let o = eval_group::<M, G, false>(m, &p);
             for h in 0..G / 8 {
-                let lanes = |c: usize| -> [f32; 8] {
-                    let mut v = [0.0; 8];
-                    v.copy_from_slice(&o[c][8 * h..8 * h + 8]);
-                    v
-                };
                 let half: &[u32; 8] = idx[8 * h..8 * h + 8].try_into().expect("8 indices");
                 let count = stored.saturating_sub(8 * h).min(8);
                 // SAFETY: as above; `scatter8` checks every index it stores against `out`.
                 #[allow(unsafe_code)]
                 unsafe {
-                    avx2::scatter8([lanes(0), lanes(1), lanes(2)], out, half, offset, count)
+                    avx2::scatter8(lanes8(&o, h), out, half, offset, count)
                 };
             }
         }

@@ -37,6 +37,43 @@ impl AtomicBits {
         }
     }
 
+    /// Sets, on the rayon threads, the bits `each` sets for every item (through a marker per
+    /// task of `per_task` items), and reads them out.
+    pub fn mark<T: Sync>(
+        &self,
+        items: &[T],
+        per_task: usize,
+        each: impl Fn(&T, &mut Marker) + Sync,
+    ) -> Marked<'_> {
+        let words = items
+            .par_chunks(per_task.max(1))
+            .map(|chunk| {
+                let mut marker = self.marker();
+                for item in chunk {
+                    each(item, &mut marker);
+                }
+                marker.into_words()
+            })
+            .collect();
+        self.marked(words)
+    }
+
+    /// Sets bit `i` (ignored past the end); true if this call set it. For bits that are
+    /// tested, not read out (a [`Marker`] notes the words it writes for the read-out).
+    pub fn set(&self, i: usize) -> bool {
+        self.set_in_word(i)
+            .is_some_and(|before| before & (1 << (i % 64)) == 0)
+    }
+
+    /// Sets bit `i` unless it is already set (or past the end): the word as it was, where
+    /// this call wrote it. A set bit is seen by a plain load, so a bit set many times costs
+    /// one read-modify-write.
+    fn set_in_word(&self, i: usize) -> Option<u64> {
+        let word = self.words.get(i / 64).filter(|_| i < self.len)?;
+        let bit = 1u64 << (i % 64);
+        (word.load(Relaxed) & bit == 0).then(|| word.fetch_or(bit, Relaxed))
+    }
+
     /// The bits set through `markers` (every one of them), ascending.
     pub fn marked(&self, markers: Vec<Vec<u32>>) -> Marked<'_> {
         let mut words: Vec<u32> = markers.into_iter().flatten().collect();
@@ -50,21 +87,15 @@ impl AtomicBits {
 }
 
 impl Marker<'_> {
-    /// Sets bit `i` (ignored past the end); true if this call set it. A set bit is seen by
-    /// a plain load, so a bit set many times costs one read-modify-write.
+    /// Sets bit `i` (ignored past the end); true if this call set it.
     pub fn set(&mut self, i: usize) -> bool {
-        let Some(word) = self.bits.words.get(i / 64).filter(|_| i < self.bits.len) else {
+        let Some(before) = self.bits.set_in_word(i) else {
             return false;
         };
-        let bit = 1u64 << (i % 64);
-        if word.load(Relaxed) & bit != 0 {
-            return false;
-        }
-        let before = word.fetch_or(bit, Relaxed);
         if before == 0 {
             self.fresh.push((i / 64) as u32);
         }
-        before & bit == 0
+        before & (1 << (i % 64)) == 0
     }
 
     /// The words this marker was first to write, for [`AtomicBits::marked`].
@@ -180,6 +211,17 @@ mod tests {
             }
             let shifted: Vec<u32> = want.iter().map(|i| i + 10).collect();
             assert_eq!(marked.ones(10), shifted);
+            // the same through `mark` (items marking a bit each, many twice), and plain sets
+            let again = AtomicBits::new(len);
+            let twice: Vec<usize> = wanted.iter().chain(&wanted).copied().collect();
+            let marked = again.mark(&twice, 97, |&i, m| {
+                m.set(i);
+            });
+            assert_eq!(marked.ones(0), want, "len {len}");
+            let plain = AtomicBits::new(len);
+            assert!(wanted.iter().all(|&i| plain.set(i)));
+            assert!(!wanted.iter().any(|&i| plain.set(i)));
+            assert!(!plain.set(len), "past the end");
         }
     }
 }

@@ -312,21 +312,15 @@ impl VertexSet {
         // every group with a triangle that touches a moved vertex's group, as bits (in
         // parallel: at 10M vertices a 1% stroke's region took ~11 ms on one thread)
         let reached = AtomicBits::new(self.num_groups());
-        let marks = moved
-            .par_chunks(REGION_TASK)
-            .map(|chunk| {
-                let mut marker = reached.marker();
-                for &v in chunk {
-                    for &t in self.group_triangles.row(self.group(v) as usize) {
-                        for w in triangles[t as usize] {
-                            marker.set(self.group(w) as usize);
-                        }
+        let groups = reached
+            .mark(moved, REGION_TASK, |&v, marker| {
+                for &t in self.group_triangles.row(self.group(v) as usize) {
+                    for w in triangles[t as usize] {
+                        marker.set(self.group(w) as usize);
                     }
                 }
-                marker.into_words()
             })
-            .collect();
-        let groups = reached.marked(marks).ones(0);
+            .ones(0);
         drop(reached);
         let vertices = groups
             .par_iter()
@@ -335,19 +329,11 @@ impl VertexSet {
         // each triangle around the region once (ascending), and per group the places of its
         // triangles in that list
         let around = AtomicBits::new(self.triangles.len());
-        let marks = groups
-            .par_chunks(REGION_TASK)
-            .map(|chunk| {
-                let mut marker = around.marker();
-                for &g in chunk {
-                    for &t in self.group_triangles.row(g as usize) {
-                        marker.set(t as usize);
-                    }
-                }
-                marker.into_words()
-            })
-            .collect();
-        let marked = around.marked(marks);
+        let marked = around.mark(&groups, REGION_TASK, |&g, marker| {
+            for &t in self.group_triangles.row(g as usize) {
+                marker.set(t as usize);
+            }
+        });
         let (triangles, ranks) = marked.ones_ranked();
         let mut slot_starts = Vec::with_capacity(groups.len() + 1);
         slot_starts.push(0);

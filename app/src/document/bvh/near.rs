@@ -61,10 +61,10 @@ impl Bvh {
         // the end: the subtrees are searched in parallel, and a vertex shared by several
         // triangles is tested once
         let (tested, found) = (AtomicBits::new(range.len()), AtomicBits::new(range.len()));
-        let take = |v: u32, tests: &mut Marker, finds: &mut Marker| {
+        let take = |v: u32, finds: &mut Marker| {
             if range.contains(&v) {
                 let k = (v - range.start) as usize;
-                if tests.set(k)
+                if tested.set(k)
                     && positions
                         .get(v as usize)
                         .is_some_and(|&p| within(p, centers, r2))
@@ -73,12 +73,21 @@ impl Bvh {
                 }
             }
         };
-        let (mut tests, mut finds) = (tested.marker(), found.marker());
+        let mut finds = found.marker();
         for &v in &self.loose {
-            take(v, &mut tests, &mut finds);
+            take(v, &mut finds);
         }
         let mut marks = vec![finds.into_words()];
         let meets_any = |node: &Node| centers.iter().any(|&c| meets(node, c, r2, self.slack));
+        // an inner node's children whose boxes meet the brush
+        let children = |current: usize, into: &mut Vec<usize>| {
+            let node = &self.nodes[current];
+            for child in [current + 1, current + node.index as usize] {
+                if self.nodes.get(child).is_some_and(meets_any) {
+                    into.push(child);
+                }
+            }
+        };
         // the boxes that meet, split breadth first until there are enough subtrees to share
         let mut frontier = Vec::new();
         if self.nodes.first().is_some_and(meets_any) {
@@ -88,15 +97,10 @@ impl Bvh {
         while !frontier.is_empty() && frontier.len() < SUBTREES {
             let mut next = Vec::with_capacity(2 * frontier.len());
             for current in frontier {
-                let node = &self.nodes[current];
-                if node.count > 0 {
+                if self.nodes[current].count > 0 {
                     leaves.push(current);
                 } else {
-                    for child in [current + 1, current + node.index as usize] {
-                        if self.nodes.get(child).is_some_and(meets_any) {
-                            next.push(child);
-                        }
-                    }
+                    children(current, &mut next);
                 }
             }
             frontier = next;
@@ -105,7 +109,7 @@ impl Bvh {
         let subtrees: Vec<Vec<u32>> = frontier
             .into_par_iter()
             .map(|root| {
-                let (mut tests, mut finds) = (tested.marker(), found.marker());
+                let mut finds = found.marker();
                 let mut stack = vec![root];
                 while let Some(current) = stack.pop() {
                     let node = &self.nodes[current];
@@ -117,15 +121,11 @@ impl Bvh {
                             .unwrap_or_default()
                         {
                             for &v in triangles.get(t as usize).into_iter().flatten() {
-                                take(v, &mut tests, &mut finds);
+                                take(v, &mut finds);
                             }
                         }
                     } else {
-                        for child in [current + 1, current + node.index as usize] {
-                            if self.nodes.get(child).is_some_and(meets_any) {
-                                stack.push(child);
-                            }
-                        }
+                        children(current, &mut stack);
                     }
                 }
                 finds.into_words()
