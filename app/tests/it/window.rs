@@ -23,7 +23,6 @@ pub fn gpu_available() -> bool {
     found
 }
 
-/// The app on its default mesh in a `width`×`height` window.
 /// Runs frames until what the window left to a worker (an undo or redo, a stroke's end) has
 /// settled: the window polls it each frame, as a user's window would while they look.
 pub fn settle_pending(harness: &mut Harness<'_, SculptApp>) {
@@ -40,6 +39,7 @@ pub fn settle_pending(harness: &mut Harness<'_, SculptApp>) {
     harness.run();
 }
 
+/// The app on its default mesh in a `width`×`height` window.
 pub fn app_harness_sized(width: f32, height: f32) -> Harness<'static, SculptApp> {
     let mut harness = Harness::builder()
         .with_size(egui::vec2(width, height))
@@ -618,6 +618,20 @@ fn brush_keys_a_twist_knob_and_pins() {
     );
 }
 
+/// Steps the window until the mirror partners' search on its worker has landed.
+fn wait_for_partners(harness: &mut Harness<'_, SculptApp>) {
+    let start = std::time::Instant::now();
+    while harness
+        .state()
+        .session()
+        .is_some_and(Session::is_finding_partners)
+    {
+        assert!(start.elapsed().as_secs() < 60, "the partners never landed");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        harness.step();
+    }
+}
+
 /// Toggling a mirror never waits for the mirror partners: the frame it is toggled in, the
 /// status bar says they are being found (on a worker); once they have landed, how many
 /// vertices found none, as the session counts them.
@@ -638,16 +652,7 @@ fn a_mirror_toggled_says_partners_are_being_found_then_found() {
         said.starts_with("mirror: X; finding mirror partners"),
         "{said}"
     );
-    let start = std::time::Instant::now();
-    while harness
-        .state()
-        .session()
-        .is_some_and(Session::is_finding_partners)
-    {
-        assert!(start.elapsed().as_secs() < 60, "the partners never landed");
-        std::thread::sleep(std::time::Duration::from_millis(1));
-        harness.step();
-    }
+    wait_for_partners(&mut harness);
     harness.run();
     let symmetry = harness.state().settings.symmetry;
     let unpaired = harness
@@ -682,6 +687,8 @@ fn mirror_keys_mask_painting_and_strength() {
     assert_eq!(harness.state().settings.symmetry.axes, [true, false, false]);
     let said = harness.state().message().unwrap_or_default().to_string();
     assert!(said.starts_with("mirror: X"), "{said}");
+    // as an artist does, once told they are found: a press before begins nothing
+    wait_for_partners(&mut harness);
 
     // a grab off the middle moves the mesh on both sides of its plane x = 0
     let world = |h: &Harness<'_, SculptApp>| {
@@ -696,6 +703,8 @@ fn mirror_keys_mask_painting_and_strength() {
     let before = world(&harness);
     let at = centre + egui::vec2(-25.0, 0.0);
     drag(&mut harness, at, at + egui::vec2(0.0, -40.0));
+    // the stroke's end (on a worker) settled, so that nothing lands during the mask below
+    settle_pending(&mut harness);
     let after = world(&harness);
     let moved: Vec<Vec3> = before
         .iter()
