@@ -5,6 +5,7 @@
 //! which at 10M vertices would be 28 bytes a vertex for the whole session.
 
 use super::Geometry;
+use super::bits::{AtomicBits, RunBits};
 use std::ops::Range;
 
 impl Geometry {
@@ -23,10 +24,7 @@ impl Geometry {
                 at
             })
             .collect();
-        let in_runs = |v: u32| {
-            let i = runs.partition_point(|r| r.end <= v);
-            runs.get(i).is_some_and(|r| r.contains(&v))
-        };
+        let in_runs = RunBits::new(self.world_positions.len(), runs);
         // the slice once (a view of a file's buffer derefs with a check)
         let world_triangles = self.world_triangles.as_slice();
         // the instances grouped by world copy (they share its vertices and split its
@@ -34,41 +32,59 @@ impl Geometry {
         let copy_of = |i: usize| (self.instances[i].world_offset, self.instances[i].set);
         let mut by_copy: Vec<usize> = (0..self.instances.len()).collect();
         by_copy.sort_by_key(|&i| (copy_of(i), i));
-        let mut out = Vec::new();
+        // the runs cut into pieces of a copy's vertices, searched in parallel
+        let mut pieces: Vec<(&[usize], Range<u32>)> = Vec::new();
         for sharing in by_copy.chunk_by(|&a, &b| copy_of(a) == copy_of(b)) {
             let (offset, s) = copy_of(sharing[0]);
-            let set = &self.sets[s];
-            let end = offset.saturating_add(set.positions.len() as u32);
+            let end = offset.saturating_add(self.sets[s].positions.len() as u32);
             let first_run = runs.partition_point(|r| r.end <= offset);
             for run in runs[first_run..].iter().take_while(|r| r.start < end) {
-                for w in run.start.max(offset)..run.end.min(end) {
+                let (mut at, to) = (run.start.max(offset), run.end.min(end));
+                while at < to {
+                    let piece_end = to.min(at.saturating_add(PIECE));
+                    pieces.push((sharing, at..piece_end));
+                    at = piece_end;
+                }
+            }
+        }
+        // each triangle marked as a bit, so that it is listed once and in order however
+        // many of its corners are in the runs (at 10M vertices, a 1% press spent 13 ms
+        // finding each triangle's first corner in the runs by binary searches, then sorting)
+        let found = AtomicBits::new(world_triangles.len());
+        found
+            .mark(&pieces, 1, |(sharing, piece), marker| {
+                let (offset, s) = copy_of(sharing[0]);
+                let set = &self.sets[s];
+                for w in piece.clone() {
                     for &t in set.group_triangles_of(w - offset) {
-                        for &i in sharing {
+                        for &i in *sharing {
                             let placed = &self.instances[i].triangles;
                             if !placed.contains(&(t as usize)) {
                                 continue;
                             }
                             let world = first[i] + (t - placed.start as u32);
-                            // taken from its first corner in the runs (the group's rows also
-                            // hold triangles of the vertex's fellow members): once each
-                            let corner = world_triangles
+                            // the group's rows also hold triangles of the vertex's fellow
+                            // members, which may have no corner in the runs
+                            let around = world_triangles
                                 .get(world as usize)
-                                .and_then(|tri| tri.iter().copied().find(|&u| in_runs(u)));
-                            if corner == Some(w) {
-                                out.push(world);
+                                .is_some_and(|tri| tri.iter().any(|&u| in_runs.contains(u)));
+                            if around {
+                                marker.set(world as usize);
                             }
                         }
                     }
                 }
-            }
-        }
-        out.sort_unstable();
-        out
+            })
+            .ones(0)
     }
 }
 
+/// Vertices per parallel piece of [`Geometry::triangles_around`].
+const PIECE: u32 = 4096;
+
 #[cfg(test)]
 mod tests {
+    use super::PIECE;
     use crate::document::geometry::{Geometry, Instance, VertexSet};
     use glam::{Mat4, Vec3};
     use std::ops::Range;
@@ -141,6 +157,36 @@ mod tests {
             let expected: Vec<u32> = (0..g.world_triangles.len() as u32)
                 .filter(|&t| g.world_triangles[t as usize].iter().any(in_runs))
                 .collect();
+            assert_eq!(g.triangles_around(&runs), expected, "{runs:?}");
+        }
+    }
+
+    /// Runs longer than a parallel piece, cut across pieces and copies, on a strip placed
+    /// twice: the same triangles as the scan.
+    #[allow(clippy::single_range_in_vec_init)]
+    #[test]
+    fn runs_longer_than_a_piece_find_what_a_scan_finds() {
+        let strip = seamed_strip(3 * PIECE);
+        let nt = strip.triangles.len();
+        let g = Geometry::new(
+            vec![strip],
+            vec![
+                instance(0, 0..nt / 3, Vec3::ZERO),
+                instance(0, nt / 3..nt, Vec3::ZERO),
+                instance(0, 0..nt, Vec3::X * 10.0),
+            ],
+        );
+        let n = g.world_positions.len() as u32;
+        for runs in [
+            vec![0..n],
+            vec![1..PIECE + 3, 2 * PIECE - 1..5 * PIECE, 6 * PIECE + 1..n - 2],
+            vec![PIECE - 1..PIECE + 1, 3 * PIECE..3 * PIECE + 2, n - 1..n],
+        ] {
+            let in_runs = |v: &u32| runs.iter().any(|r| r.contains(v));
+            let expected: Vec<u32> = (0..g.world_triangles.len() as u32)
+                .filter(|&t| g.world_triangles[t as usize].iter().any(in_runs))
+                .collect();
+            assert!(!expected.is_empty(), "{runs:?}");
             assert_eq!(g.triangles_around(&runs), expected, "{runs:?}");
         }
     }

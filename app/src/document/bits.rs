@@ -8,6 +8,7 @@
 //! words it was first to write, so reading out costs what was found, not the mesh.
 
 use rayon::prelude::*;
+use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 
 /// Bits `0..len`, all clear at first.
@@ -164,6 +165,37 @@ impl Ranks<'_> {
     }
 }
 
+/// The integers in some ranges as plain bits, for tests of membership in O(1) where a
+/// binary search over the ranges would be one per test.
+pub struct RunBits {
+    words: Vec<u64>,
+}
+
+impl RunBits {
+    /// The members of `runs` below `len` (a zeroed allocation: only the pages around the runs
+    /// are written).
+    pub fn new(len: usize, runs: &[Range<u32>]) -> Self {
+        let mut words: Vec<u64> = bytemuck::allocation::zeroed_vec(len.div_ceil(64));
+        for run in runs {
+            let (mut i, end) = (run.start as usize, (run.end as usize).min(len));
+            while i < end {
+                let (w, b) = (i / 64, i % 64);
+                let n = (end - i).min(64 - b);
+                words[w] |= (u64::MAX >> (64 - n)) << b;
+                i += n;
+            }
+        }
+        Self { words }
+    }
+
+    /// Whether `i` is in one of the runs.
+    pub fn contains(&self, i: u32) -> bool {
+        self.words
+            .get(i as usize / 64)
+            .is_some_and(|w| w >> (i % 64) & 1 == 1)
+    }
+}
+
 /// The positions of a word's set bits, ascending.
 struct Ones(u64);
 
@@ -223,5 +255,21 @@ mod tests {
             assert!(!wanted.iter().any(|&i| plain.set(i)));
             assert!(!plain.set(len), "past the end");
         }
+    }
+
+    /// Run bits hold exactly the members of their runs below their length, across word
+    /// boundaries, empty and overlapping runs and runs past the end.
+    #[test]
+    fn run_bits_hold_the_runs_members() {
+        for len in [0usize, 1, 63, 64, 65, 130, 1000] {
+            let runs: Vec<Range<u32>> = vec![0..0, 1..2, 3..63, 60..70, 127..129, 200..1200];
+            let bits = RunBits::new(len, &runs);
+            for i in 0..len as u32 + 70 {
+                let want = (i as usize) < len && runs.iter().any(|r| r.contains(&i));
+                assert_eq!(bits.contains(i), want, "len {len}, {i}");
+            }
+        }
+        let whole = RunBits::new(128, &[0..128]);
+        assert!((0..128).all(|i| whole.contains(i)) && !whole.contains(128));
     }
 }
