@@ -15,7 +15,7 @@ use crate::document::{Document, Geometry};
 use crate::render::MeshUpload;
 use crate::render::facing::drop_back_faces;
 use crate::render::order::TriangleOrder;
-use crate::render::touched::{TouchedSince, union_runs};
+use crate::render::touched::TouchedSince;
 use crate::ui::layout_worker::{LayoutInput, LayoutWorker, moved_from_rest, relay};
 use anyhow::{Context, Result};
 use glam::Vec3;
@@ -326,9 +326,8 @@ pub fn run(
         // drag (no pass per frame)
         let mut kept = 0;
         starts.push(time_ms(|| {
-            let runs = union_runs(stroke.world_runs(), stroke.fold_runs());
             let mut since = TouchedSince::default();
-            since.set(1, g.triangles_around(&runs));
+            since.set(1, stroke.world_triangles(g));
             kept = since.draws(&order, g, None).triangles.len();
         }));
         std::hint::black_box(kept);

@@ -269,7 +269,7 @@ mod tests {
                 assert_eq!(bits.contains(i), want, "len {len}, {i}");
             }
         }
-        let whole = RunBits::new(128, &[0..128]);
+        let whole = RunBits::new(128, std::slice::from_ref(&(0..128)));
         assert!((0..128).all(|i| whole.contains(i)) && !whole.contains(128));
     }
 }

@@ -484,6 +484,13 @@ pub struct NormalRegion {
     slots: Vec<u32>,
 }
 
+impl NormalRegion {
+    /// The set's triangles with a corner among [`Self::vertices`], ascending, each once.
+    pub fn triangles(&self) -> &[u32] {
+        &self.triangles
+    }
+}
+
 /// A placement of a set's triangles in the world.
 #[derive(Debug, Clone)]
 pub struct Instance {

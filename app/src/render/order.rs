@@ -7,7 +7,7 @@
 //! triangles of closed, consistently wound components are culled.
 //!
 //! A stroke's press does not lay the whole mesh out again: the triangles around what it can
-//! move (found by the document, [`crate::document::Geometry::triangles_around`]) are drawn
+//! move (listed by the stroke, [`crate::document::stroke::Stroke::world_triangles`]) are drawn
 //! two-sided in draws of their own ([`TriangleOrder::two_sided`]) beside the culled index
 //! buffer, which stays as it is until a full layout catches up off the UI thread (see the
 //! viewport).

@@ -6,7 +6,6 @@ use super::TouchedDraws;
 use super::facing;
 use super::order::TriangleOrder;
 use crate::document::Geometry;
-use std::ops::Range;
 
 /// Per stroke since the layout (by the viewport's count of strokes), its triangles.
 #[derive(Debug, Clone, Default)]
@@ -16,8 +15,8 @@ pub struct TouchedSince {
 }
 
 impl TouchedSince {
-    /// The world triangles (ascending, as [`crate::document::Geometry::triangles_around`]
-    /// finds them) that `stroke` may move; a stroke that reached new vertices replaces what
+    /// The world triangles (ascending, as [`crate::document::stroke::Stroke::world_triangles`]
+    /// and [`crate::document::Geometry::triangles_around`] list them) that `stroke` may move; a stroke that reached new vertices replaces what
     /// it had.
     pub fn set(&mut self, stroke: u64, triangles: Vec<u32>) {
         match self.strokes.last_mut() {
@@ -78,38 +77,9 @@ impl TouchedSince {
     }
 }
 
-/// The union of two lists of sorted runs (a stroke's rewritten and folding vertices),
-/// sorted, with overlapping and touching runs merged.
-pub fn union_runs(a: &[Range<u32>], b: &[Range<u32>]) -> Vec<Range<u32>> {
-    let mut all: Vec<Range<u32>> = a
-        .iter()
-        .chain(b)
-        .filter(|r| !r.is_empty())
-        .cloned()
-        .collect();
-    all.sort_unstable_by_key(|r| r.start);
-    let mut out: Vec<Range<u32>> = Vec::with_capacity(all.len());
-    for r in all {
-        match out.last_mut() {
-            Some(last) if r.start <= last.end => last.end = last.end.max(r.end),
-            _ => out.push(r),
-        }
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn runs_unite_sorted_and_merged() {
-        assert_eq!(
-            union_runs(&[0..3, 10..12, 20..20], &[2..5, 5..7, 12..13, 30..31]),
-            [0..7, 10..13, 30..31]
-        );
-        assert!(union_runs(&[], std::slice::from_ref(&(4..4))).is_empty());
-    }
 
     #[test]
     fn strokes_since_the_layout_add_up_and_leave_once_laid_out() {

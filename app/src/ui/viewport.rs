@@ -12,7 +12,7 @@ use crate::document::stroke::FOLD_TOLERANCE;
 use crate::document::symmetry::Symmetry;
 use crate::render::facing;
 use crate::render::order::{Draw, TriangleOrder};
-use crate::render::touched::{TouchedSince, union_runs};
+use crate::render::touched::TouchedSince;
 use crate::render::{
     MaskRun, Matcap, MeshData, MeshUpload, Shading, TouchedDraws, Uniforms, UploadQueue,
     ViewportCallback,
@@ -1652,9 +1652,8 @@ impl Viewport {
             && laid_out
             && let Some(stroke) = session.stroke()
         {
-            let runs = union_runs(stroke.world_runs(), stroke.fold_runs());
             self.touched_since
-                .set(self.strokes, g.triangles_around(&runs));
+                .set(self.strokes, stroke.world_triangles(g));
             self.layout_for_stroke = Some(stroke.generation());
             touched_changed = true;
         }

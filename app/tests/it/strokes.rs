@@ -301,6 +301,57 @@ fn fold_runs_hold_every_vertex_that_moves_much() {
     );
 }
 
+/// The viewport draws `Stroke::world_triangles` two-sided: they must hold every triangle
+/// with a corner that an update moves or that may fold (`fold_runs`), in every linked
+/// instance, and only triangles with a corner in `world_runs`, ascending and once each.
+#[test]
+fn world_triangles_hold_every_triangle_a_moving_vertex_touches() {
+    let mut docs = vec![spot()];
+    docs.push(
+        Document::open(&fixture("SimpleMeshes/glTF/SimpleMeshes.gltf"), &mut |_| {}).unwrap(),
+    );
+    for (k, mut doc) in docs.into_iter().enumerate() {
+        let g = &mut doc.geometry;
+        let center = g.world_positions[2];
+        let mut stroke = Stroke::begin(g, shape(0.05, 1.0, 2.0), center, Some(0)).unwrap();
+        let tris = stroke.world_triangles(g);
+        let (runs, folds) = (stroke.world_runs().to_vec(), stroke.fold_runs().to_vec());
+        let before = g.world_positions.to_vec();
+        stroke.update(g, Vec3::new(0.02, 0.05, -0.01)).unwrap();
+        let in_runs = |runs: &[std::ops::Range<u32>], v: u32| runs.iter().any(|r| r.contains(&v));
+        let moved = |v: u32| before[v as usize] != g.world_positions[v as usize];
+        let mut wanted = 0;
+        for (t, tri) in g.world_triangles.iter().enumerate() {
+            let listed = tris.binary_search(&(t as u32)).is_ok();
+            if tri.iter().any(|&v| moved(v) || in_runs(&folds, v)) {
+                wanted += 1;
+                assert!(
+                    listed,
+                    "mesh {k}: triangle {t} {tri:?} moves but is not listed"
+                );
+            }
+            if listed {
+                assert!(
+                    tri.iter().any(|&v| in_runs(&runs, v)),
+                    "mesh {k}: triangle {t}"
+                );
+            }
+        }
+        assert!(wanted > 0, "mesh {k}: the stroke moved something");
+        assert!(
+            tris.windows(2).all(|w| w[0] < w[1]),
+            "mesh {k}: ascending, once"
+        );
+        // (the second mesh is two triangles in all)
+        assert!(
+            k > 0 || tris.len() < g.world_triangles.len() / 2,
+            "mesh {k}: a local brush lists {} of {} triangles",
+            tris.len(),
+            g.world_triangles.len()
+        );
+    }
+}
+
 /// A grab at a vertex of any instance, with no pick to say which: the copy whose surface is
 /// there moves (and with it every linked copy), on every fixture with linked instances.
 #[test]

@@ -510,6 +510,31 @@ impl Stroke {
         &self.world_runs
     }
 
+    /// The world triangles (ascending, each once) with a corner among the vertices an update
+    /// rewrites ([`Self::world_runs`], less the holes bridged there): every triangle the
+    /// stroke can turn, which the viewport draws two-sided. Read off the normals' regions,
+    /// which list them anyway (at 10M vertices, finding them again through the runs took a
+    /// 1% press 3-5 ms).
+    pub fn world_triangles(&self, geometry: &Geometry) -> Vec<u32> {
+        let mut out = Vec::new();
+        let mut first = 0u32;
+        for inst in &geometry.instances {
+            let placed = &inst.triangles;
+            if let Some(set) = self.sets.iter().find(|p| p.set == inst.set) {
+                let region = set.normals.triangles();
+                let lo = region.partition_point(|&t| (t as usize) < placed.start);
+                let hi = region.partition_point(|&t| (t as usize) < placed.end);
+                out.extend(
+                    region[lo..hi]
+                        .iter()
+                        .map(|&t| first + (t - placed.start as u32)),
+                );
+            }
+            first += placed.len() as u32;
+        }
+        out
+    }
+
     /// The world vertices (in every instance of their set) that the stroke can move by more
     /// than [`FOLD_TOLERANCE`] of the drag, as sorted runs.
     pub fn fold_runs(&self) -> &[Range<u32>] {
