@@ -56,20 +56,46 @@ impl Csr {
     }
 }
 
-/// The area-weighted normal of a group of vertices: the sum of its triangles' cross products,
-/// normalised (`None` when they cancel or degenerate).
-fn group_normal(
-    positions: &[Vec3],
-    triangles: &[[u32; 3]],
-    group_triangles: &Csr,
-    group: usize,
-) -> Option<Vec3> {
-    let mut sum = Vec3::ZERO;
-    for &t in group_triangles.row(group) {
-        let [a, b, c] = triangles[t as usize].map(|v| positions[v as usize]);
-        sum += (b - a).cross(c - a);
+/// The cross products of the triangles a run of consecutive vertices visits, kept by
+/// triangle index in a small direct-mapped table: neighbouring vertices share most of their
+/// triangles, and each lookup gives the bits of computing it again.
+struct FaceCache<'a> {
+    positions: &'a [Vec3],
+    triangles: &'a [[u32; 3]],
+    slots: Vec<(u32, Vec3)>,
+}
+
+/// Entries of a [`FaceCache`] (a power of two; 256 KiB, within a core's L2 cache).
+const FACE_CACHE: usize = 16384;
+
+impl<'a> FaceCache<'a> {
+    fn new(positions: &'a [Vec3], triangles: &'a [[u32; 3]]) -> Self {
+        Self {
+            positions,
+            triangles,
+            slots: vec![(u32::MAX, Vec3::ZERO); FACE_CACHE],
+        }
     }
-    sum.try_normalize()
+
+    /// Triangle `t`'s cross product `(b - a) × (c - a)`.
+    fn face(&mut self, t: u32) -> Vec3 {
+        let slot = &mut self.slots[t as usize % FACE_CACHE];
+        if slot.0 != t {
+            let [a, b, c] = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+            *slot = (t, (b - a).cross(c - a));
+        }
+        slot.1
+    }
+
+    /// The area-weighted normal of a group of vertices: the sum of its triangles' cross
+    /// products, normalised (`None` when they cancel or degenerate).
+    fn group_normal(&mut self, group_triangles: &Csr, group: usize) -> Option<Vec3> {
+        let mut sum = Vec3::ZERO;
+        for &t in group_triangles.row(group) {
+            sum += self.face(t);
+        }
+        sum.try_normalize()
+    }
 }
 
 /// Numbers the vertices that share a position and a loaded normal (bit for bit) as one group,
@@ -149,6 +175,9 @@ const DENSE_FRACTION: usize = 4;
 
 /// Vertices (or groups) per parallel task of [`VertexSet::normal_region`].
 const REGION_TASK: usize = 4096;
+
+/// Vertices per parallel task of [`VertexSet::recompute_all_normals`].
+const NORMALS_TASK: usize = 1 << 16;
 
 /// One position array of the file and everything derived from it, in the file's local frame.
 #[derive(Debug, Clone)]
@@ -293,12 +322,19 @@ impl VertexSet {
             &self.group_triangles,
         );
         let group_of = &self.group_of;
-        self.normals.par_iter_mut().enumerate().for_each(|(v, n)| {
-            let g = group_of.get(v).map_or(v, |&g| g as usize);
-            if let Some(sum) = group_normal(positions, triangles, adjacency, g) {
-                *n = sum;
-            }
-        });
+        self.normals
+            .par_chunks_mut(NORMALS_TASK)
+            .enumerate()
+            .for_each(|(k, normals)| {
+                let mut faces = FaceCache::new(positions, triangles);
+                for (j, n) in normals.iter_mut().enumerate() {
+                    let v = k * NORMALS_TASK + j;
+                    let g = group_of.get(v).map_or(v, |&g| g as usize);
+                    if let Some(sum) = faces.group_normal(adjacency, g) {
+                        *n = sum;
+                    }
+                }
+            });
     }
 
     /// The normals that depend on `moved` vertices: the groups of every triangle touching
@@ -968,6 +1004,43 @@ mod tests {
         let mut full = set.clone();
         full.recompute_all_normals();
         assert_eq!(set.normals, full.normals);
+    }
+
+    /// A mesh of more triangles than the face cache holds, in an order that scatters each
+    /// vertex's triangles (so cached faces are evicted and computed again, across the
+    /// parallel tasks too): the normals are each vertex's sum of its triangles' cross
+    /// products in ascending triangle order, computed here directly, to the bit.
+    #[test]
+    fn full_normals_past_the_face_cache_are_the_direct_sums_to_the_bit() {
+        let n = 300u32;
+        let (p, mut t) = bumpy_grid(n, |i, j| ((i * 13 + j * 7) % 9) as f32 * 0.15);
+        // a fixed scatter of the triangle order: a stride coprime to the count
+        let len = t.len();
+        assert!(len > 4 * FACE_CACHE && p.len() > NORMALS_TASK);
+        let stride = (0..)
+            .map(|k| 7919 + k)
+            .find(|s| gcd(*s, len) == 1)
+            .unwrap_or(1);
+        t = (0..len).map(|k| t[k * stride % len]).collect();
+        let mut around = vec![Vec::new(); p.len()];
+        for (k, tri) in t.iter().enumerate() {
+            for &c in tri {
+                around[c as usize].push(k);
+            }
+        }
+        let set = VertexSet::new(p.clone(), t.clone(), None);
+        for (v, got) in set.normals.iter().enumerate() {
+            let mut sum = Vec3::ZERO;
+            for &k in &around[v] {
+                let [a, b, c] = t[k].map(|i| p[i as usize]);
+                sum += (b - a).cross(c - a);
+            }
+            assert_eq!(got.to_array(), sum.normalize().to_array(), "vertex {v}");
+        }
+    }
+
+    fn gcd(a: usize, b: usize) -> usize {
+        if b == 0 { a } else { gcd(b, a % b) }
     }
 
     /// Without shared vertices the groups are not stored at all, and the normals are still
