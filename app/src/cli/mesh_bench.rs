@@ -9,6 +9,7 @@
 use crate::document::bvh::Bvh;
 use crate::document::field::{Integrator, Tool};
 use crate::document::history::{History, Turn, Turning};
+use crate::document::session::run_end;
 use crate::document::stroke::{CULL_TOLERANCE, FOLD_TOLERANCE, Stroke};
 use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry, Wanted};
 use crate::document::{Document, Geometry};
@@ -358,14 +359,19 @@ pub fn run(
             uploads.push(upload);
             frames.push(update + upload);
         }
-        // the window's end: the sets handed to a worker, the exact field there, then the
-        // sets settled back on the UI thread with the refit and the history step
+        // the window's end: the sets handed to a worker, the exact field there (and the
+        // older steps that the new one pushes to disk written beside it), then the sets
+        // settled back on the UI thread with the refit and the history step
         let mut ending = None;
-        let release = time_ms(|| ending = Some(stroke.release(g)));
+        let release = time_ms(|| ending = Some((stroke.release(g), history.spill_ahead())));
         let mut ended = None;
-        let worker = time_ms(|| ended = ending.map(|e| e.run()));
+        let worker = time_ms(|| ended = ending.map(run_end));
         let settle = time_ms(|| {
-            if let Some(end) = ended.map(|e| e.settle(g)) {
+            if let Some((ended, spilled)) = ended {
+                let end = ended.settle(g);
+                if let Some(spilled) = spilled {
+                    history.spill_back(spilled);
+                }
                 history.push(end.step);
                 bvh.follow(&g.world_positions, &g.world_triangles, end.refit);
             }

@@ -371,15 +371,7 @@ impl Entry {
                 len
             }
         };
-        for d in &mut self.step.deltas {
-            for p in &mut d.pieces {
-                p.2 = Vec::new();
-            }
-        }
-        for m in &mut self.step.masks {
-            m.before = Vec::new();
-            m.after = Vec::new();
-        }
+        drop_payload(&mut self.step);
         self.resident = false;
         Ok(written)
     }
@@ -427,6 +419,71 @@ impl Entry {
 
 /// The payload of a step as the parts of its record: every delta's pieces, then every mask's
 /// two arrays (native byte order: the file never leaves the process).
+/// Empties the deltas' bytes and the masks of `step` (its payload, once on disk).
+fn drop_payload(step: &mut Step) {
+    for d in &mut step.deltas {
+        for p in &mut d.pieces {
+            p.2 = Vec::new();
+        }
+    }
+    for m in &mut step.masks {
+        m.before = Vec::new();
+        m.after = Vec::new();
+    }
+}
+
+/// Steps' data on its way to the scratch file on a worker (see [`History::spill_ahead`]).
+#[derive(Debug)]
+pub struct SpillAhead {
+    scratch: Arc<Scratch>,
+    /// (entry id, its step).
+    steps: Vec<(u64, Step)>,
+}
+
+/// What [`SpillAhead::run`] did with each step, for [`History::spill_back`].
+#[derive(Debug, Clone)]
+pub struct SpilledAhead {
+    steps: Vec<(u64, Step, Spilled)>,
+}
+
+#[derive(Debug, Clone)]
+enum Spilled {
+    /// Written; the step's payload dropped.
+    Written(Arc<Record>),
+    /// The write failed (the message); the step as it was.
+    Failed(String),
+    /// Not tried, after a failure.
+    Kept,
+}
+
+impl SpillAhead {
+    /// Writes each step's payload to the scratch file and drops it from the step; after a
+    /// failed write the rest stay as they are.
+    pub fn run(self) -> SpilledAhead {
+        let mut failed = false;
+        let steps = self
+            .steps
+            .into_iter()
+            .map(|(id, mut step)| {
+                if failed {
+                    return (id, step, Spilled::Kept);
+                }
+                match self.scratch.write(&payload_parts(&step)) {
+                    Ok(record) => {
+                        drop_payload(&mut step);
+                        (id, step, Spilled::Written(Arc::new(record)))
+                    }
+                    Err(e) => {
+                        failed = true;
+                        (id, step, Spilled::Failed(e.to_string()))
+                    }
+                }
+            })
+            .collect();
+        SpilledAhead { steps }
+    }
+}
+
 fn payload_parts(step: &Step) -> Vec<&[u8]> {
     let pieces = step
         .deltas
@@ -606,8 +663,74 @@ impl History {
         }
     }
 
+    /// The steps that pushing one more step would move to disk ([`Self::push`]: all of the
+    /// undo stack becomes older than the next to undo, and the redo stack goes), taken out
+    /// for a worker to write while the new step is computed: at 10M vertices a stroke's
+    /// step is 40–70 MB, which took the UI thread ~20 ms to write at the push. Until
+    /// [`Self::spill_back`] those entries hold empty steps, so nothing may read the history
+    /// but its lengths and state ids (the session settles the pending end first).
+    pub fn spill_ahead(&mut self) -> Option<SpillAhead> {
+        let limit = self.spill.as_ref()?.ram_bytes;
+        let near = |e: &Entry| if e.resident { e.payload } else { 0 };
+        let mut over: usize = self.undo.iter().map(near).sum();
+        if over <= limit {
+            return None;
+        }
+        let scratch = match &self.scratch {
+            Some(s) => Arc::clone(s),
+            None => match Scratch::shared(&self.spill.as_ref()?.dir) {
+                Ok(s) => self.scratch.insert(s).clone(),
+                Err(e) => {
+                    self.stop_spilling(&e);
+                    return None;
+                }
+            },
+        };
+        let mut steps = Vec::new();
+        for e in self.undo.iter_mut() {
+            if over <= limit {
+                break;
+            }
+            if !e.resident || e.payload == 0 {
+                continue;
+            }
+            over -= e.payload;
+            if e.record.is_some() {
+                // read back before: on disk already, so dropping its bytes is all there is
+                drop_payload(&mut e.step);
+                e.resident = false;
+                self.ram_bytes -= e.payload;
+            } else {
+                steps.push((e.id, std::mem::take(&mut e.step)));
+            }
+        }
+        (!steps.is_empty()).then_some(SpillAhead { scratch, steps })
+    }
+
+    /// Puts back the steps [`Self::spill_ahead`] took out, their data on disk where it was
+    /// written (where a write failed, the history goes on in memory, as after a failed
+    /// spill at a push).
+    pub fn spill_back(&mut self, spilled: SpilledAhead) {
+        for (id, step, outcome) in spilled.steps {
+            let Some(e) = self.undo.iter_mut().find(|e| e.id == id) else {
+                continue;
+            };
+            e.step = step;
+            match outcome {
+                Spilled::Written(record) => {
+                    self.disk_bytes += record.len();
+                    e.record = Some(record);
+                    e.resident = false;
+                    self.ram_bytes -= e.payload;
+                }
+                Spilled::Failed(message) => self.stop_spilling(&message),
+                Spilled::Kept => {}
+            }
+        }
+    }
+
     /// Goes on in memory only, as [`Self::new`]: steps already on disk stay readable.
-    fn stop_spilling(&mut self, err: &std::io::Error) {
+    fn stop_spilling(&mut self, err: &dyn std::fmt::Display) {
         if let Some(spill) = self.spill.take() {
             eprintln!(
                 "note: the undo history stays in memory from now on (its scratch file in {} \
@@ -1063,6 +1186,63 @@ mod tests {
             0,
             "not the file's state: steps were dropped"
         );
+    }
+
+    /// Which entries of the undo stack hold their data in memory.
+    fn residency(h: &History) -> Vec<bool> {
+        h.undo.iter().map(|e| e.resident).collect()
+    }
+
+    /// A push after its older steps were written ahead on another thread (as a stroke's end
+    /// does) leaves the history as a push that spills them itself: the same entries on disk,
+    /// the same bytes counted, every state back to the bit. With undos between the pushes
+    /// (steps read back, then spilled again from their records), and a disk that fills up
+    /// midway, where both go on in memory from the first failed write.
+    #[test]
+    fn steps_spilled_ahead_on_a_worker_equal_a_spill_at_the_push() {
+        let (dir, ahead_dir) = (TestDir::new("history-at"), TestDir::new("history-ahead"));
+        let mut doc = grid(30);
+        let mut at_push = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
+        let mut ahead = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&ahead_dir.0));
+        let mut twin = doc.clone();
+        let mut written_ahead = 0;
+        for k in 0..40 {
+            if k == 30 {
+                for h in [&at_push, &ahead] {
+                    let scratch = h.scratch.as_ref().unwrap();
+                    scratch.fail_writes.store(true, Ordering::Relaxed);
+                }
+            }
+            if k % 7 == 6 {
+                // two back and one forward: steps read back from the disk
+                for _ in 0..2 {
+                    assert!(at_push.undo(&mut doc) && ahead.undo(&mut twin));
+                }
+                assert!(at_push.redo(&mut doc) && ahead.redo(&mut twin));
+            }
+            let taken = ahead.spill_ahead();
+            written_ahead += taken.as_ref().map_or(0, |t| t.steps.len());
+            let spilled = taken.map(|t| std::thread::spawn(move || t.run()).join().unwrap());
+            let step = act(&mut doc, k);
+            assert_eq!(act(&mut twin, k), step);
+            at_push.push(step.clone());
+            if let Some(spilled) = spilled {
+                ahead.spill_back(spilled);
+            }
+            ahead.push(step);
+            assert_eq!(residency(&ahead), residency(&at_push), "after step {k}");
+            assert_eq!(ahead.ram_bytes(), at_push.ram_bytes(), "after step {k}");
+            assert_eq!(ahead.disk_bytes(), at_push.disk_bytes(), "after step {k}");
+            assert_eq!(ahead.spills(), at_push.spills(), "after step {k}");
+        }
+        assert!(written_ahead > 10, "{written_ahead} steps written ahead");
+        assert!(!ahead.spills(), "the full disk stopped the spilling");
+        assert_eq!(ahead.ram_bytes(), recount(&ahead));
+        while at_push.undo(&mut doc) {
+            assert!(ahead.undo(&mut twin));
+            assert_eq!(state(&twin), state(&doc));
+        }
+        assert!(!ahead.undo(&mut twin));
     }
 
     #[test]

@@ -4,7 +4,7 @@
 use super::Document;
 use super::bvh::{Bvh, Hit};
 use super::field::{Load, Tool};
-use super::history::{History, MaskDelta, Step, Turn, Turned, Turning};
+use super::history::{History, MaskDelta, SpillAhead, SpilledAhead, Step, Turn, Turned, Turning};
 use super::job::Job;
 use super::mask;
 use super::refine::Reach;
@@ -74,8 +74,9 @@ pub struct Session {
 /// settles it into its own document.
 #[derive(Debug, Clone)]
 enum Pending {
-    /// A released stroke's exact end (see [`Session::release_stroke`]).
-    End(Job<Ended>),
+    /// A released stroke's exact end (see [`Session::release_stroke`]), and the older
+    /// steps that its undo step pushes to disk (see [`History::spill_ahead`]).
+    End(Job<(Ended, Option<SpilledAhead>)>),
     /// An undo or redo (see [`Session::release_undo`]).
     Turn(Turn, Job<Turned>),
 }
@@ -87,6 +88,14 @@ impl Pending {
             Pending::Turn(_, job) => job.is_finished(),
         }
     }
+}
+
+/// A released stroke's exact end, beside the writing of the older steps that its step
+/// will push to disk (the one computes, the other mostly copies into the file).
+pub(crate) fn run_end(
+    (ending, ahead): (Ending, Option<SpillAhead>),
+) -> (Ended, Option<SpilledAhead>) {
+    rayon::join(|| ending.run(), || ahead.map(SpillAhead::run))
 }
 
 /// Where the mirror partners of a part stand (see [`Session::find_partners`]).
@@ -529,7 +538,7 @@ impl Session {
         let stroke = self.stroke.take()?;
         let mut end = Self::end_of(&stroke);
         let ended = stroke.release(&mut self.document.geometry).run();
-        self.apply_end(ended);
+        self.apply_end(ended, None);
         end.changed_runs = self.take_settled_runs();
         Some(end)
     }
@@ -547,10 +556,14 @@ impl Session {
         let stroke = self.stroke.take()?;
         let end = Self::end_of(&stroke);
         let ending = stroke.release(&mut self.document.geometry);
-        match Job::spawn("kelvin-stroke-end", ending, Ending::run) {
+        let ahead = self.history.spill_ahead();
+        match Job::spawn("kelvin-stroke-end", (ending, ahead), run_end) {
             Ok(job) => self.pending = Some(Pending::End(job)),
             // no thread (and the sets not lost with it): the end runs here
-            Err(ending) => self.apply_end(ending.run()),
+            Err(input) => {
+                let (ended, spilled) = run_end(input);
+                self.apply_end(ended, spilled);
+            }
         }
         Some(end)
     }
@@ -603,20 +616,27 @@ impl Session {
     /// Waits for the pending work, if any, and settles it.
     fn settle_one(&mut self) {
         match self.pending.take() {
-            Some(Pending::End(job)) => self.apply_end(job.wait()),
+            Some(Pending::End(job)) => {
+                let (ended, spilled) = job.wait();
+                self.apply_end(ended, spilled);
+            }
             Some(Pending::Turn(_, job)) => self.apply_turned(job.wait()),
             None => {}
         }
     }
 
-    /// Puts an end's sets back, refits the BVH and records the undo step.
-    fn apply_end(&mut self, ended: Ended) {
+    /// Puts an end's sets back, refits the BVH and records the undo step (the older steps'
+    /// data that the worker wrote to disk back in the history first).
+    fn apply_end(&mut self, ended: Ended, spilled: Option<SpilledAhead>) {
         let Finished {
             step, runs, refit, ..
         } = ended.settle(&mut self.document.geometry);
         let g = &self.document.geometry;
         self.bvh
             .follow(&g.world_positions, &g.world_triangles, refit);
+        if let Some(spilled) = spilled {
+            self.history.spill_back(spilled);
+        }
         self.history.push(step);
         self.settled_runs.extend(runs);
     }

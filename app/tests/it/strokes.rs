@@ -642,6 +642,73 @@ fn settle(s: &mut kelvin_sculpt::document::session::Session) {
     }
 }
 
+/// With a history that keeps little in memory, released ends write the older steps to disk
+/// on their worker ([`History::spill_ahead`]): stroke by stroke the session settles to the
+/// state and the history (the same steps on disk, the same bytes) of ends on the calling
+/// thread, a copy made while an end runs settles it the same way, and every step undoes to
+/// the same bits.
+#[test]
+fn released_ends_spill_older_steps_as_ends_in_place_do() {
+    use kelvin_sculpt::document::history::{DEFAULT_BUDGET_BYTES, Spill};
+    use kelvin_sculpt::document::session::Session;
+    let dir = std::env::temp_dir().join(format!("kelvin-spill-ahead-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let small = || {
+        let spill = Spill {
+            dir: dir.clone(),
+            ram_bytes: 16 << 10,
+            disk_bytes: 1 << 30,
+        };
+        History::spilling(DEFAULT_BUDGET_BYTES, spill)
+    };
+    let mut in_place = Session::new(sphere_document(60, glam::Mat4::IDENTITY));
+    in_place.history = small();
+    let mut released = in_place.clone();
+    released.history = small();
+    let history_of = |s: &Session| (s.history.ram_bytes(), s.history.disk_bytes());
+    let mut states = vec![settled_state(&in_place)];
+    for k in 0..8 {
+        let g = &in_place.document.geometry;
+        let center = g.world_positions[(k * 431 + 100) % g.world_positions.len()];
+        let drag = Vec3::new(0.05, 0.1 * (k % 3) as f32, -0.04);
+        for s in [&mut in_place, &mut released] {
+            let at = s.pick(center * 3.0, -center).unwrap();
+            s.begin_stroke(at, shape(0.15, 0.5, 1.5)).unwrap();
+            s.drag(drag).unwrap();
+        }
+        in_place.end_stroke().unwrap();
+        released.release_stroke().unwrap();
+        let mut copy = (k == 5).then(|| released.clone());
+        settle(&mut released);
+        assert_eq!(
+            settled_state(&released),
+            settled_state(&in_place),
+            "stroke {k}"
+        );
+        assert_eq!(history_of(&released), history_of(&in_place), "stroke {k}");
+        if let Some(copy) = &mut copy {
+            settle(copy);
+            assert_eq!(settled_state(copy), settled_state(&in_place), "the copy");
+            assert_eq!(history_of(copy), history_of(&in_place), "the copy");
+        }
+        states.push(settled_state(&in_place));
+    }
+    assert!(
+        released.history.disk_bytes() > 0 && released.history.spills(),
+        "the history spilled"
+    );
+    for back in (0..8).rev() {
+        assert!(released.undo() && in_place.undo());
+        assert_eq!(
+            settled_state(&released).0,
+            states[back].0,
+            "undone to {back}"
+        );
+    }
+    drop((released, in_place));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A released stroke's exact end runs on a worker while the session stays usable, and settles
 /// to the bits of an end on the calling thread: positions, normals, world copies, the undo
 /// step (undo gives the same state back in both), the pins and the picks. Meanwhile what the
