@@ -56,6 +56,18 @@ impl Csr {
     }
 }
 
+/// A triangle's corners. Written out, and inlined always: as an `array::map` this was left
+/// out of line by one build's partition of the crate (an extra call per triangle doubled a
+/// stroke update's normals).
+#[inline(always)]
+fn corners(positions: &[Vec3], [a, b, c]: [u32; 3]) -> [Vec3; 3] {
+    [
+        positions[a as usize],
+        positions[b as usize],
+        positions[c as usize],
+    ]
+}
+
 /// The cross products of the triangles a run of consecutive vertices visits, kept by
 /// triangle index in a small direct-mapped table: neighbouring vertices share most of their
 /// triangles, and each lookup gives the bits of computing it again.
@@ -81,7 +93,7 @@ impl<'a> FaceCache<'a> {
     fn face(&mut self, t: u32) -> Vec3 {
         let slot = &mut self.slots[t as usize % FACE_CACHE];
         if slot.0 != t {
-            let [a, b, c] = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+            let [a, b, c] = corners(self.positions, self.triangles[t as usize]);
             *slot = (t, (b - a).cross(c - a));
         }
         slot.1
@@ -415,7 +427,7 @@ impl VertexSet {
             .triangles
             .par_iter()
             .map(|&t| {
-                let [a, b, c] = triangles[t as usize].map(|v| self.positions[v as usize]);
+                let [a, b, c] = corners(&self.positions, triangles[t as usize]);
                 (b - a).cross(c - a)
             })
             .collect();
