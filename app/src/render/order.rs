@@ -186,11 +186,13 @@ impl TriangleOrder {
                         return false;
                     }
                     let to = (from + LAYOUT_SLICE).min(range.end);
-                    out.extend(
-                        (from..to)
-                            .filter(|&t| cullable(t) == culled)
-                            .map(|t| self.triangles[t]),
-                    );
+                    // a loop of pushes (the capacity is reserved), not `extend` of a filter:
+                    // one build left that `extend` out of line, a third slower
+                    for t in from..to {
+                        if cullable(t) == culled {
+                            out.push(self.triangles[t]);
+                        }
+                    }
                 }
                 if out.len() > start {
                     draws.push(Draw {
