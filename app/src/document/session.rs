@@ -90,12 +90,14 @@ impl Pending {
     }
 }
 
-/// A released stroke's exact end, beside the writing of the older steps that its step
-/// will push to disk (the one computes, the other mostly copies into the file).
+/// A released stroke's exact end, after the writing of the older steps that its step will
+/// push to disk: first, so that their bytes are freed before the end makes its own arrays
+/// (written beside it, the 10M bench's peak grew by about a step, 30-60 MB).
 pub(crate) fn run_end(
     (ending, ahead): (Ending, Option<SpillAhead>),
 ) -> (Ended, Option<SpilledAhead>) {
-    rayon::join(|| ending.run(), || ahead.map(SpillAhead::run))
+    let spilled = ahead.map(SpillAhead::run);
+    (ending.run(), spilled)
 }
 
 /// Where the mirror partners of a part stand (see [`Session::find_partners`]).
