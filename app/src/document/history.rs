@@ -417,8 +417,6 @@ impl Entry {
     }
 }
 
-/// The payload of a step as the parts of its record: every delta's pieces, then every mask's
-/// two arrays (native byte order: the file never leaves the process).
 /// Empties the deltas' bytes and the masks of `step` (its payload, once on disk).
 fn drop_payload(step: &mut Step) {
     for d in &mut step.deltas {
@@ -484,6 +482,8 @@ impl SpillAhead {
     }
 }
 
+/// The payload of a step as the parts of its record: every delta's pieces, then every mask's
+/// two arrays (native byte order: the file never leaves the process).
 fn payload_parts(step: &Step) -> Vec<&[u8]> {
     let pieces = step
         .deltas
@@ -665,8 +665,8 @@ impl History {
 
     /// The steps that pushing one more step would move to disk ([`Self::push`]: all of the
     /// undo stack becomes older than the next to undo, and the redo stack goes), taken out
-    /// for a worker to write while the new step is computed: at 10M vertices a stroke's
-    /// step is 40–70 MB, which took the UI thread ~20 ms to write at the push. Until
+    /// for a stroke end's worker to write before it computes the new step: at 10M vertices
+    /// a stroke's step is 40–70 MB, which took the UI thread ~20 ms to write at the push. Until
     /// [`Self::spill_back`] those entries hold empty steps, so nothing may read the history
     /// but its lengths and state ids (the session settles the pending end first).
     pub fn spill_ahead(&mut self) -> Option<SpillAhead> {
