@@ -622,12 +622,8 @@ impl History {
         if over <= limit {
             return;
         }
-        let scratch = match &self.scratch {
-            Some(s) => Arc::clone(s),
-            None => match Scratch::shared(&spill.dir) {
-                Ok(s) => self.scratch.insert(s).clone(),
-                Err(e) => return self.stop_spilling(&e),
-            },
+        let Some(scratch) = self.scratch_file() else {
+            return;
         };
         let (undo_far, redo_far) = (
             self.undo.len().saturating_sub(1),
@@ -676,16 +672,7 @@ impl History {
         if over <= limit {
             return None;
         }
-        let scratch = match &self.scratch {
-            Some(s) => Arc::clone(s),
-            None => match Scratch::shared(&self.spill.as_ref()?.dir) {
-                Ok(s) => self.scratch.insert(s).clone(),
-                Err(e) => {
-                    self.stop_spilling(&e);
-                    return None;
-                }
-            },
-        };
+        let scratch = self.scratch_file()?;
         let mut steps = Vec::new();
         for e in self.undo.iter_mut() {
             if over <= limit {
@@ -696,10 +683,10 @@ impl History {
             }
             over -= e.payload;
             if e.record.is_some() {
-                // read back before: on disk already, so dropping its bytes is all there is
-                drop_payload(&mut e.step);
-                e.resident = false;
-                self.ram_bytes -= e.payload;
+                // read back before: on disk already, so its spill writes nothing
+                if e.spill(&scratch).is_ok() {
+                    self.ram_bytes -= e.payload;
+                }
             } else {
                 steps.push((e.id, std::mem::take(&mut e.step)));
             }
@@ -725,6 +712,21 @@ impl History {
                 }
                 Spilled::Failed(message) => self.stop_spilling(&message),
                 Spilled::Kept => {}
+            }
+        }
+    }
+
+    /// The scratch file, made at the first spill; `None` (and spilling stopped) where it
+    /// cannot be made, or where the history does not spill.
+    fn scratch_file(&mut self) -> Option<Arc<Scratch>> {
+        if let Some(s) = &self.scratch {
+            return Some(Arc::clone(s));
+        }
+        match Scratch::shared(&self.spill.as_ref()?.dir) {
+            Ok(s) => Some(self.scratch.insert(s).clone()),
+            Err(e) => {
+                self.stop_spilling(&e);
+                None
             }
         }
     }
