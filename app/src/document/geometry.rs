@@ -99,14 +99,35 @@ impl<'a> FaceCache<'a> {
         slot.1
     }
 
-    /// The area-weighted normal of a group of vertices: the sum of its triangles' cross
-    /// products, normalised (`None` when they cancel or degenerate).
-    fn group_normal(&mut self, group_triangles: &Csr, group: usize) -> Option<Vec3> {
+    /// The sum of the cross products of a group of vertices' triangles: its area-weighted
+    /// normal before normalising.
+    fn group_sum(&mut self, group_triangles: &Csr, group: usize) -> Vec3 {
         let mut sum = Vec3::ZERO;
         for &t in group_triangles.row(group) {
             sum += self.face(t);
         }
-        sum.try_normalize()
+        sum
+    }
+}
+
+/// Vertices that [`VertexSet::recompute_all_normals`] sums before normalising them together.
+const NORMALISE_BATCH: usize = 64;
+
+/// `normals[j]` = the sum in lane `j` of `sums` normalised, operation for operation as
+/// `Vec3::try_normalize` (so the same bits as [`VertexSet::update_normals_in`]); a sum that
+/// cancels or degenerates leaves its normal as it was.
+fn normalise_into(sums: &[[f32; NORMALISE_BATCH]; 3], normals: &mut [Vec3]) {
+    let [x, y, z] = sums;
+    // the reciprocal lengths as one loop the compiler vectorises
+    let mut recip = [0.0f32; NORMALISE_BATCH];
+    for (j, r) in recip.iter_mut().enumerate() {
+        *r = 1.0 / ((x[j] * x[j] + y[j] * y[j]) + z[j] * z[j]).sqrt();
+    }
+    for (j, n) in normals.iter_mut().enumerate() {
+        let r = recip[j];
+        if r.is_finite() && r > 0.0 {
+            *n = Vec3::new(x[j], y[j], z[j]) * r;
+        }
     }
 }
 
@@ -327,6 +348,11 @@ impl VertexSet {
 
     /// Area-weighted normals of every vertex, in parallel and in place (each vertex sums its
     /// group's triangles: the same sums as [`Self::update_normals_in`], so the same bits).
+    ///
+    /// A batch of [`NORMALISE_BATCH`] vertices is summed first and normalised after, in one
+    /// loop of square roots and divisions: normalised one by one, each vertex's division
+    /// waited on its chain of loads, and the processor's window held only a few vertices
+    /// (measured at 10M vertices, 2 threads: a third of the time sat on those two operations).
     pub fn recompute_all_normals(&mut self) {
         let (positions, triangles, adjacency) = (
             &self.positions,
@@ -339,12 +365,15 @@ impl VertexSet {
             .enumerate()
             .for_each(|(k, normals)| {
                 let mut faces = FaceCache::new(positions, triangles);
-                for (j, n) in normals.iter_mut().enumerate() {
-                    let v = k * NORMALS_TASK + j;
-                    let g = group_of.get(v).map_or(v, |&g| g as usize);
-                    if let Some(sum) = faces.group_normal(adjacency, g) {
-                        *n = sum;
+                let mut sums = [[0.0f32; NORMALISE_BATCH]; 3];
+                for (b, batch) in normals.chunks_mut(NORMALISE_BATCH).enumerate() {
+                    let first = k * NORMALS_TASK + b * NORMALISE_BATCH;
+                    for (j, v) in (first..first + batch.len()).enumerate() {
+                        let g = group_of.get(v).map_or(v, |&g| g as usize);
+                        let sum = faces.group_sum(adjacency, g);
+                        (sums[0][j], sums[1][j], sums[2][j]) = (sum.x, sum.y, sum.z);
                     }
+                    normalise_into(&sums, batch);
                 }
             });
     }
@@ -942,6 +971,39 @@ mod tests {
         for n in &set.normals {
             assert!((*n - Vec3::Z).length() < 1e-6);
         }
+    }
+
+    /// The full recompute normalises in batches: a vertex whose triangles all collapsed keeps
+    /// the normal it had, wherever it falls in a batch, and every normal has the bits of the
+    /// regional update (which normalises vertex by vertex).
+    #[test]
+    fn collapsed_vertices_keep_their_normals_in_a_full_recompute() {
+        // 144 vertices: two whole batches and part of a third
+        let (p, t) = bumpy_grid(12, |i, j| ((i * 7 + j * 3) % 5) as f32 * 0.1);
+        assert!(p.len() > 2 * NORMALISE_BATCH && p.len() % NORMALISE_BATCH != 0);
+        let mut set = VertexSet::new(p.clone(), t, None);
+        let loaded = set.normals.clone();
+        // rows 4 to 7 (vertices 48..96, across the batch boundary at 64) onto one point: rows
+        // 5 and 6 have only collapsed triangles, rows 4 and 7 some whole ones
+        for q in &mut set.positions[48..96] {
+            *q = Vec3::new(3.0, 5.0, 0.0);
+        }
+        let mut regional = set.clone();
+        set.recompute_all_normals();
+        let every: Vec<u32> = (0..p.len() as u32).collect();
+        let region = regional.normal_region(&every);
+        regional.update_normals_in(&region);
+        let all_bits = |s: &VertexSet| s.normals.iter().map(|&n| bits(n)).collect::<Vec<_>>();
+        assert_eq!(all_bits(&set), all_bits(&regional));
+        for (v, (n, was)) in set.normals.iter().zip(&loaded).enumerate() {
+            if (60..84).contains(&v) {
+                assert_eq!(bits(*n), bits(*was), "vertex {v} kept");
+            } else {
+                assert!((n.length() - 1.0).abs() < 1e-6, "vertex {v} unit");
+            }
+        }
+        // and the collapse changed the normals of the rows beside it
+        assert_ne!(bits(set.normals[50]), bits(loaded[50]));
     }
 
     #[test]
