@@ -217,8 +217,8 @@ impl Stroke {
     /// The end of a set whose vertices move independently (no mirror pairing): one pass over
     /// pieces of [`PIECE`] vertices, each evaluated, written and diffed while it is in cache
     /// (at 10M vertices the whole-array copies this replaces cost more than the field). Returns
-    /// the step's delta and, per piece, the vertices it rewrote beyond the preview's.
-    fn finish_pointwise(&self, taken: &mut Taken) -> (Delta, Vec<Vec<u32>>, Refit) {
+    /// the step's delta and, per piece, the runs of vertices it rewrote beyond the preview's.
+    fn finish_pointwise(&self, taken: &mut Taken) -> (Delta, Vec<Vec<Range<u32>>>, Refit) {
         let s = taken.set;
         let placement = taken.placement;
         let (listed, start_world, start_local) = self.preview_of(s);
@@ -241,7 +241,7 @@ impl Stroke {
                 for (v, (cur, new)) in current.iter_mut().zip(&after).enumerate() {
                     if bits(*cur) != bits(*new) {
                         *cur = *new;
-                        beyond.push((first + v) as u32);
+                        push_run(&mut beyond, (first + v) as u32);
                     }
                 }
                 // the preview's start box, and how far the others moved in the world (as
@@ -280,7 +280,7 @@ impl Stroke {
     /// The end of a set kept exactly symmetric: its mirror partners are enforced across the
     /// whole set, so it keeps the stroke-start pose and the result whole (in the set's frame;
     /// the field is evaluated in pieces, each piece's world pose in a scratch of its own).
-    fn finish_paired(&self, taken: &mut Taken) -> (Delta, Vec<Vec<u32>>, Refit) {
+    fn finish_paired(&self, taken: &mut Taken) -> (Delta, Vec<Vec<Range<u32>>>, Refit) {
         let s = taken.set;
         let placement = taken.placement;
         let positions = &mut taken.vertices.positions;
@@ -322,7 +322,7 @@ impl Stroke {
                 *start
             };
             if bits(was) != bits(*new) {
-                beyond.push(v as u32);
+                push_run(&mut beyond, v as u32);
             }
         }
         let delta = Delta::between(s, before, &after);
@@ -346,11 +346,15 @@ impl Ending {
                     } else {
                         stroke.finish_pointwise(taken)
                     };
-                    let moved = match <[_; 1]>::try_from(beyond) {
-                        Ok([one]) => one,
-                        Err(pieces) => pieces.concat(),
+                    // a far field moves nearly every vertex: then the list is never made
+                    let count: usize = beyond.iter().flatten().map(|r| r.len()).sum();
+                    let rewritten = if count > 0 && taken.vertices.is_dense(count) {
+                        taken.vertices.recompute_all_normals();
+                        Rewritten::All
+                    } else {
+                        let moved: Vec<u32> = beyond.into_iter().flatten().flatten().collect();
+                        taken.vertices.update_normals_after(&moved)
                     };
-                    let rewritten = taken.vertices.update_normals_after(&moved);
                     (delta, rewritten, refit)
                 })
                 .collect::<Vec<_>>()
@@ -410,5 +414,13 @@ impl Ended {
             carried: self.carried,
             refit,
         }
+    }
+}
+
+/// Adds vertex `v` (above every vertex in `runs`) to sorted runs of consecutive vertices.
+fn push_run(runs: &mut Vec<Range<u32>>, v: u32) {
+    match runs.last_mut() {
+        Some(last) if last.end == v => last.end += 1,
+        _ => runs.push(v..v + 1),
     }
 }
