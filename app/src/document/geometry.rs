@@ -11,6 +11,7 @@ use super::per_triangle::PerTriangle;
 use super::shared::SharedArray;
 use glam::{Mat3, Mat4, Vec3};
 use rayon::prelude::*;
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::ops::Range;
 use std::sync::Arc;
@@ -487,13 +488,24 @@ impl VertexSet {
     /// Recomputes the normals that depend on `moved` vertices (sorted): all at once past
     /// 1/[`DENSE_FRACTION`] of the set (see [`Geometry::update_set_normals`]), else a region's.
     pub fn update_normals_after(&mut self, moved: &[u32]) -> Rewritten {
-        if moved.is_empty() {
+        self.update_normals_after_listing(moved.len(), || Cow::Borrowed(moved))
+    }
+
+    /// [`Self::update_normals_after`] for `count` moved vertices that `list` gives (sorted)
+    /// only when the update is a region's: a far field moves nearly every vertex of a large
+    /// mesh, and listing 10M of them only to recompute everything cost 40 MB and a pass.
+    pub fn update_normals_after_listing<'m>(
+        &mut self,
+        count: usize,
+        list: impl FnOnce() -> Cow<'m, [u32]>,
+    ) -> Rewritten {
+        if count == 0 {
             Rewritten::Nothing
-        } else if self.is_dense(moved.len()) {
+        } else if self.is_dense(count) {
             self.recompute_all_normals();
             Rewritten::All
         } else {
-            let region = self.normal_region(moved);
+            let region = self.normal_region(&list());
             self.update_normals_in(&region);
             Rewritten::Vertices(region.vertices)
         }

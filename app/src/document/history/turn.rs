@@ -177,12 +177,9 @@ impl Turning {
                 let (moved, moved_far) = d.apply(&mut taken.vertices.positions, forward);
                 refit = refit.merge(if taken.in_place { moved } else { Refit::All });
                 far.push((d.set, moved_far));
-                let normals = if taken.vertices.is_dense(d.len()) {
-                    taken.vertices.recompute_all_normals();
-                    Rewritten::All
-                } else {
-                    taken.vertices.update_normals_after(&d.indices())
-                };
+                let normals = taken
+                    .vertices
+                    .update_normals_after_listing(d.len(), || d.indices().into());
                 rewritten.push((d.set, normals));
             }
             let masks = step

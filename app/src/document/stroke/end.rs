@@ -346,15 +346,10 @@ impl Ending {
                     } else {
                         stroke.finish_pointwise(taken)
                     };
-                    // a far field moves nearly every vertex: then the list is never made
-                    let count: usize = beyond.iter().flatten().map(|r| r.len()).sum();
-                    let rewritten = if count > 0 && taken.vertices.is_dense(count) {
-                        taken.vertices.recompute_all_normals();
-                        Rewritten::All
-                    } else {
-                        let moved: Vec<u32> = beyond.into_iter().flatten().flatten().collect();
-                        taken.vertices.update_normals_after(&moved)
-                    };
+                    let count = beyond.iter().flatten().map(|r| r.len()).sum();
+                    let rewritten = taken.vertices.update_normals_after_listing(count, || {
+                        beyond.into_iter().flatten().flatten().collect()
+                    });
                     (delta, rewritten, refit)
                 })
                 .collect::<Vec<_>>()
