@@ -68,15 +68,15 @@ impl Placement {
 
 /// One piece of a set evaluated by [`Stroke::evaluate_piece`].
 struct Piece {
-    /// The piece's stroke-start pose in world space.
-    start: Vec<Vec3>,
+    /// The piece's stroke-start pose in world space, where it is not the pose in the set's
+    /// frame itself (`None`: the set is placed in the world as it is).
+    start_world: Option<Vec<Vec3>>,
     /// The preview's vertices in the piece: `listed[lo..hi]`.
     lo: usize,
     hi: usize,
-    /// Whether the field could be evaluated (if not, `after` was left as it was).
+    /// Whether the field could be evaluated (if not, `after` is `before`).
     evaluated: bool,
 }
-
 /// A set taken out of the geometry for the end.
 #[derive(Debug, Clone)]
 struct Taken {
@@ -171,43 +171,55 @@ impl Stroke {
             })
     }
 
-    /// The field on the piece of set `s` that starts at vertex `first`: `current` is where its
-    /// vertices are (the preview's moved); `after`, a copy of it, gets the preview's vertices
-    /// back at their stroke-start positions and then takes the result, in the set's frame (a
-    /// vertex the field leaves where it was keeps its exact local position: local → world →
-    /// local need not round-trip).
+    /// The field on the piece of set `s` that starts at vertex `first`: `before` holds where
+    /// its vertices are (the preview's moved) and gets their stroke-start pose in the set's
+    /// frame (the preview's vertices put back); `after` (of its length) gets the result, in
+    /// the set's frame (a vertex the field leaves where it was keeps its exact local
+    /// position: local → world → local need not round-trip).
     fn evaluate_piece(
         &self,
         s: usize,
         placement: &Placement,
         first: usize,
-        current: &[Vec3],
+        before: &mut [Vec3],
         after: &mut [Vec3],
     ) -> Piece {
         let (listed, start_world, start_local) = self.preview_of(s);
-        let end = first + current.len();
-        // the stroke-start pose: the preview's vertices as they were, the others where they are
-        let mut start: Vec<Vec3> = current.iter().map(|&p| placement.world(p)).collect();
+        let end = first + before.len();
         let lo = listed.partition_point(|&v| (v as usize) < first);
         let hi = listed.partition_point(|&v| (v as usize) < end);
         for j in lo..hi {
-            let v = listed[j] as usize - first;
-            start[v] = start_world[j];
-            after[v] = start_local[j];
+            before[listed[j] as usize - first] = start_local[j];
         }
-        let mut moved = start.clone();
+        // the stroke-start pose in the world: the preview's vertices as the world copy had
+        // them, the others placed as it has them
+        let same = |a: &[Vec3], b: &[Vec3]| a.iter().zip(b).all(|(a, b)| bits(*a) == bits(*b));
+        let start = (!placement.in_place || !same(&start_world[lo..hi], &start_local[lo..hi]))
+            .then(|| {
+                let mut start: Vec<Vec3> = before.iter().map(|&p| placement.world(p)).collect();
+                for j in lo..hi {
+                    start[listed[j] as usize - first] = start_world[j];
+                }
+                start
+            });
         let weights = self.weights[s].as_deref().map(Vec::as_slice);
         let share = weights.map(|w| &w[first.min(w.len())..end.min(w.len())]);
-        let evaluated = self.carry(&mut moved, share).is_ok();
-        if evaluated {
-            for ((a, m), w) in after.iter_mut().zip(&moved).zip(&start) {
-                if bits(*m) != bits(*w) {
-                    *a = placement.local(*m);
-                }
+        let rest = start.as_deref().unwrap_or(before);
+        let evaluated = self.carry_from(rest, after, share).is_ok();
+        if !evaluated {
+            after.copy_from_slice(before);
+        } else if let Some(start) = &start {
+            // (placed as it is, the moved point is the local one, and an unmoved one its own)
+            for ((a, w), b) in after.iter_mut().zip(start).zip(&*before) {
+                *a = if bits(*a) != bits(*w) {
+                    placement.local(*a)
+                } else {
+                    *b
+                };
             }
         }
         Piece {
-            start,
+            start_world: start,
             lo,
             hi,
             evaluated,
@@ -221,7 +233,7 @@ impl Stroke {
     fn finish_pointwise(&self, taken: &mut Taken) -> (Delta, Vec<Vec<Range<u32>>>, Refit) {
         let s = taken.set;
         let placement = taken.placement;
-        let (listed, start_world, start_local) = self.preview_of(s);
+        let (listed, start_world, _) = self.preview_of(s);
         let pieces: Vec<_> = taken
             .vertices
             .positions
@@ -229,14 +241,11 @@ impl Stroke {
             .enumerate()
             .map(|(k, current)| {
                 let first = k * PIECE;
-                let mut after = current.to_vec();
-                let Piece { start, lo, hi, .. } =
-                    self.evaluate_piece(s, &placement, first, current, &mut after);
-                // the stroke-start pose of this piece in the set's frame
                 let mut before = current.to_vec();
-                for j in lo..hi {
-                    before[listed[j] as usize - first] = start_local[j];
-                }
+                let mut after = vec![Vec3::ZERO; current.len()];
+                let piece = self.evaluate_piece(s, &placement, first, &mut before, &mut after);
+                let (lo, hi) = (piece.lo, piece.hi);
+                let start = piece.start_world.as_deref().unwrap_or(&before);
                 let mut beyond = Vec::new();
                 for (v, (cur, new)) in current.iter_mut().zip(&after).enumerate() {
                     if bits(*cur) != bits(*new) {
@@ -284,24 +293,21 @@ impl Stroke {
         let s = taken.set;
         let placement = taken.placement;
         let positions = &mut taken.vertices.positions;
-        let (listed, _, start_local) = self.preview_of(s);
+        let (listed, _, _) = self.preview_of(s);
         // what the world copies show of the preview's vertices (its moved positions): the
         // vertices rewritten beyond the preview are told from these
         let shown: Vec<Vec3> = listed.iter().map(|&v| positions[v as usize]).collect();
-        let mut after = positions.clone();
-        let evaluated = after
+        // the positions themselves become the stroke-start pose (no third whole array)
+        let mut after = vec![Vec3::ZERO; positions.len()];
+        let evaluated = positions
             .par_chunks_mut(PIECE)
-            .zip(positions.par_chunks(PIECE))
+            .zip(after.par_chunks_mut(PIECE))
             .enumerate()
-            .map(|(k, (after, current))| {
-                self.evaluate_piece(s, &placement, k * PIECE, current, after)
+            .map(|(k, (before, after))| {
+                self.evaluate_piece(s, &placement, k * PIECE, before, after)
                     .evaluated
             })
             .collect::<Vec<bool>>();
-        // the positions themselves become the stroke-start pose (no third whole array)
-        for (&v, &p) in listed.iter().zip(start_local) {
-            positions[v as usize] = p;
-        }
         let before = &positions[..];
         let weights = self.weights[s].as_deref().map(Vec::as_slice);
         if evaluated.iter().all(|&ok| ok) {

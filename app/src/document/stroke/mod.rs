@@ -735,6 +735,18 @@ impl Stroke {
     /// cut: the closed form of the last load, or the flow along the whole path; each point
     /// takes its `weights` share, if given.
     fn carry(&self, points: &mut [Vec3], weights: Option<&[f32]>) -> Result<(), ParamError> {
+        let rest = points.to_vec();
+        self.carry_from(&rest, points, weights)
+    }
+
+    /// [`Self::carry`] of the points `rest` into `out` (of its length), the same bits: a
+    /// stroke's end evaluates each piece of a large mesh so, with no copy of it made first.
+    fn carry_from(
+        &self,
+        rest: &[Vec3],
+        out: &mut [Vec3],
+        weights: Option<&[f32]>,
+    ) -> Result<(), ParamError> {
         match self.tool.integrator {
             Integrator::Linear => {
                 let placed: Vec<Placed> = self
@@ -743,21 +755,22 @@ impl Stroke {
                     .filter(|p| !p.load.is_zero())
                     .collect();
                 if placed.is_empty() {
+                    out.copy_from_slice(rest);
                     return Ok(());
                 }
-                let rest = points.to_vec();
-                field::displace_linear(&self.tool, &placed, &rest, points)?;
+                field::displace_linear(&self.tool, &placed, rest, out)?;
                 if let Some(w) = weights {
-                    take_share(&rest, points, w);
+                    take_share(rest, out, w);
                 }
                 Ok(())
             }
             Integrator::Rk4 => {
+                out.copy_from_slice(rest);
                 for w in self.path.windows(2) {
-                    let from = weights.map(|_| points.to_vec());
-                    field::flow(&self.tool, &self.segments(&w[0], &w[1]), points)?;
+                    let from = weights.map(|_| out.to_vec());
+                    field::flow(&self.tool, &self.segments(&w[0], &w[1]), out)?;
                     if let (Some(weights), Some(from)) = (weights, from) {
-                        take_share(&from, points, weights);
+                        take_share(&from, out, weights);
                     }
                 }
                 Ok(())
