@@ -52,13 +52,27 @@ pub struct Delta {
     pieces: Vec<(u32, u32, Vec<u8>)>,
 }
 
-/// Appends `x` as a LEB128 varint.
-fn put_varint(out: &mut Vec<u8>, mut x: u32) {
+/// Writes `x` as a LEB128 varint at `out[*at..]`, advancing `*at`.
+fn put_varint(out: &mut [u8], at: &mut usize, mut x: u32) {
     while x >= 0x80 {
-        out.push(x as u8 | 0x80);
+        out[*at] = x as u8 | 0x80;
+        *at += 1;
         x >>= 7;
     }
-    out.push(x as u8);
+    out[*at] = x as u8;
+    *at += 1;
+}
+
+/// The most bytes [`encode_piece`] writes for `vertices` vertices: four varints of at most
+/// five bytes each.
+fn max_encoded(vertices: usize) -> usize {
+    vertices * 20
+}
+
+thread_local! {
+    /// Each thread's scratch for [`encode_piece`], kept: a fresh megabyte a piece cost its
+    /// page faults, and a growing vector its copies.
+    static ENCODING: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Reads a varint written by [`put_varint`] at `*at`, advancing it (`None`: truncated).
@@ -86,22 +100,35 @@ fn unzigzag(z: u32) -> i32 {
 /// One piece's part of a delta ([`Delta::from_pieces`]): `before` and `after` are its
 /// vertices (at most [`PIECE`]); returns how many moved and their encoding.
 pub fn encode_piece(before: &[Vec3], after: &[Vec3]) -> (u32, Vec<u8>) {
-    let mut out = Vec::new();
-    let (mut count, mut next) = (0u32, 0u32);
-    for (v, (&b, &a)) in before.iter().zip(after).enumerate() {
-        let (b, a) = (bits(b), bits(a));
-        if a != b {
-            put_varint(&mut out, v as u32 - next);
-            for k in 0..3 {
-                put_varint(&mut out, zigzag(a[k].wrapping_sub(b[k]) as i32));
-            }
-            next = v as u32 + 1;
-            count += 1;
+    ENCODING.with_borrow_mut(|out| {
+        let need = max_encoded(before.len().min(after.len()));
+        if out.len() < need {
+            out.resize(need, 0);
         }
-    }
-    // held for as long as the step is: no growth slack
-    out.shrink_to_fit();
-    (count, out)
+        let mut at = 0;
+        let (mut count, mut next) = (0u32, 0u32);
+        for (v, (&b, &a)) in before.iter().zip(after).enumerate() {
+            let (b, a) = (bits(b), bits(a));
+            if a != b {
+                let gap = v as u32 - next;
+                let z = [0, 1, 2].map(|k| zigzag(a[k].wrapping_sub(b[k]) as i32));
+                if (gap | z[0] | z[1] | z[2]) < 0x80 {
+                    // the far field's common case: four one-byte varints, one store
+                    let word = gap | z[0] << 8 | z[1] << 16 | z[2] << 24;
+                    out[at..at + 4].copy_from_slice(&word.to_le_bytes());
+                    at += 4;
+                } else {
+                    for x in [gap, z[0], z[1], z[2]] {
+                        put_varint(out, &mut at, x);
+                    }
+                }
+                next = v as u32 + 1;
+                count += 1;
+            }
+        }
+        // held for as long as the step is: exactly its bytes
+        (count, out[..at].to_vec())
+    })
 }
 
 /// Visits a piece's moved vertices: (offset in the piece, difference per coordinate).
@@ -899,7 +926,88 @@ mod tests {
         assert!(per_vertex <= 5.0, "{per_vertex} bytes a vertex");
     }
 
+    /// LEB128 written a byte at a time, as the format defines it.
+    fn leb128(mut x: u32) -> Vec<u8> {
+        let mut out = Vec::new();
+        while x >= 0x80 {
+            out.push(x as u8 | 0x80);
+            x >>= 7;
+        }
+        out.push(x as u8);
+        out
+    }
+
+    fn written(x: u32) -> Vec<u8> {
+        let mut out = [0u8; 5];
+        let mut at = 0;
+        put_varint(&mut out, &mut at, x);
+        out[..at].to_vec()
+    }
+
+    /// A piece's encoding as the format defines it, a byte at a time.
+    fn reference_encoding(before: &[Vec3], after: &[Vec3]) -> (u32, Vec<u8>) {
+        let (mut out, mut count, mut next) = (Vec::new(), 0, 0);
+        for (v, (&b, &a)) in before.iter().zip(after).enumerate() {
+            let (b, a) = (bits(b), bits(a));
+            if a != b {
+                out.extend(leb128(v as u32 - next));
+                for k in 0..3 {
+                    out.extend(leb128(zigzag(a[k].wrapping_sub(b[k]) as i32)));
+                }
+                (next, count) = (v as u32 + 1, count + 1);
+            }
+        }
+        (count, out)
+    }
+
+    #[test]
+    fn varints_are_leb128() {
+        // the format's own examples, and every length's edges
+        assert_eq!(written(0), [0x00]);
+        assert_eq!(written(127), [0x7f]);
+        assert_eq!(written(128), [0x80, 0x01]);
+        assert_eq!(written(300), [0xac, 0x02]);
+        assert_eq!(written(624_485), [0xe5, 0x8e, 0x26]);
+        assert_eq!(written(u32::MAX), [0xff, 0xff, 0xff, 0xff, 0x0f]);
+        for shift in 0..32 {
+            for x in [1u32 << shift, (1u32 << shift) - 1, (1u32 << shift) + 1] {
+                assert_eq!(written(x), leb128(x), "{x:#x}");
+            }
+        }
+    }
+
     proptest! {
+        /// Far-field moves of a few units in the last place (the one-store case), mixed with
+        /// larger ones and gaps: the bytes are the format's, byte for byte.
+        #[test]
+        fn pieces_encode_as_the_format_defines(
+            moves in prop::collection::vec((0u32..4, -200i32..200, -70i32..70, any::<i32>()), 0..400),
+        ) {
+            let before: Vec<Vec3> = (0..moves.len())
+                .map(|v| Vec3::new(1.0 + v as f32, -0.5, 3.0e-3 * v as f32))
+                .collect();
+            let after: Vec<Vec3> = before
+                .iter()
+                .zip(&moves)
+                .map(|(p, &(kind, dx, dy, dz))| {
+                    let b = bits(*p);
+                    let moved = match kind {
+                        0 => b,
+                        1 => [b[0].wrapping_add(dx as u32), b[1].wrapping_add(dy as u32), b[2]],
+                        2 => [b[0], b[1], b[2].wrapping_add(dz as u32)],
+                        _ => [b[0].wrapping_add(dy as u32), b[1], b[2].wrapping_add(dx as u32)],
+                    };
+                    Vec3::from_array(moved.map(f32::from_bits))
+                })
+                .collect();
+            prop_assert_eq!(encode_piece(&before, &after), reference_encoding(&before, &after));
+        }
+
+        #[test]
+        fn varints_match_leb128_for_any_value(x in any::<u32>()) {
+            prop_assert_eq!(written(x), leb128(x));
+        }
+
         /// Any two arrays of the same length, in pieces of any alignment: the delta lists the
         /// vertices that differ and applies exactly in both directions.
         #[test]
