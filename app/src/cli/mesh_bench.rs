@@ -8,9 +8,8 @@
 
 use crate::document::bvh::Bvh;
 use crate::document::field::{Integrator, Tool};
-use crate::document::history::{History, Turn, Turning};
-use crate::document::session::run_end;
-use crate::document::stroke::{CULL_TOLERANCE, FOLD_TOLERANCE, Stroke};
+use crate::document::history::{History, SpillAhead, Turn, Turning};
+use crate::document::stroke::{CULL_TOLERANCE, Ending, FOLD_TOLERANCE, Stroke};
 use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry, Wanted};
 use crate::document::{Document, Geometry};
 use crate::render::MeshUpload;
@@ -282,6 +281,7 @@ pub fn run(
     let (mut end_waits, mut end_workers) = (Vec::new(), Vec::new());
     let (mut begins, mut scan_begins, mut full_layouts) = (Vec::new(), Vec::new(), Vec::new());
     let (mut let_gos, mut layout_workers) = (Vec::new(), Vec::new());
+    let mut spill_workers = Vec::new();
     // the viewport's triangle order, seen from where the picks came from
     phases.begin();
     let mut order = None;
@@ -359,23 +359,27 @@ pub fn run(
             uploads.push(upload);
             frames.push(update + upload);
         }
-        // the window's end: the sets handed to a worker, the exact field there (and the
-        // older steps that the new one pushes to disk written beside it), then the sets
-        // settled back on the UI thread with the refit and the history step
+        // the window's end: the sets handed to a worker, the exact field there, then the
+        // sets settled back on the UI thread with the refit and the history step; the older
+        // steps that the new one pushes to disk are written after it, on a worker of their own
         let mut ending = None;
-        let release = time_ms(|| ending = Some((stroke.release(g), history.spill_ahead())));
+        let release = time_ms(|| ending = Some(stroke.release(g)));
         let mut ended = None;
-        let worker = time_ms(|| ended = ending.map(run_end));
+        let worker = time_ms(|| ended = ending.map(Ending::run));
+        let mut ahead = None;
         let settle = time_ms(|| {
-            if let Some((ended, spilled)) = ended {
+            if let Some(ended) = ended {
                 let end = ended.settle(g);
-                if let Some(spilled) = spilled {
-                    history.spill_back(spilled);
-                }
-                history.push(end.step);
                 bvh.follow(&g.world_positions, &g.world_triangles, end.refit);
+                ahead = history.spill_ahead();
+                history.push(end.step);
             }
         });
+        let mut spilled = None;
+        spill_workers.push(time_ms(|| spilled = ahead.map(SpillAhead::run)));
+        if let Some(spilled) = spilled {
+            history.spill_back(spilled);
+        }
         ends.push(release + worker + settle);
         end_waits.push(release + settle);
         end_workers.push(worker);
@@ -583,6 +587,7 @@ pub fn run(
         ("stroke end (refit+history)", median(ends)),
         ("stroke end, UI thread waits", median(end_waits)),
         ("stroke end, on its worker", median(end_workers)),
+        ("older steps to disk, on a worker", median(spill_workers)),
         ("layout after, on its worker", median(layout_workers)),
         ("press mid-layout, UI waits", median(let_gos)),
         ("undo (+refit)", median(undos.whole)),

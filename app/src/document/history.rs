@@ -615,6 +615,11 @@ impl History {
         self.undo.push_back(entry);
         self.next_id += 1;
         self.spill_old();
+        self.drop_over_budget();
+    }
+
+    /// Drops the oldest steps (the next to undo aside) while the history is over a budget.
+    fn drop_over_budget(&mut self) {
         let disk_budget = self.spill.as_ref().map_or(usize::MAX, |s| s.disk_bytes);
         while self.undo.len() > 1
             && (self.ram_bytes > self.budget_bytes || self.disk_bytes > disk_budget)
@@ -688,10 +693,12 @@ impl History {
 
     /// The steps that pushing one more step would move to disk ([`Self::push`]: all of the
     /// undo stack becomes older than the next to undo, and the redo stack goes), taken out
-    /// for a stroke end's worker to write before it computes the new step: at 10M vertices
-    /// a stroke's step is 40–70 MB, which took the UI thread ~20 ms to write at the push. Until
-    /// [`Self::spill_back`] those entries hold empty steps, so nothing may read the history
-    /// but its lengths and state ids (the session settles the pending end first).
+    /// for a worker to write while the window goes on: at 10M vertices a stroke's step is
+    /// 40–70 MB, which took ~30 ms to write. The session takes them at a stroke's end, just
+    /// before it pushes the new step, and writes them after it. They count as on disk from
+    /// now on (the push and the budgets see the history as they would after the write), but
+    /// until [`Self::spill_back`] those entries hold empty steps, so nothing may read the
+    /// history but its lengths and state ids (the session settles the write first).
     pub fn spill_ahead(&mut self) -> Option<SpillAhead> {
         let limit = self.spill.as_ref()?.ram_bytes;
         let near = |e: &Entry| if e.resident { e.payload } else { 0 };
@@ -716,6 +723,8 @@ impl History {
                 }
             } else {
                 steps.push((e.id, std::mem::take(&mut e.step)));
+                e.resident = false;
+                self.ram_bytes -= e.payload;
             }
         }
         (!steps.is_empty()).then_some(SpillAhead { scratch, steps })
@@ -723,7 +732,7 @@ impl History {
 
     /// Puts back the steps [`Self::spill_ahead`] took out, their data on disk where it was
     /// written (where a write failed, the history goes on in memory, as after a failed
-    /// spill at a push).
+    /// spill at a push), and drops the oldest steps past the budgets as a push would have.
     pub fn spill_back(&mut self, spilled: SpilledAhead) {
         for (id, step, outcome) in spilled.steps {
             let Some(e) = self.undo.iter_mut().find(|e| e.id == id) else {
@@ -734,13 +743,19 @@ impl History {
                 Spilled::Written(record) => {
                     self.disk_bytes += record.len();
                     e.record = Some(record);
-                    e.resident = false;
-                    self.ram_bytes -= e.payload;
                 }
-                Spilled::Failed(message) => self.stop_spilling(&message),
-                Spilled::Kept => {}
+                Spilled::Failed(message) => {
+                    e.resident = true;
+                    self.ram_bytes += e.payload;
+                    self.stop_spilling(&message);
+                }
+                Spilled::Kept => {
+                    e.resident = true;
+                    self.ram_bytes += e.payload;
+                }
             }
         }
+        self.drop_over_budget();
     }
 
     /// The scratch file, made at the first spill; `None` (and spilling stopped) where it
@@ -1330,16 +1345,18 @@ mod tests {
                 }
                 assert!(at_push.redo(&mut doc) && ahead.redo(&mut twin));
             }
-            let taken = ahead.spill_ahead();
-            written_ahead += taken.as_ref().map_or(0, |t| t.steps.len());
-            let spilled = taken.map(|t| std::thread::spawn(move || t.run()).join().unwrap());
+            // as the session does at a stroke's end: the older steps taken out, the new step
+            // pushed, then the older ones written on a worker and put back
             let step = act(&mut doc, k);
             assert_eq!(act(&mut twin, k), step);
             at_push.push(step.clone());
-            if let Some(spilled) = spilled {
+            let taken = ahead.spill_ahead();
+            written_ahead += taken.as_ref().map_or(0, |t| t.steps.len());
+            ahead.push(step);
+            if let Some(taken) = taken {
+                let spilled = std::thread::spawn(move || taken.run()).join().unwrap();
                 ahead.spill_back(spilled);
             }
-            ahead.push(step);
             assert_eq!(residency(&ahead), residency(&at_push), "after step {k}");
             assert_eq!(ahead.ram_bytes(), at_push.ram_bytes(), "after step {k}");
             assert_eq!(ahead.disk_bytes(), at_push.disk_bytes(), "after step {k}");

@@ -63,6 +63,10 @@ pub struct Session {
     /// Undos and redos asked for while work was pending, in order: each starts once the one
     /// before it has settled.
     queued: VecDeque<Turn>,
+    /// The older steps that a stroke's end pushed to disk, being written on a worker (see
+    /// [`History::spill_ahead`]): settled before anything but the history's lengths and
+    /// state ids is read, and before the next push.
+    spilling: Option<Job<SpilledAhead>>,
     /// World vertices that settled work rewrote, not yet taken by the viewport.
     settled_runs: Vec<Range<u32>>,
     /// What settled undos and redos changed, not yet taken by the window.
@@ -74,9 +78,8 @@ pub struct Session {
 /// settles it into its own document.
 #[derive(Debug, Clone)]
 enum Pending {
-    /// A released stroke's exact end (see [`Session::release_stroke`]), and the older
-    /// steps that its undo step pushes to disk (see [`History::spill_ahead`]).
-    End(Job<(Ended, Option<SpilledAhead>)>),
+    /// A released stroke's exact end (see [`Session::release_stroke`]).
+    End(Job<Ended>),
     /// An undo or redo (see [`Session::release_undo`]).
     Turn(Turn, Job<Turned>),
 }
@@ -90,14 +93,13 @@ impl Pending {
     }
 }
 
-/// A released stroke's exact end, after the writing of the older steps that its step will
-/// push to disk: first, so that their bytes are freed before the end makes its own arrays
-/// (written beside it, the 10M bench's peak grew by about a step, 30-60 MB).
-pub(crate) fn run_end(
-    (ending, ahead): (Ending, Option<SpillAhead>),
-) -> (Ended, Option<SpilledAhead>) {
-    let spilled = ahead.map(SpillAhead::run);
-    (ending.run(), spilled)
+/// Where a stroke's end writes the older steps that its step pushes to disk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SpillAt {
+    /// On the calling thread, at once (an end on the calling thread).
+    Here,
+    /// On a worker, while the window goes on (a released end, settled).
+    OnAWorker,
 }
 
 /// Where the mirror partners of a part stand (see [`Session::find_partners`]).
@@ -175,6 +177,7 @@ impl Session {
             mask_stroke: None,
             pending: None,
             queued: VecDeque::new(),
+            spilling: None,
             settled_runs: Vec::new(),
             settled_turns: TurnsSettled::default(),
         }
@@ -429,6 +432,7 @@ impl Session {
             .filter_map(|(s, (set, b))| MaskDelta::between(s, b, &set.mask))
             .collect();
         let changed = !masks.is_empty();
+        self.settle_spill();
         self.history.push(Step {
             deltas: Vec::new(),
             masks,
@@ -540,7 +544,7 @@ impl Session {
         let stroke = self.stroke.take()?;
         let mut end = Self::end_of(&stroke);
         let ended = stroke.release(&mut self.document.geometry).run();
-        self.apply_end(ended, None);
+        self.apply_end(ended, SpillAt::Here);
         end.changed_runs = self.take_settled_runs();
         Some(end)
     }
@@ -558,14 +562,10 @@ impl Session {
         let stroke = self.stroke.take()?;
         let end = Self::end_of(&stroke);
         let ending = stroke.release(&mut self.document.geometry);
-        let ahead = self.history.spill_ahead();
-        match Job::spawn("kelvin-stroke-end", (ending, ahead), run_end) {
+        match Job::spawn("kelvin-stroke-end", ending, Ending::run) {
             Ok(job) => self.pending = Some(Pending::End(job)),
             // no thread (and the sets not lost with it): the end runs here
-            Err(input) => {
-                let (ended, spilled) = run_end(input);
-                self.apply_end(ended, spilled);
-            }
+            Err(ending) => self.apply_end(ending.run(), SpillAt::Here),
         }
         Some(end)
     }
@@ -587,6 +587,9 @@ impl Session {
         let finished = self.pending.as_ref().is_some_and(Pending::is_finished);
         if finished {
             self.settle_one();
+        }
+        if self.spilling.as_ref().is_some_and(Job::is_finished) {
+            self.settle_spill();
         }
         self.start_queued();
         finished
@@ -618,29 +621,53 @@ impl Session {
     /// Waits for the pending work, if any, and settles it.
     fn settle_one(&mut self) {
         match self.pending.take() {
-            Some(Pending::End(job)) => {
-                let (ended, spilled) = job.wait();
-                self.apply_end(ended, spilled);
-            }
+            Some(Pending::End(job)) => self.apply_end(job.wait(), SpillAt::OnAWorker),
             Some(Pending::Turn(_, job)) => self.apply_turned(job.wait()),
             None => {}
         }
     }
 
-    /// Puts an end's sets back, refits the BVH and records the undo step (the older steps'
-    /// data that the worker wrote to disk back in the history first).
-    fn apply_end(&mut self, ended: Ended, spilled: Option<SpilledAhead>) {
+    /// Puts an end's sets back, refits the BVH and records the undo step; the older steps'
+    /// data that the step pushes to disk is written `spill`.
+    fn apply_end(&mut self, ended: Ended, spill: SpillAt) {
         let Finished {
             step, runs, refit, ..
         } = ended.settle(&mut self.document.geometry);
         let g = &self.document.geometry;
         self.bvh
             .follow(&g.world_positions, &g.world_triangles, refit);
-        if let Some(spilled) = spilled {
-            self.history.spill_back(spilled);
-        }
+        self.settle_spill();
+        // (an empty step pushes nothing, so it moves nothing to disk)
+        let ahead = (!step.is_empty())
+            .then(|| self.history.spill_ahead())
+            .flatten();
         self.history.push(step);
+        if let Some(ahead) = ahead {
+            let job = match spill {
+                SpillAt::OnAWorker => Job::spawn("kelvin-spill", ahead, SpillAhead::run),
+                SpillAt::Here => Err(ahead),
+            };
+            match job {
+                Ok(job) => self.spilling = Some(job),
+                Err(ahead) => self.history.spill_back(ahead.run()),
+            }
+        }
         self.settled_runs.extend(runs);
+    }
+
+    /// Whether older steps are being written to disk on a worker (see
+    /// [`Self::poll_pending`], which puts them back once written; nothing waits for it but
+    /// what reads or writes the history).
+    pub fn is_writing_history(&self) -> bool {
+        self.spilling.is_some()
+    }
+
+    /// Waits for the older steps being written to disk, if any, and puts them back in the
+    /// history: before it is read (but for its lengths and state ids) or pushed to.
+    fn settle_spill(&mut self) {
+        if let Some(job) = self.spilling.take() {
+            self.history.spill_back(job.wait());
+        }
     }
 
     /// Whether there is a step to undo (counting the pending work and the queued turns: a
@@ -736,6 +763,7 @@ impl Session {
             let Some(turn) = self.queued.pop_front() else {
                 return;
             };
+            self.settle_spill();
             if self.history.next_is_topology(turn) {
                 self.turn_noted(turn);
                 continue;
@@ -765,6 +793,7 @@ impl Session {
 
     /// Undoes or redoes on this thread, the BVH following; false when there was nothing to do.
     fn turn_here(&mut self, turn: Turn) -> bool {
+        self.settle_spill();
         let triangles = self.document.geometry.world_triangles.len();
         let done = match turn {
             Turn::Undo => self.history.undo(&mut self.document),
@@ -778,6 +807,7 @@ impl Session {
 
     /// Settles a turn from a worker: its sets back, the BVH refit, the step on its new stack.
     fn apply_turned(&mut self, turned: Turned) {
+        self.settle_spill();
         let settled = turned.settle(&mut self.history, &mut self.document);
         if settled.done {
             let g = &self.document.geometry;
@@ -843,6 +873,7 @@ impl Session {
         self.document.swap_state(&mut after);
         let before = after;
         let bytes = before.bytes().max(self.document.snapshot_bytes());
+        self.settle_spill();
         self.history.push_sized(
             Step {
                 deltas: Vec::new(),

@@ -636,14 +636,16 @@ fn settled_state(s: &kelvin_sculpt::document::session::Session) -> (Vec<[u32; 3]
 /// minute instead of hanging it).
 fn settle(s: &mut kelvin_sculpt::document::session::Session) {
     let start = std::time::Instant::now();
-    while !s.poll_pending() {
+    // the end, and the older steps that its step pushed to disk, written on a worker after it
+    while s.is_busy() || s.is_writing_history() {
+        s.poll_pending();
         assert!(start.elapsed().as_secs() < 60, "the end never settled");
         std::thread::sleep(std::time::Duration::from_millis(1));
     }
 }
 
 /// With a history that keeps little in memory, released ends write the older steps to disk
-/// on their worker ([`History::spill_ahead`]): stroke by stroke the session settles to the
+/// on a worker after them ([`History::spill_ahead`]): stroke by stroke the session settles to the
 /// state and the history (the same steps on disk, the same bytes) of ends on the calling
 /// thread, a copy made while an end runs settles it the same way, and every step undoes to
 /// the same bits.
@@ -679,6 +681,18 @@ fn released_ends_spill_older_steps_as_ends_in_place_do() {
         in_place.end_stroke().unwrap();
         released.release_stroke().unwrap();
         let mut copy = (k == 5).then(|| released.clone());
+        if k == 3 {
+            // an undo and a redo as soon as the end lands, while the older steps may still
+            // be on their way to disk: they wait for the write, and give the same bits
+            let start = std::time::Instant::now();
+            while !released.poll_pending() {
+                assert!(start.elapsed().as_secs() < 60, "the end never settled");
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            assert!(released.undo() && in_place.undo());
+            assert_eq!(settled_state(&released), settled_state(&in_place), "undone");
+            assert!(released.redo() && in_place.redo());
+        }
         settle(&mut released);
         assert_eq!(
             settled_state(&released),
