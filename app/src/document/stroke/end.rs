@@ -70,13 +70,14 @@ impl Placement {
 struct Piece {
     /// The piece's stroke-start pose in world space, where it is not the pose in the set's
     /// frame itself (`None`: the set is placed in the world as it is).
-    start_world: Option<Vec<Vec3>>,
+    world_pose: Option<Vec<Vec3>>,
     /// The preview's vertices in the piece: `listed[lo..hi]`.
     lo: usize,
     hi: usize,
     /// Whether the field could be evaluated (if not, `after` is `before`).
     evaluated: bool,
 }
+
 /// A set taken out of the geometry for the end.
 #[derive(Debug, Clone)]
 struct Taken {
@@ -219,7 +220,7 @@ impl Stroke {
             }
         }
         Piece {
-            start_world: start,
+            world_pose: start,
             lo,
             hi,
             evaluated,
@@ -245,7 +246,7 @@ impl Stroke {
                 let mut after = vec![Vec3::ZERO; current.len()];
                 let piece = self.evaluate_piece(s, &placement, first, &mut before, &mut after);
                 let (lo, hi) = (piece.lo, piece.hi);
-                let start = piece.start_world.as_deref().unwrap_or(&before);
+                let start = piece.world_pose.as_deref().unwrap_or(&before);
                 let mut beyond = Vec::new();
                 for (v, (cur, new)) in current.iter_mut().zip(&after).enumerate() {
                     if bits(*cur) != bits(*new) {
