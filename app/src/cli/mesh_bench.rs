@@ -9,6 +9,8 @@
 use crate::document::bvh::Bvh;
 use crate::document::field::{Integrator, Tool};
 use crate::document::history::{History, SpillAhead, Turn, Turning};
+use crate::document::job::Job;
+use crate::document::owed_normals::{self, OwedNormals, Renormalling};
 use crate::document::stroke::{CULL_TOLERANCE, Ending, FOLD_TOLERANCE, Stroke};
 use crate::document::symmetry::{MirrorCenter, PairingCache, Symmetry, Wanted};
 use crate::document::{Document, Geometry};
@@ -23,6 +25,7 @@ use kelvinlets::{BrushShape, Falloff, Material};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// How long the bench waits for a layout worker that did not let go of the positions within
@@ -282,6 +285,8 @@ pub fn run(
     let (mut begins, mut scan_begins, mut full_layouts) = (Vec::new(), Vec::new(), Vec::new());
     let (mut let_gos, mut layout_workers) = (Vec::new(), Vec::new());
     let mut spill_workers = Vec::new();
+    let (mut normals_workers, mut normals_settles) = (Vec::new(), Vec::new());
+    let mut normals_presses = Vec::new();
     // the viewport's triangle order, seen from where the picks came from
     phases.begin();
     let mut order = None;
@@ -361,18 +366,23 @@ pub fn run(
         }
         // the window's end: the sets handed to a worker, the exact field there, then the
         // sets settled back on the UI thread with the refit and the history step; the older
-        // steps that the new one pushes to disk are written after it, on a worker of their own
+        // steps that the new one pushes to disk are written after it, on a worker of their
+        // own, and so are the far field's normals
         let mut ending = None;
-        let release = time_ms(|| ending = Some(stroke.release(g)));
+        let release = time_ms(|| ending = Some(stroke.release(g).leaving_far_normals()));
         let mut ended = None;
         let worker = time_ms(|| ended = ending.map(Ending::run));
         let mut ahead = None;
+        let mut owed = OwedNormals::default();
         let settle = time_ms(|| {
             if let Some(ended) = ended {
                 let end = ended.settle(g);
                 bvh.follow(&g.world_positions, &g.world_triangles, end.refit);
                 ahead = history.spill_ahead();
                 history.push(end.step);
+                for s in end.normals_left {
+                    owed.owe_all(g, s);
+                }
             }
         });
         let mut spilled = None;
@@ -383,6 +393,35 @@ pub fn run(
         ends.push(release + worker + settle);
         end_waits.push(release + settle);
         end_workers.push(worker);
+        // the normals left, on their worker, then settled (the world copies' normals), and
+        // the same again stopped halfway by a press (what it waits for), the rest paid after
+        if !owed.is_empty() {
+            let work = owed.take_out(g, Arc::default());
+            let mut paid = None;
+            normals_workers.push(time_ms(|| paid = Some(work.run())));
+            let paid = paid.context("paid")?;
+            normals_settles.push(time_ms(|| drop(owed.settle(paid, g))));
+            anyhow::ensure!(owed.is_empty(), "normals left owed unstopped");
+            let half = normals_workers[normals_workers.len() - 1] / 2e3;
+            for s in 0..g.sets.len() {
+                owed.owe_all(g, s);
+            }
+            let stop = Arc::new(AtomicBool::new(false));
+            let work = owed.take_out(g, Arc::clone(&stop));
+            let job = Job::spawn("kelvin-normals", work, Renormalling::run)
+                .map_err(|_| anyhow::anyhow!("no thread for the normals"))?;
+            std::thread::sleep(std::time::Duration::from_secs_f64(half));
+            normals_presses.push(time_ms(|| {
+                owed_normals::stop(&stop);
+                drop(owed.settle(job.wait(), g));
+            }));
+            drop(owed.pay_here(g));
+        } else {
+            // (an end that moved less than a quarter of the mesh left none: nothing to do)
+            normals_workers.push(0.0);
+            normals_settles.push(0.0);
+            normals_presses.push(0.0);
+        }
         // once the stroke settled, the window lays the whole mesh out again on a worker, which
         // reads the geometry's positions themselves (no copy)
         let max_displacement = max_displacement(g);
@@ -588,6 +627,9 @@ pub fn run(
         ("stroke end, UI thread waits", median(end_waits)),
         ("stroke end, on its worker", median(end_workers)),
         ("older steps to disk, on a worker", median(spill_workers)),
+        ("normals after, on their worker", median(normals_workers)),
+        ("normals after, UI thread waits", median(normals_settles)),
+        ("press mid-normals, UI waits", median(normals_presses)),
         ("layout after, on its worker", median(layout_workers)),
         ("press mid-layout, UI waits", median(let_gos)),
         ("undo (+refit)", median(undos.whole)),

@@ -15,6 +15,7 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 use std::ops::Range;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Compressed rows: `items[starts[i]..starts[i + 1]]` belong to row i.
 #[derive(Debug, Clone, Default)]
@@ -210,8 +211,12 @@ const DENSE_FRACTION: usize = 4;
 /// Vertices (or groups) per parallel task of [`VertexSet::normal_region`].
 const REGION_TASK: usize = 4096;
 
-/// Vertices per parallel task of [`VertexSet::recompute_all_normals`].
-const NORMALS_TASK: usize = 1 << 16;
+/// Vertices per parallel task of [`VertexSet::recompute_all_normals`], and per piece of the
+/// normals a stroke's end leaves to a worker (see [`VertexSet::recompute_owed_normals`]).
+pub const NORMALS_PIECE: usize = 1 << 16;
+
+/// Vertices per parallel task of a world copy's refresh.
+const COPY_TASK: usize = 1 << 14;
 
 /// One position array of the file and everything derived from it, in the file's local frame.
 #[derive(Debug, Clone)]
@@ -355,6 +360,21 @@ impl VertexSet {
     /// waited on its chain of loads, and the processor's window held only a few vertices
     /// (measured at 10M vertices, 2 threads: a third of the time sat on those two operations).
     pub fn recompute_all_normals(&mut self) {
+        let mut owed = vec![true; self.num_normal_pieces()];
+        self.recompute_owed_normals(&mut owed, &AtomicBool::new(false));
+    }
+
+    /// How many pieces of [`NORMALS_PIECE`] vertices [`Self::recompute_owed_normals`] counts.
+    pub fn num_normal_pieces(&self) -> usize {
+        self.normals.len().div_ceil(NORMALS_PIECE)
+    }
+
+    /// Recomputes the normals of the pieces of [`NORMALS_PIECE`] vertices that `owed` marks
+    /// (in parallel, each vertex the same bits as [`Self::recompute_all_normals`]), and
+    /// clears each piece's mark once done; once `stop` is set no piece starts, so that a
+    /// worker doing this lets go within one piece's time (about a millisecond). A mark past
+    /// the set's pieces is ignored.
+    pub fn recompute_owed_normals(&mut self, owed: &mut [bool], stop: &AtomicBool) {
         let (positions, triangles, adjacency) = (
             &self.positions,
             self.triangles.as_slice(),
@@ -362,13 +382,17 @@ impl VertexSet {
         );
         let group_of = &self.group_of;
         self.normals
-            .par_chunks_mut(NORMALS_TASK)
+            .par_chunks_mut(NORMALS_PIECE)
+            .zip(owed.par_iter_mut())
             .enumerate()
-            .for_each(|(k, normals)| {
+            .for_each(|(k, (normals, owed))| {
+                if !*owed || stop.load(Ordering::Relaxed) {
+                    return;
+                }
                 let mut faces = FaceCache::new(positions, triangles);
                 let mut sums = [[0.0f32; NORMALISE_BATCH]; 3];
                 for (b, batch) in normals.chunks_mut(NORMALISE_BATCH).enumerate() {
-                    let first = k * NORMALS_TASK + b * NORMALISE_BATCH;
+                    let first = k * NORMALS_PIECE + b * NORMALISE_BATCH;
                     for (j, v) in (first..first + batch.len()).enumerate() {
                         let g = group_of.get(v).map_or(v, |&g| g as usize);
                         let sum = faces.group_sum(adjacency, g);
@@ -376,6 +400,7 @@ impl VertexSet {
                     }
                     normalise_into(&sums, batch);
                 }
+                *owed = false;
             });
     }
 
@@ -758,6 +783,42 @@ impl Geometry {
         self.triangle_surface = out.into_iter().collect();
     }
 
+    /// Recomputes the world positions (not the normals) of every copy of `set` from it: what
+    /// an end that left its normals to a worker refreshes (see
+    /// [`super::stroke::Ending::leaving_far_normals`]); returns the world runs.
+    pub fn refresh_set_positions(&mut self, set: usize) -> Vec<Range<u32>> {
+        let mut done = Vec::new();
+        for i in 0..self.instances.len() {
+            let inst = &self.instances[i];
+            if inst.set == set && !done.contains(&inst.world_offset) {
+                done.push(inst.world_offset);
+                self.refresh_instance_positions(i);
+            }
+        }
+        self.world_runs_all(set)
+    }
+
+    /// [`Self::refresh_instance`] of every vertex's position, not its normal.
+    fn refresh_instance_positions(&mut self, i: usize) {
+        let inst = &self.instances[i];
+        let set = &self.sets[inst.set];
+        let m = inst.world_from_local;
+        let off = inst.world_offset as usize;
+        let n = set.positions.len();
+        let world_p = &mut Arc::make_mut(&mut self.world_positions)[off..off + n];
+        if m == Mat4::IDENTITY {
+            world_p
+                .par_chunks_mut(COPY_TASK)
+                .zip(set.positions.par_chunks(COPY_TASK))
+                .for_each(|(to, from)| to.copy_from_slice(from));
+        } else {
+            world_p
+                .par_iter_mut()
+                .zip(&set.positions)
+                .for_each(|(w, &p)| *w = m.transform_point3(p));
+        }
+    }
+
     /// Recomputes instance `i`'s world positions and normals from its set (all vertices, or
     /// only `vertices`).
     pub fn refresh_instance(&mut self, i: usize, vertices: Option<&[u32]>) {
@@ -793,6 +854,56 @@ impl Geometry {
                 }
             }
         }
+    }
+
+    /// Refreshes the normals (not the positions) of every world copy of `set` at the vertices
+    /// of the pieces of [`NORMALS_PIECE`] that `pieces` marks: the same operations as
+    /// [`Self::refresh_instance`]. Returns the world vertices rewritten, as sorted runs.
+    pub fn refresh_set_normals(&mut self, set: usize, pieces: &[bool]) -> Vec<Range<u32>> {
+        let n = self.sets[set].normals.len();
+        let ranges: Vec<Range<usize>> = pieces
+            .iter()
+            .enumerate()
+            .filter(|&(_, &marked)| marked)
+            .map(|(k, _)| k * NORMALS_PIECE..((k + 1) * NORMALS_PIECE).min(n))
+            .filter(|r| !r.is_empty())
+            .collect();
+        let mut done = Vec::new();
+        let mut runs = Vec::new();
+        for inst in &self.instances {
+            if inst.set != set || done.contains(&inst.world_offset) {
+                continue;
+            }
+            done.push(inst.world_offset);
+            let (m, nm) = (inst.world_from_local, inst.normal_matrix());
+            let off = inst.world_offset as usize;
+            let local = &self.sets[set].normals;
+            let world = &mut self.world_normals[off..off + n];
+            for r in &ranges {
+                let (from, to) = (&local[r.clone()], &mut world[r.clone()]);
+                if m == Mat4::IDENTITY {
+                    // (in parallel: at 10M vertices one thread's copy was 15 ms of a frame)
+                    to.par_chunks_mut(COPY_TASK)
+                        .zip(from.par_chunks(COPY_TASK))
+                        .for_each(|(to, from)| to.copy_from_slice(from));
+                } else {
+                    to.par_iter_mut()
+                        .zip(from)
+                        .for_each(|(w, &l)| *w = (nm * l).normalize_or_zero());
+                }
+                runs.push((off + r.start) as u32..(off + r.end) as u32);
+            }
+        }
+        runs.sort_unstable_by_key(|r| r.start);
+        // neighbouring pieces as one run
+        runs.dedup_by(|next, run| {
+            let touch = run.end == next.start;
+            if touch {
+                run.end = next.end;
+            }
+            touch
+        });
+        runs
     }
 
     /// Recomputes the normals of `set` that depend on its `moved` vertices and refreshes its
@@ -1102,7 +1213,7 @@ mod tests {
         let (p, mut t) = bumpy_grid(n, |i, j| ((i * 13 + j * 7) % 9) as f32 * 0.15);
         // a fixed scatter of the triangle order: a stride coprime to the count
         let len = t.len();
-        assert!(len > 4 * FACE_CACHE && p.len() > NORMALS_TASK);
+        assert!(len > 4 * FACE_CACHE && p.len() > NORMALS_PIECE);
         let stride = (0..)
             .map(|k| 7919 + k)
             .find(|s| gcd(*s, len) == 1)
@@ -1122,6 +1233,77 @@ mod tests {
                 sum += (b - a).cross(c - a);
             }
             assert_eq!(got.to_array(), sum.normalize().to_array(), "vertex {v}");
+        }
+    }
+
+    /// Owed pieces are recomputed to the bits of a full recompute and their marks cleared;
+    /// the others keep their normals as they were, to the bit; a stop set before the start
+    /// recomputes nothing and leaves every mark; a world copy refreshed at the done pieces
+    /// gets their normals (placed by its transform) and nothing else.
+    #[test]
+    fn owed_normal_pieces_are_recomputed_exactly_and_the_others_kept() {
+        let n = 400u32;
+        let (p, t) = bumpy_grid(n, |i, j| ((i * 5 + j * 11) % 7) as f32 * 0.2);
+        let before = VertexSet::new(p.clone(), t.clone(), None);
+        // the positions move everywhere (a far field), the normals stay stale
+        let mut set = before.clone();
+        for (v, q) in set.positions.iter_mut().enumerate() {
+            q.z += (v % 13) as f32 * 0.01;
+        }
+        let mut exact = set.clone();
+        exact.recompute_all_normals();
+        let pieces = set.num_normal_pieces();
+        assert_eq!(pieces, (n * n) as usize / NORMALS_PIECE + 1);
+        assert!(pieces >= 3 && exact.normals != before.normals);
+
+        let mut stopped = set.clone();
+        let mut owed = vec![true; pieces];
+        stopped.recompute_owed_normals(&mut owed, &AtomicBool::new(true));
+        assert_eq!(owed, vec![true; pieces], "nothing done once stopped");
+        assert_eq!(stopped.normals, before.normals);
+
+        let mut owed: Vec<bool> = (0..pieces).map(|k| k % 2 == 0).collect();
+        let marked = owed.clone();
+        set.recompute_owed_normals(&mut owed, &AtomicBool::new(false));
+        assert_eq!(owed, vec![false; pieces], "every owed piece done");
+        for (v, got) in set.normals.iter().enumerate() {
+            let want = if marked[v / NORMALS_PIECE] {
+                exact.normals[v]
+            } else {
+                before.normals[v]
+            };
+            assert_eq!(bits(*got), bits(want), "vertex {v}");
+        }
+
+        // placed by a rotation: the world copy's normals at the done pieces, nothing else
+        let world_from_local = Mat4::from_rotation_z(0.7);
+        let mut g = Geometry::new(
+            vec![set.clone()],
+            vec![Instance {
+                set: 0,
+                world_from_local,
+                local_from_world: world_from_local.inverse(),
+                triangles: 0..t.len(),
+                world_offset: 0,
+                label: "grid".into(),
+            }],
+        );
+        let shown = g.world_normals.clone();
+        g.sets[0].normals = exact.normals.clone();
+        let runs = g.refresh_set_normals(0, &marked);
+        let want: Vec<Range<u32>> = (0..pieces)
+            .filter(|&k| marked[k])
+            .map(|k| (k * NORMALS_PIECE) as u32..((k + 1) * NORMALS_PIECE).min(p.len()) as u32)
+            .collect();
+        assert_eq!(runs, want);
+        let nm = Mat3::from_mat4(world_from_local).inverse().transpose();
+        for v in 0..p.len() {
+            let want = if marked[v / NORMALS_PIECE] {
+                (nm * exact.normals[v]).normalize_or_zero()
+            } else {
+                shown[v]
+            };
+            assert_eq!(bits(g.world_normals[v]), bits(want), "world vertex {v}");
         }
     }
 

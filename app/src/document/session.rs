@@ -7,6 +7,7 @@ use super::field::{Load, Tool};
 use super::history::{History, MaskDelta, SpillAhead, SpilledAhead, Step, Turn, Turned, Turning};
 use super::job::Job;
 use super::mask;
+use super::owed_normals::{self, OwedNormals, Renormalled, Renormalling};
 use super::refine::Reach;
 use super::stroke::{Ended, Ending, Finished, Stroke};
 use super::symmetry::{self, Pairing, PairingCache, Symmetry, Wanted, WorldMirror};
@@ -15,6 +16,7 @@ use kelvinlets::{BrushShape, ParamError};
 use std::collections::VecDeque;
 use std::ops::Range;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 /// A hit on the world mesh, with the instance it belongs to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,6 +69,12 @@ pub struct Session {
     /// [`History::spill_ahead`]): settled before anything but the history's lengths and
     /// state ids is read, and before the next push.
     spilling: Option<Job<SpilledAhead>>,
+    /// The normals that released ends left to a worker, not yet recomputed (see
+    /// [`super::owed_normals`]).
+    owed: OwedNormals,
+    /// World vertices that a settled end rewrote while its normals are owed: the viewport
+    /// gets them with the normals, in one upload.
+    held_runs: Vec<Range<u32>>,
     /// World vertices that settled work rewrote, not yet taken by the viewport.
     settled_runs: Vec<Range<u32>>,
     /// What settled undos and redos changed, not yet taken by the window.
@@ -82,6 +90,8 @@ enum Pending {
     End(Job<Ended>),
     /// An undo or redo (see [`Session::release_undo`]).
     Turn(Turn, Job<Turned>),
+    /// The normals released ends left (see [`super::owed_normals`]), and what stops them.
+    Normals(Arc<AtomicBool>, Job<Renormalled>),
 }
 
 impl Pending {
@@ -89,6 +99,7 @@ impl Pending {
         match self {
             Pending::End(job) => job.is_finished(),
             Pending::Turn(_, job) => job.is_finished(),
+            Pending::Normals(_, job) => job.is_finished(),
         }
     }
 }
@@ -178,6 +189,8 @@ impl Session {
             pending: None,
             queued: VecDeque::new(),
             spilling: None,
+            owed: OwedNormals::default(),
+            held_runs: Vec::new(),
             settled_runs: Vec::new(),
             settled_turns: TurnsSettled::default(),
         }
@@ -199,7 +212,7 @@ impl Session {
 
     /// Starts a linear grab at a picked point (ends any stroke in progress first).
     pub fn begin_stroke(&mut self, at: Pick, shape: BrushShape) -> Result<(), ParamError> {
-        self.end_stroke();
+        self.end_stroke_for_press();
         self.stroke = Some(Stroke::begin_near(
             &self.document.geometry,
             Some(&self.bvh),
@@ -220,7 +233,7 @@ impl Session {
         tool: Tool,
         pins: &[Vec3],
     ) -> Result<(), ParamError> {
-        self.end_stroke();
+        self.end_stroke_for_press();
         self.end_mask_stroke();
         let mut centers = vec![at];
         centers.extend(pins.iter().filter(|&&p| p != at));
@@ -250,7 +263,7 @@ impl Session {
     ) -> Result<Began, ParamError> {
         // what the stroke would settle first: a queued undo of a subdivision there would
         // forget the partners found, and the stroke search for them on this thread
-        self.settle_pending();
+        self.settle_for_press();
         if let Some(i) = instance
             && matches!(self.find_partners(&tool.symmetry, i), Mirroring::Finding)
         {
@@ -533,14 +546,29 @@ impl Session {
 
     /// Whether work on the mesh is still to be settled or started (see [`Self::poll_pending`]).
     pub fn is_busy(&self) -> bool {
-        self.pending.is_some() || !self.queued.is_empty()
+        self.pending.is_some()
+            || !self.queued.is_empty()
+            || (!self.owed.is_empty() && self.stroke.is_none())
     }
 
     /// Ends the stroke in progress: evaluates it exactly on every vertex, refits the BVH and
-    /// records one undo step, on this thread; settles the pending work first. `None` when no
-    /// stroke was in progress.
+    /// records one undo step, on this thread; settles the pending work first (the normals
+    /// owed included: what an export or a save calls). `None` when no stroke was in progress.
     pub fn end_stroke(&mut self) -> Option<StrokeEnd> {
         self.settle_pending();
+        self.end_in_place()
+    }
+
+    /// What a press calls before its stroke begins: [`Self::end_stroke`], but the normals
+    /// owed are left owed (their worker stopped within a piece) rather than waited for.
+    fn end_stroke_for_press(&mut self) {
+        self.settle_for_press();
+        self.end_in_place();
+        // (an end in place leaves no normals of its own; only those owed before remain)
+    }
+
+    /// The stroke in progress ended on this thread (the pending work settled).
+    fn end_in_place(&mut self) -> Option<StrokeEnd> {
         let stroke = self.stroke.take()?;
         let mut end = Self::end_of(&stroke);
         let ended = stroke.release(&mut self.document.geometry).run();
@@ -558,10 +586,12 @@ impl Session {
     /// then the vertex sets hold only their loaded positions and masks, and the world copies
     /// (drawn, picked) the preview. `None` when no stroke was in progress.
     pub fn release_stroke(&mut self) -> Option<StrokeEnd> {
-        self.settle_pending();
+        self.settle_for_press();
         let stroke = self.stroke.take()?;
         let end = Self::end_of(&stroke);
-        let ending = stroke.release(&mut self.document.geometry);
+        let ending = stroke
+            .release(&mut self.document.geometry)
+            .leaving_far_normals();
         match Job::spawn("kelvin-stroke-end", ending, Ending::run) {
             Ok(job) => self.pending = Some(Pending::End(job)),
             // no thread (and the sets not lost with it): the end runs here
@@ -591,6 +621,7 @@ impl Session {
         if self.spilling.as_ref().is_some_and(Job::is_finished) {
             self.settle_spill();
         }
+        self.start_owed_normals();
         self.start_queued();
         finished
     }
@@ -600,6 +631,14 @@ impl Session {
     pub fn take_settled_runs(&mut self) -> Vec<Range<u32>> {
         let mut runs = std::mem::take(&mut self.settled_runs);
         runs.sort_unstable_by_key(|r| r.start);
+        // (an end's positions and its normals paid after cover the same vertices: once)
+        runs.dedup_by(|next, run| {
+            let overlap = next.start < run.end;
+            if overlap {
+                run.end = run.end.max(next.end);
+            }
+            overlap
+        });
         runs
     }
 
@@ -609,12 +648,37 @@ impl Session {
         std::mem::take(&mut self.settled_turns)
     }
 
-    /// Waits for the pending work and settles it, then does the queued undos and redos on
-    /// this thread: what every method that reads or writes the vertex sets calls first.
+    /// Waits for the pending work and settles it, does the queued undos and redos on this
+    /// thread, and pays the normals owed: what every method that reads or writes the vertex
+    /// sets calls first.
     fn settle_pending(&mut self) {
-        self.settle_one();
-        while let Some(turn) = self.queued.pop_front() {
-            self.turn_noted(turn);
+        self.settle_work(false);
+        let runs = self.owed.pay_here(&mut self.document.geometry);
+        self.release_held_runs(runs);
+    }
+
+    /// What a press (or a release) calls first: [`Self::settle_pending`], but a worker paying
+    /// owed normals is stopped within a piece, and what it did not get to stays owed (the
+    /// stroke that follows ends owing all of a far field's again, and a local one's end starts
+    /// the worker again).
+    fn settle_for_press(&mut self) {
+        self.settle_work(true);
+    }
+
+    /// Settles the pending work (and any normals worker that settling an end starts), then
+    /// does the queued turns here; with `stop`, normals workers are stopped, not waited for.
+    fn settle_work(&mut self, stop: bool) {
+        loop {
+            if stop && let Some(Pending::Normals(flag, _)) = &self.pending {
+                owed_normals::stop(flag);
+            }
+            if self.pending.is_some() {
+                self.settle_one();
+            } else if let Some(turn) = self.queued.pop_front() {
+                self.turn_noted(turn);
+            } else {
+                return;
+            }
         }
     }
 
@@ -623,16 +687,64 @@ impl Session {
         match self.pending.take() {
             Some(Pending::End(job)) => self.apply_end(job.wait(), SpillAt::OnAWorker),
             Some(Pending::Turn(_, job)) => self.apply_turned(job.wait()),
+            Some(Pending::Normals(_, job)) => {
+                let runs = self.owed.settle(job.wait(), &mut self.document.geometry);
+                self.release_held_runs(runs);
+            }
             None => {}
         }
+    }
+
+    /// Starts a worker on the normals owed, where nothing else is pending and no stroke is
+    /// in progress (a press would only stop it); pays them here where no thread can start.
+    /// Only [`Self::poll_pending`] calls it: what settles the work first and then reads the
+    /// sets must not find them taken out again.
+    fn start_owed_normals(&mut self) {
+        if self.owed.is_empty()
+            || self.pending.is_some()
+            || self.stroke.is_some()
+            || self.mask_stroke.is_some()
+        {
+            return;
+        }
+        let flag = Arc::new(AtomicBool::new(false));
+        let work = self
+            .owed
+            .take_out(&mut self.document.geometry, Arc::clone(&flag));
+        match Job::spawn("kelvin-normals", work, Renormalling::run) {
+            Ok(job) => self.pending = Some(Pending::Normals(flag, job)),
+            Err(work) => {
+                let runs = self.owed.settle(work.run(), &mut self.document.geometry);
+                self.release_held_runs(runs);
+            }
+        }
+    }
+
+    /// Hands the viewport `runs` and the runs held for the normals owed; while normals are
+    /// still owed (a press stopped their worker) the held ones go too, with the positions
+    /// and the normals as they are (the rest follow when paid).
+    fn release_held_runs(&mut self, runs: Vec<Range<u32>>) {
+        self.settled_runs.extend(runs);
+        self.settled_runs.append(&mut self.held_runs);
     }
 
     /// Puts an end's sets back, refits the BVH and records the undo step; the older steps'
     /// data that the step pushes to disk is written `spill`.
     fn apply_end(&mut self, ended: Ended, spill: SpillAt) {
         let Finished {
-            step, runs, refit, ..
+            step,
+            runs,
+            refit,
+            normals_left,
+            normals_redone,
+            ..
         } = ended.settle(&mut self.document.geometry);
+        for s in normals_redone {
+            self.owed.forgive(s);
+        }
+        for &s in &normals_left {
+            self.owed.owe_all(&self.document.geometry, s);
+        }
         let g = &self.document.geometry;
         self.bvh
             .follow(&g.world_positions, &g.world_triangles, refit);
@@ -652,7 +764,12 @@ impl Session {
                 Err(ahead) => self.history.spill_back(ahead.run()),
             }
         }
-        self.settled_runs.extend(runs);
+        if self.owed.is_empty() {
+            self.settled_runs.extend(runs);
+        } else {
+            // shown with the normals, once they are paid (a press shows them at once)
+            self.held_runs.extend(runs);
+        }
     }
 
     /// Whether older steps are being written to disk on a worker (see
@@ -690,7 +807,7 @@ impl Session {
             // the step is off its stack while it runs
             Some(Pending::Turn(Turn::Undo, _)) => redo += 1,
             Some(Pending::Turn(Turn::Redo, _)) => undo += 1,
-            None => {}
+            Some(Pending::Normals(..)) | None => {}
         }
         for turn in &self.queued {
             match turn {
@@ -759,7 +876,8 @@ impl Session {
     /// Starts the queued turns while nothing is pending: on a worker, or here for a topology
     /// step (or where no thread can be started).
     fn start_queued(&mut self) {
-        while self.pending.is_none() {
+        // (a turn waits for the normals owed: their pieces count the vertices as they are)
+        while self.pending.is_none() && self.owed.is_empty() {
             let Some(turn) = self.queued.pop_front() else {
                 return;
             };

@@ -857,6 +857,121 @@ fn whatever_needs_the_mesh_settles_a_released_end_first() {
     assert_eq!(settled_state(&s), after_one);
 }
 
+/// A released end whose far field moves most of the mesh records its step with the normals
+/// as they were (`Ending::leaving_far_normals`: the positions exact, the step the same);
+/// a local stroke's end recomputes its own.
+#[test]
+fn a_far_fields_end_leaves_its_normals_and_a_local_ends_does_not() {
+    use kelvin_sculpt::document::bvh::Bvh;
+    // a Laplacian: its preview is cut within the mesh, and its far field still moves most
+    // vertices beyond the cut by a few ulps
+    for (far, brush) in [
+        (true, shape(0.08, 0.0, 1.0)),
+        (false, shape(0.02, 1.0, 2.0)),
+    ] {
+        let mut left = sphere_document(120, glam::Mat4::IDENTITY).geometry;
+        let center = left.world_positions[5_000];
+        let bvh = Bvh::build(&left.world_positions, &left.world_triangles);
+        let mut stroke = Stroke::begin_near(&left, Some(&bvh), brush, center, Some(0)).unwrap();
+        stroke
+            .update(&mut left, Vec3::new(0.0, 0.05, 0.02))
+            .unwrap();
+        let mut exact = left.clone();
+        let shown = left.sets[0].normals.clone();
+        let end_exact = stroke.clone().finish_all(&mut exact);
+        let end_left = stroke
+            .release(&mut left)
+            .leaving_far_normals()
+            .run()
+            .settle(&mut left);
+        assert_eq!(left.sets[0].positions, exact.sets[0].positions);
+        assert_eq!(*left.world_positions, *exact.world_positions);
+        assert_eq!(
+            format!("{:?}", end_left.step),
+            format!("{:?}", end_exact.step)
+        );
+        assert!(end_exact.normals_left.is_empty());
+        if far {
+            assert_eq!(end_left.normals_left, vec![0]);
+            assert!(end_left.normals_redone.is_empty());
+            assert_eq!(end_exact.normals_redone, vec![0]);
+            assert_eq!(left.sets[0].normals, shown, "as they were");
+            assert_ne!(left.sets[0].normals, exact.sets[0].normals);
+        } else {
+            assert!(end_left.normals_left.is_empty() && end_left.normals_redone.is_empty());
+            assert_eq!(left.sets[0].normals, exact.sets[0].normals);
+            assert_eq!(left.world_normals, exact.world_normals);
+        }
+    }
+}
+
+/// The normals a released end leaves are paid by a worker, which the next press stops within
+/// a piece: strokes pressed at once after each end (far and local ones, on a sphere of
+/// several pieces), an undo while normals are owed, and a copy made meanwhile all settle to
+/// the bits of ends in place, step by step and undone.
+#[test]
+fn a_press_stops_the_normals_worker_and_ends_settle_to_the_bits_in_place() {
+    use kelvin_sculpt::document::session::Session;
+    let mut in_place = Session::new(placed_sphere(500));
+    assert!(in_place.document.geometry.sets[0].num_normal_pieces() > 3);
+    let mut released = in_place.clone();
+    let mut states = vec![settled_state(&in_place)];
+    for k in 0..8 {
+        let g = &in_place.document.geometry;
+        let center = g.world_positions[(k * 10_007 + 3_000) % g.world_positions.len()];
+        let middle = Vec3::new(0.5, -1.0, 3.0);
+        // a Laplacian's far field moves most of the mesh beyond its preview; a sharp
+        // bi-Laplacian's end stays local
+        let far = k % 3 != 2;
+        let brush = if far {
+            shape(0.1, 0.0, 1.0)
+        } else {
+            shape(0.03, 1.0, 2.0)
+        };
+        for s in [&mut released, &mut in_place] {
+            let at = s
+                .pick(middle + (center - middle) * 3.0, middle - center)
+                .unwrap();
+            s.begin_stroke(at, brush.clone()).unwrap();
+            s.drag(Vec3::new(0.05, 0.1 * (k % 3) as f32, -0.04))
+                .unwrap();
+        }
+        in_place.end_stroke().unwrap();
+        released.release_stroke().unwrap();
+        // the end settles; its normals' worker starts in the same poll, and the next press
+        // comes at once or a little later
+        let start = std::time::Instant::now();
+        while !released.poll_pending() {
+            assert!(start.elapsed().as_secs() < 60, "the end never settled");
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        if far {
+            assert!(
+                released.is_busy(),
+                "stroke {k}'s normals are left to a worker"
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_micros(300 * (k % 4) as u64));
+        if k == 4 {
+            let copy = released.clone();
+            assert!(released.undo() && in_place.undo());
+            assert_eq!(settled_state(&released), settled_state(&in_place), "undone");
+            assert!(released.redo() && in_place.redo());
+            let mut copy = copy;
+            settle(&mut copy);
+            assert_eq!(settled_state(&copy), settled_state(&in_place), "the copy");
+        }
+        states.push(settled_state(&in_place));
+    }
+    settle(&mut released);
+    assert_eq!(settled_state(&released), settled_state(&in_place));
+    assert!(released.take_settled_runs().iter().all(|r| r.start < r.end));
+    for back in (0..8).rev() {
+        assert!(released.undo() && in_place.undo());
+        assert_eq!(settled_state(&released), states[back], "undone to {back}");
+    }
+}
+
 /// A stroke begun through the session's picking tree reaches the vertices a scan of every
 /// vertex reaches, and its updates move them by the same bits: on every fixture (several sets,
 /// linked and placed instances), at a vertex of each instance, before any edit and after

@@ -7,7 +7,9 @@
 //! 2. [`Ending::run`] evaluates the field on every vertex with no cut, diffs, encodes the undo
 //!    delta and recomputes the normals: the part that grows with the mesh (at 10M vertices
 //!    a few hundred milliseconds of memory traffic, since a Kelvinlet's far field moves every
-//!    vertex by a few ulps);
+//!    vertex by a few ulps). [`Ending::leaving_far_normals`] leaves a far field's normals
+//!    (nearly half of it) to a worker of their own, after the step is recorded: see
+//!    [`crate::document::owed_normals`];
 //! 3. [`Ended::settle`] puts the sets back and refreshes their world copies.
 //!
 //! The result is the same to the bit whichever thread runs stage 2.
@@ -31,6 +33,11 @@ pub struct Finished {
     pub carried: Vec<Vec3>,
     /// How the picking tree must follow: see [`Refit`].
     pub refit: Refit,
+    /// The sets whose normals were left to be recomputed (see [`Ending::leaving_far_normals`]):
+    /// their world copies have the new positions and the normals as they were.
+    pub normals_left: Vec<usize>,
+    /// The sets whose normals were all recomputed.
+    pub normals_redone: Vec<usize>,
 }
 
 /// How a set is placed in the world by the instance a stroke moves it through.
@@ -93,6 +100,9 @@ struct Taken {
 pub struct Ending {
     stroke: Stroke,
     sets: Vec<Taken>,
+    /// Whether a set that the field moves nearly all of keeps its normals as they were, to be
+    /// recomputed after (see [`Self::leaving_far_normals`]).
+    far_normals_later: bool,
 }
 
 /// A set after stage 2.
@@ -102,6 +112,8 @@ struct Done {
     delta: Option<Delta>,
     rewritten: Rewritten,
     refit: Refit,
+    /// Whether its normals were left as they were (see [`Ending::leaving_far_normals`]).
+    normals_left: bool,
 }
 
 /// Stage 2's result, to [`Ended::settle`] into the geometry the sets came from.
@@ -158,7 +170,11 @@ impl Stroke {
                 }
             })
             .collect();
-        Ending { stroke: self, sets }
+        Ending {
+            stroke: self,
+            sets,
+            far_normals_later: false,
+        }
     }
 
     /// The preview's vertices of set `s`: their indices and their stroke-start positions in
@@ -339,10 +355,26 @@ impl Stroke {
 }
 
 impl Ending {
+    /// Leaves the normals of a set that the field moved nearly all of (past the quarter at
+    /// which they are all recomputed at once, see [`VertexSet::is_dense`]) as they were, for
+    /// a worker of their own to recompute after the step is recorded ([`Finished::normals_left`]
+    /// names the sets): at 10M vertices they were nearly half of the end. A sparser end's
+    /// normals are recomputed as before.
+    ///
+    /// [`VertexSet::is_dense`]: crate::document::geometry::VertexSet::is_dense
+    pub fn leaving_far_normals(mut self) -> Self {
+        self.far_normals_later = true;
+        self
+    }
+
     /// Stage 2 (see the module docs). Should it panic (a bug), the sets still come back, as
     /// far as it had moved them, with their normals recomputed and no undo step.
     pub fn run(self) -> Ended {
-        let Ending { stroke, mut sets } = self;
+        let Ending {
+            stroke,
+            mut sets,
+            far_normals_later,
+        } = self;
         let carried = stroke.carried_at_end();
         let evaluated = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             sets.iter_mut()
@@ -354,10 +386,16 @@ impl Ending {
                         stroke.finish_pointwise(taken)
                     };
                     let count = beyond.iter().flatten().map(|r| r.len()).sum();
-                    let rewritten = taken.vertices.update_normals_after_listing(count, || {
-                        beyond.into_iter().flatten().flatten().collect()
-                    });
-                    (delta, rewritten, refit)
+                    let vertices = &mut taken.vertices;
+                    let left = far_normals_later && vertices.is_dense(count);
+                    let rewritten = if left {
+                        Rewritten::All
+                    } else {
+                        vertices.update_normals_after_listing(count, || {
+                            beyond.into_iter().flatten().flatten().collect()
+                        })
+                    };
+                    (delta, rewritten, refit, left)
                 })
                 .collect::<Vec<_>>()
         }));
@@ -365,11 +403,12 @@ impl Ending {
             Ok(done) => sets
                 .into_iter()
                 .zip(done)
-                .map(|(taken, (delta, rewritten, refit))| Done {
+                .map(|(taken, (delta, rewritten, refit, normals_left))| Done {
                     taken,
                     delta: (!delta.is_empty()).then_some(delta),
                     rewritten,
                     refit,
+                    normals_left,
                 })
                 .collect(),
             Err(_) => sets
@@ -383,6 +422,7 @@ impl Ending {
                         delta: None,
                         rewritten: Rewritten::All,
                         refit: Refit::All,
+                        normals_left: false,
                     }
                 })
                 .collect(),
@@ -398,10 +438,21 @@ impl Ended {
         let mut deltas = Vec::new();
         let mut runs = Vec::new();
         let mut refit = Refit::NOTHING;
+        let (mut normals_left, mut normals_redone) = (Vec::new(), Vec::new());
         for done in self.sets {
             let s = done.taken.set;
+            if done.normals_left {
+                normals_left.push(s);
+            } else if done.rewritten == Rewritten::All {
+                normals_redone.push(s);
+            }
             geometry.sets[s].put_back(done.taken.vertices);
-            runs.extend(geometry.refresh_rewritten(s, &done.rewritten, RUN_GAP));
+            runs.extend(if done.normals_left {
+                // (the normals are refreshed once recomputed)
+                geometry.refresh_set_positions(s)
+            } else {
+                geometry.refresh_rewritten(s, &done.rewritten, RUN_GAP)
+            });
             deltas.extend(done.delta);
             refit = refit.merge(done.refit);
         }
@@ -415,6 +466,8 @@ impl Ended {
             runs,
             carried: self.carried,
             refit,
+            normals_left,
+            normals_redone,
         }
     }
 }
