@@ -578,7 +578,9 @@ impl Session {
     }
 
     /// Ends the stroke in progress and leaves its exact end (the field on every vertex, the
-    /// normals, the undo step: at 10M vertices a few hundred milliseconds) to a worker thread,
+    /// normals, the undo step: at 10M vertices about a hundred milliseconds, and where the far
+    /// field moved most of the mesh as long again for its normals, on a worker of their own,
+    /// see [`super::owed_normals`]) to a worker thread,
     /// so that the window does not wait for it; the mesh meanwhile shows the stroke's last
     /// preview, which differs only by the far field the preview cut. The worker's result is
     /// settled by [`Self::poll_pending`], or by whatever needs the mesh next (a stroke, undo,
@@ -586,8 +588,9 @@ impl Session {
     /// then the vertex sets hold only their loaded positions and masks, and the world copies
     /// (drawn, picked) the preview. `None` when no stroke was in progress.
     pub fn release_stroke(&mut self) -> Option<StrokeEnd> {
-        self.settle_for_press();
         let stroke = self.stroke.take()?;
+        // (nothing should be pending while a stroke is: beginning one settled it all)
+        self.settle_for_press();
         let end = Self::end_of(&stroke);
         let ending = stroke
             .release(&mut self.document.geometry)
@@ -950,6 +953,8 @@ impl Session {
     }
 
     fn topology_changed(&mut self) {
+        // (the viewport uploads the whole new mesh; runs of the old one mean nothing there)
+        self.held_runs.clear();
         let g = &self.document.geometry;
         self.bvh = Bvh::build(&g.world_positions, &g.world_triangles);
         self.pairings.clear();
