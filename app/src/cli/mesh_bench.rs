@@ -557,18 +557,29 @@ pub fn run(
     for (turn, times) in [Turn::Undo, Turn::Redo].into_iter().zip(&mut turns) {
         for _ in 0..3 {
             let mut turning = None;
-            let release = time_ms(|| turning = history.release(&mut doc, turn));
+            let release = time_ms(|| {
+                turning = history
+                    .release(&mut doc, turn)
+                    .map(Turning::leaving_far_normals)
+            });
             let mut turned = None;
             let worker = time_ms(|| turned = turning.map(Turning::run));
             let mut far = None;
+            let mut owed = OwedNormals::default();
             let settle = time_ms(|| {
                 if let Some(t) = turned {
                     let settled = t.settle(&mut history, &mut doc);
                     let g = &doc.geometry;
                     bvh.follow(&g.world_positions, &g.world_triangles, settled.refit);
                     far = Some(settled.far);
+                    for s in settled.normals_left {
+                        owed.owe_all(&doc.geometry, s);
+                    }
                 }
             });
+            // the normals left, on their worker (untimed here: the stroke end's rows measure
+            // that worker), before the viewport's layout, which reads no normals
+            drop(owed.pay_here(&mut doc.geometry));
             let g = &doc.geometry;
             let mut kept = 0;
             let view = time_ms(|| match far.flatten() {

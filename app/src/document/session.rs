@@ -624,8 +624,8 @@ impl Session {
         if self.spilling.as_ref().is_some_and(Job::is_finished) {
             self.settle_spill();
         }
-        self.start_owed_normals();
         self.start_queued();
+        self.start_owed_normals();
         finished
     }
 
@@ -879,8 +879,15 @@ impl Session {
     /// Starts the queued turns while nothing is pending: on a worker, or here for a topology
     /// step (or where no thread can be started).
     fn start_queued(&mut self) {
-        // (a turn waits for the normals owed: their pieces count the vertices as they are)
-        while self.pending.is_none() && self.owed.is_empty() {
+        // a worker paying normals is stopped for a turn (as for a press): what it did not get
+        // to stays owed, and is paid after the turns (their pieces are of the vertices as
+        // they are; a set of another size after a subdivision's turn is owed them all)
+        if let Some(Pending::Normals(flag, _)) = &self.pending
+            && !self.queued.is_empty()
+        {
+            owed_normals::stop(flag);
+        }
+        while self.pending.is_none() {
             let Some(turn) = self.queued.pop_front() else {
                 return;
             };
@@ -892,7 +899,7 @@ impl Session {
             let Some(turning) = self.history.release(&mut self.document, turn) else {
                 continue;
             };
-            match Job::spawn("kelvin-undo", turning, Turning::run) {
+            match Job::spawn("kelvin-undo", turning.leaving_far_normals(), Turning::run) {
                 Ok(job) => self.pending = Some(Pending::Turn(turn, job)),
                 Err(turning) => {
                     let turned = turning.run();
@@ -936,7 +943,18 @@ impl Session {
                 .follow(&g.world_positions, &g.world_triangles, settled.refit);
             self.settled_turns.add(settled.far);
         }
-        self.settled_runs.extend(settled.runs);
+        for s in settled.normals_redone {
+            self.owed.forgive(s);
+        }
+        for &s in &settled.normals_left {
+            self.owed.owe_all(&self.document.geometry, s);
+        }
+        if self.owed.is_empty() {
+            self.settled_runs.extend(settled.runs);
+        } else {
+            // shown with the normals, once they are paid (as an end's)
+            self.held_runs.extend(settled.runs);
+        }
     }
 
     /// After an undo or redo: a topology change (the triangle count changed; subdivision

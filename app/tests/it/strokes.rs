@@ -905,10 +905,11 @@ fn a_far_fields_end_leaves_its_normals_and_a_local_ends_does_not() {
     }
 }
 
-/// The normals a released end leaves are paid by a worker, which the next press stops within
-/// a piece: strokes pressed at once after each end (far and local ones, on a sphere of
-/// several pieces), an undo while normals are owed, and a copy made meanwhile all settle to
-/// the bits of ends in place, step by step and undone.
+/// The normals a released end (or an undo on a worker) leaves are paid by a worker, which the
+/// next press or undo stops within a piece: strokes pressed at once after each end (far and
+/// local ones, on a sphere of several pieces), undos while normals are owed, undos clicked
+/// together, a stroke pressed right after an undo, and a copy made meanwhile all settle to
+/// the bits of ends and undos in place, step by step and undone.
 #[test]
 fn a_press_stops_the_normals_worker_and_ends_settle_to_the_bits_in_place() {
     use kelvin_sculpt::document::session::Session;
@@ -966,7 +967,44 @@ fn a_press_stops_the_normals_worker_and_ends_settle_to_the_bits_in_place() {
     settle(&mut released);
     assert_eq!(settled_state(&released), settled_state(&in_place));
     assert!(released.take_settled_runs().iter().all(|r| r.start < r.end));
-    for back in (0..8).rev() {
+    // undos on workers, which leave their normals as the ends do: three clicked at once
+    // (each stops the normals the one before left), then one with a press right after it
+    for _ in 0..3 {
+        assert!(released.release_undo() && in_place.undo());
+    }
+    settle(&mut released);
+    assert_eq!(settled_state(&released), states[5], "three undone");
+    assert!(released.release_undo() && in_place.undo());
+    let start = std::time::Instant::now();
+    while !released.poll_pending() {
+        assert!(start.elapsed().as_secs() < 60, "the undo never settled");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    assert!(
+        released.is_busy(),
+        "the undo's normals are left to a worker"
+    );
+    let g = &in_place.document.geometry;
+    let center = g.world_positions[7_777];
+    let middle = Vec3::new(0.5, -1.0, 3.0);
+    for s in [&mut released, &mut in_place] {
+        let at = s
+            .pick(middle + (center - middle) * 3.0, middle - center)
+            .unwrap();
+        s.begin_stroke(at, shape(0.1, 0.0, 1.0)).unwrap();
+        s.drag(Vec3::new(0.0, 0.05, 0.05)).unwrap();
+    }
+    in_place.end_stroke().unwrap();
+    released.release_stroke().unwrap();
+    settle(&mut released);
+    assert_eq!(
+        settled_state(&released),
+        settled_state(&in_place),
+        "a stroke after"
+    );
+    assert!(released.undo() && in_place.undo());
+    assert_eq!(settled_state(&released), states[4], "and undone");
+    for back in (0..4).rev() {
         assert!(released.undo() && in_place.undo());
         assert_eq!(settled_state(&released), states[back], "undone to {back}");
     }

@@ -6,7 +6,9 @@
 //!    copies, which the window draws and picks on, stay);
 //! 2. [`Turning::run`] reads the step back from the scratch file if it was spilled, applies
 //!    its deltas, recomputes the normals and copies the masks it sets: at 10M vertices a few
-//!    hundred milliseconds, since a stroke's far field moved every vertex;
+//!    hundred milliseconds, since a stroke's far field moved every vertex
+//!    ([`Turning::leaving_far_normals`] leaves the normals of a set it moved most of to a
+//!    worker of their own, as a stroke's end does: see [`crate::document::owed_normals`]);
 //! 3. [`Turned::settle`] puts the sets back, refreshes their world copies and puts the step
 //!    on the other stack.
 //!
@@ -46,6 +48,8 @@ pub struct Turning {
     turn: Turn,
     entry: Entry,
     sets: Vec<Taken>,
+    /// See [`Self::leaving_far_normals`].
+    far_normals_later: bool,
 }
 
 /// How stage 2 went.
@@ -60,6 +64,8 @@ enum Outcome {
         refit: Refit,
         far: Vec<(usize, Vec<u32>)>,
         loaded: usize,
+        /// The sets whose normals were left as they were.
+        normals_left: Vec<usize>,
     },
     /// The step's data could not be read back: nothing moved.
     Unreadable(String),
@@ -92,6 +98,12 @@ pub struct Settled {
     /// a stroke's preview. `None` where they are not known or are a quarter of a set or more
     /// (the viewport then lays out anew at once).
     pub far: Option<Vec<Range<u32>>>,
+    /// The sets whose normals were left to be recomputed (see
+    /// [`Turning::leaving_far_normals`]): their world copies have the new positions and the
+    /// normals as they were.
+    pub normals_left: Vec<usize>,
+    /// The sets whose normals were all recomputed.
+    pub normals_redone: Vec<usize>,
 }
 
 impl History {
@@ -123,7 +135,12 @@ impl History {
                 vertices: geometry.sets[d.set].take_out(),
             });
         }
-        Some(Turning { turn, entry, sets })
+        Some(Turning {
+            turn,
+            entry,
+            sets,
+            far_normals_later: false,
+        })
     }
 
     /// Whether the next step `turn` takes changes the topology (a subdivision): it swaps the
@@ -143,12 +160,22 @@ impl Turning {
         self.turn
     }
 
+    /// Leaves the normals of a set the step moves most of (past the quarter at which they are
+    /// all recomputed at once) as they were, for a worker of their own to recompute after the
+    /// turn settles ([`Settled::normals_left`] names the sets), as
+    /// [`crate::document::stroke::Ending::leaving_far_normals`] does for a stroke's end.
+    pub fn leaving_far_normals(mut self) -> Self {
+        self.far_normals_later = true;
+        self
+    }
+
     /// Stage 2 (see the module docs).
     pub fn run(self) -> Turned {
         let Turning {
             turn,
             mut entry,
             mut sets,
+            far_normals_later,
         } = self;
         let loaded = match entry.load() {
             Ok(loaded) => loaded,
@@ -169,7 +196,7 @@ impl Turning {
             } else {
                 Refit::NOTHING
             };
-            let (mut rewritten, mut far) = (Vec::new(), Vec::new());
+            let (mut rewritten, mut far, mut left) = (Vec::new(), Vec::new(), Vec::new());
             for d in &step.deltas {
                 let Some(taken) = sets.iter_mut().find(|t| t.set == d.set) else {
                     continue;
@@ -177,9 +204,13 @@ impl Turning {
                 let (moved, moved_far) = d.apply(&mut taken.vertices.positions, forward);
                 refit = refit.merge(if taken.in_place { moved } else { Refit::All });
                 far.push((d.set, moved_far));
-                let normals = taken
-                    .vertices
-                    .update_normals_after_listing(d.len(), || d.indices().into());
+                let vertices = &mut taken.vertices;
+                let normals = if far_normals_later && vertices.is_dense(d.len()) {
+                    left.push(d.set);
+                    Rewritten::All
+                } else {
+                    vertices.update_normals_after_listing(d.len(), || d.indices().into())
+                };
                 rewritten.push((d.set, normals));
             }
             let masks = step
@@ -187,15 +218,16 @@ impl Turning {
                 .iter()
                 .map(|m| (m.set, if forward { &m.after } else { &m.before }.clone()))
                 .collect();
-            (masks, rewritten, refit, far)
+            (masks, rewritten, refit, far, left)
         }));
         let outcome = match applied {
-            Ok((masks, rewritten, refit, far)) => Outcome::Applied {
+            Ok((masks, rewritten, refit, far, normals_left)) => Outcome::Applied {
                 masks,
                 rewritten,
                 refit,
                 far,
                 loaded,
+                normals_left,
             },
             Err(_) => {
                 for taken in &mut sets {
@@ -246,9 +278,19 @@ impl Turned {
                 refit,
                 far,
                 loaded,
+                normals_left,
             } => {
+                let mut normals_redone = Vec::new();
                 for (set, normals) in &rewritten {
-                    runs.extend(geometry.refresh_rewritten(*set, normals, RUN_GAP));
+                    runs.extend(if normals_left.contains(set) {
+                        // (the normals are refreshed once recomputed)
+                        geometry.refresh_set_positions(*set)
+                    } else {
+                        if *normals == Rewritten::All {
+                            normals_redone.push(*set);
+                        }
+                        geometry.refresh_rewritten(*set, normals, RUN_GAP)
+                    });
                 }
                 let far = far_runs(geometry, &far);
                 for (set, mask) in masks {
@@ -269,6 +311,8 @@ impl Turned {
                     runs,
                     refit,
                     far,
+                    normals_left,
+                    normals_redone,
                 }
             }
             Outcome::Unreadable(err) => {
@@ -295,13 +339,15 @@ impl Turned {
                     runs,
                     refit: Refit::NOTHING,
                     far: Some(Vec::new()),
+                    normals_left: Vec::new(),
+                    normals_redone: Vec::new(),
                 }
             }
             Outcome::Panicked => {
                 eprintln!("note: an undo or redo failed midway; the history is cleared");
                 history.forget(&entry);
                 history.clear_to_new_state();
-                for set in taken {
+                for &set in &taken {
                     geometry.refresh_set_at(set, None);
                     runs.extend(geometry.world_runs_all(set));
                 }
@@ -311,6 +357,8 @@ impl Turned {
                     runs,
                     refit: Refit::All,
                     far: None,
+                    normals_left: Vec::new(),
+                    normals_redone: taken,
                 }
             }
         };
