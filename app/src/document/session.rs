@@ -668,8 +668,9 @@ impl Session {
         self.settle_work(true);
     }
 
-    /// Settles the pending work (and any normals worker that settling an end starts), then
-    /// does the queued turns here; with `stop`, normals workers are stopped, not waited for.
+    /// Settles the pending work, then does the queued turns here; with `stop`, a normals
+    /// worker is stopped, not waited for (the normals an end or a turn settled here leaves
+    /// stay owed either way: [`Self::poll_pending`] starts their worker).
     fn settle_work(&mut self, stop: bool) {
         loop {
             if stop && let Some(Pending::Normals(flag, _)) = &self.pending {
