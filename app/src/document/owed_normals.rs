@@ -102,7 +102,7 @@ pub(crate) struct Renormalled {
 
 impl Renormalling {
     /// Recomputes the owed pieces, until stopped. Should it panic (a bug), the sets still
-    /// come back, still owed what it had not done.
+    /// come back, with nothing owed: the same code would only panic again, every frame.
     pub fn run(self) -> Renormalled {
         let stop = self.stop;
         let sets = self
@@ -110,9 +110,13 @@ impl Renormalling {
             .into_iter()
             .map(|(s, mut vertices, mut owed)| {
                 let was_owed = owed.clone();
-                let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                let done = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                     vertices.recompute_owed_normals(&mut owed, &stop)
                 }));
+                if done.is_err() {
+                    eprintln!("note: a set's normals could not be recomputed; kept as they are");
+                    owed.fill(false);
+                }
                 (s, vertices, owed, was_owed)
             })
             .collect();

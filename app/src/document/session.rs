@@ -769,7 +769,8 @@ impl Session {
             }
         }
         if self.owed.is_empty() {
-            self.settled_runs.extend(runs);
+            // (with any held before, where this end recomputed the normals owed)
+            self.release_held_runs(runs);
         } else {
             // shown with the normals, once they are paid (a press shows them at once)
             self.held_runs.extend(runs);
@@ -923,6 +924,12 @@ impl Session {
     /// Undoes or redoes on this thread, the BVH following; false when there was nothing to do.
     fn turn_here(&mut self, turn: Turn) -> bool {
         self.settle_spill();
+        if self.history.next_is_topology(turn) {
+            // a subdivision's step swaps the whole state, normals and all, onto the other
+            // stack: what is owed is paid first, or the state kept there would be stale
+            let runs = self.owed.pay_here(&mut self.document.geometry);
+            self.release_held_runs(runs);
+        }
         let triangles = self.document.geometry.world_triangles.len();
         let done = match turn {
             Turn::Undo => self.history.undo(&mut self.document),
@@ -951,7 +958,7 @@ impl Session {
             self.owed.owe_all(&self.document.geometry, s);
         }
         if self.owed.is_empty() {
-            self.settled_runs.extend(settled.runs);
+            self.release_held_runs(settled.runs);
         } else {
             // shown with the normals, once they are paid (as an end's)
             self.held_runs.extend(settled.runs);

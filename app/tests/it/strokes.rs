@@ -1010,6 +1010,63 @@ fn a_press_stops_the_normals_worker_and_ends_settle_to_the_bits_in_place() {
     }
 }
 
+/// An undo of a subdivision right after an undo (on a worker) that left a far field's normals
+/// owed: the subdivision's step keeps the state with those normals paid, so that undoing and
+/// redoing both, on workers, gives the bits of undos and redos in place.
+#[test]
+fn a_subdivisions_turn_keeps_its_state_with_the_owed_normals_paid() {
+    use kelvin_sculpt::document::session::Session;
+    let mut in_place = Session::new(placed_sphere(60));
+    in_place.subdivide(1).unwrap();
+    let middle = Vec3::new(0.5, -1.0, 3.0);
+    let center = in_place.document.geometry.world_positions[2_000];
+    in_place.end_stroke();
+    let mut released = in_place.clone();
+    for s in [&mut released, &mut in_place] {
+        let at = s
+            .pick(middle + (center - middle) * 3.0, middle - center)
+            .unwrap();
+        s.begin_stroke(at, shape(0.1, 0.0, 1.0)).unwrap();
+        s.drag(Vec3::new(0.1, 0.2, -0.1)).unwrap();
+        s.end_stroke().unwrap();
+    }
+    let stroked = settled_state(&in_place);
+    // the stroke's undo on a worker leaves its normals (as the window's does)
+    let mut alone = released.clone();
+    assert!(alone.release_undo());
+    let start = std::time::Instant::now();
+    while !alone.poll_pending() {
+        assert!(start.elapsed().as_secs() < 60, "the undo never settled");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    assert!(alone.is_busy(), "the undo's normals are left to a worker");
+    // and the subdivision's undo comes at once after it
+    assert!(released.release_undo() && released.release_undo());
+    assert!(in_place.undo() && in_place.undo());
+    settle(&mut released);
+    assert_eq!(
+        settled_state(&released),
+        settled_state(&in_place),
+        "both undone"
+    );
+    // the subdivision's redo alone brings back the state its step kept
+    assert!(released.release_redo() && in_place.redo());
+    settle(&mut released);
+    assert_eq!(
+        settled_state(&released),
+        settled_state(&in_place),
+        "subdivision redone"
+    );
+    assert!(released.release_redo() && in_place.redo());
+    settle(&mut released);
+    assert_eq!(
+        settled_state(&released),
+        settled_state(&in_place),
+        "both redone"
+    );
+    assert_eq!(settled_state(&released), stroked);
+}
+
 /// A stroke begun through the session's picking tree reaches the vertices a scan of every
 /// vertex reaches, and its updates move them by the same bits: on every fixture (several sets,
 /// linked and placed instances), at a vertex of each instance, before any edit and after
