@@ -218,6 +218,14 @@ pub const NORMALS_PIECE: usize = 1 << 16;
 /// Vertices per parallel task of a world copy's refresh.
 const COPY_TASK: usize = 1 << 14;
 
+/// `to.copy_from_slice(from)` in parallel: at 10M vertices one thread's copy of a world
+/// copy's positions or normals was 15 ms of a frame.
+fn par_copy(to: &mut [Vec3], from: &[Vec3]) {
+    to.par_chunks_mut(COPY_TASK)
+        .zip(from.par_chunks(COPY_TASK))
+        .for_each(|(to, from)| to.copy_from_slice(from));
+}
+
 /// One position array of the file and everything derived from it, in the file's local frame.
 #[derive(Debug, Clone)]
 pub struct VertexSet {
@@ -581,6 +589,9 @@ pub enum Rewritten {
     Nothing,
     /// Every one.
     All,
+    /// None, though every position may have changed: the normals were left as they were,
+    /// to be recomputed after (see [`super::stroke::Ending::leaving_far_normals`]).
+    PositionsOnly,
     /// Those of these vertices.
     Vertices(Vec<u32>),
 }
@@ -783,21 +794,6 @@ impl Geometry {
         self.triangle_surface = out.into_iter().collect();
     }
 
-    /// Recomputes the world positions (not the normals) of every copy of `set` from it: what
-    /// an end that left its normals to a worker refreshes (see
-    /// [`super::stroke::Ending::leaving_far_normals`]); returns the world runs.
-    pub fn refresh_set_positions(&mut self, set: usize) -> Vec<Range<u32>> {
-        let mut done = Vec::new();
-        for i in 0..self.instances.len() {
-            let inst = &self.instances[i];
-            if inst.set == set && !done.contains(&inst.world_offset) {
-                done.push(inst.world_offset);
-                self.refresh_instance_positions(i);
-            }
-        }
-        self.world_runs_all(set)
-    }
-
     /// [`Self::refresh_instance`] of every vertex's position, not its normal.
     fn refresh_instance_positions(&mut self, i: usize) {
         let inst = &self.instances[i];
@@ -807,10 +803,7 @@ impl Geometry {
         let n = set.positions.len();
         let world_p = &mut Arc::make_mut(&mut self.world_positions)[off..off + n];
         if m == Mat4::IDENTITY {
-            world_p
-                .par_chunks_mut(COPY_TASK)
-                .zip(set.positions.par_chunks(COPY_TASK))
-                .for_each(|(to, from)| to.copy_from_slice(from));
+            par_copy(world_p, &set.positions);
         } else {
             world_p
                 .par_iter_mut()
@@ -868,13 +861,9 @@ impl Geometry {
             .map(|(k, _)| k * NORMALS_PIECE..((k + 1) * NORMALS_PIECE).min(n))
             .filter(|r| !r.is_empty())
             .collect();
-        let mut done = Vec::new();
         let mut runs = Vec::new();
-        for inst in &self.instances {
-            if inst.set != set || done.contains(&inst.world_offset) {
-                continue;
-            }
-            done.push(inst.world_offset);
+        for i in self.world_copies(set) {
+            let inst = &self.instances[i];
             let (m, nm) = (inst.world_from_local, inst.normal_matrix());
             let off = inst.world_offset as usize;
             let local = &self.sets[set].normals;
@@ -882,10 +871,7 @@ impl Geometry {
             for r in &ranges {
                 let (from, to) = (&local[r.clone()], &mut world[r.clone()]);
                 if m == Mat4::IDENTITY {
-                    // (in parallel: at 10M vertices one thread's copy was 15 ms of a frame)
-                    to.par_chunks_mut(COPY_TASK)
-                        .zip(from.par_chunks(COPY_TASK))
-                        .for_each(|(to, from)| to.copy_from_slice(from));
+                    par_copy(to, from);
                 } else {
                     to.par_iter_mut()
                         .zip(from)
@@ -931,6 +917,12 @@ impl Geometry {
                 self.refresh_set_at(set, None);
                 self.world_runs_all(set)
             }
+            Rewritten::PositionsOnly => {
+                for i in self.world_copies(set) {
+                    self.refresh_instance_positions(i);
+                }
+                self.world_runs_all(set)
+            }
             Rewritten::Vertices(vertices) => {
                 self.refresh_set(set, vertices);
                 self.world_runs(set, vertices, gap)
@@ -958,14 +950,25 @@ impl Geometry {
 
     /// Refreshes every instance of `set` at `vertices`, or at all of them with `None`.
     pub fn refresh_set_at(&mut self, set: usize, vertices: Option<&[u32]>) {
-        let mut done = Vec::new();
-        for i in 0..self.instances.len() {
-            let inst = &self.instances[i];
-            if inst.set == set && !done.contains(&inst.world_offset) {
-                done.push(inst.world_offset);
-                self.refresh_instance(i, vertices);
-            }
+        for i in self.world_copies(set) {
+            self.refresh_instance(i, vertices);
         }
+    }
+
+    /// One instance of `set` per distinct world copy (instances sharing a copy share its
+    /// offset): those whose copies a refresh of the set rewrites.
+    fn world_copies(&self, set: usize) -> Vec<usize> {
+        let mut offsets = Vec::new();
+        (0..self.instances.len())
+            .filter(|&i| {
+                let inst = &self.instances[i];
+                let first = inst.set == set && !offsets.contains(&inst.world_offset);
+                if first {
+                    offsets.push(inst.world_offset);
+                }
+                first
+            })
+            .collect()
     }
 
     /// The world vertices of every instance of `set`, as sorted runs: one per distinct world

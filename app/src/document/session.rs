@@ -743,12 +743,6 @@ impl Session {
             normals_redone,
             ..
         } = ended.settle(&mut self.document.geometry);
-        for s in normals_redone {
-            self.owed.forgive(s);
-        }
-        for &s in &normals_left {
-            self.owed.owe_all(&self.document.geometry, s);
-        }
         let g = &self.document.geometry;
         self.bvh
             .follow(&g.world_positions, &g.world_triangles, refit);
@@ -768,11 +762,24 @@ impl Session {
                 Err(ahead) => self.history.spill_back(ahead.run()),
             }
         }
+        self.owe_normals(&normals_left, &normals_redone, runs);
+    }
+
+    /// Notes what a settled end or turn did to the normals (those of `left` sets are owed,
+    /// those of `redone` ones paid) and hands the viewport its `runs`, or holds them until
+    /// the normals owed are paid, so that both come in one upload (a press shows them at
+    /// once, see [`Self::release_held_runs`]).
+    fn owe_normals(&mut self, left: &[usize], redone: &[usize], runs: Vec<Range<u32>>) {
+        for &s in redone {
+            self.owed.forgive(s);
+        }
+        for &s in left {
+            self.owed.owe_all(&self.document.geometry, s);
+        }
         if self.owed.is_empty() {
-            // (with any held before, where this end recomputed the normals owed)
+            // (with any held before, where this recomputed the normals owed)
             self.release_held_runs(runs);
         } else {
-            // shown with the normals, once they are paid (a press shows them at once)
             self.held_runs.extend(runs);
         }
     }
@@ -951,18 +958,7 @@ impl Session {
                 .follow(&g.world_positions, &g.world_triangles, settled.refit);
             self.settled_turns.add(settled.far);
         }
-        for s in settled.normals_redone {
-            self.owed.forgive(s);
-        }
-        for &s in &settled.normals_left {
-            self.owed.owe_all(&self.document.geometry, s);
-        }
-        if self.owed.is_empty() {
-            self.release_held_runs(settled.runs);
-        } else {
-            // shown with the normals, once they are paid (as an end's)
-            self.held_runs.extend(settled.runs);
-        }
+        self.owe_normals(&settled.normals_left, &settled.normals_redone, settled.runs);
     }
 
     /// After an undo or redo: a topology change (the triangle count changed; subdivision

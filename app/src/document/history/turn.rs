@@ -64,8 +64,6 @@ enum Outcome {
         refit: Refit,
         far: Vec<(usize, Vec<u32>)>,
         loaded: usize,
-        /// The sets whose normals were left as they were.
-        normals_left: Vec<usize>,
     },
     /// The step's data could not be read back: nothing moved.
     Unreadable(String),
@@ -196,7 +194,7 @@ impl Turning {
             } else {
                 Refit::NOTHING
             };
-            let (mut rewritten, mut far, mut left) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut rewritten, mut far) = (Vec::new(), Vec::new());
             for d in &step.deltas {
                 let Some(taken) = sets.iter_mut().find(|t| t.set == d.set) else {
                     continue;
@@ -206,8 +204,7 @@ impl Turning {
                 far.push((d.set, moved_far));
                 let vertices = &mut taken.vertices;
                 let normals = if far_normals_later && vertices.is_dense(d.len()) {
-                    left.push(d.set);
-                    Rewritten::All
+                    Rewritten::PositionsOnly
                 } else {
                     vertices.update_normals_after_listing(d.len(), || d.indices().into())
                 };
@@ -218,16 +215,15 @@ impl Turning {
                 .iter()
                 .map(|m| (m.set, if forward { &m.after } else { &m.before }.clone()))
                 .collect();
-            (masks, rewritten, refit, far, left)
+            (masks, rewritten, refit, far)
         }));
         let outcome = match applied {
-            Ok((masks, rewritten, refit, far, normals_left)) => Outcome::Applied {
+            Ok((masks, rewritten, refit, far)) => Outcome::Applied {
                 masks,
                 rewritten,
                 refit,
                 far,
                 loaded,
-                normals_left,
             },
             Err(_) => {
                 for taken in &mut sets {
@@ -278,19 +274,15 @@ impl Turned {
                 refit,
                 far,
                 loaded,
-                normals_left,
             } => {
-                let mut normals_redone = Vec::new();
+                let (mut normals_left, mut normals_redone) = (Vec::new(), Vec::new());
                 for (set, normals) in &rewritten {
-                    runs.extend(if normals_left.contains(set) {
-                        // (the normals are refreshed once recomputed)
-                        geometry.refresh_set_positions(*set)
-                    } else {
-                        if *normals == Rewritten::All {
-                            normals_redone.push(*set);
-                        }
-                        geometry.refresh_rewritten(*set, normals, RUN_GAP)
-                    });
+                    match normals {
+                        Rewritten::PositionsOnly => normals_left.push(*set),
+                        Rewritten::All => normals_redone.push(*set),
+                        Rewritten::Nothing | Rewritten::Vertices(_) => {}
+                    }
+                    runs.extend(geometry.refresh_rewritten(*set, normals, RUN_GAP));
                 }
                 let far = far_runs(geometry, &far);
                 for (set, mask) in masks {

@@ -112,8 +112,6 @@ struct Done {
     delta: Option<Delta>,
     rewritten: Rewritten,
     refit: Refit,
-    /// Whether its normals were left as they were (see [`Ending::leaving_far_normals`]).
-    normals_left: bool,
 }
 
 /// Stage 2's result, to [`Ended::settle`] into the geometry the sets came from.
@@ -387,15 +385,14 @@ impl Ending {
                     };
                     let count = beyond.iter().flatten().map(|r| r.len()).sum();
                     let vertices = &mut taken.vertices;
-                    let left = far_normals_later && vertices.is_dense(count);
-                    let rewritten = if left {
-                        Rewritten::All
+                    let rewritten = if far_normals_later && vertices.is_dense(count) {
+                        Rewritten::PositionsOnly
                     } else {
                         vertices.update_normals_after_listing(count, || {
                             beyond.into_iter().flatten().flatten().collect()
                         })
                     };
-                    (delta, rewritten, refit, left)
+                    (delta, rewritten, refit)
                 })
                 .collect::<Vec<_>>()
         }));
@@ -403,12 +400,11 @@ impl Ending {
             Ok(done) => sets
                 .into_iter()
                 .zip(done)
-                .map(|(taken, (delta, rewritten, refit, normals_left))| Done {
+                .map(|(taken, (delta, rewritten, refit))| Done {
                     taken,
                     delta: (!delta.is_empty()).then_some(delta),
                     rewritten,
                     refit,
-                    normals_left,
                 })
                 .collect(),
             Err(_) => sets
@@ -422,7 +418,6 @@ impl Ending {
                         delta: None,
                         rewritten: Rewritten::All,
                         refit: Refit::All,
-                        normals_left: false,
                     }
                 })
                 .collect(),
@@ -441,18 +436,13 @@ impl Ended {
         let (mut normals_left, mut normals_redone) = (Vec::new(), Vec::new());
         for done in self.sets {
             let s = done.taken.set;
-            if done.normals_left {
-                normals_left.push(s);
-            } else if done.rewritten == Rewritten::All {
-                normals_redone.push(s);
+            match done.rewritten {
+                Rewritten::PositionsOnly => normals_left.push(s),
+                Rewritten::All => normals_redone.push(s),
+                Rewritten::Nothing | Rewritten::Vertices(_) => {}
             }
             geometry.sets[s].put_back(done.taken.vertices);
-            runs.extend(if done.normals_left {
-                // (the normals are refreshed once recomputed)
-                geometry.refresh_set_positions(s)
-            } else {
-                geometry.refresh_rewritten(s, &done.rewritten, RUN_GAP)
-            });
+            runs.extend(geometry.refresh_rewritten(s, &done.rewritten, RUN_GAP));
             deltas.extend(done.delta);
             refit = refit.merge(done.refit);
         }
