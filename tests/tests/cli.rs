@@ -202,7 +202,11 @@ fn bench_json_has_every_case() {
         let ns = v["ns_per_vertex"].as_f64().expect("ns");
         let n = v["vertices"].as_f64().expect("vertices");
         assert!(ms > 0.0 && (ns - ms * 1e6 / n).abs() < 1e-6 * ns);
+        let ratio = v["x_copy"].as_f64().expect("a ratio to copy");
+        assert!(ratio.is_finite() && ratio > 0.0, "{v}");
     }
+    // each round's copy against itself
+    assert_eq!(lines[0]["x_copy"], 1.0);
     assert_eq!(lines[0]["vertices"], 20000);
     let sparse = lines[10]["vertices"].as_u64().expect("count");
     assert!(
@@ -216,6 +220,11 @@ fn bench_table_and_bad_arguments() {
     let out = run(&["bench", "--vertices", "5000"]);
     assert!(out.status.success());
     assert!(stdout(&out).contains("x copy"));
+    assert!(
+        stdout(&out).contains("sparse per listed point: "),
+        "{}",
+        stdout(&out)
+    );
     // every tier this processor runs can be chosen, and the JSON says which ran
     let out = run(&[
         "bench",

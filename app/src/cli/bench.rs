@@ -87,31 +87,67 @@ pub struct Measurement {
     pub threads: usize,
     /// Points the pass evaluates (for `sparse`, the ~10% inside the brush ball).
     pub vertices: usize,
-    /// Median wall time of one pass, milliseconds.
+    /// Median wall time of one pass, milliseconds: the median over the rounds of each round's
+    /// median.
     pub ms_median: f64,
     /// `ms_median` per evaluated point, nanoseconds.
     pub ns_per_vertex: f64,
+    /// Time per point against `copy`'s in the same round, the median over the rounds.
+    pub x_copy: f64,
     /// The instruction-set tier the passes ran (`baseline`, `avx2`, `avx512`; `copy` and
     /// `stream` are plain loops, the same whatever the tier).
     pub tier: &'static str,
 }
 
-/// Median of repeated runs of `pass`: two warm-ups, then at least 7 runs and about 0.5 s.
-fn median_ms(mut pass: impl FnMut()) -> f64 {
-    pass();
-    pass();
-    let mut times = Vec::new();
-    let start = Instant::now();
-    while times.len() < 7 || (start.elapsed() < Duration::from_millis(500) && times.len() < 200) {
-        let t = Instant::now();
-        pass();
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-    }
-    times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+/// Rounds of the table: every case runs once a round, in turn, so that a ratio compares
+/// passes timed a few hundred milliseconds apart, not seconds apart on a host whose load
+/// changes (measured on a shared 2-core VM: `copy` alone ranged 0.23–0.57 ms between runs).
+const ROUNDS: usize = 9;
+
+/// Each case's share of a round: at least 3 timed passes and about 40 ms.
+const ROUND_SHARE: Duration = Duration::from_millis(40);
+
+/// One pass of a case, writing its argument.
+type PassFn<'a> = Box<dyn Fn(&mut [Vec3]) + Sync + 'a>;
+
+/// One case of the table: its name, the points it evaluates, and one pass writing `out`.
+struct Case<'a> {
+    name: String,
+    points: usize,
+    pass: PassFn<'a>,
 }
 
-/// Runs every case on a pool of `threads` workers.
+/// A [`Case`] of `pass`.
+fn case<'a>(name: &str, points: usize, pass: impl Fn(&mut [Vec3]) + Sync + 'a) -> Case<'a> {
+    Case {
+        name: name.to_owned(),
+        points,
+        pass: Box::new(pass),
+    }
+}
+
+/// The median of `v` (not empty).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// This round's median time of `pass`, milliseconds: one untimed pass (the caches and the
+/// branch predictors were the previous case's), then at least 3 and about [`ROUND_SHARE`].
+fn round_ms(pass: &dyn Fn(&mut [Vec3]), out: &mut [Vec3]) -> f64 {
+    pass(out);
+    let mut times = Vec::new();
+    let start = Instant::now();
+    while times.len() < 3 || (start.elapsed() < ROUND_SHARE && times.len() < 100) {
+        let t = Instant::now();
+        pass(out);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    median(times)
+}
+
+/// Runs every case on a pool of `threads` workers, the cases in turn in each of [`ROUNDS`]
+/// rounds.
 pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -120,73 +156,89 @@ pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
     let rest = point_cloud(vertices);
     let mut out = vec![Vec3::ZERO; vertices];
     let tier = Tier::active().name();
-    let record = |name: &str, n: usize, ms: f64| Measurement {
-        name: name.to_owned(),
-        threads,
-        vertices: n,
-        ms_median: ms,
-        ns_per_vertex: ms * 1e6 / n.max(1) as f64,
-        tier,
-    };
-    pool.install(|| {
-        let mut results = Vec::new();
+    let brushes = standard_brushes();
+    let blended = brushes
+        .iter()
+        .find(|c| c.name == "blended")
+        .expect("the standard set has a blended brush")
+        .brush
+        .clone();
+    let indices = ball_indices(&rest, blended.center(), 0.1);
+    // The blended brush integrated as a flow (its drag in one RK4 sub-step per pass): four
+    // field evaluations per point, against `blended`'s one.
+    let flow = GrabFlow::new(
+        blended.shape().clone(),
+        blended.center(),
+        blended.center() + blended.displacement(),
+    )
+    .and_then(|f| f.with_substeps(1))
+    .expect("the standard brushes are valid flows");
+    let rest = &rest;
+    let mut cases = vec![
         // the floor: a memcpy of the same arrays, in the same chunks on the same threads
-        let ms = median_ms(|| {
+        case("copy", vertices, |out| {
             out.par_chunks_mut(CHUNK)
                 .zip(rest.par_chunks(CHUNK))
                 .for_each(|(o, r)| o.copy_from_slice(r))
-        });
-        results.push(record("copy", vertices, ms));
-        let offset = Vec3::new(0.1, 0.2, 0.05);
-        let ms = median_ms(|| translate_par(&rest, offset, &mut out));
-        results.push(record("stream", vertices, ms));
-        let cases = standard_brushes();
-        let full = |brush: &GrabBrush, out: &mut [Vec3]| {
+        }),
+        case("stream", vertices, |out| {
+            translate_par(rest, Vec3::new(0.1, 0.2, 0.05), out)
+        }),
+    ];
+    for c in brushes {
+        let brush: GrabBrush = c.brush;
+        cases.push(case(c.name, vertices, move |out| {
             brush
-                .deform_par(&rest, out)
+                .deform_par(rest, out)
                 .expect("rest and out have one length")
-        };
-        for case in &cases {
-            let ms = median_ms(|| full(&case.brush, &mut out));
-            results.push(record(case.name, vertices, ms));
-        }
-        let blended = &cases
-            .iter()
-            .find(|c| c.name == "blended")
-            .expect("the standard set has a blended brush")
-            .brush;
-        let indices = ball_indices(&rest, blended.center(), 0.1);
-        let ms = median_ms(|| {
-            blended
-                .deform_sparse_par(&rest, &indices, &mut out)
-                .expect("ball indices are sorted and in range")
-        });
-        results.push(record("sparse", indices.len(), ms));
-        // The blended brush integrated as a flow (its drag in one RK4 sub-step per pass): four
-        // field evaluations per point, against `blended`'s one.
-        let flow = GrabFlow::new(
-            blended.shape().clone(),
-            blended.center(),
-            blended.center() + blended.displacement(),
-        )
-        .and_then(|f| f.with_substeps(1))
-        .expect("the standard brushes are valid flows");
-        let ms = median_ms(|| {
-            flow.deform_par(&rest, &mut out)
+        }));
+    }
+    let (sparse_brush, indices) = (blended.clone(), &indices);
+    cases.push(case("sparse", indices.len(), move |out| {
+        sparse_brush
+            .deform_sparse_par(rest, indices, out)
+            .expect("ball indices are sorted and in range")
+    }));
+    cases.push(case("blended_rk4_step", vertices, move |out| {
+        flow.deform_par(rest, out)
+            .expect("rest and out have one length")
+    }));
+    // after `sparse` and `blended_rk4_step`, so that the earlier rows keep their positions
+    for c in standard_affine_brushes() {
+        let brush = c.brush;
+        cases.push(case(c.name, vertices, move |out| {
+            brush
+                .deform_par(rest, out)
                 .expect("rest and out have one length")
-        });
-        results.push(record("blended_rk4_step", vertices, ms));
-        // after `sparse` and `blended_rk4_step`, so that the earlier rows keep their positions
-        for case in standard_affine_brushes() {
-            let ms = median_ms(|| {
-                case.brush
-                    .deform_par(&rest, &mut out)
-                    .expect("rest and out have one length")
-            });
-            results.push(record(case.name, vertices, ms));
-        }
-        Ok(results)
-    })
+        }));
+    }
+    let rounds: Vec<Vec<f64>> = pool.install(|| {
+        (0..ROUNDS)
+            .map(|_| cases.iter().map(|c| round_ms(&*c.pass, &mut out)).collect())
+            .collect()
+    });
+    let per_point = |round: &[f64], k: usize| round[k] / cases[k].points.max(1) as f64;
+    Ok(cases
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let ms = median(rounds.iter().map(|r| r[k]).collect());
+            Measurement {
+                name: c.name.clone(),
+                threads,
+                vertices: c.points,
+                ms_median: ms,
+                ns_per_vertex: ms * 1e6 / c.points.max(1) as f64,
+                x_copy: median(
+                    rounds
+                        .iter()
+                        .map(|r| per_point(r, k) / per_point(r, 0))
+                        .collect(),
+                ),
+                tier,
+            }
+        })
+        .collect())
 }
 
 /// Prints the table (or JSON lines) to `out`.
@@ -244,10 +296,10 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         }
         return Ok(());
     }
-    let copy = results[0].ms_median;
     writeln!(
         out,
-        "{} points, {threads} threads, {} passes; median of repeated passes",
+        "{} points, {threads} threads, {} passes; medians of {ROUNDS} rounds, each running every \
+         pass in turn",
         args.vertices,
         Tier::active().name()
     )?;
@@ -257,11 +309,18 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         "pass", "points", "ms", "ns/point", "x copy"
     )?;
     for m in &results {
-        let ratio = m.ms_median / (copy * m.vertices as f64 / args.vertices as f64);
         writeln!(
             out,
             "{:<18} {:>10} {:>10.3} {:>12.3} {:>10.2}",
-            m.name, m.vertices, m.ms_median, m.ns_per_vertex, ratio
+            m.name, m.vertices, m.ms_median, m.ns_per_vertex, m.x_copy
+        )?;
+    }
+    let row = |name: &str| results.iter().find(|m| m.name == name);
+    if let (Some(sparse), Some(blended)) = (row("sparse"), row("blended")) {
+        writeln!(
+            out,
+            "sparse per listed point: {:.2}x the dense blended per point",
+            sparse.x_copy / blended.x_copy
         )?;
     }
     Ok(())
