@@ -1,0 +1,118 @@
+/*
+ * A hand-written AVX2 + FMA plain Kelvinlet grab in C, the independent reference for what
+ * the AVX2 pass of `kelvin-sculpt bench` (row `kelvinlet`) can reach on a processor: the same
+ * operations per point (r = p - c, |r|^2 and r.d as fused multiply-adds, one division, one
+ * square root, alpha and beta, p + alpha d + (beta r.d) r), on one thread, in two layouts:
+ *
+ *   soa  the coordinates in three separate arrays: no transposes, the arithmetic alone;
+ *   aos  interleaved x y z points, as the app's positions are: 8 points a group, split into
+ *        x, y, z lanes and joined back by shuffles, as `kernels/src/layout.rs` does.
+ *
+ * Build and run (not part of the Rust build; needs gcc or clang):
+ *   cc -O3 -mavx2 -mfma kernels/benches/c_reference/kelvinlet_avx2.c -o /tmp/kelvinlet_c
+ *   /tmp/kelvinlet_c 20000      # 20K points: in L2, the arithmetic only
+ *   /tmp/kelvinlet_c 1000000    # the bench's cloud
+ * It prints the minimum over 20 repetitions, in ns per point, for each layout; compare it with
+ * `cargo run --release -p kelvinlets --example hot_pass -- kelvinlet 1 20000` (one thread too).
+ */
+#include <immintrin.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+static double now(void) {
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return t.tv_sec + t.tv_nsec * 1e-9;
+}
+
+typedef struct { __m256 x, y, z; } lanes3;
+
+/* The brush: centre c, drag d, 1/eps^2, the R^2 clamp, and the plain Kelvinlet's
+ * coefficients (alpha = q (a0 + a1 q^2), beta = b1 q^3, in the app's Horner form). */
+typedef struct { __m256 cx, cy, cz, dx, dy, dz, inv_eps2, limit, one, a0, a1, b1; } brush;
+
+static inline __attribute__((always_inline)) lanes3 moved(const brush *b, lanes3 p) {
+    __m256 rx = _mm256_sub_ps(p.x, b->cx), ry = _mm256_sub_ps(p.y, b->cy),
+           rz = _mm256_sub_ps(p.z, b->cz);
+    __m256 r2 = _mm256_fmadd_ps(rx, rx, _mm256_fmadd_ps(ry, ry, _mm256_mul_ps(rz, rz)));
+    __m256 x = _mm256_min_ps(b->limit, _mm256_mul_ps(r2, b->inv_eps2));
+    __m256 sum = _mm256_add_ps(b->one, x);
+    __m256 q2 = _mm256_div_ps(b->one, sum);
+    __m256 q = _mm256_mul_ps(_mm256_sqrt_ps(sum), q2);
+    __m256 alpha = _mm256_mul_ps(q, _mm256_fmadd_ps(q2, b->a1, b->a0));
+    __m256 beta = _mm256_mul_ps(b->b1, _mm256_mul_ps(q, q2));
+    __m256 rd = _mm256_fmadd_ps(rx, b->dx, _mm256_fmadd_ps(ry, b->dy, _mm256_mul_ps(rz, b->dz)));
+    __m256 k = _mm256_mul_ps(beta, rd);
+    lanes3 o = {
+        _mm256_fmadd_ps(k, rx, _mm256_fmadd_ps(alpha, b->dx, p.x)),
+        _mm256_fmadd_ps(k, ry, _mm256_fmadd_ps(alpha, b->dy, p.y)),
+        _mm256_fmadd_ps(k, rz, _mm256_fmadd_ps(alpha, b->dz, p.z)),
+    };
+    return o;
+}
+
+static void pass_soa(const brush *b, const float *px, const float *py, const float *pz,
+                     float *ox, float *oy, float *oz, long n) {
+    for (long i = 0; i < n; i += 8) {
+        lanes3 p = {_mm256_loadu_ps(px + i), _mm256_loadu_ps(py + i), _mm256_loadu_ps(pz + i)};
+        lanes3 o = moved(b, p);
+        _mm256_storeu_ps(ox + i, o.x);
+        _mm256_storeu_ps(oy + i, o.y);
+        _mm256_storeu_ps(oz + i, o.z);
+    }
+}
+
+#define SHUF(a, b, i) _mm256_shuffle_ps(a, b, i)
+
+static void pass_aos(const brush *b, const float *rest, float *out, long n) {
+    for (long i = 0; i < n; i += 8) {
+        const float *m = rest + 3 * i;
+        /* (q0|q1), (q2|q3), (q4|q5) into (q0|q3), (q1|q4), (q2|q5), then x, y, z */
+        __m256 l0 = _mm256_loadu_ps(m), l1 = _mm256_loadu_ps(m + 8), l2 = _mm256_loadu_ps(m + 16);
+        __m256 m03 = _mm256_blend_ps(l0, l1, 0xF0), m25 = _mm256_blend_ps(l1, l2, 0xF0),
+               m14 = _mm256_permute2f128_ps(l0, l2, 0x21);
+        __m256 xy = SHUF(m14, m25, 0x9e), yz = SHUF(m03, m14, 0x49);
+        lanes3 p = {SHUF(m03, xy, 0x8c), SHUF(yz, xy, 0xd8), SHUF(yz, m25, 0xcd)};
+        lanes3 o = moved(b, p);
+        __m256 oxy = SHUF(o.x, o.y, 0x88), oyz = SHUF(o.y, o.z, 0xdd), ozx = SHUF(o.z, o.x, 0xd8);
+        __m256 o03 = SHUF(oxy, ozx, 0x88), o14 = SHUF(oyz, oxy, 0xd8), o25 = SHUF(ozx, oyz, 0xdd);
+        float *d = out + 3 * i;
+        _mm256_storeu_ps(d, _mm256_permute2f128_ps(o03, o14, 0x20));
+        _mm256_storeu_ps(d + 8, _mm256_blend_ps(o25, o03, 0xF0));
+        _mm256_storeu_ps(d + 16, _mm256_permute2f128_ps(o14, o25, 0x31));
+    }
+}
+
+int main(int argc, char **argv) {
+    long n = argc > 1 ? atol(argv[1]) : 20000;
+    n = (n + 7) / 8 * 8;
+    float *buf = aligned_alloc(64, sizeof(float) * (size_t)n * 6);
+    if (!buf) return 1;
+    for (long i = 0; i < n * 6; i++) buf[i] = (float)(i % 997) * 0.002f - 1.0f;
+    brush b = {
+        _mm256_set1_ps(0.0f), _mm256_set1_ps(0.0f), _mm256_set1_ps(0.0f),
+        _mm256_set1_ps(0.1f), _mm256_set1_ps(0.2f), _mm256_set1_ps(0.05f),
+        _mm256_set1_ps(100.0f), _mm256_set1_ps(1e30f), _mm256_set1_ps(1.0f),
+        _mm256_set1_ps(0.6f), _mm256_set1_ps(0.2f), _mm256_set1_ps(0.3f),
+    };
+    const char *names[2] = {"soa", "aos"};
+    for (int layout = 0; layout < 2; layout++) {
+        double best = 1e30;
+        long reps = 20000000 / n + 1;
+        for (int r = 0; r < 20; r++) {
+            double t = now();
+            for (long k = 0; k < reps; k++) {
+                if (layout == 0)
+                    pass_soa(&b, buf, buf + n, buf + 2 * n, buf + 3 * n, buf + 4 * n, buf + 5 * n, n);
+                else
+                    pass_aos(&b, buf, buf + 3 * n, n);
+            }
+            double e = (now() - t) / reps / n * 1e9;
+            if (e < best) best = e;
+        }
+        printf("%s: %.3f ns a point (minimum of 20, one thread, %ld points)\n", names[layout], best, n);
+    }
+    free(buf);
+    return 0;
+}
