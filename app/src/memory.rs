@@ -26,3 +26,95 @@ pub fn release_free_pages() {
         }
     }
 }
+
+/// Reserves room for `len` elements in `v` and makes the pages of its unused capacity
+/// resident before they are written, split over the rayon threads (on Linux; elsewhere it
+/// only reserves).
+///
+/// A fresh large allocation is untouched address space: its first writes fault every 4 KiB
+/// page in, one trap each. On the KVM guests measured here that was about 4 µs a page (560 MB
+/// of BVH build records: 530–600 ms of a single thread's first writes), while
+/// `MADV_POPULATE_WRITE` (Linux 5.14) maps the same pages in the kernel in 300–340 ms, and
+/// here on several threads at once. The contents are not touched; a kernel without it
+/// refuses the call, and the pages fault in as before. Returns whether the pages were made
+/// resident (not for less than a MiB of them, which fault in in microseconds anyway).
+pub fn prefault<T>(v: &mut Vec<T>, len: usize) -> bool {
+    v.reserve(len.saturating_sub(v.len()));
+    #[cfg(target_os = "linux")]
+    {
+        // (where pages are larger, the unaligned call is refused and they fault as before)
+        const PAGE: usize = 4096;
+        let base = v.as_mut_ptr() as usize;
+        let size = size_of::<T>();
+        let start = (base + v.len() * size).next_multiple_of(PAGE);
+        let end = (base + v.capacity() * size) / PAGE * PAGE;
+        // a small region faults in in microseconds; the calls would cost more
+        if end < start + (1 << 20) {
+            return false;
+        }
+        let pages = (end - start) / PAGE;
+        let parts = rayon::current_num_threads().clamp(1, pages);
+        let per = pages.div_ceil(parts) * PAGE;
+        use rayon::prelude::*;
+        return (start..end).step_by(per).par_bridge().all(|at| {
+            let len = per.min(end - at);
+            // SAFETY: `[at, at + len)` is whole pages inside `v`'s allocation, past its
+            // initialised elements: memory this process owns and nothing reads. Populating
+            // only maps pages (already resident ones are left as they are); it writes no
+            // data, so no value in the allocation changes.
+            #[allow(unsafe_code)]
+            let done =
+                unsafe { libc::madvise(at as *mut libc::c_void, len, libc::MADV_POPULATE_WRITE) };
+            done == 0
+        });
+    }
+    #[allow(unreachable_code)]
+    false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Prefaulting reserves the room asked for and changes nothing in the vector; where it
+    /// says it made the pages resident, the kernel's page table agrees (`mincore`).
+    #[test]
+    fn prefault_reserves_keeps_the_contents_and_maps_the_pages() {
+        let mut v: Vec<u32> = (0..1000).collect();
+        let populated = prefault(&mut v, 4 << 20);
+        assert!(v.capacity() >= 4 << 20);
+        assert_eq!(v, (0..1000).collect::<Vec<u32>>());
+        #[cfg(target_os = "linux")]
+        if populated {
+            // (where pages are larger, the unaligned call is refused and they fault as before)
+            const PAGE: usize = 4096;
+            let base = v.as_ptr() as usize;
+            let start = (base + v.len() * 4).next_multiple_of(PAGE);
+            let end = (base + v.capacity() * 4) / PAGE * PAGE;
+            let mut resident = vec![0u8; (end - start) / PAGE];
+            // SAFETY: `[start, end)` is whole pages of `v`'s allocation; `mincore` only
+            // reads the page table into `resident`, one byte a page.
+            #[allow(unsafe_code)]
+            let rc = unsafe {
+                libc::mincore(
+                    start as *mut libc::c_void,
+                    end - start,
+                    resident.as_mut_ptr(),
+                )
+            };
+            assert_eq!(rc, 0);
+            assert!(
+                resident.iter().all(|r| r & 1 == 1),
+                "a page was not resident"
+            );
+        }
+        let _ = populated;
+        // the reserved room is ordinary memory
+        v.resize(4 << 20, 7);
+        assert_eq!(v[1000..].iter().filter(|&&x| x != 7).count(), 0);
+        // nothing to reserve: nothing to do
+        let mut full = vec![1u8; 10];
+        prefault(&mut full, 5);
+        assert_eq!(full, [1u8; 10]);
+    }
+}

@@ -554,7 +554,9 @@ fn build_tree(prims: &mut [Prim], first: u32) -> Vec<Vec<Node>> {
         .par_chunks(PAR_BUILD)
         .map(|c| c.iter().fold(Aabb::EMPTY, |b, p| b.union(p.bounds())))
         .reduce(|| Aabb::EMPTY, Aabb::union);
-    let mut keys = vec![0u8; prims.len()];
+    let mut keys = Vec::new();
+    crate::memory::prefault(&mut keys, prims.len());
+    keys.resize(prims.len(), 0u8);
     let task = Task {
         prims,
         keys: &mut keys,
@@ -860,10 +862,13 @@ impl Bvh {
     /// subtree) until a refit finds them valid.
     pub fn build(positions: &[Vec3], triangles: &[[u32; 3]]) -> Bvh {
         let count = indexable(triangles);
-        let mut prims: Vec<Prim> = (0..count as u32)
-            .into_par_iter()
-            .map(|index| Prim::new(triangle_bounds(positions, triangles, index), index))
-            .collect();
+        let mut prims: Vec<Prim> = Vec::new();
+        crate::memory::prefault(&mut prims, count);
+        prims.par_extend(
+            (0..count as u32)
+                .into_par_iter()
+                .map(|index| Prim::new(triangle_bounds(positions, triangles, index), index)),
+        );
         // Empty boxes have no usable centre; keeping them out of the SAH
         // stops them from distorting the valid part of the tree.
         let valid = if prims.par_iter().all(|p| !p.bounds().is_empty()) {
@@ -892,10 +897,18 @@ impl Bvh {
             std::iter::once(root).chain(left).chain(right).collect()
         };
         // the build records (28 bytes a triangle) let go before the nodes are joined: the
-        // peak is the chunks and their concatenation, not those plus the records
-        let order = prims.par_iter().map(|p| p.index).collect();
+        // peak is the chunks and their concatenation, not those plus the records. The large
+        // arrays' pages are made resident before they are written (`prefault`: at 10M
+        // vertices, 190 ms less of faulting in the records, the order and the nodes)
+        let mut order = Vec::new();
+        crate::memory::prefault(&mut order, prims.len());
+        order.par_extend(prims.par_iter().map(|p| p.index));
         drop(prims);
-        let nodes = chunks.concat();
+        let mut nodes = Vec::new();
+        crate::memory::prefault(&mut nodes, chunks.iter().map(Vec::len).sum());
+        for c in &chunks {
+            nodes.extend_from_slice(c);
+        }
         drop(chunks);
         // the subtrees' node arrays were mid-sized heap blocks: give their pages back
         crate::memory::release_free_pages();
