@@ -431,6 +431,32 @@ fn partition(prims: &mut [Prim], keys: &[u8], k: u8) -> usize {
     i
 }
 
+/// [`partition`] on the rayon threads for a node of more than [`PAR_BUILD`] triangles: each
+/// half partitioned on its own, then the right part of the first half and the left part of
+/// the second, which lie side by side, trade places by swapping the shorter one's worth of
+/// records in parallel. The root's partition was the one pass of the build that ran on a
+/// single thread over every record (560 MB at 10M vertices). Which records go left is the
+/// same as [`partition`]'s; their order within a side may differ, and no split depends on it.
+fn partition_par(prims: &mut [Prim], keys: &[u8], k: u8) -> usize {
+    if prims.len() <= PAR_BUILD {
+        return partition(prims, keys, k);
+    }
+    let mid = prims.len() / 2;
+    let (a, b) = prims.split_at_mut(mid);
+    let (ka, kb) = keys.split_at(mid);
+    let (left_a, left_b) = rayon::join(|| partition_par(a, ka, k), || partition_par(b, kb, k));
+    // prims[left_a..mid] go right, prims[mid..mid + left_b] go left
+    let swapped = (mid - left_a).min(left_b);
+    let region = &mut prims[left_a..mid + left_b];
+    let len = region.len();
+    let (head, rest) = region.split_at_mut(swapped);
+    let tail = &mut rest[len - 2 * swapped..];
+    head.par_chunks_mut(PAR_BUILD)
+        .zip(tail.par_chunks_mut(PAR_BUILD))
+        .for_each(|(h, t)| h.swap_with_slice(t));
+    left_a + left_b
+}
+
 /// A node's triangles split in two: left count and each side's box.
 struct Split {
     mid: usize,
@@ -452,7 +478,11 @@ fn split_node(prims: &mut [Prim], keys: &mut [u8], bounds: Aabb, depth: u32) -> 
         if let Some(k) = best_split(bins) {
             let side = |b: &[(Aabb, u32)]| b.iter().fold(Aabb::EMPTY, |a, c| a.union(c.0));
             return Split {
-                mid: partition(prims, keys, k as u8),
+                mid: if prims.len() > PAR_BUILD {
+                    partition_par(prims, keys, k as u8)
+                } else {
+                    partition(prims, keys, k as u8)
+                },
                 left: side(&bins[..k]),
                 right: side(&bins[k..]),
             };
@@ -1243,6 +1273,32 @@ mod tests {
             );
         }
         fast
+    }
+
+    /// The parallel partition sends the records [`partition`] sends left to the left, every
+    /// one of them once, for keys that put few, half or most of a large node to the left
+    /// (and so swap either side's part across the middle).
+    #[test]
+    fn parallel_partition_sends_the_same_records_left() {
+        let n = 5 * PAR_BUILD + 123;
+        for (case, k) in [(0u64, 1u8), (1, 8), (2, 15)] {
+            let keys: Vec<u8> = (0..n as u64)
+                .map(|i| ((i.wrapping_mul(2654435761) ^ case) >> 7) as u8 % 16)
+                .collect();
+            let prims: Vec<Prim> = (0..n as u32).map(|i| Prim::new(Aabb::EMPTY, i)).collect();
+            let (mut serial, mut parallel) = (prims.clone(), prims);
+            let left = partition(&mut serial, &keys, k);
+            let left_par = partition_par(&mut parallel, &keys, k);
+            assert_eq!(left_par, left, "k {k}");
+            assert_eq!(left, keys.iter().filter(|&&x| x < k).count());
+            let sorted = |p: &[Prim]| {
+                let mut v: Vec<u32> = p.iter().map(|p| p.index).collect();
+                v.sort_unstable();
+                v
+            };
+            assert_eq!(sorted(&parallel[..left]), sorted(&serial[..left]), "k {k}");
+            assert_eq!(sorted(&parallel[left..]), sorted(&serial[left..]), "k {k}");
+        }
     }
 
     #[test]
