@@ -195,9 +195,9 @@ impl Layout for Avx2Blocks {
     /// and scattered from the lanes (an 8-byte and a 4-byte store a point): no coordinate
     /// arrays in memory in between. A tail of fewer than 16 is padded with its first index,
     /// whose results are stored once. Measured (as above): the blended sparse pass 13%
-    /// faster than through coordinate arrays. A software prefetch of the points 32 to 256
-    /// indices ahead measured no faster beyond the host's noise, so there is none. Nor is a
-    /// staged map staged here: in groups of 16 or 64, the sparse pass measured 10–40% slower.
+    /// faster than through coordinate arrays. The points [`PREFETCH_AHEAD`] indices ahead are
+    /// prefetched. Nor is a staged map staged here: in groups of 16 or 64, the sparse pass
+    /// measured 10–40% slower.
     #[inline(always)]
     fn map_indexed<M: PointMap>(
         m: &M,
@@ -239,7 +239,11 @@ impl Layout for Avx2Blocks {
             }
         }
         let mut chunks = indices.chunks_exact(G);
-        for c in chunks.by_ref() {
+        for (g, c) in chunks.by_ref().enumerate() {
+            let ahead = indices.get(G * g + PREFETCH_AHEAD..).unwrap_or_default();
+            for &i in ahead.iter().take(G) {
+                avx2::prefetch(rest, i);
+            }
             let idx: &[u32; G] = c.try_into().expect("chunks of G");
             group(m, rest, idx, out, offset, G);
         }
@@ -304,6 +308,15 @@ fn lanes8<const N: usize>(o: &[[f32; N]; 3], h: usize) -> [[f32; 8]; 3] {
         v
     })
 }
+
+/// How far ahead of the group it evaluates the AVX2 sparse pass prefetches the listed points
+/// (three groups). Measured on Zen 3 (the bench's ball, one thread, 1M points, 7 alternated
+/// rounds, per listed point): none 10.5–10.9 ns minimum (11.8–11.9 median), 16 ahead 8.7,
+/// 32 ahead 7.3–7.7, 48 ahead 7.0 (8.4 median), 64 and 128 ahead 8.1–8.5; prefetching the
+/// output points as well made no clear difference. The ball's points are about every tenth
+/// of the cloud's, 120 bytes apart on average: nearly each is a cache line of its own.
+#[cfg(target_arch = "x86_64")]
+const PREFETCH_AHEAD: usize = 48;
 
 /// Points per group of the AVX2 passes of an unstaged map: two transposes. With 8, the
 /// evaluation loop is too short for the loop vectoriser, and the straight-line code left to
@@ -495,6 +508,16 @@ mod avx2 {
                 _mm_store_ss(d.add(2), _mm_movehl_ps(v, v));
             }
         }
+    }
+
+    /// Asks for the cache line of `rest[i]` ahead of its load (a hint: no load happens, and
+    /// an index past the end is harmless).
+    #[inline(always)]
+    pub(super) fn prefetch(rest: &[Vec3], i: u32) {
+        let p = rest.as_ptr().wrapping_add(i as usize).cast::<i8>();
+        // SAFETY: a prefetch reads nothing and cannot fault, whatever the address; SSE, which
+        // it needs, is in every x86-64 processor.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p) }
     }
 
     /// The inverse of [`split8`]: x, y and z lanes into eight interleaved points.
