@@ -431,20 +431,25 @@ fn partition(prims: &mut [Prim], keys: &[u8], k: u8) -> usize {
     i
 }
 
-/// [`partition`] on the rayon threads for a node of more than [`PAR_BUILD`] triangles: each
-/// half partitioned on its own, then the right part of the first half and the left part of
-/// the second, which lie side by side, trade places by swapping the shorter one's worth of
+/// [`partition`] in parts of at least `part` records on the rayon threads: each half
+/// partitioned on its own, then the right part of the first half and the left part of the
+/// second, which lie side by side, trade places by swapping the shorter one's worth of
 /// records in parallel. The root's partition was the one pass of the build that ran on a
-/// single thread over every record (560 MB at 10M vertices). Which records go left is the
-/// same as [`partition`]'s; their order within a side may differ, and no split depends on it.
-fn partition_par(prims: &mut [Prim], keys: &[u8], k: u8) -> usize {
-    if prims.len() <= PAR_BUILD {
+/// single thread over every record (560 MB at 10M vertices); each halving adds up to a
+/// quarter of the records' worth of swaps, so the parts are as few as the idle threads (see
+/// [`split_node`]). Which records go left is the same as [`partition`]'s; their order within
+/// a side may differ, and no split depends on it.
+fn partition_par(prims: &mut [Prim], keys: &[u8], k: u8, part: usize) -> usize {
+    if prims.len() < 2 * part.max(1) {
         return partition(prims, keys, k);
     }
     let mid = prims.len() / 2;
     let (a, b) = prims.split_at_mut(mid);
     let (ka, kb) = keys.split_at(mid);
-    let (left_a, left_b) = rayon::join(|| partition_par(a, ka, k), || partition_par(b, kb, k));
+    let (left_a, left_b) = rayon::join(
+        || partition_par(a, ka, k, part),
+        || partition_par(b, kb, k, part),
+    );
     // prims[left_a..mid] go right, prims[mid..mid + left_b] go left
     let swapped = (mid - left_a).min(left_b);
     let region = &mut prims[left_a..mid + left_b];
@@ -478,10 +483,13 @@ fn split_node(prims: &mut [Prim], keys: &mut [u8], bounds: Aabb, depth: u32) -> 
         if let Some(k) = best_split(bins) {
             let side = |b: &[(Aabb, u32)]| b.iter().fold(Aabb::EMPTY, |a, c| a.union(c.0));
             return Split {
-                mid: if prims.len() > PAR_BUILD {
-                    partition_par(prims, keys, k as u8)
-                } else {
-                    partition(prims, keys, k as u8)
+                // the threads the build's split into subtrees leaves idle at this depth
+                mid: match rayon::current_num_threads().checked_shr(depth).unwrap_or(0) {
+                    ways if ways >= 2 && prims.len() > PAR_BUILD => {
+                        let part = (prims.len() / ways).max(PAR_BUILD);
+                        partition_par(prims, keys, k as u8, part)
+                    }
+                    _ => partition(prims, keys, k as u8),
                 },
                 left: side(&bins[..k]),
                 right: side(&bins[k..]),
@@ -1286,18 +1294,23 @@ mod tests {
                 .map(|i| ((i.wrapping_mul(2654435761) ^ case) >> 7) as u8 % 16)
                 .collect();
             let prims: Vec<Prim> = (0..n as u32).map(|i| Prim::new(Aabb::EMPTY, i)).collect();
-            let (mut serial, mut parallel) = (prims.clone(), prims);
+            let mut serial = prims.clone();
             let left = partition(&mut serial, &keys, k);
-            let left_par = partition_par(&mut parallel, &keys, k);
-            assert_eq!(left_par, left, "k {k}");
             assert_eq!(left, keys.iter().filter(|&&x| x < k).count());
             let sorted = |p: &[Prim]| {
                 let mut v: Vec<u32> = p.iter().map(|p| p.index).collect();
                 v.sort_unstable();
                 v
             };
-            assert_eq!(sorted(&parallel[..left]), sorted(&serial[..left]), "k {k}");
-            assert_eq!(sorted(&parallel[left..]), sorted(&serial[left..]), "k {k}");
+            // two parts, five, and as many as 16K-record parts make
+            for part in [n / 2, n / 5, PAR_BUILD] {
+                let mut parallel = prims.clone();
+                let left_par = partition_par(&mut parallel, &keys, k, part);
+                assert_eq!(left_par, left, "k {k} part {part}");
+                let (l, r) = (&parallel[..left], &parallel[left..]);
+                assert_eq!(sorted(l), sorted(&serial[..left]), "k {k} part {part}");
+                assert_eq!(sorted(r), sorted(&serial[left..]), "k {k} part {part}");
+            }
         }
     }
 
