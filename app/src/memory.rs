@@ -42,12 +42,7 @@ pub fn prefault<T>(v: &mut Vec<T>, len: usize) -> bool {
     v.reserve(len.saturating_sub(v.len()));
     #[cfg(target_os = "linux")]
     {
-        // (where pages are larger, the unaligned call is refused and they fault as before)
-        const PAGE: usize = 4096;
-        let base = v.as_mut_ptr() as usize;
-        let size = size_of::<T>();
-        let start = (base + v.len() * size).next_multiple_of(PAGE);
-        let end = (base + v.capacity() * size) / PAGE * PAGE;
+        let std::ops::Range { start, end } = spare_pages(v);
         // a small region faults in in microseconds; the calls would cost more
         if end < start + (1 << 20) {
             return false;
@@ -72,6 +67,20 @@ pub fn prefault<T>(v: &mut Vec<T>, len: usize) -> bool {
     false
 }
 
+/// Bytes a page, as [`prefault`] assumes (where pages are larger, its unaligned call is
+/// refused and they fault in as before).
+#[cfg(target_os = "linux")]
+const PAGE: usize = 4096;
+
+/// The addresses of the whole pages in `v`'s unused capacity.
+#[cfg(target_os = "linux")]
+fn spare_pages<T>(v: &Vec<T>) -> std::ops::Range<usize> {
+    let (base, size) = (v.as_ptr() as usize, size_of::<T>());
+    let start = (base + v.len() * size).next_multiple_of(PAGE);
+    let end = (base + v.capacity() * size) / PAGE * PAGE;
+    start..end.max(start)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,11 +95,7 @@ mod tests {
         assert_eq!(v, (0..1000).collect::<Vec<u32>>());
         #[cfg(target_os = "linux")]
         if populated {
-            // (where pages are larger, the unaligned call is refused and they fault as before)
-            const PAGE: usize = 4096;
-            let base = v.as_ptr() as usize;
-            let start = (base + v.len() * 4).next_multiple_of(PAGE);
-            let end = (base + v.capacity() * 4) / PAGE * PAGE;
+            let std::ops::Range { start, end } = spare_pages(&v);
             let mut resident = vec![0u8; (end - start) / PAGE];
             // SAFETY: `[start, end)` is whole pages of `v`'s allocation; `mincore` only
             // reads the page table into `resident`, one byte a page.

@@ -193,9 +193,9 @@ pub fn measure(vertices: usize, threads: usize) -> Result<Vec<Measurement>> {
                 .expect("rest and out have one length")
         }));
     }
-    let (sparse_brush, indices) = (blended.clone(), &indices);
+    let indices = &indices;
     cases.push(case("sparse", indices.len(), move |out| {
-        sparse_brush
+        blended
             .deform_sparse_par(rest, indices, out)
             .expect("ball indices are sorted and in range")
     }));

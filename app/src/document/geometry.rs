@@ -653,6 +653,20 @@ pub fn merge_runs(sorted: &[u32], gap: u32) -> Vec<Range<u32>> {
     runs
 }
 
+/// The vertices of `runs` as ascending runs, each vertex once: runs that overlap or touch
+/// become one.
+pub fn union_of_runs(mut runs: Vec<Range<u32>>) -> Vec<Range<u32>> {
+    runs.sort_unstable_by_key(|r| r.start);
+    runs.dedup_by(|next, run| {
+        let joins = next.start <= run.end;
+        if joins {
+            run.end = run.end.max(next.end);
+        }
+        joins
+    });
+    runs
+}
+
 /// A material as the viewport draws it: the file's name for it and its base colour.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Surface {
@@ -880,16 +894,8 @@ impl Geometry {
                 runs.push((off + r.start) as u32..(off + r.end) as u32);
             }
         }
-        runs.sort_unstable_by_key(|r| r.start);
         // neighbouring pieces as one run
-        runs.dedup_by(|next, run| {
-            let touch = run.end == next.start;
-            if touch {
-                run.end = next.end;
-            }
-            touch
-        });
-        runs
+        union_of_runs(runs)
     }
 
     /// Recomputes the normals of `set` that depend on its `moved` vertices and refreshes its
@@ -1427,6 +1433,19 @@ mod tests {
         assert_eq!(merge_runs(&[3, 4, 5, 9], 2), [3..6, 9..10]);
         assert_eq!(merge_runs(&[3, 4, 5, 9], 3), [Range { start: 3, end: 10 }]);
         assert_eq!(merge_runs(&[0, 0, 2], 0), [0..1, 2..3]);
+    }
+
+    /// Overlapping, touching, nested and repeated runs, in any order, become one each; a
+    /// hole keeps them apart.
+    #[test]
+    fn a_union_of_runs_covers_each_vertex_once() {
+        assert_eq!(union_of_runs(Vec::new()), Vec::<Range<u32>>::new());
+        assert_eq!(union_of_runs(vec![9..12, 0..4, 4..6, 2..3]), [0..6, 9..12]);
+        assert_eq!(
+            union_of_runs(vec![5..8, 0..10, 5..8]),
+            [Range { start: 0, end: 10 }]
+        );
+        assert_eq!(union_of_runs(vec![3..5, 6..7]), [3..5, 6..7]);
     }
 
     #[test]

@@ -632,17 +632,8 @@ impl Session {
     /// World vertices rewritten by the work settled since the last call (sorted runs): what
     /// the viewport must upload again.
     pub fn take_settled_runs(&mut self) -> Vec<Range<u32>> {
-        let mut runs = std::mem::take(&mut self.settled_runs);
-        runs.sort_unstable_by_key(|r| r.start);
         // (an end's positions and its normals paid after cover the same vertices: once)
-        runs.dedup_by(|next, run| {
-            let overlap = next.start < run.end;
-            if overlap {
-                run.end = run.end.max(next.end);
-            }
-            overlap
-        });
-        runs
+        super::geometry::union_of_runs(std::mem::take(&mut self.settled_runs))
     }
 
     /// What the undos and redos settled since the last call changed ([`Self::release_undo`],
