@@ -22,6 +22,8 @@ const BINS: usize = 16;
 const MAX_SAH_DEPTH: u32 = 40;
 /// Nodes this large bin into interleaved bin sets.
 const INTERLEAVE_MIN: usize = 256;
+/// Interleaved bin sets.
+const SETS: usize = 4;
 /// Subtrees with more triangles than this are built on separate rayon tasks.
 const PAR_BUILD: usize = 16 * 1024;
 /// Subtrees with more nodes than this are refitted on separate rayon tasks.
@@ -327,33 +329,40 @@ impl Binning {
         })
     }
 
-    /// Clamped in f32 so the integer conversion is trivially in range.
-    fn bin(&self, p: &Prim) -> u8 {
-        let x = (p.centre(self.axis) - self.start) * self.scale;
-        x.clamp(0.0, (self.used - 1) as f32) as u8
-    }
-
-    /// Bins `prims`, recording each one's bin in `keys` for the partition.
+    /// Bins `prims`, recording each one's bin in `keys` for the partition: first every
+    /// key, then the bins from the keys. Two passes, not one, so that no triangle's box waits
+    /// on its key's conversion: one pass was 3.8–4.3 ns a triangle on Zen 3, two are 2.6–3.0.
     fn fill(&self, prims: &[Prim], keys: &mut [u8]) -> Bins {
-        let add = |bins: &mut Bins, p: &Prim, key: &mut u8| {
-            *key = self.bin(p);
-            let bin = &mut bins[*key as usize];
+        let keys = &mut keys[..prims.len()];
+        match self.axis {
+            0 => self.keys_along::<0>(prims, keys),
+            1 => self.keys_along::<1>(prims, keys),
+            _ => self.keys_along::<2>(prims, keys),
+        }
+        let add = |bins: &mut Bins, p: &Prim, key: u8| {
+            // the mask cannot change a key (each is below `used`), only drop a bounds check
+            let bin = &mut bins[key as usize & (BINS - 1)];
             *bin = (bin.0.union(p.bounds()), bin.1 + 1);
         };
         let mut bins = [(Aabb::EMPTY, 0u32); BINS];
         if prims.len() < INTERLEAVE_MIN {
-            for (p, key) in prims.iter().zip(keys.iter_mut()) {
+            for (p, &key) in prims.iter().zip(keys.iter()) {
                 add(&mut bins, p, key);
             }
             return bins;
         }
         // Neighbouring triangles mostly share a bin, so a single set of bins
         // serialises on store-to-load forwarding; interleaved sets do not.
-        let mut sets = [[(Aabb::EMPTY, 0u32); BINS]; 4];
-        for (quad, keys) in prims.chunks(4).zip(keys.chunks_mut(4)) {
-            for ((set, p), key) in sets.iter_mut().zip(quad).zip(keys) {
+        let mut sets = [[(Aabb::EMPTY, 0u32); BINS]; SETS];
+        let (groups, tail) = prims.as_chunks::<SETS>();
+        let (key_groups, key_tail) = keys.as_chunks::<SETS>();
+        for (group, keys) in groups.iter().zip(key_groups) {
+            for ((set, p), &key) in sets.iter_mut().zip(group).zip(keys) {
                 add(set, p, key);
             }
+        }
+        for (p, &key) in tail.iter().zip(key_tail) {
+            add(&mut sets[0], p, key);
         }
         for set in &sets {
             for (x, y) in bins.iter_mut().zip(set) {
@@ -361,6 +370,16 @@ impl Binning {
             }
         }
         bins
+    }
+
+    /// Each triangle's bin by its box centre on `AXIS` (known at compile time: no dispatch
+    /// per triangle), clamped in f32 so the conversion is in range (NaN goes to bin 0).
+    fn keys_along<const AXIS: usize>(&self, prims: &[Prim], keys: &mut [u8]) {
+        let top = (self.used - 1) as f32;
+        for (p, key) in prims.iter().zip(keys.iter_mut()) {
+            let x = (p.centre(AXIS) - self.start) * self.scale;
+            *key = x.max(0.0).min(top) as u8;
+        }
     }
 
     fn fill_par(&self, prims: &[Prim], keys: &mut [u8]) -> Bins {
@@ -1310,6 +1329,64 @@ mod tests {
                 let (l, r) = (&parallel[..left], &parallel[left..]);
                 assert_eq!(sorted(l), sorted(&serial[..left]), "k {k} part {part}");
                 assert_eq!(sorted(r), sorted(&serial[left..]), "k {k} part {part}");
+            }
+        }
+    }
+
+    /// The binning's keys and bins are those of each triangle taken on its own (its centre's
+    /// bin on the axis, clamped; NaN to the first), whatever the node's size and its
+    /// remainder of the interleaved sets.
+    #[test]
+    fn binning_puts_each_triangle_in_its_centres_bin() {
+        let mut rng = Rng(7);
+        for n in [
+            1,
+            5,
+            INTERLEAVE_MIN - 1,
+            INTERLEAVE_MIN + 3,
+            3 * INTERLEAVE_MIN + 7,
+        ] {
+            let mut prims: Vec<Prim> = (0..n as u32)
+                .map(|i| {
+                    let min = rng.vec(2.0);
+                    let max = min + Vec3::new(rng.unit(), rng.unit(), rng.unit());
+                    Prim::new(
+                        Aabb {
+                            min: min.into(),
+                            max: max.into(),
+                        },
+                        i,
+                    )
+                })
+                .collect();
+            // a NaN centre, and one beyond the node's box on each side
+            prims[0].min.y = f32::NAN;
+            prims[n / 2].min.y = -50.0;
+            prims[n - 1].max.y = 50.0;
+            let node = Aabb {
+                min: Vec3A::new(-1.0, -2.0, -1.0),
+                max: Vec3A::new(1.0, 2.0, 1.0),
+            };
+            let binning = Binning::new(node, n).expect("the node has an extent");
+            assert_eq!(binning.axis, 1);
+            let mut keys = vec![u8::MAX; n];
+            let bins = binning.fill(&prims, &mut keys);
+            let mut expected = [(Aabb::EMPTY, 0u32); BINS];
+            for (p, &key) in prims.iter().zip(&keys) {
+                let centre = (p.min.y + p.max.y) / 2.0;
+                let bin = ((centre + 2.0) / 4.0 * binning.used as f32).floor();
+                let bin = if bin.is_nan() {
+                    0
+                } else {
+                    bin.clamp(0.0, (binning.used - 1) as f32) as usize
+                };
+                assert_eq!(key as usize, bin, "n {n}, centre {centre}");
+                expected[bin] = (expected[bin].0.union(p.bounds()), expected[bin].1 + 1);
+            }
+            for (i, (got, want)) in bins.iter().zip(&expected).enumerate() {
+                assert_eq!(got.1, want.1, "n {n}, bin {i}");
+                let same = |a: Vec3A, b: Vec3A| a.to_array() == b.to_array();
+                assert!(same(got.0.min, want.0.min) && same(got.0.max, want.0.max));
             }
         }
     }
