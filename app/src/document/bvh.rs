@@ -24,6 +24,10 @@ const MAX_SAH_DEPTH: u32 = 40;
 const INTERLEAVE_MIN: usize = 256;
 /// Interleaved bin sets.
 const SETS: usize = 4;
+/// Nodes this large choose their split from the bins of a sample of their triangles (every
+/// [`sample_stride`]-th), and their partition finds each side's box: one pass over the
+/// records where binning them all and partitioning took two.
+const SAMPLE_MIN: usize = 4096;
 /// Subtrees with more triangles than this are built on separate rayon tasks.
 const PAR_BUILD: usize = 16 * 1024;
 /// Subtrees with more nodes than this are refitted on separate rayon tasks.
@@ -372,13 +376,42 @@ impl Binning {
         bins
     }
 
-    /// Each triangle's bin by its box centre on `AXIS` (known at compile time: no dispatch
-    /// per triangle), clamped in f32 so the conversion is in range (NaN goes to bin 0).
+    /// Each triangle's [`Binning::key_along`].
     fn keys_along<const AXIS: usize>(&self, prims: &[Prim], keys: &mut [u8]) {
-        let top = (self.used - 1) as f32;
         for (p, key) in prims.iter().zip(keys.iter_mut()) {
-            let x = (p.centre(AXIS) - self.start) * self.scale;
-            *key = x.max(0.0).min(top) as u8;
+            *key = self.key_along::<AXIS>(p);
+        }
+    }
+
+    /// A triangle's bin by its box centre on `AXIS` (known at compile time: no dispatch per
+    /// triangle), clamped in f32 so the conversion is in range (NaN goes to bin 0).
+    fn key_along<const AXIS: usize>(&self, p: &Prim) -> u8 {
+        let x = (p.centre(AXIS) - self.start) * self.scale;
+        x.max(0.0).min((self.used - 1) as f32) as u8
+    }
+
+    /// The bins of every `stride`-th triangle of `prims`.
+    fn fill_sample(&self, prims: &[Prim], stride: usize) -> Bins {
+        let mut bins = [(Aabb::EMPTY, 0u32); BINS];
+        for p in prims.iter().step_by(stride) {
+            let key = match self.axis {
+                0 => self.key_along::<0>(p),
+                1 => self.key_along::<1>(p),
+                _ => self.key_along::<2>(p),
+            };
+            let bin = &mut bins[key as usize & (BINS - 1)];
+            *bin = (bin.0.union(p.bounds()), bin.1 + 1);
+        }
+        bins
+    }
+
+    /// Partitions `prims` into the bins below `k` and the rest, in parts of `part` records
+    /// on the rayon threads: the left count and each side's box.
+    fn partition_at(&self, prims: &mut [Prim], k: u8, part: usize) -> (usize, Aabb, Aabb) {
+        match self.axis {
+            0 => partition_by(prims, &|p: &Prim| self.key_along::<0>(p) < k, part),
+            1 => partition_by(prims, &|p: &Prim| self.key_along::<1>(p) < k, part),
+            _ => partition_by(prims, &|p: &Prim| self.key_along::<2>(p) < k, part),
         }
     }
 
@@ -450,24 +483,33 @@ fn partition(prims: &mut [Prim], keys: &[u8], k: u8) -> usize {
     i
 }
 
-/// [`partition`] in parts of at least `part` records on the rayon threads: each half
-/// partitioned on its own, then the right part of the first half and the left part of the
-/// second, which lie side by side, trade places by swapping the shorter one's worth of
-/// records in parallel. The root's partition was the one pass of the build that ran on a
-/// single thread over every record (560 MB at 10M vertices); each halving adds up to a
+/// How many of a sampled node's triangles make one of its sample's: at least 1 in 8, and
+/// about 16K samples in all for the largest nodes (the root's 20M records at 10M vertices
+/// are sampled on every 1220th, a few thousand cache lines).
+fn sample_stride(len: usize) -> usize {
+    (len >> 14).max(8)
+}
+
+/// Unstable in-place partition of `prims` by `left`, each record examined once: the left
+/// count and the boxes of either side. Large slices are split in parts of at least `part`
+/// records on the rayon threads: each half partitioned on its own, then the right part of
+/// the first half and the left part of the second, which lie side by side, trade places by
+/// swapping the shorter one's worth of records in parallel. Each halving adds up to a
 /// quarter of the records' worth of swaps, so the parts are as few as the idle threads (see
-/// [`split_node`]). Which records go left is the same as [`partition`]'s; their order within
-/// a side may differ, and no split depends on it.
-fn partition_par(prims: &mut [Prim], keys: &[u8], k: u8, part: usize) -> usize {
+/// [`split_node`]). Which records go left does not depend on the parts; their order within a
+/// side does.
+fn partition_by<F>(prims: &mut [Prim], left: &F, part: usize) -> (usize, Aabb, Aabb)
+where
+    F: Fn(&Prim) -> bool + Sync,
+{
     if prims.len() < 2 * part.max(1) {
-        return partition(prims, keys, k);
+        return partition_serial(prims, left);
     }
     let mid = prims.len() / 2;
     let (a, b) = prims.split_at_mut(mid);
-    let (ka, kb) = keys.split_at(mid);
-    let (left_a, left_b) = rayon::join(
-        || partition_par(a, ka, k, part),
-        || partition_par(b, kb, k, part),
+    let ((left_a, la, ra), (left_b, lb, rb)) = rayon::join(
+        || partition_by(a, left, part),
+        || partition_by(b, left, part),
     );
     // prims[left_a..mid] go right, prims[mid..mid + left_b] go left
     let swapped = (mid - left_a).min(left_b);
@@ -478,7 +520,36 @@ fn partition_par(prims: &mut [Prim], keys: &[u8], k: u8, part: usize) -> usize {
     head.par_chunks_mut(PAR_BUILD)
         .zip(tail.par_chunks_mut(PAR_BUILD))
         .for_each(|(h, t)| h.swap_with_slice(t));
-    left_a + left_b
+    (left_a + left_b, la.union(lb), ra.union(rb))
+}
+
+/// [`partition_by`] on one thread.
+fn partition_serial(prims: &mut [Prim], left: &impl Fn(&Prim) -> bool) -> (usize, Aabb, Aabb) {
+    let (mut i, mut j) = (0, prims.len());
+    let (mut l, mut r) = (Aabb::EMPTY, Aabb::EMPTY);
+    // Invariant: prims[..i] go left and are in `l`, prims[j..] go right and are in `r`.
+    while i < j {
+        if left(&prims[i]) {
+            l = l.union(prims[i].bounds());
+            i += 1;
+            continue;
+        }
+        r = r.union(prims[i].bounds());
+        loop {
+            j -= 1;
+            if j == i {
+                return (i, l, r);
+            }
+            if left(&prims[j]) {
+                break;
+            }
+            r = r.union(prims[j].bounds());
+        }
+        l = l.union(prims[j].bounds());
+        prims.swap(i, j);
+        i += 1;
+    }
+    (i, l, r)
 }
 
 /// A node's triangles split in two: left count and each side's box.
@@ -488,28 +559,38 @@ struct Split {
     right: Aabb,
 }
 
-/// Chooses a split: binned SAH where it is meaningful, count median otherwise.
+/// Chooses a split: binned SAH where it is meaningful, count median otherwise. Large nodes
+/// bin a sample ([`SAMPLE_MIN`]); where the sample cannot be split, all their triangles are
+/// binned.
 fn split_node(prims: &mut [Prim], keys: &mut [u8], bounds: Aabb, depth: u32) -> Split {
     let binning = Binning::new(bounds, prims.len()).filter(|_| depth < MAX_SAH_DEPTH);
     if let Some(binning) = binning {
+        let used = binning.used;
+        if prims.len() >= SAMPLE_MIN {
+            let sample = binning.fill_sample(prims, sample_stride(prims.len()));
+            // both sides hold sampled triangles, so neither is empty
+            if let Some(k) = best_split(&sample[..used]) {
+                // the threads the build's split into subtrees leaves idle at this depth
+                let ways = rayon::current_num_threads().checked_shr(depth).unwrap_or(0);
+                let part = match ways {
+                    ways if ways >= 2 => (prims.len() / ways).max(PAR_BUILD),
+                    _ => prims.len(),
+                };
+                let (mid, left, right) = binning.partition_at(prims, k as u8, part);
+                return Split { mid, left, right };
+            }
+        }
         let keys = &mut keys[..prims.len()];
         let bins = if prims.len() > PAR_BUILD {
             binning.fill_par(prims, keys)
         } else {
             binning.fill(prims, keys)
         };
-        let bins = &bins[..binning.used];
+        let bins = &bins[..used];
         if let Some(k) = best_split(bins) {
             let side = |b: &[(Aabb, u32)]| b.iter().fold(Aabb::EMPTY, |a, c| a.union(c.0));
             return Split {
-                // the threads the build's split into subtrees leaves idle at this depth
-                mid: match rayon::current_num_threads().checked_shr(depth).unwrap_or(0) {
-                    ways if ways >= 2 && prims.len() > PAR_BUILD => {
-                        let part = (prims.len() / ways).max(PAR_BUILD);
-                        partition_par(prims, keys, k as u8, part)
-                    }
-                    _ => partition(prims, keys, k as u8),
-                },
+                mid: partition(prims, keys, k as u8),
                 left: side(&bins[..k]),
                 right: side(&bins[k..]),
             };
@@ -1302,17 +1383,28 @@ mod tests {
         fast
     }
 
-    /// The parallel partition sends the records [`partition`] sends left to the left, every
-    /// one of them once, for keys that put few, half or most of a large node to the left
-    /// (and so swap either side's part across the middle).
+    /// The partition by a predicate sends the records [`partition`] sends left to the left,
+    /// every one of them once, on one thread and in parallel parts, for keys that put few,
+    /// half or most of a large node to the left (and so swap either side's part across the
+    /// middle), and returns each side's box.
     #[test]
-    fn parallel_partition_sends_the_same_records_left() {
+    fn partition_by_sends_the_same_records_left_and_boxes_each_side() {
         let n = 5 * PAR_BUILD + 123;
+        let mut rng = Rng(3);
+        let prims: Vec<Prim> = (0..n as u32)
+            .map(|i| {
+                let min = rng.vec(1.0);
+                let bounds = Aabb {
+                    min: min.into(),
+                    max: (min + rng.vec(0.1).abs()).into(),
+                };
+                Prim::new(bounds, i)
+            })
+            .collect();
         for (case, k) in [(0u64, 1u8), (1, 8), (2, 15)] {
             let keys: Vec<u8> = (0..n as u64)
                 .map(|i| ((i.wrapping_mul(2654435761) ^ case) >> 7) as u8 % 16)
                 .collect();
-            let prims: Vec<Prim> = (0..n as u32).map(|i| Prim::new(Aabb::EMPTY, i)).collect();
             let mut serial = prims.clone();
             let left = partition(&mut serial, &keys, k);
             assert_eq!(left, keys.iter().filter(|&&x| x < k).count());
@@ -1321,14 +1413,23 @@ mod tests {
                 v.sort_unstable();
                 v
             };
-            // two parts, five, and as many as 16K-record parts make
-            for part in [n / 2, n / 5, PAR_BUILD] {
-                let mut parallel = prims.clone();
-                let left_par = partition_par(&mut parallel, &keys, k, part);
-                assert_eq!(left_par, left, "k {k} part {part}");
-                let (l, r) = (&parallel[..left], &parallel[left..]);
-                assert_eq!(sorted(l), sorted(&serial[..left]), "k {k} part {part}");
-                assert_eq!(sorted(r), sorted(&serial[left..]), "k {k} part {part}");
+            let boxed = |p: &[Prim]| p.iter().fold(Aabb::EMPTY, |b, p| b.union(p.bounds()));
+            let same = |a: Aabb, b: Aabb| {
+                a.min.to_array() == b.min.to_array() && a.max.to_array() == b.max.to_array()
+            };
+            // one part, two, five, and as many as 16K-record parts make
+            for part in [n, n / 2, n / 5, PAR_BUILD] {
+                let mut parted = prims.clone();
+                let goes_left = |p: &Prim| keys[p.index as usize] < k;
+                let (left_by, l, r) = partition_by(&mut parted, &goes_left, part);
+                assert_eq!(left_by, left, "k {k} part {part}");
+                let (lp, rp) = parted.split_at(left);
+                assert_eq!(sorted(lp), sorted(&serial[..left]), "k {k} part {part}");
+                assert_eq!(sorted(rp), sorted(&serial[left..]), "k {k} part {part}");
+                assert!(
+                    same(l, boxed(lp)) && same(r, boxed(rp)),
+                    "k {k} part {part}"
+                );
             }
         }
     }
