@@ -11,10 +11,12 @@ use rayon::prelude::*;
 
 mod near;
 
-/// Largest number of triangles in a leaf. Eight, not four: half the nodes (0.33 a triangle
-/// instead of 0.64, 24 bytes a vertex less at 10M vertices), and neither the build, the refit
-/// (dominated by the triangles' own boxes) nor a pick (microseconds) measurably slower.
-const MAX_LEAF: usize = 8;
+/// Largest number of triangles in a leaf. Sixteen: each halving of the leaves removed the
+/// build's most expensive level (small nodes are mostly fixed cost; 10M vertices: 2.10-2.47 s
+/// -> 1.71-1.98 s at 8 -> 16, 3 alternated pairs) and half the nodes (24 bytes a vertex at 4
+/// -> 8, 6 more at 8 -> 16), and neither a pick (4-5 µs), the brush's region search nor the
+/// refit (dominated by the triangles' own boxes) measured slower at 1M vertices.
+const MAX_LEAF: usize = 16;
 /// SAH bins along a node's longest axis.
 const BINS: usize = 16;
 /// Past this depth splits switch from SAH to object median, which halves the
