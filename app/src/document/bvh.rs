@@ -619,11 +619,12 @@ fn median_split(prims: &mut [Prim], bounds: Aabb) -> Split {
     }
 }
 
-/// A subtree's share of the build: its triangles, matching scratch keys,
-/// and where they start in the final order.
+/// A subtree's share of the build: its triangles, matching scratch keys, their part of the
+/// final order (written as the leaves are made), and where that part starts.
 struct Task<'a> {
     prims: &'a mut [Prim],
     keys: &'a mut [u8],
+    order: &'a mut [u32],
     first: u32,
     bounds: Aabb,
     depth: u32,
@@ -635,11 +636,13 @@ impl<'a> Task<'a> {
         let s = split_node(self.prims, self.keys, self.bounds, self.depth);
         let (lp, rp) = self.prims.split_at_mut(s.mid);
         let (lk, rk) = self.keys.split_at_mut(s.mid);
+        let (lo, ro) = self.order.split_at_mut(s.mid);
         let depth = self.depth + 1;
         (
             Task {
                 prims: lp,
                 keys: lk,
+                order: lo,
                 first: self.first,
                 bounds: s.left,
                 depth,
@@ -647,6 +650,7 @@ impl<'a> Task<'a> {
             Task {
                 prims: rp,
                 keys: rk,
+                order: ro,
                 first: self.first + s.mid as u32,
                 bounds: s.right,
                 depth,
@@ -656,6 +660,9 @@ impl<'a> Task<'a> {
 
     fn build_seq(self, out: &mut Vec<Node>) {
         if self.prims.len() <= MAX_LEAF {
+            for (o, p) in self.order.iter_mut().zip(self.prims.iter()) {
+                *o = p.index;
+            }
             out.push(Node::new(self.bounds, self.first, self.prims.len() as u32));
             return;
         }
@@ -688,8 +695,9 @@ impl<'a> Task<'a> {
     }
 }
 
-/// Builds a whole tree over `prims`, starting at `first` in the order array.
-fn build_tree(prims: &mut [Prim], first: u32) -> Vec<Vec<Node>> {
+/// Builds a whole tree over `prims`, writing their order into `order`, which starts at
+/// `first` in the whole order array.
+fn build_tree(prims: &mut [Prim], order: &mut [u32], first: u32) -> Vec<Vec<Node>> {
     let bounds = prims
         .par_chunks(PAR_BUILD)
         .map(|c| c.iter().fold(Aabb::EMPTY, |b, p| b.union(p.bounds())))
@@ -700,6 +708,7 @@ fn build_tree(prims: &mut [Prim], first: u32) -> Vec<Vec<Node>> {
     let task = Task {
         prims,
         keys: &mut keys,
+        order,
         first,
         bounds,
         depth: 0,
@@ -1017,32 +1026,42 @@ impl Bvh {
             let keys: Vec<u8> = prims.iter().map(|p| p.bounds().is_empty() as u8).collect();
             partition(&mut prims, &keys, 1)
         };
-        let (good, bad) = prims.split_at_mut(valid);
-        let chunks = if bad.is_empty() {
-            build_tree(good, 0)
-        } else if good.is_empty() {
-            build_tree(bad, 0)
-        } else {
-            let (left, right) =
-                rayon::join(|| build_tree(good, 0), || build_tree(bad, valid as u32));
-            let left_len: usize = left.iter().map(Vec::len).sum();
-            let root_box = left
-                .first()
-                .and_then(|c| c.first())
-                .map_or(Aabb::EMPTY, |n| Aabb {
-                    min: n.min.into(),
-                    max: n.max.into(),
-                });
-            let root = vec![Node::new(root_box, 1 + left_len as u32, 0)];
-            std::iter::once(root).chain(left).chain(right).collect()
-        };
-        // the build records (28 bytes a triangle) let go before the nodes are joined: the
-        // peak is the chunks and their concatenation, not those plus the records. The large
-        // arrays' pages are made resident before they are written (`prefault`: at 10M
-        // vertices, 190 ms less of faulting in the records, the order and the nodes)
+        // The large arrays' pages are made resident before they are written (`prefault`: at
+        // 10M vertices, 190 ms less of faulting in the records, the order and the nodes).
+        // The order is written as the leaves are made, not read back from the records after.
         let mut order = Vec::new();
         crate::memory::prefault(&mut order, prims.len());
-        order.par_extend(prims.par_iter().map(|p| p.index));
+        order.resize(prims.len(), 0);
+        let (good, bad) = prims.split_at_mut(valid);
+        let (good_order, bad_order) = order.split_at_mut(valid);
+        // which vertices no triangle names depends on the triangles alone: found while the
+        // tree is built
+        let tree = || {
+            if bad.is_empty() {
+                build_tree(good, good_order, 0)
+            } else if good.is_empty() {
+                build_tree(bad, bad_order, 0)
+            } else {
+                let (left, right) = rayon::join(
+                    || build_tree(good, good_order, 0),
+                    || build_tree(bad, bad_order, valid as u32),
+                );
+                let left_len: usize = left.iter().map(Vec::len).sum();
+                let root_box = left
+                    .first()
+                    .and_then(|c| c.first())
+                    .map_or(Aabb::EMPTY, |n| Aabb {
+                        min: n.min.into(),
+                        max: n.max.into(),
+                    });
+                let root = vec![Node::new(root_box, 1 + left_len as u32, 0)];
+                std::iter::once(root).chain(left).chain(right).collect()
+            }
+        };
+        let (chunks, loose) =
+            rayon::join(tree, || near::loose_vertices(positions.len(), triangles));
+        // the build records (28 bytes a triangle) let go before the nodes are joined: the
+        // peak is the chunks and their concatenation, not those plus the records
         drop(prims);
         let mut nodes = Vec::new();
         crate::memory::prefault(&mut nodes, chunks.iter().map(Vec::len).sum());
@@ -1052,7 +1071,6 @@ impl Bvh {
         drop(chunks);
         // the subtrees' node arrays were mid-sized heap blocks: give their pages back
         crate::memory::release_free_pages();
-        let loose = near::loose_vertices(positions.len(), triangles);
         Bvh {
             nodes,
             order,
