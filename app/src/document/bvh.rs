@@ -485,9 +485,11 @@ fn partition(prims: &mut [Prim], keys: &[u8], k: u8) -> usize {
     i
 }
 
-/// How many of a sampled node's triangles make one of its sample's: at least 1 in 8, and
-/// about 16K samples in all for the largest nodes (the root's 20M records at 10M vertices
-/// are sampled on every 1220th, a few thousand cache lines).
+/// A sampled node of `len` triangles bins every `sample_stride(len)`-th: at least 1 in 8,
+/// and about 16K in all for the largest nodes (the root's 20M records at 10M vertices are
+/// sampled on every 1220th). The sample follows the records' order, which the parallel
+/// partition's parts change, so the tree's shape depends on the number of threads; what a
+/// pick or a region search finds does not.
 fn sample_stride(len: usize) -> usize {
     (len >> 14).max(8)
 }
