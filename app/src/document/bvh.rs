@@ -345,15 +345,10 @@ impl Binning {
             1 => self.keys_along::<1>(prims, keys),
             _ => self.keys_along::<2>(prims, keys),
         }
-        let add = |bins: &mut Bins, p: &Prim, key: u8| {
-            // the mask cannot change a key (each is below `used`), only drop a bounds check
-            let bin = &mut bins[key as usize & (BINS - 1)];
-            *bin = (bin.0.union(p.bounds()), bin.1 + 1);
-        };
         let mut bins = [(Aabb::EMPTY, 0u32); BINS];
         if prims.len() < INTERLEAVE_MIN {
             for (p, &key) in prims.iter().zip(keys.iter()) {
-                add(&mut bins, p, key);
+                add_to_bin(&mut bins, p, key);
             }
             return bins;
         }
@@ -364,16 +359,14 @@ impl Binning {
         let (key_groups, key_tail) = keys.as_chunks::<SETS>();
         for (group, keys) in groups.iter().zip(key_groups) {
             for ((set, p), &key) in sets.iter_mut().zip(group).zip(keys) {
-                add(set, p, key);
+                add_to_bin(set, p, key);
             }
         }
         for (p, &key) in tail.iter().zip(key_tail) {
-            add(&mut sets[0], p, key);
+            add_to_bin(&mut sets[0], p, key);
         }
         for set in &sets {
-            for (x, y) in bins.iter_mut().zip(set) {
-                *x = (x.0.union(y.0), x.1 + y.1);
-            }
+            merge_bins(&mut bins, set);
         }
         bins
     }
@@ -401,8 +394,7 @@ impl Binning {
                 1 => self.key_along::<1>(p),
                 _ => self.key_along::<2>(p),
             };
-            let bin = &mut bins[key as usize & (BINS - 1)];
-            *bin = (bin.0.union(p.bounds()), bin.1 + 1);
+            add_to_bin(&mut bins, p, key);
         }
         bins
     }
@@ -425,12 +417,24 @@ impl Binning {
             .reduce(
                 || [(Aabb::EMPTY, 0); BINS],
                 |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        *x = (x.0.union(y.0), x.1 + y.1);
-                    }
+                    merge_bins(&mut a, &b);
                     a
                 },
             )
+    }
+}
+
+/// Counts `p` in bin `key`, growing the bin's box by its box.
+fn add_to_bin(bins: &mut Bins, p: &Prim, key: u8) {
+    // the mask cannot change a key (each is below `used`), only drop a bounds check
+    let bin = &mut bins[key as usize & (BINS - 1)];
+    *bin = (bin.0.union(p.bounds()), bin.1 + 1);
+}
+
+/// Adds `from`'s counts and boxes into `into`'s, bin by bin.
+fn merge_bins(into: &mut Bins, from: &Bins) {
+    for (x, y) in into.iter_mut().zip(from) {
+        *x = (x.0.union(y.0), x.1 + y.1);
     }
 }
 
@@ -527,7 +531,8 @@ where
     (left_a + left_b, la.union(lb), ra.union(rb))
 }
 
-/// [`partition_by`] on one thread.
+/// [`partition_by`] on one thread. [`partition`]'s loop, tallying each side's box as it goes
+/// (which the keyed partition does not need: its sides' boxes come from the bins).
 fn partition_serial(prims: &mut [Prim], left: &impl Fn(&Prim) -> bool) -> (usize, Aabb, Aabb) {
     let (mut i, mut j) = (0, prims.len());
     let (mut l, mut r) = (Aabb::EMPTY, Aabb::EMPTY);
@@ -1025,8 +1030,7 @@ impl Bvh {
         let valid = if prims.par_iter().all(|p| !p.bounds().is_empty()) {
             prims.len()
         } else {
-            let keys: Vec<u8> = prims.iter().map(|p| p.bounds().is_empty() as u8).collect();
-            partition(&mut prims, &keys, 1)
+            partition_serial(&mut prims, &|p: &Prim| !p.bounds().is_empty()).0
         };
         // The large arrays' pages are made resident before they are written (`prefault`: at
         // 10M vertices, 190 ms less of faulting in the records, the order and the nodes).
