@@ -136,6 +136,38 @@ impl Motion {
         self.drift = self.drift.max((after - before).abs().max_element());
     }
 
+    /// [`Motion::near`] of every vertex of a span whose `before[i]` and `place(after[i])`
+    /// differ in their bits. Over finite values this is one branch-free pass that the compiler
+    /// vectorises (at 10M vertices the per-vertex form took most of a stroke end's worker): a
+    /// vertex whose bits did not change adds a zero to the maximum, so the test is not needed,
+    /// and the bits of non-negative floats order as integers, so the maximum is an integer
+    /// one. A span with a non-finite value takes the per-vertex form, whose `finite` is then
+    /// exactly the rule's.
+    pub fn near_span(&mut self, before: &[Vec3], after: &[Vec3], place: impl Fn(Vec3) -> Vec3) {
+        const EXPONENT: u32 = 0x7f80_0000;
+        let (mut widest, mut non_finite) = (0u32, false);
+        for (&b, &a) in before.iter().zip(after) {
+            let p = place(a);
+            let d = p - b;
+            for x in [d.x, d.y, d.z] {
+                widest = widest.max(x.to_bits() & !(1 << 31));
+            }
+            for x in [b.x, b.y, b.z, p.x, p.y, p.z] {
+                non_finite |= x.to_bits() & EXPONENT == EXPONENT;
+            }
+        }
+        if non_finite {
+            for (&b, &a) in before.iter().zip(after) {
+                let p = place(a);
+                if p.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits) {
+                    self.near(b, p);
+                }
+            }
+        } else {
+            self.drift = self.drift.max(f32::from_bits(widest));
+        }
+    }
+
     /// Both pieces' motion.
     pub fn merge(self, o: Motion) -> Motion {
         Motion {
@@ -743,6 +775,78 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A span's motion in one pass is the per-vertex rule's: the same drift, to the bit, and
+    /// the same finiteness, for far and small moves, unmoved vertices, signed zeros, and
+    /// non-finite values moved or left as they were; placed as they are and transformed.
+    #[test]
+    fn motion_of_a_span_is_each_vertex_s() {
+        let mut rng = Rng(0x5eed);
+        let specials = [
+            0.0,
+            -0.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            3.0e38,
+            1e-40,
+        ];
+        let transform = glam::Mat4::from_scale_rotation_translation(
+            Vec3::new(1.5, 0.5, 2.0),
+            glam::Quat::from_rotation_y(0.7),
+            Vec3::new(0.25, -3.0, 1.0),
+        );
+        let mut kinds = [0usize; 2];
+        for case in 0..400 {
+            let len = (rng.next() % 40) as usize;
+            let special = case % 4 == 3;
+            let before: Vec<Vec3> = (0..len)
+                .map(|_| {
+                    let mut p = rng.vec(10.0);
+                    if special && rng.next().is_multiple_of(8) {
+                        p.y = specials[(rng.next() % specials.len() as u64) as usize];
+                    }
+                    p
+                })
+                .collect();
+            let after: Vec<Vec3> = before
+                .iter()
+                .map(|&p| match rng.next() % 4 {
+                    0 => p,
+                    1 => p + rng.vec(1e-4),
+                    2 => p + rng.vec(5.0),
+                    _ if special => Vec3::new(-p.x, specials[(rng.next() % 7) as usize], p.z),
+                    _ => Vec3::new(-p.x, p.y, p.z),
+                })
+                .collect();
+            let placed = case % 2 == 1;
+            let place = |p: Vec3| {
+                if placed {
+                    transform.transform_point3(p)
+                } else {
+                    p
+                }
+            };
+            // (placed, the span compares a transformed position with an untransformed one,
+            // as the end compares each vertex's world pose with its moved local one)
+            let mut one = Motion::default();
+            for (&b, &a) in before.iter().zip(&after) {
+                let p = place(a);
+                if p.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits) {
+                    one.near(b, p);
+                }
+            }
+            let mut span = Motion::default();
+            span.near_span(&before, &after, place);
+            assert_eq!(span.finite, one.finite, "case {case}");
+            if one.finite {
+                assert_eq!(span.drift.to_bits(), one.drift.to_bits(), "case {case}");
+            }
+            kinds[one.finite as usize] += 1;
+        }
+        // both kinds of span were tried
+        assert!(kinds[0] > 20 && kinds[1] > 200, "{kinds:?}");
     }
 
     fn icosphere(subdivisions: u32) -> Mesh {

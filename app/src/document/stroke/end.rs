@@ -274,16 +274,17 @@ impl Stroke {
                 for &p in &start_world[lo..hi] {
                     motion.far(p);
                 }
-                let mut next = lo;
-                for (v, (w, a)) in start.iter().zip(&after).enumerate() {
-                    if next < hi && listed[next] as usize == first + v {
-                        next += 1;
-                        continue;
+                // the spans between the preview's vertices, each in one pass
+                let ends = listed[lo..hi].iter().map(|&v| v as usize - first);
+                let mut from = 0;
+                for to in ends.chain([start.len()]) {
+                    let (w, a) = (&start[from..to], &after[from..to]);
+                    if placement.in_place {
+                        motion.near_span(w, a, |p| p);
+                    } else {
+                        motion.near_span(w, a, |p| placement.world(p));
                     }
-                    let placed = placement.world(*a);
-                    if bits(placed) != bits(*w) {
-                        motion.near(*w, placed);
-                    }
+                    from = to + 1;
                 }
                 let (count, bytes) = history::encode_piece(&before, &after);
                 ((k as u32, count, bytes), (beyond, motion))
