@@ -6,7 +6,14 @@
  *
  *   soa  the coordinates in three separate arrays: no transposes, the arithmetic alone;
  *   aos  interleaved x y z points, as the app's positions are: 8 points a group, split into
- *        x, y, z lanes and joined back by shuffles, as `kernels/src/layout.rs` does.
+ *        x, y, z lanes and joined back by shuffles, as `kernels/src/layout.rs` does;
+ *   aos_piped  the same operations and bits, software-pipelined across groups (see
+ *        `pass_aos_piped`; checked against aos before the timing). Measured on a Zen 3 EPYC
+ *        (one thread, 20K points, 5 runs): 0.80-1.21 ns a point against aos 1.14-1.41 and
+ *        soa 0.62-0.76. Against the app's pass timed as this file times (the minimum of 20,
+ *        4 alternated runs): the Rust AVX2 pass 1.06-1.11 ns (faster than aos: its stages
+ *        run as loops over 64 points), the same pipelining in Rust (an unmerged experiment)
+ *        1.01-1.13, aos_piped 0.96-1.03: interleaved points top out at about 1 ns here.
  *
  * Build and run (not part of the Rust build; needs gcc or clang):
  *   cc -O3 -mavx2 -mfma kernels/benches/c_reference/kelvinlet_avx2.c -o /tmp/kelvinlet_c
@@ -18,6 +25,7 @@
 #include <immintrin.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 
 static double now(void) {
@@ -32,24 +40,41 @@ typedef struct { __m256 x, y, z; } lanes3;
  * coefficients (alpha = q (a0 + a1 q^2), beta = b1 q^3, in the app's Horner form). */
 typedef struct { __m256 cx, cy, cz, dx, dy, dz, inv_eps2, limit, one, a0, a1, b1; } brush;
 
-static inline __attribute__((always_inline)) lanes3 moved(const brush *b, lanes3 p) {
+/* The three stages of one group of 8 points: the key (1 + x) from the points, the factors
+ * from the key (the division and the square root), the moved points from both. */
+typedef struct { __m256 alpha, beta; } factors;
+
+static inline __attribute__((always_inline)) __m256 key(const brush *b, lanes3 p) {
     __m256 rx = _mm256_sub_ps(p.x, b->cx), ry = _mm256_sub_ps(p.y, b->cy),
            rz = _mm256_sub_ps(p.z, b->cz);
     __m256 r2 = _mm256_fmadd_ps(rx, rx, _mm256_fmadd_ps(ry, ry, _mm256_mul_ps(rz, rz)));
     __m256 x = _mm256_min_ps(b->limit, _mm256_mul_ps(r2, b->inv_eps2));
-    __m256 sum = _mm256_add_ps(b->one, x);
+    return _mm256_add_ps(b->one, x);
+}
+
+static inline __attribute__((always_inline)) factors factors_of(const brush *b, __m256 sum) {
     __m256 q2 = _mm256_div_ps(b->one, sum);
     __m256 q = _mm256_mul_ps(_mm256_sqrt_ps(sum), q2);
-    __m256 alpha = _mm256_mul_ps(q, _mm256_fmadd_ps(q2, b->a1, b->a0));
-    __m256 beta = _mm256_mul_ps(b->b1, _mm256_mul_ps(q, q2));
+    factors f = {_mm256_mul_ps(q, _mm256_fmadd_ps(q2, b->a1, b->a0)),
+                 _mm256_mul_ps(b->b1, _mm256_mul_ps(q, q2))};
+    return f;
+}
+
+static inline __attribute__((always_inline)) lanes3 finish(const brush *b, lanes3 p, factors f) {
+    __m256 rx = _mm256_sub_ps(p.x, b->cx), ry = _mm256_sub_ps(p.y, b->cy),
+           rz = _mm256_sub_ps(p.z, b->cz);
     __m256 rd = _mm256_fmadd_ps(rx, b->dx, _mm256_fmadd_ps(ry, b->dy, _mm256_mul_ps(rz, b->dz)));
-    __m256 k = _mm256_mul_ps(beta, rd);
+    __m256 k = _mm256_mul_ps(f.beta, rd);
     lanes3 o = {
-        _mm256_fmadd_ps(k, rx, _mm256_fmadd_ps(alpha, b->dx, p.x)),
-        _mm256_fmadd_ps(k, ry, _mm256_fmadd_ps(alpha, b->dy, p.y)),
-        _mm256_fmadd_ps(k, rz, _mm256_fmadd_ps(alpha, b->dz, p.z)),
+        _mm256_fmadd_ps(k, rx, _mm256_fmadd_ps(f.alpha, b->dx, p.x)),
+        _mm256_fmadd_ps(k, ry, _mm256_fmadd_ps(f.alpha, b->dy, p.y)),
+        _mm256_fmadd_ps(k, rz, _mm256_fmadd_ps(f.alpha, b->dz, p.z)),
     };
     return o;
+}
+
+static inline __attribute__((always_inline)) lanes3 moved(const brush *b, lanes3 p) {
+    return finish(b, p, factors_of(b, key(b, p)));
 }
 
 static void pass_soa(const brush *b, const float *px, const float *py, const float *pz,
@@ -65,22 +90,47 @@ static void pass_soa(const brush *b, const float *px, const float *py, const flo
 
 #define SHUF(a, b, i) _mm256_shuffle_ps(a, b, i)
 
+static inline __attribute__((always_inline)) lanes3 split8(const float *m) {
+    /* (q0|q1), (q2|q3), (q4|q5) into (q0|q3), (q1|q4), (q2|q5), then x, y, z */
+    __m256 l0 = _mm256_loadu_ps(m), l1 = _mm256_loadu_ps(m + 8), l2 = _mm256_loadu_ps(m + 16);
+    __m256 m03 = _mm256_blend_ps(l0, l1, 0xF0), m25 = _mm256_blend_ps(l1, l2, 0xF0),
+           m14 = _mm256_permute2f128_ps(l0, l2, 0x21);
+    __m256 xy = SHUF(m14, m25, 0x9e), yz = SHUF(m03, m14, 0x49);
+    lanes3 p = {SHUF(m03, xy, 0x8c), SHUF(yz, xy, 0xd8), SHUF(yz, m25, 0xcd)};
+    return p;
+}
+
+static inline __attribute__((always_inline)) void join8(lanes3 o, float *d) {
+    __m256 oxy = SHUF(o.x, o.y, 0x88), oyz = SHUF(o.y, o.z, 0xdd), ozx = SHUF(o.z, o.x, 0xd8);
+    __m256 o03 = SHUF(oxy, ozx, 0x88), o14 = SHUF(oyz, oxy, 0xd8), o25 = SHUF(ozx, oyz, 0xdd);
+    _mm256_storeu_ps(d, _mm256_permute2f128_ps(o03, o14, 0x20));
+    _mm256_storeu_ps(d + 8, _mm256_blend_ps(o25, o03, 0xF0));
+    _mm256_storeu_ps(d + 16, _mm256_permute2f128_ps(o14, o25, 0x31));
+}
+
 static void pass_aos(const brush *b, const float *rest, float *out, long n) {
-    for (long i = 0; i < n; i += 8) {
-        const float *m = rest + 3 * i;
-        /* (q0|q1), (q2|q3), (q4|q5) into (q0|q3), (q1|q4), (q2|q5), then x, y, z */
-        __m256 l0 = _mm256_loadu_ps(m), l1 = _mm256_loadu_ps(m + 8), l2 = _mm256_loadu_ps(m + 16);
-        __m256 m03 = _mm256_blend_ps(l0, l1, 0xF0), m25 = _mm256_blend_ps(l1, l2, 0xF0),
-               m14 = _mm256_permute2f128_ps(l0, l2, 0x21);
-        __m256 xy = SHUF(m14, m25, 0x9e), yz = SHUF(m03, m14, 0x49);
-        lanes3 p = {SHUF(m03, xy, 0x8c), SHUF(yz, xy, 0xd8), SHUF(yz, m25, 0xcd)};
-        lanes3 o = moved(b, p);
-        __m256 oxy = SHUF(o.x, o.y, 0x88), oyz = SHUF(o.y, o.z, 0xdd), ozx = SHUF(o.z, o.x, 0xd8);
-        __m256 o03 = SHUF(oxy, ozx, 0x88), o14 = SHUF(oyz, oxy, 0xd8), o25 = SHUF(ozx, oyz, 0xdd);
-        float *d = out + 3 * i;
-        _mm256_storeu_ps(d, _mm256_permute2f128_ps(o03, o14, 0x20));
-        _mm256_storeu_ps(d + 8, _mm256_blend_ps(o25, o03, 0xF0));
-        _mm256_storeu_ps(d + 16, _mm256_permute2f128_ps(o14, o25, 0x31));
+    for (long i = 0; i < n; i += 8) join8(moved(b, split8(rest + 3 * i)), out + 3 * i);
+}
+
+/* aos software-pipelined: each iteration keys group j, takes the factors of group j - 2 and
+ * finishes group j - 5 (the groups kept in a ring), so that in program order every
+ * operation's inputs are an iteration or more old, not waiting on the division and root. */
+enum { FACTOR_LAG = 2, FINISH_LAG = 5, RING = 8 };
+
+static void pass_aos_piped(const brush *b, const float *rest, float *out, long n) {
+    lanes3 pts[RING];
+    __m256 keys[RING];
+    factors fs[RING];
+    long groups = n / 8;
+    for (long j = 0; j < groups + FINISH_LAG; j++) {
+        if (j < groups) {
+            pts[j % RING] = split8(rest + 24 * j);
+            keys[j % RING] = key(b, pts[j % RING]);
+        }
+        long f = j - FACTOR_LAG;
+        if (f >= 0 && f < groups) fs[f % RING] = factors_of(b, keys[f % RING]);
+        long g = j - FINISH_LAG;
+        if (g >= 0) join8(finish(b, pts[g % RING], fs[g % RING]), out + 24 * g);
     }
 }
 
@@ -96,8 +146,18 @@ int main(int argc, char **argv) {
         _mm256_set1_ps(100.0f), _mm256_set1_ps(1e30f), _mm256_set1_ps(1.0f),
         _mm256_set1_ps(0.6f), _mm256_set1_ps(0.2f), _mm256_set1_ps(0.3f),
     };
-    const char *names[2] = {"soa", "aos"};
-    for (int layout = 0; layout < 2; layout++) {
+    /* the pipelined pass computes what the plain one does, bit for bit */
+    float *check = aligned_alloc(64, sizeof(float) * (size_t)n * 6);
+    if (!check) return 1;
+    pass_aos(&b, buf, check, n);
+    pass_aos_piped(&b, buf, check + 3 * n, n);
+    if (memcmp(check, check + 3 * n, sizeof(float) * (size_t)n * 3) != 0) {
+        fprintf(stderr, "aos_piped differs from aos\n");
+        return 1;
+    }
+    free(check);
+    const char *names[3] = {"soa", "aos", "aos_piped"};
+    for (int layout = 0; layout < 3; layout++) {
         double best = 1e30;
         long reps = 20000000 / n + 1;
         for (int r = 0; r < 20; r++) {
@@ -105,8 +165,10 @@ int main(int argc, char **argv) {
             for (long k = 0; k < reps; k++) {
                 if (layout == 0)
                     pass_soa(&b, buf, buf + n, buf + 2 * n, buf + 3 * n, buf + 4 * n, buf + 5 * n, n);
-                else
+                else if (layout == 1)
                     pass_aos(&b, buf, buf + 3 * n, n);
+                else
+                    pass_aos_piped(&b, buf, buf + 3 * n, n);
             }
             double e = (now() - t) / reps / n * 1e9;
             if (e < best) best = e;
