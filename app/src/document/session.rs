@@ -1057,3 +1057,90 @@ pub(crate) fn octahedron() -> Session {
     let doc = Document::from_bytes(path, super::Format::Obj, obj.into(), &mut |_| {});
     Session::new(doc.expect("the OBJ parses"))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::document::geometry::bits;
+    use kelvinlets::{Falloff, Material};
+
+    /// Everything an end or a turn writes, as bits.
+    fn state(s: &Session) -> Vec<[u32; 3]> {
+        let g = &s.document.geometry;
+        [
+            &g.world_positions[..],
+            &g.world_normals,
+            &g.sets[0].positions,
+            &g.sets[0].normals,
+        ]
+        .iter()
+        .flat_map(|a| a.iter().map(|&v| bits(v)))
+        .collect()
+    }
+
+    fn settled(s: &mut Session) {
+        while s.is_busy() {
+            s.poll_pending();
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+
+    /// A 60 × 60 grid of unit cells near the z = 0 plane, one mesh in place.
+    fn grid() -> Session {
+        let n = 60;
+        let mut obj = String::new();
+        for j in 0..n {
+            for i in 0..n {
+                obj += &format!("v {i} {j} {}\n", ((i * 7 + j * 3) % 5) as f32 * 0.01);
+            }
+        }
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let a = j * n + i + 1;
+                obj += &format!(
+                    "f {a} {} {}\nf {a} {} {}\n",
+                    a + 1,
+                    a + n + 1,
+                    a + n + 1,
+                    a + n
+                );
+            }
+        }
+        let path = std::path::Path::new("grid.obj");
+        let doc = Document::from_bytes(path, super::super::Format::Obj, obj.into(), &mut |_| {});
+        Session::new(doc.expect("the OBJ parses"))
+    }
+
+    /// A stroke's end, its undo and its redo on workers (the far field's normals left to a
+    /// worker of their own and paid after) leave the bits of the same done on this thread,
+    /// and a reader still holding the world positions from before keeps them as they were.
+    #[test]
+    fn ends_and_turns_on_workers_leave_the_bits_of_here() {
+        let (mut workers, mut here) = (grid(), grid());
+        // a brush whose preview is a small part of the grid: its far field moves the rest
+        let shape = BrushShape::new(1.5, Material::default(), Falloff::default()).unwrap();
+        for s in [&mut workers, &mut here] {
+            let pick = s
+                .pick(Vec3::new(30.2, 30.1, 5.0), Vec3::NEG_Z)
+                .expect("a hit");
+            s.begin_stroke(pick, shape.clone()).unwrap();
+            s.drag(Vec3::new(0.5, -0.2, 1.0)).unwrap();
+        }
+        let reader = Arc::clone(&workers.document.geometry.world_positions);
+        let drawn = reader.to_vec();
+        workers.release_stroke().expect("a stroke");
+        settled(&mut workers);
+        here.end_stroke().expect("a stroke");
+        assert_eq!(state(&workers), state(&here), "the end");
+        let loaded = grid();
+        let moved = |s: &Session| s.document.geometry.sets[0].positions.clone();
+        assert_ne!(moved(&workers), moved(&loaded), "the stroke moved the grid");
+        assert_eq!(*reader, drawn, "the reader's world positions");
+        for turn in [Turn::Undo, Turn::Redo] {
+            assert!(workers.release_turn(turn));
+            settled(&mut workers);
+            assert!(here.turn_here(turn));
+            assert_eq!(state(&workers), state(&here), "{turn:?}");
+        }
+    }
+}
