@@ -857,6 +857,7 @@ impl History {
 mod tests {
     use super::*;
     use crate::document::scratch::test_dir::TestDir;
+    use crate::document::session::grid_document;
     use proptest::prelude::*;
     use std::sync::atomic::Ordering;
 
@@ -1066,36 +1067,6 @@ mod tests {
         }
     }
 
-    /// A grid of `n` × `n` vertices, as an OBJ read from memory.
-    fn grid(n: usize) -> Document {
-        let mut text = String::new();
-        for j in 0..n {
-            for i in 0..n {
-                text += &format!("v {i} {j} {}\n", (i * j) as f32 * 0.01);
-            }
-        }
-        for j in 0..n - 1 {
-            for i in 0..n - 1 {
-                let a = j * n + i + 1;
-                text += &format!(
-                    "f {a} {} {}\nf {a} {} {}\n",
-                    a + 1,
-                    a + n + 1,
-                    a + n + 1,
-                    a + n
-                );
-            }
-        }
-        let path = std::path::Path::new("grid.obj");
-        Document::from_bytes(
-            path,
-            crate::document::Format::Obj,
-            text.into_bytes(),
-            &mut |_| {},
-        )
-        .unwrap()
-    }
-
     fn state(doc: &Document) -> (Vec<[u32; 3]>, Vec<u32>) {
         let set = &doc.geometry.sets[0];
         (
@@ -1155,7 +1126,7 @@ mod tests {
     #[test]
     fn undo_and_redo_through_spilled_steps_give_every_bit_back() {
         let dir = TestDir::new("history-exact");
-        let mut doc = grid(30);
+        let mut doc = grid_document(30);
         let mut twin = doc.clone();
         let mut spilled = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
         let mut in_memory = History::new(DEFAULT_BUDGET_BYTES);
@@ -1197,7 +1168,7 @@ mod tests {
     #[test]
     fn clones_undo_independently_and_outlive_the_original() {
         let dir = TestDir::new("history-clones");
-        let mut doc = grid(30);
+        let mut doc = grid_document(30);
         let mut history = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
         let mut states = vec![state(&doc)];
         for k in 0..12 {
@@ -1250,7 +1221,7 @@ mod tests {
     #[test]
     fn the_scratch_file_goes_with_the_last_history_that_uses_it() {
         let dir = TestDir::new("history-drop");
-        let mut doc = grid(30);
+        let mut doc = grid_document(30);
         let mut history = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
         for k in 0..8 {
             let step = act(&mut doc, k);
@@ -1289,7 +1260,7 @@ mod tests {
             ..small_spill(&dir.0)
         };
         let budget = 64 << 10;
-        let mut doc = grid(30);
+        let mut doc = grid_document(30);
         let mut history = History::spilling(budget, spill);
         let mut reference = History::new(budget);
         let mut states = vec![state(&doc)];
@@ -1326,7 +1297,7 @@ mod tests {
     #[test]
     fn steps_spilled_ahead_on_a_worker_equal_a_spill_at_the_push() {
         let (dir, ahead_dir) = (TestDir::new("history-at"), TestDir::new("history-ahead"));
-        let mut doc = grid(30);
+        let mut doc = grid_document(30);
         let mut at_push = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
         let mut ahead = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&ahead_dir.0));
         let mut twin = doc.clone();
@@ -1375,7 +1346,7 @@ mod tests {
     #[test]
     fn a_disk_that_fills_up_mid_session_keeps_the_rest_in_memory() {
         let dir = TestDir::new("history-full");
-        let mut doc = grid(30);
+        let mut doc = grid_document(30);
         let mut history = History::spilling(DEFAULT_BUDGET_BYTES, small_spill(&dir.0));
         let mut states = vec![state(&doc)];
         for k in 0..20 {
@@ -1411,7 +1382,7 @@ mod tests {
             disk_bytes: 40 << 10,
             ..small_spill(&dir.0)
         };
-        let mut doc = grid(30);
+        let mut doc = grid_document(30);
         let mut history = History::spilling(DEFAULT_BUDGET_BYTES, spill.clone());
         let near = |h: &History| {
             h.undo.back().map_or(0, |e| e.bytes) + h.redo.last().map_or(0, |e| e.bytes)

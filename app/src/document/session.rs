@@ -1047,6 +1047,32 @@ impl Session {
     }
 }
 
+/// A grid of `n` × `n` vertices at heights i·j/100, as an OBJ read from memory (for unit
+/// tests of the document's steps on a mesh larger than a few triangles).
+#[cfg(test)]
+pub(crate) fn grid_document(n: usize) -> Document {
+    let mut text = String::new();
+    for j in 0..n {
+        for i in 0..n {
+            text += &format!("v {i} {j} {}\n", (i * j) as f32 * 0.01);
+        }
+    }
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let a = j * n + i + 1;
+            text += &format!(
+                "f {a} {} {}\nf {a} {} {}\n",
+                a + 1,
+                a + n + 1,
+                a + n + 1,
+                a + n
+            );
+        }
+    }
+    let path = std::path::Path::new("grid.obj");
+    Document::from_bytes(path, super::Format::Obj, text.into_bytes(), &mut |_| {}).unwrap()
+}
+
 /// A session on an octahedron read from OBJ text: closed, every triangle cullable, six
 /// vertices (for unit tests of what drives a session).
 #[cfg(test)]
@@ -1085,30 +1111,9 @@ mod tests {
         }
     }
 
-    /// A 60 × 60 grid of unit cells near the z = 0 plane, one mesh in place.
+    /// A 60 × 60 grid, one mesh in place.
     fn grid() -> Session {
-        let n = 60;
-        let mut obj = String::new();
-        for j in 0..n {
-            for i in 0..n {
-                obj += &format!("v {i} {j} {}\n", ((i * 7 + j * 3) % 5) as f32 * 0.01);
-            }
-        }
-        for j in 0..n - 1 {
-            for i in 0..n - 1 {
-                let a = j * n + i + 1;
-                obj += &format!(
-                    "f {a} {} {}\nf {a} {} {}\n",
-                    a + 1,
-                    a + n + 1,
-                    a + n + 1,
-                    a + n
-                );
-            }
-        }
-        let path = std::path::Path::new("grid.obj");
-        let doc = Document::from_bytes(path, super::super::Format::Obj, obj.into(), &mut |_| {});
-        Session::new(doc.expect("the OBJ parses"))
+        Session::new(grid_document(60))
     }
 
     /// A stroke's end, its undo and its redo on workers (the far field's normals left to a
@@ -1121,7 +1126,7 @@ mod tests {
         let shape = BrushShape::new(1.5, Material::default(), Falloff::default()).unwrap();
         for s in [&mut workers, &mut here] {
             let pick = s
-                .pick(Vec3::new(30.2, 30.1, 5.0), Vec3::NEG_Z)
+                .pick(Vec3::new(30.2, 30.1, 100.0), Vec3::NEG_Z)
                 .expect("a hit");
             s.begin_stroke(pick, shape.clone()).unwrap();
             s.drag(Vec3::new(0.5, -0.2, 1.0)).unwrap();
@@ -1134,7 +1139,13 @@ mod tests {
         assert_eq!(state(&workers), state(&here), "the end");
         let loaded = grid();
         let moved = |s: &Session| s.document.geometry.sets[0].positions.clone();
-        assert_ne!(moved(&workers), moved(&loaded), "the stroke moved the grid");
+        // the far field reached the grid's far corner: the end rewrote most of the mesh
+        // beyond its preview, and so left the normals to their own worker
+        assert_ne!(
+            moved(&workers)[0],
+            moved(&loaded)[0],
+            "the far corner moved"
+        );
         assert_eq!(*reader, drawn, "the reader's world positions");
         for turn in [Turn::Undo, Turn::Redo] {
             assert!(workers.release_turn(turn));
