@@ -6,6 +6,7 @@
 
 use crate::kernels::three_d::SmoothVars;
 use crate::kernels::{Dimension, Kernel, Parts};
+use crate::lanes::Lanes;
 use crate::material::{Material, ParamError};
 use crate::real::Real;
 use glam::{DVec3, Vec3};
@@ -360,8 +361,13 @@ impl Poly<f64> {
 /// unit, not by latency: on the Xeon this was tuned on, 16-lane FMAs issue one per cycle, and
 /// interleaving two loop iterations (LLVM's `-force-vector-interleave=2`) measured no faster,
 /// while Horner's rule took 9% off the blended brush.
+///
+/// The coefficients come through `v` (`v(i)` for each term present), so that those of a plan
+/// are broadcast where they are used: an array of broadcast copies made first kept the
+/// compiler from vectorising the scalar builds' loops as well (measured on Zen 3: the staged
+/// Laplacian and blended passes 4–5% and the blended RK4 flow 11% slower).
 #[inline(always)]
-fn horner<F: Real>(v: &[F; 6], mask: u8, x: F) -> F {
+fn horner<F: Lanes>(v: impl Fn(usize) -> F, mask: u8, x: F) -> F {
     // Fixed trip counts, so the loops unroll even where `mask` only becomes a constant after
     // the caller's own loop has unrolled.
     let mut acc = F::ZERO;
@@ -372,9 +378,9 @@ fn horner<F: Real>(v: &[F; 6], mask: u8, x: F) -> F {
         let on = mask >> i & 1 != 0;
         let at_or_above_low = mask & ((2u8 << i) - 1) != 0;
         if started && at_or_above_low {
-            acc = if on { acc.mul_add(x, v[i]) } else { acc * x };
+            acc = if on { acc.mul_add(x, v(i)) } else { acc * x };
         } else if on {
-            acc = v[i];
+            acc = v(i);
             started = true;
         }
     }
@@ -383,13 +389,17 @@ fn horner<F: Real>(v: &[F; 6], mask: u8, x: F) -> F {
 
 /// Σᵢ `v[i]`·xⁱ over the set bits of `mask`.
 #[inline(always)]
-fn full_horner<F: Real>(v: &[F; 6], mask: u8, x: F) -> F {
-    times_power(horner(v, mask, x), x, mask.trailing_zeros())
+fn full_horner<L: Lanes>(v: &[L::Scalar; 6], mask: u8, x: L) -> L {
+    times_power(
+        horner(|i| L::splat(v[i]), mask, x),
+        x,
+        mask.trailing_zeros(),
+    )
 }
 
 /// `h`·xᵏ.
 #[inline(always)]
-fn times_power<F: Real>(h: F, x: F, k: u32) -> F {
+fn times_power<F: Lanes>(h: F, x: F, k: u32) -> F {
     let mut p = h;
     let mut i = 0;
     while i < 6 {
@@ -404,7 +414,7 @@ fn times_power<F: Real>(h: F, x: F, k: u32) -> F {
 /// q·(q²)ᵏ = q^(2k + 1), with (q²)ᵏ by squaring (k < 6), so that the high powers of the
 /// bi-Laplacian wait on two multiplications instead of four.
 #[inline(always)]
-fn odd_power<F: Real>(q: F, q2: F, k: u32) -> F {
+fn odd_power<F: Lanes>(q: F, q2: F, k: u32) -> F {
     let q4 = q2 * q2;
     let even = match k {
         0 => return q,
@@ -656,9 +666,9 @@ pub fn sharp_blend(sharpness: f64, locality: f64) -> Result<Vec<(Kernel, f64)>, 
 
 /// R² clamped to [`Real::HUGE_RADIUS`]².
 #[inline(always)]
-fn clamp_x<F: Real>(x: F) -> F {
-    let limit = F::HUGE_RADIUS * F::HUGE_RADIUS;
-    if x > limit { limit } else { x }
+fn clamp_x<L: Lanes>(x: L) -> L {
+    let huge = L::Scalar::HUGE_RADIUS;
+    x.at_most(L::splat(huge * huge))
 }
 
 /// The per-point factors of a brush: u = α·d + β·(r·d)·r.
@@ -670,11 +680,22 @@ pub(crate) trait Factors<F: Real>: Sync {
     /// fused loop; they hold their coefficients by value now.)
     const FUSED: bool;
 
-    fn factors(&self, r2: F) -> (F, F);
+    /// Whether the AVX2 dense pass software-pipelines this evaluator (see
+    /// `layout::PointMap::PIPELINED`).
+    const PIPELINED: bool = false;
+
+    /// (α, β) at squared distance `r2`, in each lane of `r2` (one point, or several at once:
+    /// the same operations in the same order, so the same bits in every lane).
+    fn factors<L: Lanes<Scalar = F>>(&self, r2: L) -> (L, L);
 }
 
 /// A sharp plan specialised at compile time on which kernels it blends, so a single-kernel
 /// brush evaluates exactly one kernel and no cusp variables unless it needs them.
+///
+/// It holds the plan's coefficients by reference. A copy by value was tried with the
+/// pipelined passes (Zen 3, 1M points, 2 threads): the smooth Laplacians' staged passes
+/// 18–24% slower, the blended RK4 flow (whose velocity reads the evaluator through a
+/// reference) 10–19% slower in alternated bench runs, the pipelined rows no faster.
 pub(crate) struct Sharp<'a, F, const SMOOTH: u8, const CUSP: u8> {
     poly: &'a Poly<F>,
     inv_eps2: F,
@@ -693,11 +714,21 @@ impl<'a, F: Real, const SMOOTH: u8, const CUSP: u8> Sharp<'a, F, SMOOTH, CUSP> {
 impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOOTH, CUSP> {
     const FUSED: bool = true;
 
+    /// Measured on Zen 3 (every blend of `sharp_blend`, 1M points, 2 threads, 4 alternated
+    /// runs of 60 passes, minimum and median): pipelined, the plain Kelvinlet took 7% less,
+    /// the cusped blends without the cusped bi-Laplacian 7–21% less and the mixed ones
+    /// 4–30% less; the smooth Laplacians alone took 5–13% more, and every blend with the
+    /// cusped bi-Laplacian 6–16% more. Where the factors are mostly the division and square
+    /// roots, the pipeline keeps other groups' work beside them; where they are a long
+    /// polynomial (the smooth Laplacians' Newton step, the cusped bi-Laplacian's high
+    /// powers), a stage's loop over a group already has enough independent work.
+    const PIPELINED: bool = CUSP & 4 == 0 && (CUSP != 0 || SMOOTH == 1);
+
     #[inline(always)]
-    fn factors(&self, r2: F) -> (F, F) {
+    fn factors<L: Lanes<Scalar = F>>(&self, r2: L) -> (L, L) {
         let m = Self::MASKS;
         let c = self.poly;
-        let x = clamp_x(r2 * self.inv_eps2);
+        let x = clamp_x(r2 * L::splat(self.inv_eps2));
         // t = s/R = 1/(R(R + R₁)) = 1/(R·R₁ + x) from one division gives s = R·t and
         // u = t/s² = 1 + R₁/R, which is 2 + t since R₁² − R² = 1 (no cancellation: t ≥ 0).
         // The floor on R keeps them finite at the centre, where (r·d)·r = 0 anyway. R₁ is a
@@ -707,10 +738,10 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
         let (q, q2, s, s2, t, u) = if CUSP != 0 {
             let (sum, q2) = SmoothVars::sum_and_q2(x);
             let r1 = sum.sqrt();
-            let r = x.sqrt().max(F::c(1e-18));
-            let t = F::ONE / r.mul_add(r1, x);
+            let r = x.sqrt().max(L::c(1e-18));
+            let t = L::ONE / r.mul_add(r1, x);
             let s = r * t;
-            (r1 * q2, q2, s, s * s, t, t + F::c(2.0))
+            (r1 * q2, q2, s, s * s, t, t + L::c(2.0))
         } else if SMOOTH == 1 {
             // The plain Kelvinlet has only q and q³, which amplify q²'s relative error at
             // most twice, so it skips the Newton step of `SmoothVars::sum_and_q2` (three
@@ -718,16 +749,16 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             // square root of 1 + x, in parallel with the division, not of q²: q = R₁·q².
             // Measured: 2.1e-7·|d| worst against the `f64` brush along the test's rays, 1.5e-7
             // with the Newton step.
-            let sum = F::ONE + x;
-            let q2 = F::ONE / sum;
-            (sum.sqrt() * q2, q2, F::ZERO, F::ZERO, F::ZERO, F::ZERO)
+            let sum = L::ONE + x;
+            let q2 = L::ONE / sum;
+            (sum.sqrt() * q2, q2, L::ZERO, L::ZERO, L::ZERO, L::ZERO)
         } else {
             let v = SmoothVars::new(x);
-            (v.q, v.q2, F::ZERO, F::ZERO, F::ZERO, F::ZERO)
+            (v.q, v.q2, L::ZERO, L::ZERO, L::ZERO, L::ZERO)
         };
         // Row j holds the coefficient of q²ʲ, a polynomial in s². Every mask is a compile-time
         // constant, so this loop unrolls to just the rows and terms the blend has.
-        let (mut rows_a, mut rows_b) = ([F::ZERO; 6], [F::ZERO; 6]);
+        let (mut rows_a, mut rows_b) = ([L::ZERO; 6], [L::ZERO; 6]);
         let (mut mask_a, mut mask_b) = (0u8, 0u8);
         let mut j = 0;
         while j < 6 {
@@ -738,7 +769,7 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
             let has_b = m.b >> j & 1 != 0;
             let has_bt = m.bt[j] != 0;
             let has_bu = j == 2 && m.bu != 0;
-            let mut p = if has_b { c.b[j] } else { F::ZERO };
+            let mut p = if has_b { L::splat(c.b[j]) } else { L::ZERO };
             if has_bt {
                 let h = full_horner(&c.bt[j], m.bt[j], s2);
                 p = if has_b { t.mul_add(h, p) } else { t * h };
@@ -759,11 +790,11 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
         }
         // α = q^(2a+1)·H_a(q²) (+ the cusp's odd term), β = q^(2b+1)·H_b(q²), with a and b the
         // lowest rows present.
-        let alpha = horner(&rows_a, mask_a, q2);
+        let alpha = horner(|i| rows_a[i], mask_a, q2);
         let (low_a, low_b) = (mask_a.trailing_zeros(), mask_b.trailing_zeros());
         let q_alpha = odd_power(q, q2, low_a);
         let alpha = if m.a_s {
-            q_alpha.mul_add(alpha, c.a_s * s)
+            q_alpha.mul_add(alpha, L::splat(c.a_s) * s)
         } else {
             q_alpha * alpha
         };
@@ -773,7 +804,7 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
         } else {
             odd_power(q, q2, low_b)
         };
-        let beta = horner(&rows_b, mask_b, q2) * q_beta;
+        let beta = horner(|i| rows_b[i], mask_b, q2) * q_beta;
         (alpha, beta)
     }
 }
@@ -819,8 +850,11 @@ impl<F: Real, const N: usize> Multi<F, N> {
 impl<F: Real, const N: usize> Factors<F> for Multi<F, N> {
     const FUSED: bool = true;
 
+    /// Measured as for `Sharp`: BiScale 18–19% and TriScale 23% less time pipelined.
+    const PIPELINED: bool = true;
+
     #[inline(always)]
-    fn factors(&self, r2: F) -> (F, F) {
+    fn factors<L: Lanes<Scalar = F>>(&self, r2: L) -> (L, L) {
         // Each Kelvinlet is ka·q(1 + q²/2) − kb·q in A and k_b·q³ in B (eq. 3), so with the
         // pre-combined weights a₁ = ka − kb and a₃ = ka/2 it is q·a₁ + q³·a₃. With only q and
         // q³, q² needs no Newton step (`SmoothVars::sum_and_q2`), as for the plain Kelvinlet
@@ -829,16 +863,21 @@ impl<F: Real, const N: usize> Factors<F> for Multi<F, N> {
         // for TriScale (8.2e-7 with the Newton step), whose scales cancel each other's far
         // fields and so amplify each one's rounding; 7.4e-7 for BiScale (4.3e-7). Six
         // operations fewer a point; the pass is bound by the number of vector operations.
-        let mut alpha = F::ZERO;
-        let mut beta = F::ZERO;
+        let mut alpha = L::ZERO;
+        let mut beta = L::ZERO;
         for i in 0..N {
-            let x = clamp_x(r2 * self.inv_eps2[i]);
-            let sum = F::ONE + x;
-            let q2 = F::ONE / sum;
+            let x = clamp_x(r2 * L::splat(self.inv_eps2[i]));
+            let sum = L::ONE + x;
+            let q2 = L::ONE / sum;
             let q = sum.sqrt() * q2;
             let q3 = q * q2;
-            alpha = self.a3[i].mul_add(q3, self.a1[i].mul_add(q, alpha));
-            beta = self.k_b[i].mul_add(q3, beta);
+            let (a1, a3, k_b) = (
+                L::splat(self.a1[i]),
+                L::splat(self.a3[i]),
+                L::splat(self.k_b[i]),
+            );
+            alpha = a3.mul_add(q3, a1.mul_add(q, alpha));
+            beta = k_b.mul_add(q3, beta);
         }
         (alpha, beta)
     }

@@ -2,9 +2,10 @@
 //! the same instructions, so they agree bit for bit.
 
 use crate::brush::{Factors, GrabBrush, with_factors};
+use crate::lanes::{Lanes, V3};
 #[cfg(target_arch = "x86_64")]
 use crate::layout::Avx2Blocks;
-use crate::layout::{Interleaved, Layout, PointMap};
+use crate::layout::{Interleaved, Layout, PointMap, staged};
 use crate::material::ParamError;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -21,18 +22,24 @@ pub(crate) const BLOCK: usize = 64;
 /// |r|², with fused multiply-adds.
 #[inline(always)]
 pub(crate) fn length2(r: Vec3) -> f32 {
-    r.x.mul_add(r.x, r.y.mul_add(r.y, r.z * r.z))
+    V3::from(r).length2()
 }
 
-/// p + α·d + (β·(r·d))·r, with fused multiply-adds.
+/// p + α·d + (β·(r·d))·r, with fused multiply-adds, in each lane.
 #[inline(always)]
-fn moved(p: Vec3, r: Vec3, d: Vec3, alpha: f32, beta: f32) -> Vec3 {
-    let k = beta * r.x.mul_add(d.x, r.y.mul_add(d.y, r.z * d.z));
-    Vec3::new(
+fn moved_lanes<L: Lanes>(p: V3<L>, r: V3<L>, d: V3<L>, alpha: L, beta: L) -> V3<L> {
+    let k = beta * r.dot(d);
+    V3::new(
         k.mul_add(r.x, alpha.mul_add(d.x, p.x)),
         k.mul_add(r.y, alpha.mul_add(d.y, p.y)),
         k.mul_add(r.z, alpha.mul_add(d.z, p.z)),
     )
+}
+
+/// [`moved_lanes`] of one point.
+#[inline(always)]
+fn moved(p: Vec3, r: Vec3, d: Vec3, alpha: f32, beta: f32) -> Vec3 {
+    moved_lanes(p.into(), r.into(), d.into(), alpha, beta).into()
 }
 
 #[inline(always)]
@@ -85,24 +92,31 @@ impl<E: Factors<f32>> PointMap for Grab<'_, E> {
     /// The stages composed, so that the staged passes give its bits by construction.
     #[inline(always)]
     fn point(&self, p: Vec3) -> Vec3 {
-        self.finish(p, PointMap::factors(self, self.key(p)))
+        staged(self, V3::from(p)).into()
     }
 
     const STAGED: bool = true;
+    const PIPELINED: bool = E::PIPELINED;
 
     #[inline(always)]
-    fn key(&self, p: Vec3) -> f32 {
-        length2(p - self.center)
+    fn key<L: Lanes<Scalar = f32>>(&self, p: V3<L>) -> L {
+        (p - V3::splat(self.center)).length2()
     }
 
     #[inline(always)]
-    fn factors(&self, r2: f32) -> (f32, f32) {
+    fn factors<L: Lanes<Scalar = f32>>(&self, r2: L) -> (L, L) {
         self.e.factors(r2)
     }
 
     #[inline(always)]
-    fn finish(&self, p: Vec3, (alpha, beta): (f32, f32)) -> Vec3 {
-        moved(p, p - self.center, self.d, alpha, beta)
+    fn finish<L: Lanes<Scalar = f32>>(&self, p: V3<L>, (alpha, beta): (L, L)) -> V3<L> {
+        moved_lanes(
+            p,
+            p - V3::splat(self.center),
+            V3::splat(self.d),
+            alpha,
+            beta,
+        )
     }
 }
 
@@ -656,6 +670,17 @@ mod tests {
             "biscale off-centre",
             &GrabBrush::new(shape, c, Vec3::ONE).unwrap(),
         );
+        // blends of two and four kernels, which the AVX2 passes pipeline or stage by their
+        // kernels (`Factors::PIPELINED`), beside the standard set's single kernels
+        for (sharpness, locality) in [(0.5, 0.0), (0.5, 0.5), (0.5, 1.0), (1.0, 0.5), (0.0, 0.5)] {
+            let falloff = Falloff::Sharp {
+                sharpness,
+                locality,
+            };
+            let shape = BrushShape::new(0.3, Material::default(), falloff).unwrap();
+            let name = format!("s {sharpness} ℓ {locality}");
+            grab(&name, &GrabBrush::new(shape, c, Vec3::ONE).unwrap());
+        }
         for locality in [0.0, 1.5, 2.0] {
             let falloff = Falloff::Sharp {
                 sharpness: 0.0,

@@ -9,6 +9,9 @@
 //! bits, so a pass that goes through blocks gives exactly the bits of one that does not.
 
 use crate::eval::BLOCK;
+#[cfg(target_arch = "x86_64")]
+use crate::lanes::F32x8;
+use crate::lanes::{Lanes, V3};
 use glam::Vec3;
 
 /// A block of points as coordinate arrays.
@@ -27,29 +30,41 @@ pub(crate) trait PointMap {
     /// The image of one point.
     fn point(&self, p: Vec3) -> Vec3;
 
-    /// Whether the map is also given in three stages ([`PointMap::key`],
-    /// [`PointMap::factors`], [`PointMap::finish`]), which the AVX2 passes run one after the
-    /// other over a group of points, each as its own vector loop: `point(p)` must be
-    /// `finish(p, factors(key(p)))`, operation for operation. Measured on Zen 3 (1M points,
-    /// 2 threads, minimum of 5 × 200 passes): in one loop, a point's whole evaluation is one
-    /// chain from load to store, and the work after the division and square roots waits on
-    /// them; staged, the grab passes took 7–22% less (the smooth Laplacians most).
+    /// Whether the map is also given in three stages over [`Lanes`] ([`PointMap::key`],
+    /// [`PointMap::factors`], [`PointMap::finish`]), which the AVX2 dense passes run one
+    /// after the other over a group of points, each as its own vector loop: `point(p)` must
+    /// be `finish(p, factors(key(p)))` of one lane, operation for operation, so that every
+    /// tier gives the same bits. Measured on Zen 3 (1M points, 2 threads, minimum of 5 × 200
+    /// passes): in one loop, a point's whole evaluation is one chain from load to store, and
+    /// the work after the division and square roots waits on them; staged, the grab passes
+    /// took 7–22% less (the smooth Laplacians most).
     const STAGED: bool = false;
 
-    /// The scalar the long-latency stage depends on (a squared distance).
-    fn key(&self, _p: Vec3) -> f32 {
+    /// Whether the AVX2 dense pass of a staged map runs its stages software-pipelined over
+    /// [`F32x8`] lanes ([`map_pipelined`]) rather than as loops over a group of points.
+    /// Which is faster depends on the map (see the grab's choice, `Factors::PIPELINED`).
+    const PIPELINED: bool = false;
+
+    /// The scalar the long-latency stage depends on (a squared distance), in each lane.
+    fn key<L: Lanes<Scalar = f32>>(&self, _p: V3<L>) -> L {
         unreachable!("only a staged map has a key")
     }
 
     /// The middle stage: two factors from the key (the divisions and square roots).
-    fn factors(&self, _key: f32) -> (f32, f32) {
+    fn factors<L: Lanes<Scalar = f32>>(&self, _key: L) -> (L, L) {
         unreachable!("only a staged map has factors")
     }
 
-    /// The last stage: the image of `p` from its factors.
-    fn finish(&self, _p: Vec3, _f: (f32, f32)) -> Vec3 {
+    /// The last stage: the images of the points `p` from their factors.
+    fn finish<L: Lanes<Scalar = f32>>(&self, _p: V3<L>, _f: (L, L)) -> V3<L> {
         unreachable!("only a staged map finishes")
     }
+}
+
+/// A staged map's stages composed, in each lane of `p`.
+#[inline(always)]
+pub(crate) fn staged<M: PointMap, L: Lanes<Scalar = f32>>(m: &M, p: V3<L>) -> V3<L> {
+    m.finish(p, m.factors(m.key(p)))
 }
 
 /// How a tier's passes move points in and out of [`Coords`].
@@ -175,15 +190,18 @@ impl Layout for Avx2Blocks {
         Interleaved::join_from(o, out, 8 * groups);
     }
 
-    /// Eight points at a time from transpose to transpose in registers: split into x, y, z
-    /// lanes, evaluated as vector loops over a group of points ([`G`], [`STAGED_GROUP`]), joined and
-    /// stored. The coordinate blocks of `split`/`join` cost three stores and three loads of 8
-    /// lanes each way per 8 points, a fifth of the plain Kelvinlet's time when measured, so
-    /// the lanes stay in registers. A tail shorter than a group is padded with copies of its
-    /// first point, whose results are not stored.
+    /// Eight points at a time from transpose to transpose: split into x, y, z lanes,
+    /// evaluated as vector loops over a group of points ([`G`], [`STAGED_GROUP`]) or
+    /// software-pipelined in registers ([`PointMap::PIPELINED`]), joined and stored. The
+    /// coordinate blocks of `split`/`join` cost three stores and three loads of 8 lanes each
+    /// way per 8 points, a fifth of the plain Kelvinlet's time when measured, so the lanes
+    /// stay in registers. A tail shorter than a group is padded with copies of its first
+    /// point, whose results are not stored.
     #[inline(always)]
     fn map<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
-        if M::STAGED {
+        if M::STAGED && M::PIPELINED {
+            map_pipelined(m, rest, out)
+        } else if M::STAGED {
             map_groups::<M, STAGED_GROUP>(m, rest, out)
         } else {
             map_groups::<M, G>(m, rest, out)
@@ -298,6 +316,70 @@ fn map_groups<M: PointMap, const N: usize>(m: &M, rest: &[Vec3], out: &mut [Vec3
     }
 }
 
+/// Groups of 8 points in flight between a staged map's stages in [`map_pipelined`]: the
+/// factors of group `j - FACTOR_LAG` and the finish of group `j - FINISH_LAG` are computed
+/// beside the key of group `j`.
+#[cfg(target_arch = "x86_64")]
+const FACTOR_LAG: usize = 2;
+#[cfg(target_arch = "x86_64")]
+const FINISH_LAG: usize = 5;
+/// Ring slots: a group's lanes are kept from its key to its finish.
+#[cfg(target_arch = "x86_64")]
+const RING: usize = 8;
+
+/// [`Avx2Blocks::map`] of a staged map, software-pipelined: each iteration splits and keys
+/// one group of 8 points, takes the factors (the division and square roots) of the group
+/// keyed [`FACTOR_LAG`] iterations before, and finishes and joins the group keyed
+/// [`FINISH_LAG`] before. In program order every operation's inputs were computed an
+/// iteration or more earlier, so they are ready when it is dispatched; one group's stages one
+/// after the other fill the processor's floating-point scheduler with operations waiting on
+/// the division and square roots. A tail of fewer than 8 points is padded with its first.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn map_pipelined<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
+    let n = rest.len().min(out.len());
+    let groups = n / 8;
+    let lanes = |points: &[Vec3]| -> V3<F32x8> {
+        // SAFETY: this layout is used only by code compiled for AVX2 and run after the
+        // processor was found to have it (see the type's doc); `points` holds 8 points.
+        #[allow(unsafe_code)]
+        let [x, y, z] = unsafe { avx2::split8(points) }.map(F32x8::from_array);
+        V3::new(x, y, z)
+    };
+    let store = |v: V3<F32x8>, out: &mut [Vec3]| {
+        // SAFETY: as above; `out` holds 8 points.
+        #[allow(unsafe_code)]
+        unsafe {
+            avx2::join8([v.x, v.y, v.z].map(F32x8::to_array), out)
+        }
+    };
+    let mut points = [V3::new(F32x8::ZERO, F32x8::ZERO, F32x8::ZERO); RING];
+    let mut keys = [F32x8::ZERO; RING];
+    let mut factors = [(F32x8::ZERO, F32x8::ZERO); RING];
+    for j in 0..groups + FINISH_LAG {
+        if j < groups {
+            let p = lanes(&rest[8 * j..8 * j + 8]);
+            points[j % RING] = p;
+            keys[j % RING] = m.key(p);
+        }
+        if let Some(f) = j.checked_sub(FACTOR_LAG).filter(|&f| f < groups) {
+            factors[f % RING] = m.factors(keys[f % RING]);
+        }
+        if let Some(f) = j.checked_sub(FINISH_LAG) {
+            let s = f % RING;
+            store(m.finish(points[s], factors[s]), &mut out[8 * f..8 * f + 8]);
+        }
+    }
+    let (r, o) = (&rest[8 * groups..n], &mut out[8 * groups..n]);
+    if let Some(&first) = r.first() {
+        let mut pad = [first; 8];
+        pad[..r.len()].copy_from_slice(r);
+        let mut res = [Vec3::ZERO; 8];
+        store(staged(m, lanes(&pad)), &mut res);
+        o.copy_from_slice(&res[..r.len()]);
+    }
+}
+
 /// Lanes `8h..8h + 8` of each coordinate of a group.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
@@ -345,14 +427,14 @@ fn eval_group<M: PointMap, const N: usize, const STAGE: bool>(
     if STAGE && M::STAGED {
         let mut key = [0.0f32; N];
         for (k, key) in key.iter_mut().enumerate() {
-            *key = m.key(at(k));
+            *key = m.key(V3::from(at(k)));
         }
         let (mut fa, mut fb) = ([0.0f32; N], [0.0f32; N]);
         for k in 0..N {
             (fa[k], fb[k]) = m.factors(key[k]);
         }
         for k in 0..N {
-            let v = m.finish(at(k), (fa[k], fb[k]));
+            let v = m.finish(V3::from(at(k)), (fa[k], fb[k]));
             (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
         }
     } else if M::PAIRED {
@@ -411,10 +493,14 @@ mod avx2 {
         let m = points.as_ptr().cast::<f32>();
         // SAFETY: `points` is 8 `Vec3`s, 24 contiguous floats; every load lies inside them.
         unsafe {
-            let q = |k: usize| _mm_loadu_ps(m.add(4 * k));
-            let m03 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(q(0)), q(3));
-            let m14 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(q(1)), q(4));
-            let m25 = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(q(2)), q(5));
+            // three 256-bit loads, (q0|q1), (q2|q3), (q4|q5), rearranged by two blends and
+            // one lane permute: measured cheaper than inserting 128-bit loads
+            let l0 = _mm256_loadu_ps(m);
+            let l1 = _mm256_loadu_ps(m.add(8));
+            let l2 = _mm256_loadu_ps(m.add(16));
+            let m03 = _mm256_blend_ps::<0b1111_0000>(l0, l1);
+            let m14 = _mm256_permute2f128_ps::<0x21>(l0, l2);
+            let m25 = _mm256_blend_ps::<0b1111_0000>(l1, l2);
             let xy = _mm256_shuffle_ps::<0b10_01_11_10>(m14, m25);
             let yz = _mm256_shuffle_ps::<0b01_00_10_01>(m03, m14);
             let x = _mm256_shuffle_ps::<0b10_00_11_00>(m03, xy);

@@ -2,25 +2,11 @@
 //!
 //! A tiny local trait keeps the crate's dependencies to glam and rayon (no num-traits).
 
-use std::ops::{Add, Div, Mul, Neg, Sub};
+use crate::lanes::Lanes;
 
-/// A floating-point scalar the kernels can be evaluated in.
-pub trait Real:
-    Copy
-    + PartialOrd
-    + Send
-    + Sync
-    + std::fmt::Debug
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
-{
-    /// Additive identity.
-    const ZERO: Self;
-    /// Multiplicative identity.
-    const ONE: Self;
+/// A floating-point scalar the kernels can be evaluated in: its arithmetic is that of
+/// [`Lanes`] of one lane.
+pub trait Real: Lanes<Scalar = Self> + PartialOrd + Send + Sync + std::fmt::Debug {
     /// A dimensionless radius R = r/ε past which every kernel is below this type's resolution
     /// of its value at the origin; radii are clamped to it so R² never overflows.
     const HUGE_RADIUS: Self;
@@ -28,23 +14,14 @@ pub trait Real:
     /// kernels' A (`brush::COMPACT_TERMS`): `f32`, the per-vertex passes, does; `f64`, the
     /// reference that draws profiles and finds influence radii, keeps the tail-exact forms.
     const COMPACT_BRUSH: bool;
-    /// The nearest value to `x` (constants are written once, in `f64`).
-    fn c(x: f64) -> Self;
     /// Widening to `f64` (exact for both types).
     fn to_f64(self) -> f64;
-    /// Square root.
-    fn sqrt(self) -> Self;
-    /// `self * a + b` with a single rounding (IEEE 754 fusedMultiplyAdd): the same bits on every
-    /// processor, with or without a hardware FMA unit.
-    fn mul_add(self, a: Self, b: Self) -> Self;
     /// `ln(1 + self)`, accurate for small `self`.
     fn ln_1p(self) -> Self;
     /// Natural logarithm.
     fn ln(self) -> Self;
     /// Four-quadrant arctangent of `self / x`.
     fn atan2(self, x: Self) -> Self;
-    /// Larger of two values (ignores a NaN).
-    fn max(self, other: Self) -> Self;
     /// Absolute value.
     fn abs(self) -> Self;
     /// Neither infinite nor NaN.
@@ -55,24 +32,10 @@ macro_rules! impl_real {
     ($t:ty, $huge:expr, $compact:expr) => {
         impl Real for $t {
             const COMPACT_BRUSH: bool = $compact;
-            const ZERO: Self = 0.0;
-            const ONE: Self = 1.0;
             const HUGE_RADIUS: Self = $huge;
-            #[inline(always)]
-            fn c(x: f64) -> Self {
-                x as $t
-            }
             #[inline(always)]
             fn to_f64(self) -> f64 {
                 self as f64
-            }
-            #[inline(always)]
-            fn sqrt(self) -> Self {
-                <$t>::sqrt(self)
-            }
-            #[inline(always)]
-            fn mul_add(self, a: Self, b: Self) -> Self {
-                <$t>::mul_add(self, a, b)
             }
             #[inline(always)]
             fn ln_1p(self) -> Self {
@@ -85,10 +48,6 @@ macro_rules! impl_real {
             #[inline(always)]
             fn atan2(self, x: Self) -> Self {
                 <$t>::atan2(self, x)
-            }
-            #[inline(always)]
-            fn max(self, other: Self) -> Self {
-                <$t>::max(self, other)
             }
             #[inline(always)]
             fn abs(self) -> Self {

@@ -12,6 +12,7 @@
 //! β with B = β/R (and B·R² = β·R).
 
 use super::{Kernel, Parts};
+use crate::lanes::Lanes;
 use crate::real::Real;
 
 /// Shared per-point variables of the smooth kernels.
@@ -23,7 +24,7 @@ pub(crate) struct SmoothVars<F> {
     pub q2: F,
 }
 
-impl<F: Real> SmoothVars<F> {
+impl<F: Lanes> SmoothVars<F> {
     /// From x = R². q² = 1/(1+x) is formed with the rounding errors of 1 + x and of the
     /// division compensated, since q⁹ amplifies every relative error of q² four and a half
     /// times; this keeps the `f32` kernels within 1e-6 of A(0).
