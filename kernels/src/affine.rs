@@ -17,7 +17,8 @@
 use crate::Falloff;
 use crate::eval::{self, Args, Pass, length2};
 use crate::kernels::three_d::SmoothVars;
-use crate::layout::{Layout, PointMap};
+use crate::lanes::{Lanes, V3};
+use crate::layout::{Layout, PointMap, staged};
 use crate::material::{Material, ParamError};
 use crate::real::Real;
 use glam::{DVec3, Mat3, Vec3};
@@ -179,10 +180,9 @@ impl AffinePlan<f64> {
 
 /// q and q² at squared distance `r2`, x = r2/ε² clamped as the grab brush clamps it.
 #[inline(always)]
-fn vars<F: Real>(inv_eps2: F, r2: F) -> (F, F) {
-    let limit = F::HUGE_RADIUS * F::HUGE_RADIUS;
-    let x = r2 * inv_eps2;
-    let x = if x > limit { limit } else { x };
+fn vars<L: Lanes>(inv_eps2: L, r2: L) -> (L, L) {
+    let huge = L::Scalar::HUGE_RADIUS;
+    let x = (r2 * inv_eps2).at_most(L::splat(huge * huge));
     let v = SmoothVars::new(x);
     (v.q, v.q2)
 }
@@ -191,21 +191,25 @@ fn vars<F: Real>(inv_eps2: F, r2: F) -> (F, F) {
 /// Horner's rule in q² from the highest power down to the lowest, then one product with
 /// q^(2·low+1).
 #[inline(always)]
-fn factor<F: Real>(c: &[F; SLOTS], mask: u8, q: F, q2: F) -> F {
+fn factor<L: Lanes>(c: &[L::Scalar; SLOTS], mask: u8, q: L, q2: L) -> L {
     if mask == 0 {
-        return F::ZERO;
+        return L::ZERO;
     }
     let low = mask.trailing_zeros();
-    let mut acc = F::ZERO;
+    let mut acc = L::ZERO;
     let mut started = false;
     let mut j = SLOTS;
     while j > 0 {
         j -= 1;
         let on = mask >> j & 1 != 0;
         if started && j >= low as usize {
-            acc = if on { acc.mul_add(q2, c[j]) } else { acc * q2 };
+            acc = if on {
+                acc.mul_add(q2, L::splat(c[j]))
+            } else {
+                acc * q2
+            };
         } else if on {
-            acc = c[j];
+            acc = L::splat(c[j]);
             started = true;
         }
     }
@@ -214,7 +218,7 @@ fn factor<F: Real>(c: &[F; SLOTS], mask: u8, q: F, q2: F) -> F {
 
 /// q^(2k+1) (k ≤ 6), the even part by squaring.
 #[inline(always)]
-fn odd_power<F: Real>(q: F, q2: F, k: u32) -> F {
+fn odd_power<F: Lanes>(q: F, q2: F, k: u32) -> F {
     let q4 = q2 * q2;
     let q8 = q4 * q4;
     let even = match k {
@@ -325,6 +329,23 @@ pub(crate) enum Form {
 pub(crate) trait AffineField: Sync {
     /// u(c + r), `f32`.
     fn displacement(&self, r: Vec3) -> Vec3;
+
+    /// Whether the field is also given in two stages over [`Lanes`] (for
+    /// [`PointMap::STAGED`]): `displacement(r)` is `finish(r, factors(|r|²))`.
+    const STAGED: bool = false;
+
+    /// Whether the AVX2 dense pass pipelines the stages (`PointMap::PIPELINED`).
+    const PIPELINED: bool = false;
+
+    /// The radial factors at squared distance `r2`, in each lane.
+    fn factors<L: Lanes<Scalar = f32>>(&self, _r2: L) -> (L, L) {
+        unreachable!("only a staged field has factors")
+    }
+
+    /// u(c + r) from the factors at |r|², in each lane.
+    fn finish<L: Lanes<Scalar = f32>>(&self, _r: V3<L>, _f: (L, L)) -> V3<L> {
+        unreachable!("only a staged field finishes")
+    }
 }
 
 /// The [`AffineField`] of one [`Form`] for the blend of kernel orders `O` (bit m = order m).
@@ -361,26 +382,63 @@ impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
     fn displacement(&self, r: Vec3) -> Vec3 {
         let (mt, ms, mss) = Self::MASKS;
         let c = self.plan;
-        let (q, q2) = vars(c.inv_eps2, length2(r));
         match FORM {
-            TWIST => factor(&c.t, mt, q, q2) * rotation(self.omega, r),
-            SCALE => (factor(&c.t, mt, q, q2) * self.tau) * r,
-            PINCH => deviatoric(c, ms, mss, &self.s, q, q2, r),
+            TWIST | SCALE | PINCH => {
+                let r = V3::from(r);
+                self.finish(r, self.factors(r.length2())).into()
+            }
             _ => {
+                let (q, q2) = vars(c.inv_eps2, length2(r));
                 let t = factor(&c.t, mt, q, q2);
-                let a = rotation(self.omega, r);
+                let a = Vec3::from(rotation(V3::from(self.omega), V3::from(r)));
                 let a = Vec3::new(
                     self.tau.mul_add(r.x, a.x),
                     self.tau.mul_add(r.y, a.y),
                     self.tau.mul_add(r.z, a.z),
                 );
-                let d = deviatoric(c, ms, mss, &self.s, q, q2, r);
+                let (phi_s, phi_ss) = (factor(&c.s, ms, q, q2), factor(&c.ss, mss, q, q2));
+                let d = Vec3::from(deviatoric(&self.s, phi_s, phi_ss, V3::from(r)));
                 Vec3::new(
                     t.mul_add(a.x, d.x),
                     t.mul_add(a.y, d.y),
                     t.mul_add(a.z, d.z),
                 )
             }
+        }
+    }
+
+    /// The general form (three factors) keeps its one-loop evaluation. Measured on Zen 3
+    /// (1M points, 2 threads, 4 alternated runs of 150 passes, min/median), against the
+    /// paired one-loop passes: twist 0.641/0.679 → 0.612/0.641 ms, scale 0.636/0.659 →
+    /// 0.567/0.590, pinch 0.999/1.020 → 0.864/0.919 pipelined; staged in loops over a group,
+    /// twist and scale gained as much, pinch 2%.
+    const STAGED: bool = FORM != GENERAL;
+    const PIPELINED: bool = true;
+
+    /// (φ_T, 0) for a twist or a scale, (φ_S, φ_SS) for a pinch.
+    #[inline(always)]
+    fn factors<L: Lanes<Scalar = f32>>(&self, r2: L) -> (L, L) {
+        let (mt, ms, mss) = Self::MASKS;
+        let c = self.plan;
+        let (q, q2) = vars(L::splat(c.inv_eps2), r2);
+        match FORM {
+            PINCH => (factor(&c.s, ms, q, q2), factor(&c.ss, mss, q, q2)),
+            _ => (factor(&c.t, mt, q, q2), L::ZERO),
+        }
+    }
+
+    #[inline(always)]
+    fn finish<L: Lanes<Scalar = f32>>(&self, r: V3<L>, (f, g): (L, L)) -> V3<L> {
+        match FORM {
+            TWIST => {
+                let a = rotation(V3::splat(self.omega), r);
+                V3::new(f * a.x, f * a.y, f * a.z)
+            }
+            SCALE => {
+                let k = f * L::splat(self.tau);
+                V3::new(k * r.x, k * r.y, k * r.z)
+            }
+            _ => deviatoric(&self.s, f, g, r),
         }
     }
 }
@@ -391,8 +449,8 @@ impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
 
 /// ω × r, with fused multiply-adds (the negations are loop-invariant).
 #[inline(always)]
-fn rotation(o: Vec3, r: Vec3) -> Vec3 {
-    Vec3::new(
+fn rotation<L: Lanes>(o: V3<L>, r: V3<L>) -> V3<L> {
+    V3::new(
         (-o.z).mul_add(r.y, o.y * r.z),
         (-o.x).mul_add(r.z, o.z * r.x),
         (-o.y).mul_add(r.x, o.x * r.y),
@@ -402,24 +460,16 @@ fn rotation(o: Vec3, r: Vec3) -> Vec3 {
 /// φ_S·S r + φ_SS·(rᵀS r)·r. The product φ_SS·r comes first, so that no intermediate
 /// overflows where |r|² would (φ_SS is then exactly 0).
 #[inline(always)]
-fn deviatoric(
-    c: &AffinePlan<f32>,
-    ms: u8,
-    mss: u8,
-    s: &Sym<f32>,
-    q: f32,
-    q2: f32,
-    r: Vec3,
-) -> Vec3 {
-    let w = Vec3::new(
+fn deviatoric<L: Lanes<Scalar = f32>>(s: &Sym<f32>, phi_s: L, phi_ss: L, r: V3<L>) -> V3<L> {
+    let s = s.map(L::splat);
+    let w = V3::new(
         s[0].mul_add(r.x, s[3].mul_add(r.y, s[4] * r.z)),
         s[3].mul_add(r.x, s[1].mul_add(r.y, s[5] * r.z)),
         s[4].mul_add(r.x, s[5].mul_add(r.y, s[2] * r.z)),
     );
-    let phi_s = factor(&c.s, ms, q, q2);
-    let h = factor(&c.ss, mss, q, q2) * r;
+    let h = V3::new(phi_ss * r.x, phi_ss * r.y, phi_ss * r.z);
     let k = h.x.mul_add(w.x, h.y.mul_add(w.y, h.z * w.z));
-    Vec3::new(
+    V3::new(
         k.mul_add(r.x, phi_s * w.x),
         k.mul_add(r.y, phi_s * w.y),
         k.mul_add(r.z, phi_s * w.z),
@@ -436,10 +486,31 @@ pub(crate) struct FieldPass<E> {
 
 impl<E: AffineField> PointMap for FieldPass<E> {
     const PAIRED: bool = true;
+    const STAGED: bool = E::STAGED;
+    const PIPELINED: bool = E::PIPELINED;
 
     #[inline(always)]
     fn point(&self, p: Vec3) -> Vec3 {
-        p + self.field.displacement(p - self.center)
+        if E::STAGED {
+            staged(self, V3::from(p)).into()
+        } else {
+            p + self.field.displacement(p - self.center)
+        }
+    }
+
+    #[inline(always)]
+    fn key<L: Lanes<Scalar = f32>>(&self, p: V3<L>) -> L {
+        (p - V3::splat(self.center)).length2()
+    }
+
+    #[inline(always)]
+    fn factors<L: Lanes<Scalar = f32>>(&self, r2: L) -> (L, L) {
+        self.field.factors(r2)
+    }
+
+    #[inline(always)]
+    fn finish<L: Lanes<Scalar = f32>>(&self, p: V3<L>, f: (L, L)) -> V3<L> {
+        p + self.field.finish(p - V3::splat(self.center), f)
     }
 }
 

@@ -24,7 +24,9 @@ pub(crate) trait PointMap {
     /// chains (points k and k + 8 in one loop body) rather than one after the other.
     /// Measured on Zen 3 (1M points, 2 threads, minimum of 8 × 40 passes): twist and scale
     /// 13% and 11% faster, pinch unchanged; the grab passes paired measured the same as
-    /// unpaired (plain Kelvinlet 0.664 ms both), so they stay unpaired.
+    /// unpaired (plain Kelvinlet 0.664 ms both), so they stay unpaired. (The dense twist,
+    /// scale and pinch are pipelined now; the general affine form and the sparse affine
+    /// passes are paired.)
     const PAIRED: bool = false;
 
     /// The image of one point.
