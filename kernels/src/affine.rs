@@ -461,11 +461,13 @@ fn rotation<L: Lanes>(o: V3<L>, r: V3<L>) -> V3<L> {
 /// overflows where |r|² would (φ_SS is then exactly 0).
 #[inline(always)]
 fn deviatoric<L: Lanes<Scalar = f32>>(s: &Sym<f32>, phi_s: L, phi_ss: L, r: V3<L>) -> V3<L> {
-    let s = s.map(L::splat);
+    // broadcast where used, as `brush::horner`'s coefficients (an array of copies made first
+    // can keep the scalar builds' loops from vectorising)
+    let s = |i: usize| L::splat(s[i]);
     let w = V3::new(
-        s[0].mul_add(r.x, s[3].mul_add(r.y, s[4] * r.z)),
-        s[3].mul_add(r.x, s[1].mul_add(r.y, s[5] * r.z)),
-        s[4].mul_add(r.x, s[5].mul_add(r.y, s[2] * r.z)),
+        s(0).mul_add(r.x, s(3).mul_add(r.y, s(4) * r.z)),
+        s(3).mul_add(r.x, s(1).mul_add(r.y, s(5) * r.z)),
+        s(4).mul_add(r.x, s(5).mul_add(r.y, s(2) * r.z)),
     );
     let h = V3::new(phi_ss * r.x, phi_ss * r.y, phi_ss * r.z);
     let k = h.x.mul_add(w.x, h.y.mul_add(w.y, h.z * w.z));
