@@ -331,11 +331,9 @@ pub(crate) trait AffineField: Sync {
     fn displacement(&self, r: Vec3) -> Vec3;
 
     /// Whether the field is also given in two stages over [`Lanes`] (for
-    /// [`PointMap::STAGED`]): `displacement(r)` is `finish(r, factors(|r|²))`.
+    /// [`PointMap::STAGED`], and pipelined in the AVX2 dense pass): `displacement(r)` is
+    /// `finish(r, factors(|r|²))`.
     const STAGED: bool = false;
-
-    /// Whether the AVX2 dense pass pipelines the stages (`PointMap::PIPELINED`).
-    const PIPELINED: bool = false;
 
     /// The radial factors at squared distance `r2`, in each lane.
     fn factors<L: Lanes<Scalar = f32>>(&self, _r2: L) -> (L, L) {
@@ -380,14 +378,14 @@ impl<'a, const FORM: u8, const O: u8> Field<'a, FORM, O> {
 impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
     #[inline(always)]
     fn displacement(&self, r: Vec3) -> Vec3 {
-        let (mt, ms, mss) = Self::MASKS;
-        let c = self.plan;
         match FORM {
             TWIST | SCALE | PINCH => {
                 let r = V3::from(r);
                 self.finish(r, self.factors(r.length2())).into()
             }
             _ => {
+                let (mt, ms, mss) = Self::MASKS;
+                let c = self.plan;
                 let (q, q2) = vars(c.inv_eps2, length2(r));
                 let t = factor(&c.t, mt, q, q2);
                 let a = Vec3::from(rotation(V3::from(self.omega), V3::from(r)));
@@ -407,13 +405,8 @@ impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
         }
     }
 
-    /// The general form (three factors) keeps its one-loop evaluation. Measured on Zen 3
-    /// (1M points, 2 threads, 4 alternated runs of 150 passes, min/median), against the
-    /// paired one-loop passes: twist 0.641/0.679 → 0.612/0.641 ms, scale 0.636/0.659 →
-    /// 0.567/0.590, pinch 0.999/1.020 → 0.864/0.919 pipelined; staged in loops over a group,
-    /// twist and scale gained as much, pinch 2%.
+    /// The general form (three factors) keeps its one-loop evaluation.
     const STAGED: bool = FORM != GENERAL;
-    const PIPELINED: bool = true;
 
     /// (φ_T, 0) for a twist or a scale, (φ_S, φ_SS) for a pinch.
     #[inline(always)]
@@ -489,7 +482,12 @@ pub(crate) struct FieldPass<E> {
 impl<E: AffineField> PointMap for FieldPass<E> {
     const PAIRED: bool = true;
     const STAGED: bool = E::STAGED;
-    const PIPELINED: bool = E::PIPELINED;
+
+    /// Every staged field. Measured on Zen 3 (1M points, 2 threads, 4 alternated runs of 150
+    /// passes, min/median), against the paired one-loop passes: twist 0.641/0.679 →
+    /// 0.612/0.641 ms, scale 0.636/0.659 → 0.567/0.590, pinch 0.999/1.020 → 0.864/0.919
+    /// pipelined; staged in loops over a group, twist and scale gained as much, pinch 2%.
+    const PIPELINED: bool = E::STAGED;
 
     #[inline(always)]
     fn point(&self, p: Vec3) -> Vec3 {

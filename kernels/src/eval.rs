@@ -404,13 +404,13 @@ pub(crate) fn check_lengths(rest: &[Vec3], out: &[Vec3]) -> Result<(), ParamErro
 /// changes nothing), so it must cost little next to the pass; see [`increasing`].
 pub(crate) fn check_indices(indices: &[u32], len: usize) -> Result<(), ParamError> {
     if !increasing(indices) {
-        let pairs = indices.iter().zip(indices.get(1..).unwrap_or_default());
-        let (a, b) = pairs
-            .into_iter()
-            .find(|(a, b)| a >= b)
+        let w = indices
+            .windows(2)
+            .find(|w| w[0] >= w[1])
             .expect("a list not increasing has a pair out of order");
         return Err(ParamError::BadIndices(format!(
-            "not strictly increasing ({a} then {b})"
+            "not strictly increasing ({} then {})",
+            w[0], w[1]
         )));
     }
     match indices.last() {
