@@ -252,6 +252,9 @@ pub(crate) struct Parts<F> {
     omega: [F; 3],
     tau: F,
     s: Sym<F>,
+    /// Where S = σ(3/2·ââᵀ − ½I) is known to be axial (a brush made by
+    /// [`AffineBrush::pinch`]): √3·â and σ/2, for [`Form::Axial`].
+    axial: Option<[F; 4]>,
 }
 
 impl Parts<f64> {
@@ -275,6 +278,7 @@ impl Parts<f64> {
                 0.5 * (e(0, 2) + e(2, 0)),
                 0.5 * (e(1, 2) + e(2, 1)),
             ],
+            axial: None,
         }
     }
 
@@ -283,6 +287,7 @@ impl Parts<f64> {
             omega: self.omega.map(|c| c as f32),
             tau: self.tau as f32,
             s: self.s.map(|c| c as f32),
+            axial: self.axial.map(|a| a.map(|c| c as f32)),
         }
     }
 }
@@ -296,6 +301,8 @@ impl<F: Real> Parts<F> {
             Form::Scale
         } else if iso && dev {
             Form::Twist
+        } else if skew && iso && self.axial.is_some() {
+            Form::Axial
         } else if skew && iso {
             Form::Pinch
         } else {
@@ -313,6 +320,8 @@ pub(crate) enum Form {
     Scale,
     /// φ_S·S r + φ_SS·(rᵀS r)·r: two factors.
     Pinch,
+    /// The same for an axial S = σ(3/2·ââᵀ − ½I), through â·r: six operations fewer.
+    Axial,
     /// All three factors.
     General,
 }
@@ -332,7 +341,7 @@ pub(crate) trait AffineField: Sync {
 
     /// Whether the field is also given in two stages over [`Lanes`] (for
     /// [`PointMap::STAGED`], and pipelined in the AVX2 dense pass): `displacement(r)` is
-    /// `finish(r, factors(|r|²))`.
+    /// `finish(r, |r|², factors(|r|²))`.
     const STAGED: bool = false;
 
     /// The radial factors at squared distance `r2`, in each lane.
@@ -340,8 +349,8 @@ pub(crate) trait AffineField: Sync {
         unreachable!("only a staged field has factors")
     }
 
-    /// u(c + r) from the factors at |r|², in each lane.
-    fn finish<L: Lanes<Scalar = f32>>(&self, _r: V3<L>, _f: (L, L)) -> V3<L> {
+    /// u(c + r) from |r|² and the factors there, in each lane.
+    fn finish<L: Lanes<Scalar = f32>>(&self, _r: V3<L>, _r2: L, _f: (L, L)) -> V3<L> {
         unreachable!("only a staged field finishes")
     }
 }
@@ -352,6 +361,12 @@ pub(crate) struct Field<'a, const FORM: u8, const O: u8> {
     omega: Vec3,
     tau: f32,
     s: Sym<f32>,
+    /// √3·â of an axial S (zero otherwise).
+    axis: Vec3,
+    /// The plan's φ_S and φ_SS coefficients times σ/2, for an axial S: products formed once
+    /// here (formed in the loop, they were not hoisted out of the pipelined pass).
+    half_strain_s: [f32; SLOTS],
+    half_strain_ss: [f32; SLOTS],
 }
 
 /// `Form` as a const-generic parameter.
@@ -359,6 +374,7 @@ pub(crate) const TWIST: u8 = 0;
 pub(crate) const SCALE: u8 = 1;
 pub(crate) const PINCH: u8 = 2;
 pub(crate) const GENERAL: u8 = 3;
+pub(crate) const AXIAL: u8 = 4;
 
 impl<'a, const FORM: u8, const O: u8> Field<'a, FORM, O> {
     const MASKS: (u8, u8, u8) = masks(O);
@@ -371,6 +387,9 @@ impl<'a, const FORM: u8, const O: u8> Field<'a, FORM, O> {
             omega: Vec3::from_array(p.omega),
             tau: p.tau,
             s: p.s,
+            axis: p.axial.map_or(Vec3::ZERO, |a| Vec3::new(a[0], a[1], a[2])),
+            half_strain_s: plan.s.map(|c| c * p.axial.map_or(0.0, |a| a[3])),
+            half_strain_ss: plan.ss.map(|c| c * p.axial.map_or(0.0, |a| a[3])),
         }
     }
 }
@@ -379,9 +398,10 @@ impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
     #[inline(always)]
     fn displacement(&self, r: Vec3) -> Vec3 {
         match FORM {
-            TWIST | SCALE | PINCH => {
+            TWIST | SCALE | PINCH | AXIAL => {
                 let r = V3::from(r);
-                self.finish(r, self.factors(r.length2())).into()
+                let r2 = r.length2();
+                self.finish(r, r2, self.factors(r2)).into()
             }
             _ => {
                 let (mt, ms, mss) = Self::MASKS;
@@ -416,12 +436,16 @@ impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
         let (q, q2) = vars(L::splat(c.inv_eps2), r2);
         match FORM {
             PINCH => (factor(&c.s, ms, q, q2), factor(&c.ss, mss, q, q2)),
+            AXIAL => (
+                factor(&self.half_strain_s, ms, q, q2),
+                factor(&self.half_strain_ss, mss, q, q2),
+            ),
             _ => (factor(&c.t, mt, q, q2), L::ZERO),
         }
     }
 
     #[inline(always)]
-    fn finish<L: Lanes<Scalar = f32>>(&self, r: V3<L>, (f, g): (L, L)) -> V3<L> {
+    fn finish<L: Lanes<Scalar = f32>>(&self, r: V3<L>, r2: L, (f, g): (L, L)) -> V3<L> {
         match FORM {
             TWIST => {
                 let a = rotation(V3::splat(self.omega), r);
@@ -431,6 +455,7 @@ impl<const FORM: u8, const O: u8> AffineField for Field<'_, FORM, O> {
                 let k = f * L::splat(self.tau);
                 V3::new(k * r.x, k * r.y, k * r.z)
             }
+            AXIAL => axial(self.axis, f, g, r, r2),
             _ => deviatoric(&self.s, f, g, r),
         }
     }
@@ -468,6 +493,25 @@ fn deviatoric<L: Lanes<Scalar = f32>>(s: &Sym<f32>, phi_s: L, phi_ss: L, r: V3<L
         k.mul_add(r.x, phi_s * w.x),
         k.mul_add(r.y, phi_s * w.y),
         k.mul_add(r.z, phi_s * w.z),
+    )
+}
+
+/// φ_S·S r + φ_SS·(rᵀS r)·r for S = σ(3/2·ââᵀ − ½I), from b = √3·â, F = σφ_S/2 and
+/// G = σφ_SS/2: with e = b·r, S r = σ(e·b − r)/2 and rᵀS r = σ(e² − |r|²)/2, so
+/// u = (F e)·b + (G e² − (F + G|r|²))·r. Fourteen operations where `deviatoric` takes twenty;
+/// G multiplies e before e does, and |r|² is held below infinity, so that nothing overflows
+/// where |r|² would (G is then exactly 0).
+#[inline(always)]
+fn axial<L: Lanes<Scalar = f32>>(b: Vec3, f: L, g: L, r: V3<L>, r2: L) -> V3<L> {
+    let b: V3<L> = V3::splat(b);
+    let e = b.x.mul_add(r.x, b.y.mul_add(r.y, b.z * r.z));
+    let h = g.mul_add(r2.at_most(L::splat(f32::MAX)), f);
+    let c = (g * e).mul_add(e, -h);
+    let fe = f * e;
+    V3::new(
+        fe.mul_add(b.x, c * r.x),
+        fe.mul_add(b.y, c * r.y),
+        fe.mul_add(b.z, c * r.z),
     )
 }
 
@@ -509,8 +553,8 @@ impl<E: AffineField> PointMap for FieldPass<E> {
     }
 
     #[inline(always)]
-    fn finish<L: Lanes<Scalar = f32>>(&self, p: V3<L>, f: (L, L)) -> V3<L> {
-        p + self.field.finish(p - V3::splat(self.center), f)
+    fn finish<L: Lanes<Scalar = f32>>(&self, p: V3<L>, r2: L, f: (L, L)) -> V3<L> {
+        p + self.field.finish(p - V3::splat(self.center), r2, f)
     }
 }
 
@@ -536,7 +580,7 @@ impl<E: AffineField> Pass for FieldPass<E> {
 /// [`AffineBrush`] `$brush` (its form and its blend's kernel orders).
 macro_rules! with_affine_field {
     ($brush:expr, $e:ident => $body:expr) => {{
-        use $crate::affine::{Field, Form, GENERAL, PINCH, SCALE, TWIST};
+        use $crate::affine::{AXIAL, Field, Form, GENERAL, PINCH, SCALE, TWIST};
         let brush: &$crate::affine::AffineBrush = $brush;
         let (plan, parts) = (&brush.shape().plan32, &brush.parts32);
         macro_rules! orders {
@@ -569,6 +613,7 @@ macro_rules! with_affine_field {
             Form::Twist => orders!(TWIST),
             Form::Scale => orders!(SCALE),
             Form::Pinch => orders!(PINCH),
+            Form::Axial => orders!(AXIAL),
             Form::General => orders!(GENERAL),
         }
     }};
@@ -860,10 +905,15 @@ impl AffineBrush {
         for d in &mut m[..3] {
             *d -= trace;
         }
+        let axial = (s > 0.0).then(|| {
+            let b = v * (3f64.sqrt() / s);
+            [b.x, b.y, b.z, 0.5 * s]
+        });
         let parts = Parts {
             omega: [0.0; 3],
             tau: 0.0,
             s: m,
+            axial,
         };
         let f = |c: f64| c as f32;
         let matrix = Mat3::from_cols(
@@ -979,6 +1029,16 @@ mod tests {
         }
     }
 
+    /// `b` with the same parts, but S not known to be axial (a matrix given to
+    /// [`AffineBrush::new`] has the trace of its `f32` rounding, so it would be general).
+    fn not_known_axial(b: &AffineBrush) -> AffineBrush {
+        let mut b = b.clone();
+        b.parts64.axial = None;
+        b.parts32 = b.parts64.to_f32();
+        b.form = b.parts64.form();
+        b
+    }
+
     #[test]
     fn forms_follow_the_parts_of_m() {
         let shape = shapes().remove(3);
@@ -987,7 +1047,13 @@ mod tests {
         let form = |b: Result<AffineBrush, ParamError>| b.unwrap().form;
         assert_eq!(form(AffineBrush::twist(shape.clone(), c, v)), Form::Twist);
         assert_eq!(form(AffineBrush::scale(shape.clone(), c, 0.2)), Form::Scale);
-        assert_eq!(form(AffineBrush::pinch(shape.clone(), c, v)), Form::Pinch);
+        let pinch = AffineBrush::pinch(shape.clone(), c, v).unwrap();
+        assert_eq!(pinch.form, Form::Axial);
+        assert_eq!(not_known_axial(&pinch).form, Form::Pinch);
+        assert_eq!(
+            form(AffineBrush::pinch(shape.clone(), c, Vec3::ZERO)),
+            Form::Scale
+        );
         assert_eq!(
             form(AffineBrush::twist(shape.clone(), c, Vec3::ZERO)),
             Form::Scale
@@ -1002,5 +1068,48 @@ mod tests {
             form(AffineBrush::new(shape, c, twist_and_scale)),
             Form::General
         );
+    }
+
+    /// The axial pinch (through â·r) and the general symmetric one (through S r) are two
+    /// evaluations of one field: they agree to `f32` rounding everywhere, against the `f64`
+    /// field too, at every blend and at points from the centre to 10³⁰ away (where both
+    /// must stay finite).
+    #[test]
+    fn axial_pinch_is_the_general_pinch() {
+        let c = Vec3::new(0.2, -0.1, 0.3);
+        for shape in shapes() {
+            for v in [
+                Vec3::new(0.1, 0.2, 0.05),
+                Vec3::new(-0.7, 0.0, 0.0),
+                Vec3::Z * 3.0,
+            ] {
+                let axial = AffineBrush::pinch(shape.clone(), c, v).unwrap();
+                let general = not_known_axial(&axial);
+                assert_eq!((axial.form, general.form), (Form::Axial, Form::Pinch));
+                // the largest |u| along a few rays, for the tolerance's scale
+                let mut scale = 0.0f32;
+                let mut points = Vec::new();
+                for k in 0..400 {
+                    let t = k as f32 * 0.37;
+                    let dir = Vec3::new(t.sin() * (1.3 * t).cos(), t.cos(), (0.7 * t).sin());
+                    let dist = shape.eps() as f32 * 10f32.powf(-2.0 + 5.0 * (k as f32 / 400.0));
+                    points.push(c + dir.normalize() * dist);
+                }
+                for &p in &points {
+                    scale = scale.max(general.displacement_at(p).length());
+                }
+                for &p in &points {
+                    let (a, g) = (axial.displacement_at(p), general.displacement_at(p));
+                    let exact = axial.displacement_at_f64(p.as_dvec3()).as_vec3();
+                    assert!((a - g).length() <= 2e-6 * scale, "{p}: {a} vs {g}");
+                    assert!((a - exact).length() <= 2e-6 * scale, "{p}: {a} vs {exact}");
+                }
+                for far in [1e19f32, 3e19, 1e30] {
+                    let p = c + Vec3::new(0.6, -0.8, 0.0) * far;
+                    let a = axial.displacement_at(p);
+                    assert!(a.is_finite() && a.length() <= 2e-6 * scale, "{p}: {a}");
+                }
+            }
+        }
     }
 }

@@ -109,7 +109,7 @@ impl<E: Factors<f32>> PointMap for Grab<'_, E> {
     }
 
     #[inline(always)]
-    fn finish<L: Lanes<Scalar = f32>>(&self, p: V3<L>, (alpha, beta): (L, L)) -> V3<L> {
+    fn finish<L: Lanes<Scalar = f32>>(&self, p: V3<L>, _r2: L, (alpha, beta): (L, L)) -> V3<L> {
         moved_lanes(
             p,
             p - V3::splat(self.center),

@@ -57,8 +57,8 @@ pub(crate) trait PointMap {
         unreachable!("only a staged map has factors")
     }
 
-    /// The last stage: the images of the points `p` from their factors.
-    fn finish<L: Lanes<Scalar = f32>>(&self, _p: V3<L>, _f: (L, L)) -> V3<L> {
+    /// The last stage: the images of the points `p` from their keys and factors.
+    fn finish<L: Lanes<Scalar = f32>>(&self, _p: V3<L>, _key: L, _f: (L, L)) -> V3<L> {
         unreachable!("only a staged map finishes")
     }
 }
@@ -66,7 +66,8 @@ pub(crate) trait PointMap {
 /// A staged map's stages composed, in each lane of `p`.
 #[inline(always)]
 pub(crate) fn staged<M: PointMap, L: Lanes<Scalar = f32>>(m: &M, p: V3<L>) -> V3<L> {
-    m.finish(p, m.factors(m.key(p)))
+    let key = m.key(p);
+    m.finish(p, key, m.factors(key))
 }
 
 /// How a tier's passes move points in and out of [`Coords`].
@@ -369,7 +370,10 @@ fn map_pipelined<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
         }
         if let Some(f) = j.checked_sub(FINISH_LAG) {
             let s = f % RING;
-            store(m.finish(points[s], factors[s]), &mut out[8 * f..8 * f + 8]);
+            store(
+                m.finish(points[s], keys[s], factors[s]),
+                &mut out[8 * f..8 * f + 8],
+            );
         }
     }
     let (r, o) = (&rest[8 * groups..n], &mut out[8 * groups..n]);
@@ -436,7 +440,7 @@ fn eval_group<M: PointMap, const N: usize, const STAGE: bool>(
             (fa[k], fb[k]) = m.factors(key[k]);
         }
         for k in 0..N {
-            let v = m.finish(V3::from(at(k)), (fa[k], fb[k]));
+            let v = m.finish(V3::from(at(k)), key[k], (fa[k], fb[k]));
             (o[0][k], o[1][k], o[2][k]) = (v.x, v.y, v.z);
         }
     } else if M::PAIRED {
