@@ -353,7 +353,7 @@ fn map_pipelined<M: PointMap>(m: &M, rest: &[Vec3], out: &mut [Vec3]) {
         // SAFETY: as above; `out` holds 8 points.
         #[allow(unsafe_code)]
         unsafe {
-            avx2::join8([v.x, v.y, v.z].map(F32x8::to_array), out)
+            avx2::join8_overlapped([v.x, v.y, v.z].map(F32x8::to_array), out)
         }
     };
     let mut points = [V3::new(F32x8::ZERO, F32x8::ZERO, F32x8::ZERO); RING];
@@ -636,6 +636,40 @@ mod avx2 {
             }
         }
     }
+
+    /// [`join8`] with overlapping stores instead of its lane-crossing extracts: the same bits.
+    /// Measured on Zen 3 (1M points, 2 threads, 4 alternated runs): the pipelined passes
+    /// 3–4% faster with it (the plain Kelvinlet, the pinch), the staged loops 2–5% slower,
+    /// so only the pipelined passes use it.
+    ///
+    /// # Safety
+    /// The processor must support AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) unsafe fn join8_overlapped(c: [[f32; 8]; 3], out: &mut [Vec3]) {
+        assert_eq!(out.len(), 8);
+        let d = out.as_mut_ptr().cast::<f32>();
+        // SAFETY: `out` is 8 `Vec3`s, 24 contiguous floats; every store lies inside them.
+        unsafe {
+            let [x, y, z] = c.map(|v| _mm256_loadu_ps(v.as_ptr()));
+            let xy = _mm256_shuffle_ps::<0b10_00_10_00>(x, y);
+            let yz = _mm256_shuffle_ps::<0b11_01_11_01>(y, z);
+            let zx = _mm256_shuffle_ps::<0b11_01_10_00>(z, x);
+            let m03 = _mm256_shuffle_ps::<0b10_00_10_00>(xy, zx);
+            let m14 = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy);
+            let m25 = _mm256_shuffle_ps::<0b11_01_11_01>(zx, yz);
+            // m_k holds the 16-byte pieces k and k + 3 of the output in its two halves. Each
+            // 256-bit store puts its high half in place and its low half where a later 128-bit
+            // store overwrites it: no lane-crossing extract, whose port the multiply-adds need
+            // (Zen 3: 8 of them beside 16 multiply-adds cost ~5 cycles, 8 in-lane shuffles ~1).
+            _mm256_storeu_ps(d.add(16), m25);
+            _mm256_storeu_ps(d.add(12), m14);
+            _mm256_storeu_ps(d.add(8), m03);
+            _mm_storeu_ps(d, _mm256_castps256_ps128(m03));
+            _mm_storeu_ps(d.add(4), _mm256_castps256_ps128(m14));
+            _mm_storeu_ps(d.add(8), _mm256_castps256_ps128(m25));
+        }
+    }
 }
 
 #[cfg(test)]
@@ -671,6 +705,35 @@ mod tests {
                 Avx2Blocks::join(&p, &mut out);
                 assert_eq!(out, rest, "n {n}");
             }
+        }
+    }
+
+    /// The two AVX2 joins write the same 24 floats, and nothing beside them.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn overlapped_join_is_the_join() {
+        if !crate::Tier::Avx2.supported() {
+            return; // no AVX2 code to test on this processor
+        }
+        let lanes: [[f32; 8]; 3] =
+            std::array::from_fn(|c| std::array::from_fn(|k| (100 * c + k) as f32 + 0.25));
+        let guard = Vec3::splat(-7.0);
+        let (mut a, mut b) = ([guard; 10], [guard; 10]);
+        // SAFETY: AVX2 (so AVX) was found above; each slice is 8 points.
+        #[allow(unsafe_code)]
+        unsafe {
+            avx2::join8(lanes, &mut a[1..9]);
+            avx2::join8_overlapped(lanes, &mut b[1..9]);
+        }
+        let bits = |v: &[Vec3]| {
+            v.iter()
+                .map(|p| p.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!((b[0], b[9]), (guard, guard));
+        for k in 0..8 {
+            assert_eq!(b[k + 1].to_array(), [0, 1, 2].map(|c| lanes[c][k]));
         }
     }
 }
