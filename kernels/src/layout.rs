@@ -499,13 +499,18 @@ mod avx2 {
         let m = points.as_ptr().cast::<f32>();
         // SAFETY: `points` is 8 `Vec3`s, 24 contiguous floats; every load lies inside them.
         unsafe {
-            // three 256-bit loads, (q0|q1), (q2|q3), (q4|q5), rearranged by two blends and
-            // one lane permute: measured cheaper than inserting 128-bit loads
+            // (q0|q3), (q1|q4), (q2|q5) from five overlapping 256-bit loads and three blends:
+            // no lane permute, which on Zen 3 takes a port the multiply-adds need (measured,
+            // 1M points, 2 threads, 2 × 4 alternated runs: the pinch 4% faster, the other
+            // passes 1–3% or unchanged; inserting 128-bit loads measured slower still)
             let l0 = _mm256_loadu_ps(m);
             let l1 = _mm256_loadu_ps(m.add(8));
             let l2 = _mm256_loadu_ps(m.add(16));
             let m03 = _mm256_blend_ps::<0b1111_0000>(l0, l1);
-            let m14 = _mm256_permute2f128_ps::<0x21>(l0, l2);
+            let m14 = _mm256_blend_ps::<0b1111_0000>(
+                _mm256_loadu_ps(m.add(4)),
+                _mm256_loadu_ps(m.add(12)),
+            );
             let m25 = _mm256_blend_ps::<0b1111_0000>(l1, l2);
             let xy = _mm256_shuffle_ps::<0b10_01_11_10>(m14, m25);
             let yz = _mm256_shuffle_ps::<0b01_00_10_01>(m03, m14);
