@@ -8,12 +8,15 @@
  *   aos  interleaved x y z points, as the app's positions are: 8 points a group, split into
  *        x, y, z lanes and joined back by shuffles, as `kernels/src/layout.rs` does;
  *   aos_piped  the same operations and bits, software-pipelined across groups (see
- *        `pass_aos_piped`; checked against aos before the timing). Measured on a Zen 3 EPYC
- *        (one thread, 20K points, 5 runs): 0.80-1.21 ns a point against aos 1.14-1.41 and
- *        soa 0.62-0.76. Against the app's pass timed as this file times (the minimum of 20,
- *        4 alternated runs): the Rust AVX2 pass 1.06-1.11 ns (faster than aos: its stages
- *        run as loops over 64 points), the same pipelining in Rust (an unmerged experiment)
- *        1.01-1.13, aos_piped 0.96-1.03: interleaved points top out at about 1 ns here.
+ *        `pass_aos_piped`; checked against aos before the timing), with the transposes of
+ *        the app's pipelined pass (`split8_blend`, `join8_overlapped`). Measured on a Zen 3
+ *        EPYC (one thread, 20K points, 4 runs, the brush read through a volatile so that it
+ *        is not folded into the code): aos_piped 0.90-0.92 ns a point, aos 1.18-1.22, soa
+ *        0.65-0.84; `hot_pass` (the mean over a second, not the minimum) 1.01-1.11 for the
+ *        Rust pass. Before the brush was read through a volatile, the compiler dropped the
+ *        subtractions of its zero centre, and the pipelined forms measured 0.75-0.80 with
+ *        these transposes, 0.91-0.98 with the permute and the extracts: interleaved points
+ *        top out at about 0.9 ns here, coordinate arrays at about 0.65.
  *
  * Build and run (not part of the Rust build; needs gcc or clang):
  *   cc -O3 -mavx2 -mfma kernels/benches/c_reference/kelvinlet_avx2.c -o /tmp/kelvinlet_c
@@ -108,6 +111,31 @@ static inline __attribute__((always_inline)) void join8(lanes3 o, float *d) {
     _mm256_storeu_ps(d + 16, _mm256_permute2f128_ps(o14, o25, 0x31));
 }
 
+/* The pipelined pass's transposes, as `kernels/src/layout.rs`'s: (q1|q4) from two overlapping
+ * loads and a blend instead of a lane permute, and the join's three registers stored whole,
+ * each high half in place and each low half where a later 128-bit store overwrites it,
+ * instead of lane-crossing permutes or extracts (on Zen 3 those take a port the
+ * multiply-adds need). */
+static inline __attribute__((always_inline)) lanes3 split8_blend(const float *m) {
+    __m256 l0 = _mm256_loadu_ps(m), l1 = _mm256_loadu_ps(m + 8), l2 = _mm256_loadu_ps(m + 16);
+    __m256 m03 = _mm256_blend_ps(l0, l1, 0xF0), m25 = _mm256_blend_ps(l1, l2, 0xF0),
+           m14 = _mm256_blend_ps(_mm256_loadu_ps(m + 4), _mm256_loadu_ps(m + 12), 0xF0);
+    __m256 xy = SHUF(m14, m25, 0x9e), yz = SHUF(m03, m14, 0x49);
+    lanes3 p = {SHUF(m03, xy, 0x8c), SHUF(yz, xy, 0xd8), SHUF(yz, m25, 0xcd)};
+    return p;
+}
+
+static inline __attribute__((always_inline)) void join8_overlapped(lanes3 o, float *d) {
+    __m256 oxy = SHUF(o.x, o.y, 0x88), oyz = SHUF(o.y, o.z, 0xdd), ozx = SHUF(o.z, o.x, 0xd8);
+    __m256 o03 = SHUF(oxy, ozx, 0x88), o14 = SHUF(oyz, oxy, 0xd8), o25 = SHUF(ozx, oyz, 0xdd);
+    _mm256_storeu_ps(d + 16, o25);
+    _mm256_storeu_ps(d + 12, o14);
+    _mm256_storeu_ps(d + 8, o03);
+    _mm_storeu_ps(d, _mm256_castps256_ps128(o03));
+    _mm_storeu_ps(d + 4, _mm256_castps256_ps128(o14));
+    _mm_storeu_ps(d + 8, _mm256_castps256_ps128(o25));
+}
+
 static void pass_aos(const brush *b, const float *rest, float *out, long n) {
     for (long i = 0; i < n; i += 8) join8(moved(b, split8(rest + 3 * i)), out + 3 * i);
 }
@@ -124,13 +152,13 @@ static void pass_aos_piped(const brush *b, const float *rest, float *out, long n
     long groups = n / 8;
     for (long j = 0; j < groups + FINISH_LAG; j++) {
         if (j < groups) {
-            pts[j % RING] = split8(rest + 24 * j);
+            pts[j % RING] = split8_blend(rest + 24 * j);
             keys[j % RING] = key(b, pts[j % RING]);
         }
         long f = j - FACTOR_LAG;
         if (f >= 0 && f < groups) fs[f % RING] = factors_of(b, keys[f % RING]);
         long g = j - FINISH_LAG;
-        if (g >= 0) join8(finish(b, pts[g % RING], fs[g % RING]), out + 24 * g);
+        if (g >= 0) join8_overlapped(finish(b, pts[g % RING], fs[g % RING]), out + 24 * g);
     }
 }
 
@@ -140,12 +168,13 @@ int main(int argc, char **argv) {
     float *buf = aligned_alloc(64, sizeof(float) * (size_t)n * 6);
     if (!buf) return 1;
     for (long i = 0; i < n * 6; i++) buf[i] = (float)(i % 997) * 0.002f - 1.0f;
-    brush b = {
-        _mm256_set1_ps(0.0f), _mm256_set1_ps(0.0f), _mm256_set1_ps(0.0f),
-        _mm256_set1_ps(0.1f), _mm256_set1_ps(0.2f), _mm256_set1_ps(0.05f),
-        _mm256_set1_ps(100.0f), _mm256_set1_ps(1e30f), _mm256_set1_ps(1.0f),
-        _mm256_set1_ps(0.6f), _mm256_set1_ps(0.2f), _mm256_set1_ps(0.3f),
-    };
+    /* read through a volatile, so that the compiler cannot fold the brush into the passes
+     * (with a centre known to be 0 it dropped the subtractions), as the app's cannot */
+    static volatile float params[12] = {0.0f, 0.0f, 0.0f, 0.1f, 0.2f, 0.05f,
+                                        100.0f, 1e30f, 1.0f, 0.6f, 0.2f, 0.3f};
+#define P(i) _mm256_set1_ps(params[i])
+    brush b = {P(0), P(1), P(2), P(3), P(4), P(5), P(6), P(7), P(8), P(9), P(10), P(11)};
+#undef P
     /* the pipelined pass computes what the plain one does, bit for bit */
     float *check = aligned_alloc(64, sizeof(float) * (size_t)n * 6);
     if (!check) return 1;
