@@ -1072,8 +1072,8 @@ mod tests {
 
     /// The axial pinch (through â·r) and the general symmetric one (through S r) are two
     /// evaluations of one field: they agree to `f32` rounding everywhere, against the `f64`
-    /// field too, at every blend and at points from the centre to 10³⁰ away (where both
-    /// must stay finite).
+    /// field too, at every blend, from the centre to 1000ε; and the axial one stays finite at
+    /// points up to 10³⁰ away.
     #[test]
     fn axial_pinch_is_the_general_pinch() {
         let c = Vec3::new(0.2, -0.1, 0.3);
