@@ -814,6 +814,9 @@ impl<F: Real, const SMOOTH: u8, const CUSP: u8> Factors<F> for Sharp<'_, F, SMOO
 /// coefficients by value, as the passes hold their evaluators (see `eval::GrabPass`), so that
 /// it can be evaluated inside the passes' fused loops like the sharp plans.
 pub(crate) struct Multi<F, const N: usize> {
+    /// The largest r² any scale evaluates: where the smallest scale's x reaches
+    /// [`Real::HUGE_RADIUS`]², so one clamp of r² bounds every scale's x.
+    r2_limit: F,
     inv_eps2: [F; N],
     a1: [F; N],
     a3: [F; N],
@@ -825,6 +828,7 @@ impl<F: Real, const N: usize> Multi<F, N> {
     #[inline(always)]
     pub(crate) fn new(plan: &Plan<F>) -> Self {
         let mut m = Self {
+            r2_limit: F::ZERO,
             inv_eps2: [F::ZERO; N],
             a1: [F::ZERO; N],
             a3: [F::ZERO; N],
@@ -842,6 +846,9 @@ impl<F: Real, const N: usize> Multi<F, N> {
             m.a1.copy_from_slice(&a1[..N]);
             m.a3.copy_from_slice(&a3[..N]);
             m.k_b.copy_from_slice(&k_b[..N]);
+            let largest = m.inv_eps2.iter().fold(F::ZERO, |a, &b| a.max(b));
+            let huge = F::HUGE_RADIUS;
+            m.r2_limit = huge * huge / largest;
         }
         m
     }
@@ -865,8 +872,9 @@ impl<F: Real, const N: usize> Factors<F> for Multi<F, N> {
         // operations fewer a point; the pass is bound by the number of vector operations.
         let mut alpha = L::ZERO;
         let mut beta = L::ZERO;
+        let r2 = r2.at_most(L::splat(self.r2_limit));
         for i in 0..N {
-            let x = clamp_x(r2 * L::splat(self.inv_eps2[i]));
+            let x = r2 * L::splat(self.inv_eps2[i]);
             let sum = L::ONE + x;
             let q2 = L::ONE / sum;
             let q = sum.sqrt() * q2;
