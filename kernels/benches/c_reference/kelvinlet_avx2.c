@@ -2,21 +2,23 @@
  * A hand-written AVX2 + FMA plain Kelvinlet grab in C, the independent reference for what
  * the AVX2 pass of `kelvin-sculpt bench` (row `kelvinlet`) can reach on a processor: the same
  * operations per point (r = p - c, |r|^2 and r.d as fused multiply-adds, one division, one
- * square root, alpha and beta, p + alpha d + (beta r.d) r), on one thread, in two layouts:
+ * square root, alpha and beta, p + alpha d + (beta r.d) r), on one thread, in these layouts:
  *
  *   soa  the coordinates in three separate arrays: no transposes, the arithmetic alone;
  *   aos  interleaved x y z points, as the app's positions are: 8 points a group, split into
  *        x, y, z lanes and joined back by shuffles, as `kernels/src/layout.rs` does;
  *   aos_piped  the same operations and bits, software-pipelined across groups (see
  *        `pass_aos_piped`; checked against aos before the timing), with the transposes of
- *        the app's pipelined pass (`split8_blend`, `join8_overlapped`). Measured on a Zen 3
- *        EPYC (one thread, 20K points, 4 runs, the brush read through a volatile so that it
- *        is not folded into the code): aos_piped 0.90-0.92 ns a point, aos 1.18-1.22, soa
- *        0.65-0.84; `hot_pass` (the mean over a second, not the minimum) 1.01-1.11 for the
- *        Rust pass. Before the brush was read through a volatile, the compiler dropped the
- *        subtractions of its zero centre, and the pipelined forms measured 0.75-0.80 with
- *        these transposes, 0.91-0.98 with the permute and the extracts: interleaved points
- *        top out at about 0.9 ns here, coordinate arrays at about 0.65.
+ *        the app's pipelined pass (`split8_blend`, `join8_overlapped`);
+ *   soa_in_piped  coordinate arrays in, interleaved points out, pipelined the same way.
+ *
+ * Measured on a Zen 3 EPYC (one thread, 20K points, 4 runs, the brush read through a volatile
+ * so that it is not folded into the code): aos_piped 0.90-0.94 ns a point, aos 1.18-1.25,
+ * soa_in_piped 0.82-0.85, soa 0.65-0.86; `hot_pass` (the mean over a second, not the
+ * minimum) 1.01-1.11 for the Rust pass. (Before the brush was read through a volatile, the
+ * compiler dropped the subtractions of its zero centre, and the pipelined form measured
+ * 0.75-0.80 with these transposes, 0.91-0.98 with a lane permute and extracts.) Interleaved
+ * points top out at about 0.9 ns here, coordinate arrays at about 0.65.
  *
  * Build and run (not part of the Rust build; needs gcc or clang):
  *   cc -O3 -mavx2 -mfma kernels/benches/c_reference/kelvinlet_avx2.c -o /tmp/kelvinlet_c
@@ -162,6 +164,29 @@ static void pass_aos_piped(const brush *b, const float *rest, float *out, long n
     }
 }
 
+/* Coordinate arrays in, interleaved points out (a rest pose kept as arrays, the moved points as
+ * the renderer takes them), pipelined as aos_piped: what keeping only the stroke's rest pose
+ * as arrays would leave of the transposes' cost. */
+static void pass_soa_in_piped(const brush *b, const float *px, const float *py, const float *pz,
+                              float *out, long n) {
+    lanes3 pts[RING];
+    __m256 keys[RING];
+    factors fs[RING];
+    long groups = n / 8;
+    for (long j = 0; j < groups + FINISH_LAG; j++) {
+        if (j < groups) {
+            lanes3 p = {_mm256_loadu_ps(px + 8 * j), _mm256_loadu_ps(py + 8 * j),
+                        _mm256_loadu_ps(pz + 8 * j)};
+            pts[j % RING] = p;
+            keys[j % RING] = key(b, p);
+        }
+        long f = j - FACTOR_LAG;
+        if (f >= 0 && f < groups) fs[f % RING] = factors_of(b, keys[f % RING]);
+        long g = j - FINISH_LAG;
+        if (g >= 0) join8_overlapped(finish(b, pts[g % RING], fs[g % RING]), out + 24 * g);
+    }
+}
+
 int main(int argc, char **argv) {
     long n = argc > 1 ? atol(argv[1]) : 20000;
     n = (n + 7) / 8 * 8;
@@ -185,8 +210,8 @@ int main(int argc, char **argv) {
         return 1;
     }
     free(check);
-    const char *names[3] = {"soa", "aos", "aos_piped"};
-    for (int layout = 0; layout < 3; layout++) {
+    const char *names[4] = {"soa", "aos", "aos_piped", "soa_in_piped"};
+    for (int layout = 0; layout < 4; layout++) {
         double best = 1e30;
         long reps = 20000000 / n + 1;
         for (int r = 0; r < 20; r++) {
@@ -196,8 +221,10 @@ int main(int argc, char **argv) {
                     pass_soa(&b, buf, buf + n, buf + 2 * n, buf + 3 * n, buf + 4 * n, buf + 5 * n, n);
                 else if (layout == 1)
                     pass_aos(&b, buf, buf + 3 * n, n);
-                else
+                else if (layout == 2)
                     pass_aos_piped(&b, buf, buf + 3 * n, n);
+                else
+                    pass_soa_in_piped(&b, buf, buf + n, buf + 2 * n, buf + 3 * n, n);
             }
             double e = (now() - t) / reps / n * 1e9;
             if (e < best) best = e;
