@@ -382,14 +382,15 @@ impl<'a, const FORM: u8, const O: u8> Field<'a, FORM, O> {
     /// The evaluator of `plan` with the parts `p`.
     #[inline(always)]
     pub(crate) fn new(plan: &'a AffinePlan<f32>, p: &Parts<f32>) -> Self {
+        let half_strain = p.axial.map_or(0.0, |a| a[3]);
         Self {
             plan,
             omega: Vec3::from_array(p.omega),
             tau: p.tau,
             s: p.s,
             axis: p.axial.map_or(Vec3::ZERO, |a| Vec3::new(a[0], a[1], a[2])),
-            half_strain_s: plan.s.map(|c| c * p.axial.map_or(0.0, |a| a[3])),
-            half_strain_ss: plan.ss.map(|c| c * p.axial.map_or(0.0, |a| a[3])),
+            half_strain_s: plan.s.map(|c| c * half_strain),
+            half_strain_ss: plan.ss.map(|c| c * half_strain),
         }
     }
 }

@@ -617,6 +617,26 @@ mod avx2 {
         unsafe { _mm_prefetch::<_MM_HINT_T0>(p) }
     }
 
+    /// The x, y and z lanes of 8 points shuffled, within each 128-bit half, into registers
+    /// k = 0, 1, 2 holding the output's 16-byte pieces k (low half) and k + 3 (high half).
+    ///
+    /// # Safety
+    /// The processor must support AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    unsafe fn interleaved(c: [[f32; 8]; 3]) -> [__m256; 3] {
+        // SAFETY: each array is 8 floats, which `_mm256_loadu_ps` reads.
+        let [x, y, z] = c.map(|v| unsafe { _mm256_loadu_ps(v.as_ptr()) });
+        let xy = _mm256_shuffle_ps::<0b10_00_10_00>(x, y);
+        let yz = _mm256_shuffle_ps::<0b11_01_11_01>(y, z);
+        let zx = _mm256_shuffle_ps::<0b11_01_10_00>(z, x);
+        [
+            _mm256_shuffle_ps::<0b10_00_10_00>(xy, zx),
+            _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy),
+            _mm256_shuffle_ps::<0b11_01_11_01>(zx, yz),
+        ]
+    }
+
     /// The inverse of [`split8`]: x, y and z lanes into eight interleaved points.
     ///
     /// # Safety
@@ -628,14 +648,7 @@ mod avx2 {
         let d = out.as_mut_ptr().cast::<f32>();
         // SAFETY: `out` is 8 `Vec3`s, 24 contiguous floats; every store lies inside them.
         unsafe {
-            let [x, y, z] = c.map(|v| _mm256_loadu_ps(v.as_ptr()));
-            let xy = _mm256_shuffle_ps::<0b10_00_10_00>(x, y);
-            let yz = _mm256_shuffle_ps::<0b11_01_11_01>(y, z);
-            let zx = _mm256_shuffle_ps::<0b11_01_10_00>(z, x);
-            let m03 = _mm256_shuffle_ps::<0b10_00_10_00>(xy, zx);
-            let m14 = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy);
-            let m25 = _mm256_shuffle_ps::<0b11_01_11_01>(zx, yz);
-            for (k, v) in [m03, m14, m25].into_iter().enumerate() {
+            for (k, v) in interleaved(c).into_iter().enumerate() {
                 _mm_storeu_ps(d.add(4 * k), _mm256_castps256_ps128(v));
                 _mm_storeu_ps(d.add(4 * k + 12), _mm256_extractf128_ps::<1>(v));
             }
@@ -644,8 +657,8 @@ mod avx2 {
 
     /// [`join8`] with overlapping stores instead of its lane-crossing extracts: the same bits.
     /// Measured on Zen 3 (1M points, 2 threads, 4 alternated runs): the pipelined passes
-    /// 3–4% faster with it (the plain Kelvinlet, the pinch), the staged loops 2–5% slower,
-    /// so only the pipelined passes use it.
+    /// 3–4% faster with it (the plain Kelvinlet, the pinch), the staged loops 4.6–5.4%
+    /// slower, so only the pipelined passes use it.
     ///
     /// # Safety
     /// The processor must support AVX.
@@ -656,15 +669,8 @@ mod avx2 {
         let d = out.as_mut_ptr().cast::<f32>();
         // SAFETY: `out` is 8 `Vec3`s, 24 contiguous floats; every store lies inside them.
         unsafe {
-            let [x, y, z] = c.map(|v| _mm256_loadu_ps(v.as_ptr()));
-            let xy = _mm256_shuffle_ps::<0b10_00_10_00>(x, y);
-            let yz = _mm256_shuffle_ps::<0b11_01_11_01>(y, z);
-            let zx = _mm256_shuffle_ps::<0b11_01_10_00>(z, x);
-            let m03 = _mm256_shuffle_ps::<0b10_00_10_00>(xy, zx);
-            let m14 = _mm256_shuffle_ps::<0b11_01_10_00>(yz, xy);
-            let m25 = _mm256_shuffle_ps::<0b11_01_11_01>(zx, yz);
-            // m_k holds the 16-byte pieces k and k + 3 of the output in its two halves. Each
-            // 256-bit store puts its high half in place and its low half where a later 128-bit
+            let [m03, m14, m25] = interleaved(c);
+            // Each 256-bit store puts its high half in place and its low half where a later 128-bit
             // store overwrites it: no lane-crossing extract, whose port the multiply-adds need
             // (Zen 3: 8 of them beside 16 multiply-adds cost ~5 cycles, 8 in-lane shuffles ~1).
             _mm256_storeu_ps(d.add(16), m25);

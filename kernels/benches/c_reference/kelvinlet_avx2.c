@@ -14,7 +14,7 @@
  *
  * Measured on a Zen 3 EPYC (one thread, 20K points, 4 runs, the brush read through a volatile
  * so that it is not folded into the code): aos_piped 0.90-0.94 ns a point, aos 1.18-1.25,
- * soa_in_piped 0.82-0.85, soa 0.65-0.86; `hot_pass` (the mean over a second, not the
+ * soa_in_piped 0.75-0.85, soa 0.63-0.86; `hot_pass` (the mean over a second, not the
  * minimum) 1.01-1.11 for the Rust pass. (Before the brush was read through a volatile, the
  * compiler dropped the subtractions of its zero centre, and the pipelined form measured
  * 0.75-0.80 with these transposes, 0.91-0.98 with a lane permute and extracts.) Interleaved
@@ -95,22 +95,33 @@ static void pass_soa(const brush *b, const float *px, const float *py, const flo
 
 #define SHUF(a, b, i) _mm256_shuffle_ps(a, b, i)
 
-static inline __attribute__((always_inline)) lanes3 split8(const float *m) {
-    /* (q0|q1), (q2|q3), (q4|q5) into (q0|q3), (q1|q4), (q2|q5), then x, y, z */
-    __m256 l0 = _mm256_loadu_ps(m), l1 = _mm256_loadu_ps(m + 8), l2 = _mm256_loadu_ps(m + 16);
-    __m256 m03 = _mm256_blend_ps(l0, l1, 0xF0), m25 = _mm256_blend_ps(l1, l2, 0xF0),
-           m14 = _mm256_permute2f128_ps(l0, l2, 0x21);
+/* (q0|q3), (q1|q4), (q2|q5) into x, y, z, and back: the in-lane shuffles both splits and both
+ * joins share */
+static inline __attribute__((always_inline)) lanes3 deinterleave(__m256 m03, __m256 m14,
+                                                                __m256 m25) {
     __m256 xy = SHUF(m14, m25, 0x9e), yz = SHUF(m03, m14, 0x49);
     lanes3 p = {SHUF(m03, xy, 0x8c), SHUF(yz, xy, 0xd8), SHUF(yz, m25, 0xcd)};
     return p;
 }
 
-static inline __attribute__((always_inline)) void join8(lanes3 o, float *d) {
+static inline __attribute__((always_inline)) lanes3 interleave(lanes3 o) {
     __m256 oxy = SHUF(o.x, o.y, 0x88), oyz = SHUF(o.y, o.z, 0xdd), ozx = SHUF(o.z, o.x, 0xd8);
-    __m256 o03 = SHUF(oxy, ozx, 0x88), o14 = SHUF(oyz, oxy, 0xd8), o25 = SHUF(ozx, oyz, 0xdd);
-    _mm256_storeu_ps(d, _mm256_permute2f128_ps(o03, o14, 0x20));
-    _mm256_storeu_ps(d + 8, _mm256_blend_ps(o25, o03, 0xF0));
-    _mm256_storeu_ps(d + 16, _mm256_permute2f128_ps(o14, o25, 0x31));
+    lanes3 m = {SHUF(oxy, ozx, 0x88), SHUF(oyz, oxy, 0xd8), SHUF(ozx, oyz, 0xdd)};
+    return m; /* (q0|q3), (q1|q4), (q2|q5) in x, y, z */
+}
+
+static inline __attribute__((always_inline)) lanes3 split8(const float *m) {
+    /* (q0|q1), (q2|q3), (q4|q5) into (q0|q3), (q1|q4), (q2|q5) */
+    __m256 l0 = _mm256_loadu_ps(m), l1 = _mm256_loadu_ps(m + 8), l2 = _mm256_loadu_ps(m + 16);
+    return deinterleave(_mm256_blend_ps(l0, l1, 0xF0), _mm256_permute2f128_ps(l0, l2, 0x21),
+                        _mm256_blend_ps(l1, l2, 0xF0));
+}
+
+static inline __attribute__((always_inline)) void join8(lanes3 o, float *d) {
+    lanes3 m = interleave(o);
+    _mm256_storeu_ps(d, _mm256_permute2f128_ps(m.x, m.y, 0x20));
+    _mm256_storeu_ps(d + 8, _mm256_blend_ps(m.z, m.x, 0xF0));
+    _mm256_storeu_ps(d + 16, _mm256_permute2f128_ps(m.y, m.z, 0x31));
 }
 
 /* The pipelined pass's transposes, as `kernels/src/layout.rs`'s: (q1|q4) from two overlapping
@@ -120,22 +131,19 @@ static inline __attribute__((always_inline)) void join8(lanes3 o, float *d) {
  * multiply-adds need). */
 static inline __attribute__((always_inline)) lanes3 split8_blend(const float *m) {
     __m256 l0 = _mm256_loadu_ps(m), l1 = _mm256_loadu_ps(m + 8), l2 = _mm256_loadu_ps(m + 16);
-    __m256 m03 = _mm256_blend_ps(l0, l1, 0xF0), m25 = _mm256_blend_ps(l1, l2, 0xF0),
-           m14 = _mm256_blend_ps(_mm256_loadu_ps(m + 4), _mm256_loadu_ps(m + 12), 0xF0);
-    __m256 xy = SHUF(m14, m25, 0x9e), yz = SHUF(m03, m14, 0x49);
-    lanes3 p = {SHUF(m03, xy, 0x8c), SHUF(yz, xy, 0xd8), SHUF(yz, m25, 0xcd)};
-    return p;
+    return deinterleave(_mm256_blend_ps(l0, l1, 0xF0),
+                        _mm256_blend_ps(_mm256_loadu_ps(m + 4), _mm256_loadu_ps(m + 12), 0xF0),
+                        _mm256_blend_ps(l1, l2, 0xF0));
 }
 
 static inline __attribute__((always_inline)) void join8_overlapped(lanes3 o, float *d) {
-    __m256 oxy = SHUF(o.x, o.y, 0x88), oyz = SHUF(o.y, o.z, 0xdd), ozx = SHUF(o.z, o.x, 0xd8);
-    __m256 o03 = SHUF(oxy, ozx, 0x88), o14 = SHUF(oyz, oxy, 0xd8), o25 = SHUF(ozx, oyz, 0xdd);
-    _mm256_storeu_ps(d + 16, o25);
-    _mm256_storeu_ps(d + 12, o14);
-    _mm256_storeu_ps(d + 8, o03);
-    _mm_storeu_ps(d, _mm256_castps256_ps128(o03));
-    _mm_storeu_ps(d + 4, _mm256_castps256_ps128(o14));
-    _mm_storeu_ps(d + 8, _mm256_castps256_ps128(o25));
+    lanes3 m = interleave(o);
+    _mm256_storeu_ps(d + 16, m.z);
+    _mm256_storeu_ps(d + 12, m.y);
+    _mm256_storeu_ps(d + 8, m.x);
+    _mm_storeu_ps(d, _mm256_castps256_ps128(m.x));
+    _mm_storeu_ps(d + 4, _mm256_castps256_ps128(m.y));
+    _mm_storeu_ps(d + 8, _mm256_castps256_ps128(m.z));
 }
 
 static void pass_aos(const brush *b, const float *rest, float *out, long n) {
